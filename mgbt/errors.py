@@ -1,0 +1,30 @@
+"""Errors that the command line turns into one line on stderr and exit code 2."""
+
+from __future__ import annotations
+
+
+class MgbtError(Exception):
+    """A problem with what the user gave us (a file, a key, a value), not a bug.
+
+    The message is one line and names the file and the problem; the CLI prints it
+    as ``mgbt: error: <message>`` and exits with :data:`EXIT_USAGE`.
+    """
+
+
+class FrameError(MgbtError):
+    """A frame file that is missing, unreadable or breaks the mgbt.frame/v1 table."""
+
+
+class ConfigError(MgbtError):
+    """A config file or ``--set`` override that is not valid."""
+
+
+class TreeError(MgbtError):
+    """A behaviour-tree file that cannot be loaded."""
+
+
+class WeightsError(MgbtError):
+    """A detector weights file that is missing or corrupt."""
+
+
+EXIT_USAGE = 2

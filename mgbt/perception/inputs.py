@@ -1,0 +1,93 @@
+"""The detector's input image: Green-Blue-Depth (paper §IV-A), RGB, or RGB-D.
+
+"To use the YOLOv3 with RGB-D data we only need to replace the red channel in the image
+with the depth information." We encode depth as the height above the table plane,
+clipped to ``[0, depth_range_m]`` and mapped to 0..255: the paper's depth "normalised over
+the table's depth range", read so that it does not change with camera tilt or distance
+(a tilted camera sees the table at depths spanning tens of centimetres; heights do not).
+No torch here: the data-set writer uses the same function, so the PNGs that other
+detectors train on are exactly what ours sees.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+from mgbt.geometry.plane import Plane, fit_plane
+
+InputMode = Literal["gbd", "rgb", "rgbd"]
+
+
+def height_map(depth: np.ndarray, K: np.ndarray, plane: Plane) -> np.ndarray:
+    """Height above ``plane`` of every pixel. (H, W) float32 metres, NaN where no depth."""
+    H, W = depth.shape
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    u = (np.arange(W, dtype=np.float32) - np.float32(cx)) / np.float32(fx)
+    v = (np.arange(H, dtype=np.float32) - np.float32(cy)) / np.float32(fy)
+    n = plane.normal.astype(np.float32)
+    # height = n . (z * [u, v, 1]) + d, without materialising the (H, W, 3) cloud.
+    ray_dot_n = n[0] * u[None, :] + n[1] * v[:, None] + n[2]
+    return (depth.astype(np.float32) * ray_dot_n + np.float32(plane.offset)).astype(np.float32)
+
+
+def table_plane_from_depth(depth: np.ndarray, K: np.ndarray, seed: int = 0, stride: int = 4) -> Plane:
+    """RANSAC table plane from a (subsampled) depth image."""
+    d = depth[::stride, ::stride]
+    H, W = depth.shape
+    rows, cols = np.mgrid[0:H:stride, 0:W:stride]
+    ok = np.isfinite(d) & (d > 0)
+    if ok.sum() < 3:
+        raise ValueError("no valid depth to fit the table plane")
+    z = d[ok].astype(np.float64)
+    x = (cols[ok] - K[0, 2]) / K[0, 0] * z
+    y = (rows[ok] - K[1, 2]) / K[1, 1] * z
+    return fit_plane(np.stack([x, y, z], axis=1), seed=seed)
+
+
+def encode_height(height: np.ndarray, depth_range_m: float) -> np.ndarray:
+    """(H, W) metres -> (H, W) uint8: 0 at the table (and for no reading), 255 at depth_range_m."""
+    h = np.nan_to_num(height, nan=0.0, posinf=0.0, neginf=0.0)
+    return np.clip(np.rint(h / depth_range_m * 255.0), 0, 255).astype(np.uint8)
+
+
+def compose_input(
+    rgb: np.ndarray | None,
+    depth: np.ndarray,
+    K: np.ndarray,
+    mode: InputMode = "gbd",
+    depth_range_m: float = 0.15,
+    plane: Plane | None = None,
+) -> np.ndarray:
+    """The image the detector sees.
+
+    Args:
+        rgb: (H, W, 3) uint8 RGB, or None (then colour channels are zero: depth-only GBD).
+        depth: (H, W) float32 metres, NaN for no reading.
+        K: (3, 3) intrinsics.
+        mode: ``gbd`` -> (H, W, 3) [depth, G, B]; ``rgb`` -> (H, W, 3); ``rgbd`` -> (H, W, 4).
+        depth_range_m: height above the table that maps to 255.
+        plane: the table plane; fitted by RANSAC when None.
+
+    Returns:
+        (H, W, C) uint8.
+    """
+    H, W = depth.shape
+    colour = rgb if rgb is not None else np.zeros((H, W, 3), np.uint8)
+    if mode == "rgb":
+        return np.ascontiguousarray(colour)
+    if plane is None:
+        plane = table_plane_from_depth(depth, K)
+    d8 = encode_height(height_map(depth, K, plane), depth_range_m)
+    if mode == "gbd":
+        out = colour.copy()
+        out[..., 0] = d8
+        return out
+    if mode == "rgbd":
+        return np.concatenate([colour, d8[..., None]], axis=2)
+    raise ValueError(f"unknown input mode {mode!r}")
+
+
+def input_channels(mode: InputMode) -> int:
+    return 4 if mode == "rgbd" else 3

@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Set up mgbt on a fresh Debian/Ubuntu machine: system libraries, a virtual
+# environment in .venv, the CPU build of torch, and the package itself.
+#   bash scripts/install.sh          # runtime
+#   bash scripts/install.sh --test   # runtime + test dependencies
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+extras=""
+[ "${1:-}" = "--test" ] && extras="[test]"
+
+# open3d links libusb-1.0; py_trees' image export needs graphviz.
+need=""
+for pkg in libusb-1.0-0 graphviz; do
+  dpkg -s "$pkg" >/dev/null 2>&1 || need="$need $pkg"
+done
+if [ -n "$need" ]; then
+  SUDO=""
+  [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  export DEBIAN_FRONTEND=noninteractive
+  $SUDO apt-get update -q >/dev/null
+  $SUDO apt-get install -y -q $need >/dev/null
+fi
+
+PY="${PYTHON:-python3}"
+[ -x .venv/bin/python ] || "$PY" -m venv .venv
+. .venv/bin/activate
+pipq() {  # quiet pip; on failure show its log and stop
+  local log; log=$(mktemp)
+  if ! python -m pip install -q "$@" >"$log" 2>&1; then
+    grep -v "^WARNING: Location" "$log" >&2; rm -f "$log"; exit 1
+  fi
+  rm -f "$log"
+}
+# torch first and pinned: an open range would pull a multi-GB CUDA build.
+pipq "torch==2.13.0"
+pipq -e ".${extras}"
+python -c "import mgbt, torch, open3d, py_trees, cv2" 
+echo "mgbt installed in .venv (torch $(python -c 'import torch; print(torch.__version__)'))"

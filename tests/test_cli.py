@@ -1,0 +1,62 @@
+"""The command line shell: help is fast and torch-free, errors are one line + exit 2."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "mgbt", *args], capture_output=True, text=True, timeout=timeout, cwd=ROOT
+    )
+
+
+def test_help_lists_commands_without_heavy_imports() -> None:
+    code = (
+        "import sys\n"
+        "from mgbt.cli import app\n"
+        "from typer.testing import CliRunner\n"
+        "r = CliRunner().invoke(app, ['--help'])\n"
+        "assert r.exit_code == 0, r.output\n"
+        "for c in ['plan', 'synth', 'train', 'eval', 'bench', 'config', 'tree', 'trace']:\n"
+        "    assert c in r.output, c\n"
+        "heavy = [m for m in ('torch', 'open3d', 'py_trees', 'cv2') if m in sys.modules]\n"
+        "assert not heavy, heavy\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, timeout=60)
+
+
+def test_config_show_prints_resolved_yaml() -> None:
+    r = run("config", "show", "--set", "rigid.collision_threshold=80")
+    assert r.returncode == 0, r.stderr
+    assert "collision_threshold: 80" in r.stdout
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["config", "show", "--set", "rigid.collision_threshold=-1"], "rigid.collision_threshold"),
+        (["config", "show", "--config", "no/such.yaml"], "no/such.yaml"),
+        (["config", "check", "no/such.yaml"], "no/such.yaml"),
+        (["plan", "no/such/frame.npz"], "no/such/frame.npz"),
+    ],
+)
+def test_user_errors_are_one_line_and_exit_2(args: list[str], needle: str) -> None:
+    r = run(*args)
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, r.stderr
+    assert lines[0].startswith("mgbt: error: ") and needle in lines[0]
+    assert "Traceback" not in r.stderr
+
+
+def test_config_check_accepts_shipped_configs() -> None:
+    for name in ("default.yaml", "paper.yaml"):
+        r = run("config", "check", str(ROOT / "configs" / name))
+        assert r.returncode == 0, r.stderr

@@ -1,0 +1,127 @@
+"""Config: every paper threshold present, validation names the key and the file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from mgbt.config import CONFIG_DIR, DEFAULT_CONFIG, dump_config, load_config, parse_override
+from mgbt.errors import ConfigError
+
+# DESIGN §6: the paper's values.
+PAPER_VALUES = {
+    ("rigid", "collision_threshold"): 60,
+    ("rigid", "opening_factor"): 1.5,
+    ("rigid", "sample_offset"): 0.3,
+    ("rigid", "rotated_opening_factor"): 1.2,
+    ("towel", "opening_m"): 0.030,
+    ("towel", "rigid_expand"): 1.5,
+    ("push", "start_offset"): 0.5,
+}
+
+
+@pytest.mark.parametrize("name", ["default.yaml", "paper.yaml"])
+def test_shipped_configs_hold_the_paper_values(name: str) -> None:
+    cfg = load_config(CONFIG_DIR / name)
+    for (section, key), value in PAPER_VALUES.items():
+        assert getattr(getattr(cfg, section), key) == pytest.approx(value), (section, key)
+    assert cfg.detector.anchor_angles_deg == [10, 30, 50, 70, 90, 110, 130, 150, 170]
+    assert cfg.class_names == ["toothpaste", "box", "can", "covered_rectangle", "covered_cylinder"]
+    assert [cfg.is_covered_class(i) for i in range(5)] == [False, False, False, True, True]
+
+
+def test_paper_config_differs_only_where_the_paper_says() -> None:
+    paper = load_config(CONFIG_DIR / "paper.yaml")
+    assert paper.detector.angle_mode == "paper"
+    assert paper.push.direction == "main_axis"
+
+
+def test_every_default_key_is_in_the_yaml_file() -> None:
+    """The YAML file documents every key: nothing hides in Python defaults."""
+    data = yaml.safe_load(DEFAULT_CONFIG.read_text())
+    resolved = load_config().model_dump(mode="json")
+
+    def walk(ref, got, path=""):
+        if isinstance(ref, dict):
+            for k, v in ref.items():
+                assert k in got, f"{path}{k} is missing from default.yaml"
+                walk(v, got[k], f"{path}{k}.")
+
+    walk(resolved, data)
+
+
+@pytest.mark.parametrize(
+    "override, expected",
+    [
+        ("rigid.collision_threshold=-1", "rigid.collision_threshold"),
+        ("rigid.opening_factor=0", "rigid.opening_factor"),
+        ("rigid.bogus=1", "rigid.bogus: unknown key"),
+        ("towel.wrinkle.grid_m=abc", "towel.wrinkle.grid_m"),
+        ("detector.angle_mode=sideways", "detector.angle_mode"),
+        ("detector.anchor_angles_deg=[10, 190]", "detector.anchor_angles_deg"),
+        ("nosuchsection.x=1", "nosuchsection: unknown key"),
+    ],
+)
+def test_bad_overrides_name_the_key(override: str, expected: str) -> None:
+    with pytest.raises(ConfigError) as err:
+        load_config(overrides=[override])
+    msg = str(err.value)
+    assert "\n" not in msg
+    assert msg.startswith("--set: ")
+    assert expected in msg
+
+
+def test_good_override_applies() -> None:
+    cfg = load_config(overrides=["rigid.collision_threshold=80", "push.direction=away_from_neighbour"])
+    assert cfg.rigid.collision_threshold == 80
+    assert cfg.push.direction == "away_from_neighbour"
+
+
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        ("rigid:\n  collision_threshold: -5\n", "rigid.collision_threshold"),
+        ("rigid:\n  colision_threshold: 5\n", "rigid.colision_threshold: unknown key"),
+        ("towel:\n  rigid_expand: 0\n", "towel.rigid_expand"),
+        ("gripper: 3\n", "gripper"),
+        ("- a\n- b\n", "top level must be a mapping"),
+        ("rigid: [unclosed\n", "not valid YAML"),
+        ("rigid: !!python/object/apply:os.system ['echo hi']\n", "not valid YAML"),
+    ],
+)
+def test_bad_files_name_the_file_and_key(tmp_path: Path, text: str, expected: str) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as err:
+        load_config(path)
+    msg = str(err.value)
+    assert "\n" not in msg and str(path) in msg and expected in msg
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="no such config file"):
+        load_config(tmp_path / "nope.yaml")
+
+
+def test_partial_file_keeps_defaults(tmp_path: Path) -> None:
+    path = tmp_path / "small.yaml"
+    path.write_text("rigid:\n  collision_threshold: 10\n")
+    cfg = load_config(path)
+    assert cfg.rigid.collision_threshold == 10
+    assert cfg.rigid.opening_factor == 1.5
+
+
+def test_dump_round_trips(tmp_path: Path) -> None:
+    cfg = load_config(overrides=["rigid.collision_threshold=77"])
+    path = tmp_path / "dumped.yaml"
+    path.write_text(dump_config(cfg))
+    assert load_config(path) == cfg
+
+
+def test_parse_override_values() -> None:
+    assert parse_override("a.b=0.03") == (["a", "b"], 0.03)
+    assert parse_override("a=[1, 2]") == (["a"], [1, 2])
+    with pytest.raises(ConfigError):
+        parse_override("novalue")
