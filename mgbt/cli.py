@@ -108,7 +108,7 @@ def _expand_frames(items: List[Path]) -> List[Path]:
     """Files as given; folders become their sorted ``*.npz``."""
     paths: List[Path] = []
     for item in items:
-        if item.is_dir():
+        if item.is_dir() and item.suffix != ".npz":  # "x.npz/" is a broken frame, not a folder
             found = sorted(item.glob("*.npz"))
             if not found:
                 raise MgbtError(f"{item}: folder holds no .npz frames")
