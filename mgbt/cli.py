@@ -90,18 +90,28 @@ def plan(
     trace_out: Optional[Path] = typer.Option(None, "--trace-out", help="Write one JSON record per tick."),
     viz: Optional[Path] = typer.Option(None, "--viz", help="Draw the plan over the colour image (PNG)."),
 ) -> None:
-    """Plan one grasp (or push) per frame and print the plan JSON (schema mgbt.plan/v1)."""
-    from mgbt.config import load_config
-    from mgbt.frame import load_frame
+    """Plan one grasp (or push) per frame and print the plan JSON (schema mgbt.plan/v1).
 
-    overrides = list(set_ or [])
-    if detector is not None:
-        overrides.append(f"detector.kind={detector}")
-    cfg = load_config(config, overrides)
-    paths = _expand_frames(frames)
-    loaded = [load_frame(p) for p in paths]
-    del cfg, loaded, tree, out, trace, trace_out, viz
-    _not_built("planning (the behaviour-tree executive)", "issue 5")
+    One frame: the plan on stdout (or in --out). Several frames (or a folder): JSON lines
+    on stdout, or one <stem>.plan.json per frame in the --out folder. A bad frame among
+    several is reported and skipped; the exit code is then 2.
+    """
+    from mgbt.executive.commands import PlanOptions, run_plan
+
+    opts = PlanOptions(
+        frames=_expand_frames(frames),
+        config=config,
+        overrides=list(set_ or []),
+        tree=tree,
+        detector=detector,
+        out=out,
+        trace=trace,
+        trace_out=trace_out,
+        viz=viz,
+    )
+    code = run_plan(opts)
+    if code:
+        raise typer.Exit(code)
 
 
 def _expand_frames(items: List[Path]) -> List[Path]:
@@ -121,43 +131,245 @@ def _expand_frames(items: List[Path]) -> List[Path]:
 # ---------------------------------------------------------------------------- later issues
 @app.command()
 def synth(
-    n: int = typer.Option(20, "--n", help="Number of frames."),
-    seed: int = typer.Option(0, "--seed", help="Random seed (same seed, same frames)."),
-    out: Path = typer.Option(Path("data/synth"), "--out", help="Output folder."),
+    n: int = typer.Option(20, "--n", min=0, help="Number of frames."),
+    seed: int = typer.Option(0, "--seed", help="Random seed: frame i is drawn from (seed, i), so runs are reproducible and resumable."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default data/synth; with --fixtures: fixtures/)."),
+    val_fraction: Optional[float] = typer.Option(None, "--val-fraction", min=0.0, max=1.0, help="Share of frames in val (default: sim.val_fraction)."),
+    kinds: Optional[str] = typer.Option(None, "--kinds", help="Comma-separated scene kinds: clear_rigid,crowded_rigid,covered,towel_only,empty (default: all, weighted by sim.kind_weights)."),
+    preview: Optional[Path] = typer.Option(None, "--preview", help="Write a PNG grid (colour | depth | GBD | labels) of the first frames. Without --out, only the preview is made."),
+    preview_rows: int = typer.Option(6, "--preview-rows", min=1, max=50, help="Frames in the preview grid."),
+    workers: Optional[int] = typer.Option(None, "--workers", min=1, max=64, help="Worker processes (default: 2 on a machine with 2 or more cores)."),
+    fixtures: bool = typer.Option(False, "--fixtures", help="Regenerate the committed fixtures (fixtures/*.npz and README.md) instead of a data set."),
+    no_noise: bool = typer.Option(False, "--no-noise", help="No depth noise (exact depth)."),
+    no_frames: bool = typer.Option(False, "--no-frames", help="Skip frames/*.npz (labels and PNGs only; smaller, faster)."),
+    width: Optional[int] = typer.Option(None, "--width", help="Image width (default: sim.image_width)."),
+    height: Optional[int] = typer.Option(None, "--height", help="Image height (default: sim.image_height)."),
+    tilt_max: Optional[float] = typer.Option(None, "--tilt-max", min=0.0, max=40.0, help="Largest camera tilt from straight down, degrees (default: sim.tilt_deg)."),
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
 ) -> None:
     """Generate synthetic mixed scenes with ground truth (frames, YOLO-OBB and DOTA labels)."""
-    del n, seed, out
-    _not_built("synthetic scenes", "issue 3")
+    from mgbt.config import load_config
+    from mgbt.sim.command import run_synth
+
+    overrides = list(set_ or [])
+    if width is not None:
+        overrides.append(f"sim.image_width={width}")
+    if height is not None:
+        overrides.append(f"sim.image_height={height}")
+    cfg = load_config(config, overrides)
+    run_synth(
+        cfg,
+        n=n,
+        seed=seed,
+        out=out,
+        val_fraction=val_fraction,
+        kinds=kinds,
+        preview=preview,
+        preview_rows=preview_rows,
+        workers=workers,
+        fixtures=fixtures,
+        noise=not no_noise,
+        write_frames=not no_frames,
+        tilt_max=tilt_max,
+    )
 
 
 @app.command()
-def train() -> None:
-    """Train the rotated-box detector."""
-    _not_built("detector training", "issue 6")
+def train(
+    data: Path = typer.Option(..., "--data", help="Data set folder (mgbt synth output, or YOLO-OBB / DOTA layout)."),
+    out: Path = typer.Option(..., "--out", help="Run folder: checkpoints, best.pt, metrics.jsonl, model_card.json."),
+    epochs: Optional[int] = typer.Option(None, "--epochs", help="Epochs (default: train.epochs of the config)."),
+    minutes: Optional[float] = typer.Option(None, "--minutes", help="Time budget for the whole run (resumes included)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue the run in --out (a finished run: only export)."),
+    export: Optional[Path] = typer.Option(None, "--export", help="Also write the best weights (+ model card) here."),
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    json_out: bool = typer.Option(False, "--json", help="Print the run summary as one JSON object."),
+) -> None:
+    """Train the rotated-box detector (torchrun --nproc_per_node N -m mgbt train ... for DDP)."""
+    import json
+
+    from mgbt.perception.train import TrainOptions, run_training
+
+    res = run_training(
+        TrainOptions(
+            data=data,
+            out=out,
+            config=config,
+            overrides=list(set_ or []),
+            epochs=epochs,
+            minutes=minutes,
+            resume=resume,
+            export=export,
+        )
+    )
+    if res.rank == 0:
+        if json_out:
+            typer.echo(json.dumps(res.summary, sort_keys=True))
+        else:
+            s = res.summary
+            best = s.get("best_val_map50_ariou")
+            typer.echo(
+                f"trained {s['epochs_done']} epochs ({s['steps']} steps) in {s['elapsed_min']} min; "
+                + (f"best val mAP50 (ArIOU) {best:.3f} at epoch {s['best_epoch']}; " if best is not None else "")
+                + f"weights {out / 'best.pt'}"
+                + (f", exported to {s['exported']}" if s.get("exported") else "")
+            )
 
 
 @app.command("eval")
-def eval_() -> None:
-    """Evaluate a detector on a data set (mAP by ArIOU and rotated IoU)."""
-    _not_built("detector evaluation", "issue 6")
+def eval_(
+    data: Optional[Path] = typer.Option(None, "--data", help="Data set folder (YOLO-OBB / DOTA layout, frames/ used if present)."),
+    split: str = typer.Option("val", "--split", help="Split to score (train | val | ... | all)."),
+    detector: Optional[str] = typer.Option(None, "--detector", help="yolo | labels (default: yolo)."),
+    weights: Optional[Path] = typer.Option(None, "--weights", help="Weights file (default: config / shipped)."),
+    max_frames: Optional[int] = typer.Option(None, "--max-frames", help="Score only the first N frames."),
+    latency_frames: int = typer.Option(50, "--latency-frames", help="Frames timed for the latency figure."),
+    card: bool = typer.Option(False, "--card", help="Store the metrics in the weights' model card (test_metrics)."),
+    speed: bool = typer.Option(False, "--speed", help="No data: time the detector and a training step (sizes a run)."),
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Evaluate a detector on a data set: mAP50 by ArIOU and by rotated IoU, errors, latency."""
+    import json
+
+    from mgbt.config import load_config
+    from mgbt.perception.evaluate import evaluate_dataset, speed_report
+
+    cfg = load_config(config, set_ or [])
+    if speed:
+        rep = speed_report(cfg, weights)
+        if json_out:
+            typer.echo(json.dumps(rep, sort_keys=True))
+        else:
+            for k, v in rep.items():
+                typer.echo(f"{k}: {round(v, 3) if isinstance(v, float) else v}")
+        return
+    if data is None:
+        raise MgbtError("eval: --data is required (or --speed)")
+    kind = detector or "yolo"
+    res = evaluate_dataset(cfg, data, split, kind, weights, max_frames, latency_frames)
+    if card:
+        if kind != "yolo":
+            raise MgbtError("--card: only for --detector yolo")
+        from mgbt.perception.weights import read_model_card, write_model_card
+
+        wp = Path(res["weights"])
+        entry = read_model_card(wp) or {}
+        entry["test_metrics"] = res
+        write_model_card(wp, entry)
+    if json_out:
+        typer.echo(json.dumps(res, sort_keys=True))
+        return
+    _print_eval(res, cfg)
+
+
+def _print_eval(res: dict, cfg) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    def f(v, fmt="{:.3f}"):
+        return "-" if v is None else fmt.format(v)
+
+    t = Table(title=f"{res['detector']} on {res['data']} ({res['split']}, {res['frames']} frames, {res['gt_boxes']} boxes)")
+    t.add_column("class")
+    t.add_column("AP50 ArIOU", justify="right")
+    t.add_column("AP50 IoU", justify="right")
+    for name in cfg.class_names:
+        t.add_row(name, f(res["ap50_ariou_per_class"].get(name)), f(res["ap50_iou_per_class"].get(name)))
+    t.add_row("[bold]mAP", f(res["map50_ariou"]), f(res["map50_iou"]))
+    con = Console()
+    con.print(t)
+    con.print(
+        f"covered mAP50 (ArIOU) {f(res.get('map50_ariou_covered'))}; at score >= {res['operating_threshold']}: "
+        f"precision {f(res['precision_ariou'])}, recall {f(res['recall_ariou'])}, "
+        f"median angle error {f(res['angle_error_deg_median'], '{:.2f}')} deg, "
+        f"median centre error {f(res['center_error_px_median'], '{:.2f}')} px; "
+        f"latency {f(res['latency_ms_median'], '{:.1f}')} ms/frame (median of {res['latency_frames']})"
+    )
 
 
 @app.command()
-def bench() -> None:
-    """Benchmark grasp outcomes on held-out synthetic scenes, with ablations."""
-    _not_built("the benchmark", "issue 7")
+def bench(
+    scenes: int = typer.Option(200, "--scenes", "-n", min=1, help="Number of scenes."),
+    seed: int = typer.Option(9000, "--seed", help="Seed of the held-out scenes (frame i is drawn from (seed, i))."),
+    detector: Optional[str] = typer.Option(None, "--detector", help="labels | yolo (default: from the config)."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Write bench.json, bench.md, bench.png, scenes.jsonl here."),
+    json_: bool = typer.Option(False, "--json", help="Print one JSON object instead of tables."),
+    ablations: str = typer.Option("all", "--ablations", help="all | none | a,b,... (axis_aligned, no_exclusion, ...)."),
+    kinds: Optional[str] = typer.Option(None, "--kinds", help="Scene kinds, comma-separated (default: all)."),
+    data: Optional[Path] = typer.Option(None, "--data", help="Read frames (*.npz with scene JSON) instead of generating."),
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    tree: Optional[str] = typer.Option(None, "--tree", help="Behaviour tree file (default: from the config)."),
+    no_noise: bool = typer.Option(False, "--no-noise", help="Generate scenes without depth noise."),
+) -> None:
+    """Benchmark grasp outcomes on held-out synthetic scenes, with the paper's claims as ablations."""
+    import json as _json
+
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from mgbt.bench import ABLATIONS, BenchOptions, parse_list, public_report, render_rich, run_bench, write_outputs
+    from mgbt.sim.scene import KINDS
+
+    opts = BenchOptions(
+        scenes=scenes,
+        seed=seed,
+        detector=detector,
+        ablations=parse_list(ablations, ABLATIONS, "--ablations") or [],
+        kinds=parse_list(kinds, KINDS, "--kinds") if kinds else None,
+        data=data,
+        config=config,
+        overrides=list(set_ or []),
+        tree=tree,
+        noise=not no_noise,
+    )
+    err = Console(stderr=True)
+    columns = (TextColumn("bench"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), TextColumn("{task.description}"))
+    with Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bar:
+        task = bar.add_task("", total=scenes)
+
+        def step(done: int, total: int, name: str) -> None:
+            bar.update(task, completed=done, description=name)
+
+        report = run_bench(opts, progress=step)
+    written = write_outputs(report, out) if out is not None else {}
+    if json_:
+        typer.echo(_json.dumps(public_report(report), indent=2, allow_nan=False))
+    else:
+        console = Console()
+        render_rich(report, console if console.is_terminal else Console(width=160))
+    for key, value in written.items():
+        err.print(f"{key}: {value}" if key != "note" else f"note: {value}")
 
 
 @tree_app.command("show")
-def tree_show() -> None:
-    """Render the behaviour tree."""
-    _not_built("tree rendering", "issue 5")
+def tree_show(
+    tree: Optional[str] = typer.Option(None, "--tree", help="Behaviour tree file (default: from the config)."),
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    fmt: str = typer.Option("unicode", "--format", "-f", help="unicode | dot | svg | png"),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Write here (svg/png default: <tree>.<format>)."),
+) -> None:
+    """Render the behaviour tree (text, graphviz dot, SVG or PNG)."""
+    from mgbt.executive.commands import show_tree
+
+    show_tree(config, list(set_ or []), tree, fmt, out)
 
 
 @trace_app.command("show")
-def trace_show() -> None:
-    """Replay a tick trace written by ``mgbt plan --trace-out``."""
-    _not_built("trace replay", "issue 5")
+def trace_show(
+    trace_file: Path = typer.Argument(..., help="A trace written by mgbt plan --trace-out."),
+    tick: Optional[int] = typer.Option(None, "--tick", help="Only this tick."),
+    frame: Optional[str] = typer.Option(None, "--frame", help="Only this frame (traces of several frames)."),
+) -> None:
+    """Replay a tick trace written by ``mgbt plan --trace-out`` (the same text as --trace)."""
+    from mgbt.executive.commands import show_trace
+
+    show_trace(trace_file, tick, frame)
 
 
 def main() -> None:

@@ -1,0 +1,587 @@
+"""The leaves of the mixed-grasp tree: thin py_trees behaviours with typed ports.
+
+Each leaf reads blackboard keys through its input ports, calls one function of
+:mod:`mgbt.grasping` (or the detector), writes the result through its output ports and
+says in ``feedback_message`` what it did. No geometry lives here. Ports that the tree
+file does not wire are wired to the key of the same name under ``/mgbt`` (see
+:mod:`mgbt.executive.blackboard` for the keys and :mod:`mgbt.executive.loader`).
+
+Branches: a leaf that decides the action (:class:`TowelGrasp`, :class:`RigidCandidate`,
+:class:`RotatedGrasp`, :class:`Push`, :class:`NoAction`) writes an
+:class:`~mgbt.grasping.records.Outcome` whose ``branch`` is the ``name`` attribute of
+the nearest enclosing node that has one in the tree file (the leaf itself included), so
+the plan's ``branch`` comes from the tree file. A leaf whose branch gives up (a search
+that found nothing, a scene without a table) appends ``(branch, reason)`` to
+``failures``; :class:`NoAction` gives the latest of those as the reason of a ``none``
+plan (or its own ``reason`` parameter).
+
+Reasons are worded as :func:`mgbt.grasping.reference.plan_reference` words them, so that
+on the default tree the plan agrees with the reference policy word for word.
+
+Iteration: :class:`RigidCandidate` and :class:`RotatedGrasp` try one candidate x
+sample per tick and return RUNNING until one is feasible (SUCCESS) or all were tried
+(FAILURE), so that a trace shows every attempt. Nothing here blocks.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from typing import Any, ClassVar
+
+import py_trees
+from py_trees.common import Status
+from py_trees.ports import NoDataAvailable, PortInformation, PortsMixin
+
+from mgbt.errors import TreeError
+from mgbt.grasping.lift import lift_detections
+from mgbt.grasping.push import plan_push
+from mgbt.grasping.records import Outcome, RigidResult
+from mgbt.grasping.rigid import rigid_attempt, rigid_candidates, sample_count
+from mgbt.grasping.scene import build_planning_scene
+from mgbt.grasping.towel import excluded_mask, exclusion_regions, towel_grasp
+
+# ----------------------------------------------------------------------------- parameters
+
+_REQUIRED = object()
+
+
+@dataclass(frozen=True)
+class Param:
+    """A parameter given as an XML attribute (a constant, not a blackboard key)."""
+
+    kind: type
+    default: Any = _REQUIRED
+    help: str = ""
+
+    @property
+    def required(self) -> bool:
+        return self.default is _REQUIRED
+
+    def parse(self, text: Any) -> Any:
+        """``text`` (an XML attribute) -> value; ValueError with a readable message."""
+        if not isinstance(text, str):
+            if isinstance(text, self.kind):
+                return text
+            raise ValueError(f"expected {self.kind.__name__}, got {type(text).__name__}")
+        t = text.strip()
+        if self.kind is bool:
+            low = t.lower()
+            if low in ("true", "1"):
+                return True
+            if low in ("false", "0"):
+                return False
+            raise ValueError(f"{text!r} is not a boolean (true or false)")
+        if self.kind is int:
+            try:
+                return int(t)
+            except ValueError:
+                raise ValueError(f"{text!r} is not an integer") from None
+        if self.kind is float:
+            try:
+                return float(t)
+            except ValueError:
+                raise ValueError(f"{text!r} is not a number") from None
+        if self.kind is str:
+            if not t:
+                raise ValueError("is empty")
+            return t
+        raise ValueError(f"unsupported parameter type {self.kind.__name__}")
+
+
+def _in(description: str, required: bool = True) -> PortInformation:
+    return PortInformation(data_type=object, required=required, description=description)
+
+
+def _out(description: str) -> PortInformation:
+    return PortInformation(data_type=object, required=True, description=description)
+
+
+# ----------------------------------------------------------------------------- base
+
+
+class MgbtLeaf(PortsMixin, py_trees.behaviour.Behaviour, register=False):
+    """Base of every leaf: parameters, timing, recorded writes, branch lookup.
+
+    Subclasses set ``INPUT_PORTS``, ``OUTPUT_PORTS``, ``PARAMS``, ``TIMING`` (which
+    ``timing_ms`` entry their time counts toward) and implement :meth:`step`.
+    """
+
+    PARAMS: ClassVar[dict[str, Param]] = {}
+    TIMING: ClassVar[str] = "plan"
+    NODE_KIND: ClassVar[str] = "Action"  # Groot2's node category (Action | Condition)
+
+    def __init__(self, name: str, behaviour_class_name: str | None = None, **params: Any) -> None:
+        super().__init__(name=name, behaviour_class_name=behaviour_class_name)
+        unknown = set(params) - set(self.PARAMS)
+        if unknown:
+            raise ValueError(f"unknown parameter {sorted(unknown)[0]!r}")
+        self.params: dict[str, Any] = {}
+        for pname, spec in self.PARAMS.items():
+            if pname in params:
+                self.params[pname] = spec.parse(params[pname])
+            elif spec.required:
+                raise ValueError(f"missing parameter {pname!r}")
+            else:
+                self.params[pname] = spec.default
+        self.elapsed_ms = 0.0
+        self.last_ms: float | None = None
+        self.writes: list[tuple[str, str, Any]] = []
+        self._branch: str | None = None
+
+    # -- py_trees hooks ----------------------------------------------------------------
+    def update(self) -> Status:
+        self.writes = []
+        t0 = time.perf_counter()
+        try:
+            status = self.step()
+        except NoDataAvailable:
+            raise TreeError(self._missing_input_message()) from None
+        finally:
+            ms = (time.perf_counter() - t0) * 1e3
+            self.last_ms = ms
+            self.elapsed_ms += ms
+        return status
+
+    def step(self) -> Status:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def reset_timing(self) -> None:
+        self.elapsed_ms = 0.0
+        self.last_ms = None
+
+    # -- blackboard --------------------------------------------------------------------
+    def read(self, port: str) -> Any:
+        return self.get_input(port)
+
+    def read_optional(self, port: str) -> Any:
+        """The port's value, or None when nothing wrote it (optional inputs only)."""
+        if not self.blackboard_client.exists(port):
+            return None
+        return self.get_input(port)
+
+    def write(self, port: str, value: Any) -> None:
+        self._set_output(port, value)
+        self.writes.append((port, self._get_blackboard_key(port), value))
+
+    def append(self, port: str, item: Any) -> None:
+        """Append to the tuple at an output port (several leaves may share the key)."""
+        old = self.blackboard_client.get(port) if self.blackboard_client.exists(port) else ()
+        self.write(port, tuple(old) + (item,))
+
+    def _missing_input_message(self) -> str:
+        empty = [p for p, i in self.input_ports().items() if i.required and not self.blackboard_client.exists(p)]
+        port = empty[0] if empty else "?"
+        key = self._get_blackboard_key(port) if empty else "?"
+        return (
+            f"node {self._behaviour_class_name} {self.name!r}: input {port!r} ({key}) has no value yet; "
+            "a node that writes it must run before this one"
+        )
+
+    # -- branches ----------------------------------------------------------------------
+    @property
+    def branch(self) -> str:
+        """The branch this leaf decides for: the nearest node, itself included, that has an
+        explicit ``name`` in the tree file (the root's name when there is none)."""
+        if self._branch is None:
+            node: Any = self
+            found = None
+            while node is not None:
+                info = getattr(node, "mgbt", None)
+                if info is not None and info.explicit_name:
+                    found = node.name
+                    break
+                if node.parent is None:
+                    found = node.name
+                node = node.parent
+            self._branch = found or self.name
+        return self._branch
+
+    def give_up(self, reason: str) -> Status:
+        """Record why this branch gives up and fail."""
+        self.append("failures", (self.branch, reason))
+        self.feedback_message = reason
+        return Status.FAILURE
+
+
+_FAILURES_OUT = {"failures": _out("why each branch that ran gave up: ((branch, reason), ...)")}
+
+
+def _class_name(cfg: Any, class_id: int) -> str:
+    names = cfg.class_names
+    return names[class_id] if 0 <= class_id < len(names) else str(class_id)
+
+
+# ----------------------------------------------------------------------------- perception
+
+
+class BuildScene(MgbtLeaf):
+    """Back-project the depth, fit the table plane, index the points above it.
+
+    FAILURE (and a ``failures`` entry) when the frame has no usable points or no table.
+    """
+
+    INPUT_PORTS = {"frame": _in("the frame"), "config": _in("the config")}
+    OUTPUT_PORTS = {"scene": _out("the planning scene"), **_FAILURES_OUT}
+    TIMING = "scene"
+
+    def step(self) -> Status:
+        scene = build_planning_scene(self.read("frame"), self.read("config"))
+        self.write("scene", scene)
+        if not scene.valid:
+            return self.give_up(f"no planning scene: {scene.reason}")
+        self.feedback_message = f"{scene.n_points} points, {scene.n_above} above the table"
+        return Status.SUCCESS
+
+
+class Detect(MgbtLeaf):
+    """Run the detector on the frame: rotated boxes, classes, scores."""
+
+    INPUT_PORTS = {"frame": _in("the frame"), "detector": _in("the detector"), "config": _in("the config")}
+    OUTPUT_PORTS = {"detections": _out("the detections")}
+    TIMING = "detect"
+
+    def step(self) -> Status:
+        cfg = self.read("config")
+        dets = self.read("detector").detect(self.read("frame"))
+        self.write("detections", dets)
+        if len(dets) == 0:
+            self.feedback_message = "nothing detected"
+        else:
+            order = dets.by_score()
+            shown = ", ".join(f"{_class_name(cfg, int(dets.classes[i]))} {dets.scores[i]:.2f}" for i in order[:4])
+            more = "" if len(dets) <= 4 else f", +{len(dets) - 4}"
+            self.feedback_message = f"{len(dets)} detections: {shown}{more}"
+        return Status.SUCCESS
+
+
+class Lift(MgbtLeaf):
+    """Lift every detection to its 3D points and 3D rotated box."""
+
+    INPUT_PORTS = {"scene": _in("the planning scene"), "detections": _in("the detections"), "config": _in("the config")}
+    OUTPUT_PORTS = {"objects": _out("the lifted objects, in detection order")}
+    TIMING = "lift"
+
+    def step(self) -> Status:
+        objects = tuple(lift_detections(self.read("scene"), self.read("detections"), self.read("config")))
+        self.write("objects", objects)
+        n_ok = sum(1 for o in objects if o.liftable)
+        self.feedback_message = f"{n_ok} of {len(objects)} detections lifted"
+        return Status.SUCCESS
+
+
+# ----------------------------------------------------------------------------- conditions
+
+
+class CoveredShapesPresent(MgbtLeaf):
+    """SUCCESS when a covered shape (the paper's "specific objects") was detected."""
+
+    NODE_KIND = "Condition"
+    INPUT_PORTS = {"objects": _in("the lifted objects")}
+    OUTPUT_PORTS: ClassVar[dict] = {}
+
+    def step(self) -> Status:
+        covered = [o.index for o in self.read("objects") if o.covered]
+        if covered:
+            self.feedback_message = f"covered shapes: detections {covered}"
+            return Status.SUCCESS
+        self.feedback_message = "no covered shapes"
+        return Status.FAILURE
+
+
+class NothingDetected(MgbtLeaf):
+    """SUCCESS when the detector found nothing (only towels, or an empty table)."""
+
+    NODE_KIND = "Condition"
+    INPUT_PORTS = {"detections": _in("the detections")}
+    OUTPUT_PORTS: ClassVar[dict] = {}
+
+    def step(self) -> Status:
+        n = len(self.read("detections"))
+        self.feedback_message = "nothing detected" if n == 0 else f"{n} detections"
+        return Status.SUCCESS if n == 0 else Status.FAILURE
+
+
+# ----------------------------------------------------------------------------- actions
+
+
+class ExcludeCovered(MgbtLeaf):
+    """C(sob) and C'(rob) (paper §IV-B): the regions of the covered shapes and of the
+    grown rigid boxes, with the points they remove. A :class:`TowelGrasp` after it grasps
+    only outside them."""
+
+    INPUT_PORTS = {"scene": _in("the planning scene"), "objects": _in("the lifted objects"), "config": _in("the config")}
+    OUTPUT_PORTS = {"exclusion": _out("the excluded regions (ExcludedRegion, ...)")}
+
+    def step(self) -> Status:
+        scene, objects, cfg = self.read("scene"), self.read("objects"), self.read("config")
+        if not cfg.towel.exclusion:
+            self.write("exclusion", ())
+            self.feedback_message = "exclusion is off (towel.exclusion: false)"
+            return Status.SUCCESS
+        _removed, regions = excluded_mask(scene, exclusion_regions(scene, objects, cfg))
+        self.write("exclusion", tuple(regions))
+        n_cov = sum(1 for r in regions if r.kind == "covered")
+        self.feedback_message = (
+            f"C(sob): {n_cov} regions, C'(rob): {len(regions) - n_cov} regions, "
+            f"{int(_removed.sum())} points removed"
+        )
+        return Status.SUCCESS
+
+
+class TowelGrasp(MgbtLeaf):
+    """Grasp the towel on its best wrinkle (paper §III-C, §IV-B). With an ``exclusion``
+    on the blackboard (an :class:`ExcludeCovered` ran before it) the excluded regions are
+    removed first; without, the whole cloud above the table is searched."""
+
+    INPUT_PORTS = {
+        "scene": _in("the planning scene"),
+        "objects": _in("the lifted objects"),
+        "config": _in("the config"),
+        "exclusion": _in("the excluded regions (when ExcludeCovered ran)", required=False),
+    }
+    OUTPUT_PORTS = {"towel": _out("the towel search"), "outcome": _out("the chosen action"), **_FAILURES_OUT}
+
+    def step(self) -> Status:
+        scene, objects, cfg = self.read("scene"), self.read("objects"), self.read("config")
+        exclusion = self.read_optional("exclusion")
+        exclude = exclusion is not None
+        towel = towel_grasp(scene, objects, cfg, exclude=exclude)
+        self.write("towel", towel)
+        n_covered = sum(1 for o in objects if o.covered)
+        if exclude and n_covered:
+            reason = f"{n_covered} covered shapes detected; {towel.reason}"
+        elif not objects and (towel.grasp is not None or towel.reason != "nothing above the table"):
+            reason = f"nothing detected; {towel.reason}"
+        else:
+            reason = towel.reason
+        if towel.grasp is None:
+            return self.give_up(reason)
+        self.write("outcome", Outcome(action="grasp_towel", branch=self.branch, reason=reason, grasp=towel.grasp))
+        self.feedback_message = reason
+        return Status.SUCCESS
+
+
+class _RigidSearch(MgbtLeaf, register=False):
+    """One candidate x sample per tick (see rigid_search for the order and the rules)."""
+
+    ROTATED: ClassVar[bool] = False
+    RESULT: ClassVar[str] = "rigid"
+    ACTION_WORD: ClassVar[str] = "grasp"
+
+    def initialise(self) -> None:
+        self._queue: list[tuple[Any, int]] | None = None
+        self._attempts: list[Any] = []
+        self._n_cands = 0
+        self._skip: int | None = None
+
+    def _fill(self) -> None:
+        # read once per search: the inputs do not change while it runs
+        self._cfg = cfg = self.read("config")
+        self._scene = self.read("scene")
+        cands = rigid_candidates(self.read("objects"))
+        n = sample_count(self.ROTATED, cfg)
+        self._queue = [(obj, s) for obj in cands for s in range(n)]
+        self._queue.reverse()  # pop() from the end
+        self._n_cands = len(cands)
+
+    def step(self) -> Status:
+        if self._queue is None:
+            self._fill()
+        assert self._queue is not None
+        while self._queue and self._skip is not None and self._queue[-1][0].index == self._skip:
+            self._queue.pop()
+        if not self._queue:
+            return self._exhausted()
+        obj, s = self._queue.pop()
+        self._skip = None
+        cfg = self._cfg
+        att = rigid_attempt(self._scene, obj, s, self.ROTATED, cfg)
+        self._attempts.append(att)
+        label = f"{_class_name(cfg, obj.class_id)} #{obj.index} sample {s}"
+        if att.feasible:
+            how = "rotated 90 degrees, " if self.ROTATED else ""
+            reason = (
+                f"detection {obj.index}: {how}sample {s} is collision free (N(L)={att.n_left}, N(R)={att.n_right})"
+            )
+            result = RigidResult(att.grasp, obj.index, tuple(self._attempts), self.ROTATED, s, reason)
+            self.write(self.RESULT, result)
+            self.write(
+                "outcome",
+                Outcome(
+                    action="grasp_rigid",
+                    branch=self.branch,
+                    reason=self.before() + reason,
+                    grasp=att.grasp,
+                    target=obj.index,
+                ),
+            )
+            self.feedback_message = f"{label}: free (N(L)={att.n_left}, N(R)={att.n_right}), opening {att.opening:.3f} m"
+            return Status.SUCCESS
+        if not obj.liftable or not att.within_limit:
+            self._skip = obj.index  # the samples share the opening; unliftable: nothing to sample
+        self.write(self.RESULT, RigidResult(None, None, tuple(self._attempts), self.ROTATED, None, "searching"))
+        self.feedback_message = f"{label}: {att.reason}"
+        while self._queue and self._skip is not None and self._queue[-1][0].index == self._skip:
+            self._queue.pop()
+        if self._queue:
+            return Status.RUNNING
+        return self._exhausted(last=f"{label}: {att.reason}")
+
+    def before(self) -> str:
+        """What failed before this search, as the reference words it."""
+        if self.ROTATED and self.read_optional("rigid") is not None:
+            return "every plain grasp failed; "
+        return ""
+
+    def _exhausted(self, last: str = "") -> Status:
+        if self._n_cands == 0:
+            reason = "no rigid candidates"
+        else:
+            what = "rotated grasp" if self.ROTATED else "grasp"
+            reason = f"no collision-free {what} within the opening limit on {self._n_cands} candidates"
+        self.write(self.RESULT, RigidResult(None, None, tuple(self._attempts), self.ROTATED, None, reason))
+        self.give_up(reason)
+        if last:
+            self.feedback_message = f"{last}; {reason}"
+        return Status.FAILURE
+
+
+class RigidCandidate(_RigidSearch):
+    """Rigid candidates by score, three samples each along the main axis (paper §III-C).
+
+    RUNNING while trying (one candidate x sample per tick), SUCCESS with a collision-free
+    grasp within the opening limit, FAILURE when every candidate was tried.
+    """
+
+    INPUT_PORTS = {"scene": _in("the planning scene"), "objects": _in("the lifted objects"), "config": _in("the config")}
+    OUTPUT_PORTS = {"rigid": _out("the rigid search so far"), "outcome": _out("the chosen action"), **_FAILURES_OUT}
+    ROTATED = False
+    RESULT = "rigid"
+
+
+class RotatedGrasp(_RigidSearch):
+    """The rotate-90 fallback (paper §IV-C, first solution): closing along the main axis,
+    opening 1.2 h_r, opening-limit and collision tests; one attempt per tick."""
+
+    INPUT_PORTS = {
+        "scene": _in("the planning scene"),
+        "objects": _in("the lifted objects"),
+        "config": _in("the config"),
+        "rigid": _in("the plain rigid search, when it ran before", required=False),
+    }
+    OUTPUT_PORTS = {"rotated": _out("the rotated search so far"), "outcome": _out("the chosen action"), **_FAILURES_OUT}
+    ROTATED = True
+    RESULT = "rotated"
+
+
+class Push(MgbtLeaf):
+    """Push the best-scored object (paper §IV-C, second solution)."""
+
+    INPUT_PORTS = {
+        "scene": _in("the planning scene"),
+        "objects": _in("the lifted objects"),
+        "config": _in("the config"),
+        "rigid": _in("the plain rigid search, when it ran before", required=False),
+        "rotated": _in("the rotated search, when it ran before", required=False),
+    }
+    OUTPUT_PORTS = {"outcome": _out("the chosen action"), **_FAILURES_OUT}
+
+    def step(self) -> Status:
+        push = plan_push(self.read("scene"), self.read("objects"), self.read("config"))
+        if push is None:
+            return self.give_up("no detected object could be lifted to 3D (too few depth points)")
+        reason = push.reason or f"push detection {push.target}"
+        ran_rigid = self.read_optional("rigid") is not None
+        ran_rotated = self.read_optional("rotated") is not None
+        if ran_rigid and ran_rotated:
+            reason = f"every grasp and rotated grasp failed; {reason}"
+        elif ran_rigid:
+            reason = f"every grasp failed; {reason}"
+        self.write("outcome", Outcome(action="push", branch=self.branch, reason=reason, push=push, target=push.target))
+        self.feedback_message = reason
+        return Status.SUCCESS
+
+
+class NoAction(MgbtLeaf):
+    """Decide ``none``. The reason: the ``reason`` parameter if given, else why the
+    branch that gave up last gave up (``failures``)."""
+
+    INPUT_PORTS = {"failures": _in("why the branches that ran gave up", required=False)}
+    OUTPUT_PORTS = {"outcome": _out("the chosen action")}
+    PARAMS = {"reason": Param(str, None, "the reason to give (default: why the branches gave up)")}
+
+    def step(self) -> Status:
+        reason = self.params["reason"] or none_reason(self.read_optional("failures") or ())
+        self.write("outcome", Outcome(action="none", branch=self.branch, reason=reason))
+        self.feedback_message = reason
+        return Status.SUCCESS
+
+
+def none_reason(failures: tuple) -> str:
+    """The reason of a ``none`` plan: why the branch that gave up last gave up."""
+    if not failures:
+        return "no branch of the tree applies to this frame"
+    return str(failures[-1][1])
+
+
+class EmitPlan(MgbtLeaf):
+    """Gather the outcome and everything the searches recorded into one record
+    (``result``), from which the runner writes the plan."""
+
+    INPUT_PORTS = {
+        "outcome": _in("the chosen action", required=False),
+        "objects": _in("the lifted objects", required=False),
+        "rigid": _in("the rigid search", required=False),
+        "rotated": _in("the rotated search", required=False),
+        "towel": _in("the towel search", required=False),
+        "failures": _in("why the branches that ran gave up", required=False),
+    }
+    OUTPUT_PORTS = {"result": _out("the complete Outcome of the frame")}
+
+    def step(self) -> Status:
+        outcome = self.read_optional("outcome")
+        if outcome is None:
+            outcome = Outcome(action="none", branch=self.branch, reason=none_reason(self.read_optional("failures") or ()))
+        result = complete_outcome(
+            outcome,
+            objects=self.read_optional("objects"),
+            rigid=self.read_optional("rigid"),
+            rotated=self.read_optional("rotated"),
+            towel=self.read_optional("towel"),
+        )
+        self.write("result", result)
+        self.feedback_message = f"{result.action} ({result.branch}): {result.reason}"
+        return Status.SUCCESS
+
+
+def complete_outcome(outcome: Outcome, objects=None, rigid=None, rotated=None, towel=None) -> Outcome:
+    """The outcome with the objects and every search that ran attached."""
+    return replace(
+        outcome,
+        objects=tuple(objects or ()),
+        rigid=rigid if rigid is not None else outcome.rigid,
+        rotated=rotated if rotated is not None else outcome.rotated,
+        towel=towel if towel is not None else outcome.towel,
+    )
+
+
+#: The leaves a tree file may use (py_trees' composites and decorators are added by the
+#: loader from its own whitelist).
+REGISTRY: dict[str, type] = {
+    cls.__name__: cls
+    for cls in (
+        BuildScene,
+        Detect,
+        Lift,
+        CoveredShapesPresent,
+        NothingDetected,
+        ExcludeCovered,
+        TowelGrasp,
+        RigidCandidate,
+        RotatedGrasp,
+        Push,
+        NoAction,
+        EmitPlan,
+    )
+}

@@ -1,0 +1,305 @@
+"""The bodies of ``mgbt plan``, ``mgbt tree show`` and ``mgbt trace show``.
+
+Kept apart from :mod:`mgbt.cli` (which only declares the options) so that the command
+line stays fast to import and these functions can be called from tests. Every user
+error is an :class:`~mgbt.errors.MgbtError` (one line, exit code 2); stdout carries only
+the requested output (plan JSON, a rendered tree, a replayed trace); everything else goes
+through ``logging`` to stderr.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+from mgbt.errors import FrameError, MgbtError
+
+log = logging.getLogger("mgbt.plan")
+
+
+@dataclass
+class PlanOptions:
+    frames: list[Path]
+    config: Path | None = None
+    overrides: Sequence[str] = ()
+    tree: str | None = None
+    detector: str | None = None
+    out: Path | None = None
+    trace: bool = False
+    trace_out: Path | None = None
+    viz: Path | None = None
+
+
+def _out_is_dir(out: Path, many: bool) -> bool:
+    if out.exists():
+        return out.is_dir()
+    return many or out.suffix == "" or str(out).endswith(("/", "\\"))
+
+
+def run_plan(opts: PlanOptions) -> int:
+    """Plan every frame; returns the exit code (0, or 2 when a frame was bad)."""
+    from mgbt.config import load_config, resolve_tree_path
+    from mgbt.executive.runner import Planner
+    from mgbt.executive.trace import Tracer
+    from mgbt.frame import load_frame
+    from mgbt.plan import check_output_path, write_text_atomic
+
+    overrides = list(opts.overrides)
+    if opts.detector is not None:
+        overrides.append(f"detector.kind={opts.detector}")
+    cfg = load_config(opts.config, overrides)
+    tree_path = resolve_tree_path(cfg, opts.config, opts.tree)
+    paths = list(opts.frames)
+    many = len(paths) > 1
+
+    # where things go (checked before any work, never over an input)
+    out_dir = None
+    if opts.out is not None:
+        if _out_is_dir(opts.out, many):
+            out_dir = opts.out
+            if out_dir.exists() and not out_dir.is_dir():
+                raise MgbtError(f"{out_dir}: not a folder (--out with several frames needs one)")
+        else:
+            check_output_path(opts.out, paths, "plan")
+    viz_dir = None
+    if opts.viz is not None:
+        if many or (opts.viz.exists() and opts.viz.is_dir()):
+            viz_dir = opts.viz
+            if viz_dir.suffix.lower() == ".png" and not viz_dir.is_dir():
+                raise MgbtError(f"{viz_dir}: with several frames --viz needs a folder, not a .png file")
+        else:
+            if opts.viz.suffix.lower() != ".png":
+                raise MgbtError(f"{opts.viz}: --viz writes a PNG; give a .png file name")
+            check_output_path(opts.viz, paths, "picture")
+    if opts.trace_out is not None:
+        check_output_path(opts.trace_out, paths, "trace")
+
+    planner = Planner(cfg, tree_path)
+    sink = _TraceSink(opts.trace_out) if opts.trace_out is not None else None
+    tracer = Tracer(tree_name=planner.tree.name, echo=opts.trace, sink=sink) if (opts.trace or sink) else None
+
+    bad = 0
+    progress = _progress(many and out_dir is not None, len(paths))
+    try:
+        for path in paths:
+            try:
+                frame = load_frame(path)
+            except FrameError as exc:
+                if not many:
+                    raise
+                log.error("mgbt: error: %s", exc)
+                bad += 1
+                progress.advance()
+                continue
+            if tracer is not None and tracer.echo and many:
+                logging.getLogger("mgbt.trace").info("== %s", frame.name)
+            try:
+                run = planner.run(frame, tracer=tracer)
+            except FrameError as exc:  # e.g. --detector labels on a frame without ground truth
+                if not many:
+                    raise
+                log.error("mgbt: error: %s", exc)
+                bad += 1
+                progress.advance()
+                continue
+            plan = run.plan
+            if out_dir is not None:
+                target = out_dir / f"{Path(frame.name).stem}.plan.json"
+                check_output_path(target, paths, "plan")
+                write_text_atomic(target, plan.to_json())
+            elif opts.out is not None:
+                write_text_atomic(opts.out, plan.to_json())
+            elif many:
+                sys.stdout.write(plan.to_json(indent=None) + "\n")
+                sys.stdout.flush()
+            else:
+                sys.stdout.write(plan.to_json())
+                sys.stdout.flush()
+            if opts.viz is not None:
+                from mgbt.viz import draw_plan, write_png
+
+                target = (viz_dir / f"{Path(frame.name).stem}.png") if viz_dir is not None else opts.viz
+                check_output_path(target, paths, "picture")
+                write_png(target, draw_plan(frame, run, cfg))
+            progress.advance()
+    finally:
+        progress.close()
+        if sink is not None:
+            sink.finish()  # also after an error: the trace of what ran is what one wants then
+    if out_dir is not None:
+        log.info("wrote %d plans to %s", len(paths) - bad, out_dir)
+    if bad:
+        log.error("mgbt: error: %d of %d frames could not be planned", bad, len(paths))
+        return 2
+    return 0
+
+
+class _TraceSink:
+    """JSON lines streamed to a temporary file beside the target, moved into place at the
+    end (memory stays flat over many frames; readers never see half a file)."""
+
+    def __init__(self, target: Path) -> None:
+        import os
+        import secrets
+
+        self.target = Path(target)
+        parent = self.target.parent if str(self.target.parent) else Path(".")
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+            self.tmp = parent / f".{self.target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+            self.fh = open(self.tmp, "w", encoding="utf-8")
+        except OSError as exc:
+            raise MgbtError(f"{self.target}: cannot write the trace ({exc.__class__.__name__})") from None
+
+    def write(self, text: str) -> None:
+        self.fh.write(text)
+
+    def flush(self) -> None:
+        pass
+
+    def finish(self) -> None:
+        import os
+
+        try:
+            self.fh.flush()
+            os.fsync(self.fh.fileno())
+            self.fh.close()
+            os.replace(self.tmp, self.target)
+        except OSError as exc:
+            raise MgbtError(f"{self.target}: cannot write the trace ({exc.__class__.__name__})") from None
+        finally:
+            if self.tmp.exists():
+                self.tmp.unlink()
+
+
+class _NoProgress:
+    def advance(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+class _RichProgress:
+    def __init__(self, total: int) -> None:
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+        console = Console(stderr=True)
+        self.progress = Progress(
+            TextColumn("planning"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeRemainingColumn(),
+            console=console,
+            transient=True,
+            disable=not console.is_terminal,
+        )
+        self.task = self.progress.add_task("plan", total=total)
+        self.progress.start()
+
+    def advance(self) -> None:
+        self.progress.advance(self.task)
+
+    def close(self) -> None:
+        self.progress.stop()
+
+
+def _progress(show: bool, total: int) -> Any:
+    return _RichProgress(total) if show else _NoProgress()
+
+
+# ----------------------------------------------------------------------------- tree show
+
+FORMATS = ("unicode", "dot", "svg", "png")
+
+
+def _labelled_shadow(tree: Any) -> Any:
+    """A copy of the tree whose leaves read ``name (Type)`` where the two differ."""
+    from mgbt.executive.trace import _kind, _shadow_tree
+
+    nodes = []
+    for node in tree.nodes:
+        kind, memory = _kind(node)
+        name = node.name
+        if node.mgbt.kind == "leaf" and node.mgbt.explicit_name and node.name != node.mgbt.tag:
+            name = f"{node.name} ({node.mgbt.tag})"
+        nodes.append(
+            {"name": name, "kind": kind, "memory": memory, "depth": node.mgbt.path.count("/"), "status": "INVALID"}
+        )
+    root, _ = _shadow_tree(nodes)
+    return root
+
+
+def show_tree(config: Path | None, overrides: Sequence[str], tree: str | None, fmt: str, out: Path | None) -> None:
+    """``mgbt tree show``: the tree as text, graphviz dot, or an SVG / PNG picture."""
+    import py_trees
+
+    from mgbt.config import load_config, resolve_tree_path
+    from mgbt.executive.loader import load_tree
+    from mgbt.plan import write_text_atomic
+
+    if fmt not in FORMATS:
+        raise MgbtError(f"--format {fmt}: unknown format (known: {', '.join(FORMATS)})")
+    cfg = load_config(config, list(overrides))
+    loaded = load_tree(resolve_tree_path(cfg, config, tree))
+    shadow = _labelled_shadow(loaded)
+    if fmt == "unicode":
+        text = f"{loaded.path} ({loaded.main_id})\n" + py_trees.display.unicode_tree(shadow)
+        _emit(text, out)
+        return
+    graph = py_trees.display.dot_tree(shadow)
+    _plain_labels(graph)
+    if fmt == "dot":
+        _emit(graph.to_string(), out)
+        return
+    target = out if out is not None else Path(f"{loaded.path.stem}.{fmt}")
+    if target.suffix.lower() != f".{fmt}":
+        raise MgbtError(f"{target}: --format {fmt} writes a .{fmt} file")
+    try:
+        data = graph.create(prog="dot", format=fmt)
+    except FileNotFoundError:
+        raise MgbtError("graphviz's 'dot' is not installed (apt-get install graphviz)") from None
+    except Exception as exc:  # pydot wraps dot's failures in generic exceptions
+        raise MgbtError(f"graphviz could not render the tree ({' '.join(str(exc).split())[:200]})") from None
+    write_text_atomic(target, data)
+    log.info("wrote %s", target)
+
+
+def _plain_labels(graph: Any) -> None:
+    """Drop py_trees' memory glyph (most graphviz fonts lack it) and the ``*`` it appends
+    to repeated names from the labels; the node shapes already tell the types apart."""
+    import re
+
+    for node in graph.get_nodes():
+        label = node.get_label()
+        if not label:
+            continue
+        quoted = label.startswith('"') and label.endswith('"')
+        text = label[1:-1] if quoted else label
+        text = re.sub(r"^[^\w(]+\s", "", text)
+        text = re.sub(r"\*+($|\\n)", r"\1", text)
+        node.set_label(f'"{text}"' if quoted else text)
+
+
+def _emit(text: str, out: Path | None) -> None:
+    from mgbt.plan import write_text_atomic
+
+    if out is None:
+        sys.stdout.write(text if text.endswith("\n") else text + "\n")
+    else:
+        write_text_atomic(out, text)
+        log.info("wrote %s", out)
+
+
+# ----------------------------------------------------------------------------- trace show
+
+
+def show_trace(path: Path, tick: int | None, frame: str | None) -> None:
+    """``mgbt trace show``: print the ticks of a ``--trace-out`` file as ``--trace`` did."""
+    from mgbt.executive.trace import read_trace, replay
+
+    sys.stdout.write(replay(read_trace(path), tick=tick, frame=frame))

@@ -1,0 +1,167 @@
+"""``mgbt bench``: a smoke run on a few generated scenes, and the pieces it is made of."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from mgbt.bench import (
+    ABLATIONS,
+    Record,
+    _tree_without,
+    parse_list,
+    render_markdown,
+    summarise,
+)
+from mgbt.errors import MgbtError
+from mgbt.sim.judge import FAILURE_NAMES
+
+
+def _rec(kind: str, action: str, failure: str | None, total: float = 10.0, hard: bool = False) -> Record:
+    return Record(
+        scene="s.npz",
+        kind=kind,
+        hard_case=hard,
+        action=action,
+        branch="b",
+        success=failure is None,
+        failure=failure,
+        failures=[failure] if failure else [],
+        detail={},
+        timing_ms={"detect": 1.0, "plan": total - 1.0, "total": total, "scene": 0.0, "lift": 0.0, "tree": 0.0},
+    )
+
+
+def test_summarise_counts_and_percentiles():
+    rs = [
+        _rec("clear_rigid", "grasp_rigid", None, 10),
+        _rec("clear_rigid", "push", "needless_push", 20),
+        _rec("covered", "grasp_towel", "hit_covered", 30, hard=True),
+        _rec("empty", "none", None, 40),
+    ]
+    s = summarise(rs)
+    assert s["scenes"] == 4 and s["success_rate"] == 0.5
+    assert s["per_kind"]["clear_rigid"] == {"scenes": 2, "success_rate": 0.5}
+    assert list(s["per_kind"]) == ["clear_rigid", "covered", "empty"]  # the kinds' own order
+    assert s["failures"]["needless_push"] == 1 and s["failures"]["hit_covered"] == 1
+    assert set(FAILURE_NAMES) <= set(s["failures"])  # every name present, zeros included
+    assert s["push_rate"] == 0.25
+    assert s["hard_case"] == {"scenes": 1, "success_rate": 0.0}
+    assert s["latency_ms"]["total"]["p50"] == 25.0
+    assert s["latency_ms"]["plan"]["p90"] == pytest.approx(36.0)
+
+
+def test_parse_list():
+    assert parse_list("all", ABLATIONS, "--ablations") == list(ABLATIONS)
+    assert parse_list("none", ABLATIONS, "--ablations") == []
+    assert parse_list("no_push, axis_aligned", ABLATIONS, "--ablations") == ["no_push", "axis_aligned"]
+    with pytest.raises(MgbtError, match="unknown name 'nope'"):
+        parse_list("no_push,nope", ABLATIONS, "--ablations")
+
+
+def test_tree_without_branch(tmp_path: Path):
+    from mgbt.config import load_config, resolve_tree_path
+    from mgbt.executive.loader import load_tree
+
+    cfg = load_config()
+    tree = Path(resolve_tree_path(cfg))
+    cut = _tree_without(tree, ("push",), tmp_path)
+    text = cut.read_text()
+    assert 'name="push"' not in text and "<Push" not in text.split("<TreeNodesModel>")[0]
+    assert 'name="rigid_rotated"' in text
+    load_tree(cut)  # still a valid tree
+    with pytest.raises(MgbtError, match="no branch named 'nope'"):
+        _tree_without(tree, ("nope",), tmp_path)
+
+
+def test_bench_smoke_cli(tmp_path: Path):
+    """Three generated scenes, the labels detector, three ablations (one unavailable)."""
+    from typer.testing import CliRunner
+
+    from mgbt.cli import app
+
+    out = tmp_path / "bench"
+    res = CliRunner().invoke(
+        app,
+        [
+            "bench",
+            "--scenes", "3",
+            "--seed", "9000",
+            "--detector", "labels",
+            "--ablations", "no_push,axis_aligned,learned_detector",
+            "--set", f"detector.weights={tmp_path / 'missing.pt'}",
+            "--json",
+            "--out", str(out),
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    report = json.loads(res.stdout)
+    for key in ("scenes", "success_rate", "failures", "push_rate", "latency_ms", "ablations"):
+        assert key in report, key
+    assert report["scenes"] == 3 and report["detector"] == "labels"
+    for stage in ("detect", "plan", "total"):
+        assert set(report["latency_ms"][stage]) == {"p50", "p90"}
+        assert report["latency_ms"][stage]["p50"] >= 0
+    assert 0.0 <= report["success_rate"] <= 1.0
+    assert sum(report["failures"].values()) == 3 - report["successes"]
+    assert set(report["ablations"]) == {"no_push", "axis_aligned", "learned_detector"}
+    assert "unavailable" in report["ablations"]["learned_detector"]
+    for name in ("no_push", "axis_aligned"):
+        row = report["ablations"][name]
+        assert row["scenes"] == 3 and "success_rate" in row and "failures" in row and "effect" in row
+    assert report["ablations"]["no_push"]["actions"].get("push", 0) == 0
+    assert "records" not in report
+    for name in ("bench.json", "bench.md", "scenes.jsonl"):
+        assert (out / name).is_file(), name
+    lines = (out / "scenes.jsonl").read_text().splitlines()
+    assert len(lines) == 3 * 3  # main + two live ablations, three scenes each
+    md = (out / "bench.md").read_text()
+    assert "| **main** |" in md and "learned_detector | unavailable" in md
+
+
+def test_markdown_of_a_report_without_ablations():
+    rs = [_rec("empty", "none", None)]
+    rep = {
+        "command": "mgbt bench --scenes 1",
+        "source": "generated, seed 1",
+        "detector": "labels",
+        "machine": {"cpus": 2},
+        "seconds": 0.1,
+        **summarise(rs),
+        "ablations": {},
+    }
+    md = render_markdown(rep)
+    assert "| **main** | 100.0% |" in md and "## Latency" in md
+
+
+def test_bench_reads_frames(tmp_path: Path):
+    """``--data``: frames written by the simulator, judged on their own scene JSON."""
+    from mgbt.bench import BenchOptions, run_bench
+    from mgbt.config import load_config
+    from mgbt.sim.dataset import SynthOptions, make_frame, restricted_params
+    from mgbt.sim.scene import SceneParams
+
+    cfg = load_config()
+    opts = SynthOptions(
+        out="",
+        seed=7,
+        params=restricted_params(SceneParams(), ["empty"]),
+        kinds=("empty",),
+        val_fraction=0.0,
+        noise=True,
+        class_names=tuple(cfg.class_names),
+        covered_visible_fraction=0.3,
+        depth_range_m=0.15,
+        write_frames=False,
+    )
+    make_frame(0, opts).save(tmp_path / "a.npz")
+    seen = []
+    report = run_bench(BenchOptions(scenes=5, data=tmp_path, ablations=[]), progress=lambda d, t, n: seen.append(n))
+    assert report["scenes"] == 1 and seen == ["a.npz"]
+    assert report["per_kind"] == {"empty": {"scenes": 1, "success_rate": 1.0}}
+    assert report["actions"] == {"none": 1}
+    (tmp_path / "sub").mkdir()
+    with pytest.raises(MgbtError, match="holds no .npz"):
+        run_bench(BenchOptions(scenes=1, data=tmp_path / "sub", ablations=[]))
