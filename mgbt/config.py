@@ -74,6 +74,8 @@ class GripperConfig(_Section):
     finger_thickness_m: float = Field(0.010, gt=0, le=0.1)  # along the closing axis
     finger_width_m: float = Field(0.022, gt=0, le=0.2)  # across the closing axis
     finger_depth_m: float = Field(0.040, gt=0, le=0.3)  # how far fingers reach below the palm
+    # (grasping issue) finger boxes V(L), V(R) reach at least this far above the object's top
+    finger_box_above_top_m: float = Field(0.02, ge=0, le=0.3)
 
 
 class RigidConfig(_Section):
@@ -87,6 +89,9 @@ class RigidConfig(_Section):
     table_clearance_m: float = Field(0.005, ge=0, le=0.1)  # fingertips stay this far above the table
     fixed_opening_m: float | None = Field(None, gt=0)  # ablation: a fixed opening instead of 1.5 w_r
     collision_test: bool = True  # ablation: off = the first sample is always taken
+    # (grasping issue) rotate-90 samples: 1 = P_c only (the paper); 3 = also P_c -+ offset * w_r
+    # along the width axis
+    rotated_samples: int = Field(1, ge=1, le=3)
 
 
 class WrinkleConfig(_Section):
@@ -108,6 +113,8 @@ class TowelConfig(_Section):
     exclusion_margin_m: float = Field(0.02, ge=0)  # never grasp a wrinkle this close to an excluded region
     press_depth_m: float = Field(0.01, ge=0, le=0.1)  # grasp point this far into the cloth
     exclusion: bool = True  # ablation: off = grasp wrinkles anywhere
+    # (grasping issue) no ridge found: "highest" = grasp the highest free patch, "none" = no grasp
+    fallback: Literal["highest", "none"] = "highest"
     wrinkle: WrinkleConfig = WrinkleConfig()
 
 
@@ -132,6 +139,22 @@ class DetectorConfig(_Section):
     nms_metric: Literal["ariou", "iou"] = "ariou"
     num_threads: int = Field(2, ge=1, le=256)
     depth_range_m: float = Field(0.15, gt=0, le=2.0)  # height above the table mapped to the depth channel
+    # Network size and anchors (mgbt/perception/model.py, anchors.py). Weights files carry
+    # their own architecture; these fields shape what ``mgbt train`` builds.
+    width_multiple: float = Field(0.25, gt=0, le=2.0)  # x YOLOv3's channels (32 ... 1024)
+    depth_multiple: float = Field(0.33, gt=0, le=2.0)  # x YOLOv3's residual blocks (1, 2, 8, 8, 4)
+    strides: list[int] = Field(default_factory=lambda: [8, 16, 32])  # detection scales
+    anchors_per_scale: int = Field(3, ge=1, le=9)  # k-means sizes per scale (paper: 9 in all)
+    angle_residual_deg: float = Field(15.0, gt=0, le=90)  # regress mode: |b_theta - p_theta| bound
+    max_detections: int = Field(100, ge=1, le=10000)  # per frame, after NMS
+    rect: bool = True  # inference: pad the short side only to a multiple of the largest stride
+
+    @field_validator("strides")
+    @classmethod
+    def _strides_ok(cls, v: list[int]) -> list[int]:
+        if not v or len(v) > 3 or any(s not in (8, 16, 32) for s in v) or sorted(set(v)) != list(v):
+            raise ValueError("strides: 1 to 3 of 8, 16, 32, increasing")
+        return v
 
     @field_validator("anchor_angles_deg")
     @classmethod
@@ -142,6 +165,43 @@ class DetectorConfig(_Section):
             if not 0 <= a < 180:
                 raise ValueError(f"angle {a} is outside [0, 180)")
         return v
+
+
+class TrainConfig(_Section):
+    """Detector training (``mgbt train``, mgbt/perception/train.py)."""
+
+    epochs: int = Field(40, ge=0, le=100000)
+    batch_size: int = Field(8, ge=1, le=1024)  # per process (DDP: per rank)
+    lr: float = Field(0.002, gt=0, le=1)  # AdamW peak learning rate
+    weight_decay: float = Field(0.05, ge=0, le=1)  # conv/linear weights only
+    warmup_steps: int = Field(300, ge=0)
+    final_lr_fraction: float = Field(0.05, ge=0, le=1)  # cosine decay to this share of lr
+    ema_decay: float = Field(0.999, ge=0, lt=1)  # weights EMA, ramped in; evaluated and shipped
+    grad_clip: float = Field(10.0, gt=0)
+    bn_momentum: float = Field(0.03, gt=0, le=1)  # BatchNorm running-statistics momentum
+    seed: int = 0
+    num_threads: int | None = Field(None, ge=1, le=256)  # None: detector.num_threads
+    workers: int = Field(0, ge=0, le=64)  # DataLoader worker processes
+    cache: bool = True  # hold the letterboxed images in memory
+    # Matching ground truth to anchors by ArIOU of the centred shapes (paper eq. 2).
+    match_threshold: float = Field(0.5, ge=0, le=1)  # + best anchor of each box
+    ignore_threshold: float = Field(0.5, ge=0, le=1)  # YOLOv3: a non-positive prediction this good gets no objectness loss
+    # Loss weights (YOLOv3: sum of squared errors on the box, BCE objectness and classes).
+    box_weight: float = Field(1.0, ge=0)
+    angle_weight: float = Field(1.0, ge=0)
+    obj_weight: float = Field(1.0, ge=0)
+    noobj_weight: float = Field(1.0, ge=0)
+    cls_weight: float = Field(1.0, ge=0)
+    # Augmentation (boxes follow every transform exactly).
+    flip: float = Field(0.5, ge=0, le=1)  # probability of each of the two flips
+    rot90: bool = True  # random quarter turns
+    scale: float = Field(0.15, ge=0, lt=1)  # zoom in 1 +- scale
+    shift: float = Field(0.08, ge=0, lt=1)  # shift up to this share of the image size
+    depth_noise: float = Field(3.0, ge=0, le=64)  # max std of Gaussian noise on the depth channel (levels)
+    colour_jitter: float = Field(0.2, ge=0, lt=1)  # gain and offset on the colour channels
+    # Held-out evaluation each epoch.
+    val_max_frames: int = Field(200, ge=0)
+    eval_score_threshold: float = Field(0.01, ge=0, le=1)  # scores kept for the precision-recall curve
 
 
 class PlannerConfig(_Section):
@@ -155,6 +215,52 @@ class SimConfig(_Section):
     """Synthetic scenes (mgbt synth)."""
 
     covered_visible_fraction: float = Field(0.3, ge=0, le=1)  # below this visible share: covered
+    image_width: int = Field(640, ge=64, le=4096)  # rendered image size, pixels
+    image_height: int = Field(480, ge=64, le=4096)
+    focal_px: float = Field(600.0, gt=0)  # fx = fy about this, jittered by focal_jitter
+    focal_jitter: float = Field(0.03, ge=0, le=0.3)  # relative
+    camera_height_m: list[float] = Field(default_factory=lambda: [0.6, 0.8])  # camera above the table [min, max]
+    tilt_deg: list[float] = Field(default_factory=lambda: [0.0, 25.0])  # from straight down [min, max], DESIGN allows 0-40
+    kind_weights: dict[str, float] = Field(
+        default_factory=lambda: {
+            "clear_rigid": 0.30,
+            "crowded_rigid": 0.25,
+            "covered": 0.30,
+            "towel_only": 0.10,
+            "empty": 0.05,
+        }
+    )  # how often each scene kind is drawn
+    hard_case_fraction: float = Field(0.15, ge=0, le=1)  # white objects, white table, white towel
+    depth_noise: bool = True  # structured-light noise, dropouts, 1 mm quantisation
+    val_fraction: float = Field(0.1, ge=0, le=1)  # share of frames in the val split
+    towel_cell_m: float = Field(0.0025, ge=0.001, le=0.01)  # towel height-field grid
+
+    @field_validator("camera_height_m", "tilt_deg")
+    @classmethod
+    def _range_pair(cls, v: list[float]) -> list[float]:
+        if len(v) != 2 or v[0] > v[1] or v[0] < 0:
+            raise ValueError(f"expected [min, max] with 0 <= min <= max, got {v}")
+        return v
+
+    @field_validator("tilt_deg")
+    @classmethod
+    def _tilt_limit(cls, v: list[float]) -> list[float]:
+        if v[1] > 40.0:
+            raise ValueError(f"tilt above 40 degrees is outside what the planner supports, got {v[1]}")
+        return v
+
+    @field_validator("kind_weights")
+    @classmethod
+    def _kinds(cls, v: dict[str, float]) -> dict[str, float]:
+        known = ("clear_rigid", "crowded_rigid", "covered", "towel_only", "empty")
+        for k, w in v.items():
+            if k not in known:
+                raise ValueError(f"unknown scene kind {k!r}; expected some of {', '.join(known)}")
+            if w < 0:
+                raise ValueError(f"weight of {k} must be >= 0")
+        if sum(v.values()) <= 0:
+            raise ValueError("at least one kind needs a positive weight")
+        return v
 
 
 class Config(_Section):
@@ -166,6 +272,7 @@ class Config(_Section):
     towel: TowelConfig = TowelConfig()
     push: PushConfig = PushConfig()
     detector: DetectorConfig = DetectorConfig()
+    train: TrainConfig = TrainConfig()
     planner: PlannerConfig = PlannerConfig()
     sim: SimConfig = SimConfig()
 

@@ -27,6 +27,7 @@ gripper:                       # two-finger parallel gripper
   finger_thickness_m: 0.010    # along the closing axis
   finger_width_m: 0.022        # across the closing axis
   finger_depth_m: 0.040        # how far the fingers reach below the palm
+  finger_box_above_top_m: 0.02 # not in the paper: finger boxes V(L), V(R) reach this far above the object's top
 
 rigid:                         # §III-C "Grasping pose of rigid objects", §IV-C
   collision_threshold: 60      # C_T: a finger box holding <= C_T points is free (§III-C)
@@ -37,6 +38,7 @@ rigid:                         # §III-C "Grasping pose of rigid objects", §IV-
   table_clearance_m: 0.005     # not in the paper: fingertips stay this far above the table
   fixed_opening_m: null        # ablation: a fixed opening instead of 1.5 w_r
   collision_test: true         # ablation: false = the first sample is always taken
+  rotated_samples: 1           # rotate-90 samples: 1 = P_c only (the paper) | 3 = also P_c -+ 0.3 w_r across
 
 towel:                         # §III-C "Grasping pose of towels", §IV-B
   opening_m: 0.030             # g_w = 30 mm (§IV-B)
@@ -45,6 +47,7 @@ towel:                         # §III-C "Grasping pose of towels", §IV-B
   exclusion_margin_m: 0.02     # not in the paper: no wrinkle this close to an excluded region
   press_depth_m: 0.010         # not in the paper: grasp point this far into the cloth
   exclusion: true              # ablation: false = no covered-object exclusion
+  fallback: highest            # not in the paper: no ridge found -> highest free patch | none
   wrinkle:                     # ridges of the towel surface (ref. [wang2019picking])
     grid_m: 0.004              # height-map cell
     smooth_m: 0.025            # scale of the local surface that a ridge stands above
@@ -68,10 +71,58 @@ detector:                      # §III-B, §IV-A
   nms_metric: ariou
   num_threads: 2
   depth_range_m: 0.15          # height above the table mapped to 0..255 in the depth channel
+  width_multiple: 0.25         # network size: x YOLOv3's channels (32 ... 1024)
+  depth_multiple: 0.33         # x YOLOv3's residual blocks per stage (1, 2, 8, 8, 4)
+  strides: [8, 16, 32]         # detection scales (YOLOv3: three, with upsampling and concatenation)
+  anchors_per_scale: 3         # k-means "dimension clusters" per scale (9 sizes in all, as YOLOv3)
+  angle_residual_deg: 15       # regress mode: the angle may move this far from its prior (tanh-bounded)
+  max_detections: 100          # per frame, after NMS
+  rect: true                   # inference: pad only to a multiple of 32 (640x480 -> 320x256), not a square
+
+train:                         # mgbt train (the detector); weights files record the config they were trained with
+  epochs: 40
+  batch_size: 8                # per process (torchrun: per rank)
+  lr: 0.002                    # AdamW peak learning rate
+  weight_decay: 0.05
+  warmup_steps: 300
+  final_lr_fraction: 0.05      # cosine decay to this share of lr (over epochs or the --minutes budget)
+  ema_decay: 0.999             # exponential moving average of the weights: evaluated and shipped
+  grad_clip: 10.0
+  bn_momentum: 0.03            # BatchNorm running statistics (YOLOv5's value)
+  seed: 0                      # torch, numpy and random; augmentation is seeded per sample and epoch
+  num_threads: null            # null: detector.num_threads
+  workers: 0                   # DataLoader worker processes (0: in the training process)
+  cache: true                  # hold the letterboxed images in memory (about 0.3 MB a frame at 320)
+  match_threshold: 0.5         # anchors whose shape ArIOU with a box reaches this are positives (+ the best one)
+  ignore_threshold: 0.5        # YOLOv3: a non-positive prediction with this ArIOU to a box gets no objectness loss
+  box_weight: 1.0              # sum-of-squared-error on t_x, t_y, t_w, t_h (YOLOv3, paper §III-B)
+  angle_weight: 1.0            # squared error of the angle residual (regress mode)
+  obj_weight: 1.0              # BCE objectness, positives
+  noobj_weight: 1.0            # BCE objectness, negatives
+  cls_weight: 1.0              # BCE per class
+  flip: 0.5                    # augmentation: probability of each flip
+  rot90: true                  # random quarter turns
+  scale: 0.15                  # zoom 1 +- 0.15
+  shift: 0.08                  # shift up to 8% of the image size
+  depth_noise: 3.0             # std (up to) of noise on the depth channel, in 0..255 levels
+  colour_jitter: 0.2           # gain/offset on the colour channels
+  val_max_frames: 200          # held-out frames evaluated each epoch (mAP50 by ArIOU, EMA weights)
+  eval_score_threshold: 0.01   # lowest score kept for the precision-recall curve
 
 planner:
   tree: mixed_grasp.xml        # a path, or a name in the package's trees/
   max_ticks: 500               # a runaway tree stops with an error after this many ticks
 
-sim:
+sim:                           # synthetic scenes (mgbt synth, issue 3)
   covered_visible_fraction: 0.3   # an object showing less than this share of its pixels is covered
+  image_width: 640             # rendered image size, pixels
+  image_height: 480
+  focal_px: 600.0              # fx = fy about this (pinhole), jittered by focal_jitter
+  focal_jitter: 0.03           # relative
+  camera_height_m: [0.6, 0.8]  # camera height above the table [min, max]
+  tilt_deg: [0.0, 25.0]        # camera tilt from straight down [min, max]; at most 40 (DESIGN §2)
+  kind_weights: {clear_rigid: 0.30, crowded_rigid: 0.25, covered: 0.30, towel_only: 0.10, empty: 0.05}
+  hard_case_fraction: 0.15     # frames with white objects on a white table under a white towel
+  depth_noise: true            # structured-light noise, dropouts, 1 mm quantisation (--no-noise: off)
+  val_fraction: 0.1            # share of frames in the val split
+  towel_cell_m: 0.0025         # towel height-field grid spacing

@@ -1,0 +1,97 @@
+"""Two-finger parallel gripper: the finger volumes V(L), V(R) of a grasp (paper §III-C).
+
+For a grasp at ``center`` (the point between the fingertips), closing along
+``closing_axis`` and approaching along ``approach_axis`` (toward the table), each
+finger is a box
+
+* along the closing axis: ``finger_thickness_m`` thick, just outside the opening
+  (its inner face at ``opening / 2`` from the centre);
+* across (in the table plane): ``finger_width_m`` wide, centred on the grasp;
+* along the approach: from the fingertips (at ``center``) up by
+  ``max(finger_depth_m, top_height + finger_box_above_top_m)``: the whole finger, and
+  at least a little past the object's top (the palm passes there).
+
+Left is the finger on the -closing side, right on the +closing side.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from mgbt.geometry.box3d import Box3D
+
+if TYPE_CHECKING:  # pragma: no cover
+    from mgbt.config import GripperConfig
+
+__all__ = ["finger_boxes", "gripper_footprint"]
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    v = np.asarray(v, dtype=np.float64).reshape(3)
+    n = float(np.linalg.norm(v))
+    if n == 0.0:
+        raise ValueError("zero-length axis")
+    return v / n
+
+
+def finger_boxes(
+    grasp_center: np.ndarray,
+    closing_axis: np.ndarray,
+    approach_axis: np.ndarray,
+    opening: float,
+    top_height: float,
+    gripper: "GripperConfig",
+) -> tuple[Box3D, Box3D]:
+    """V(L) and V(R) of a grasp.
+
+    Args:
+        grasp_center: (3,) camera frame, the point between the fingertips.
+        closing_axis: (3,) the direction the fingers close along (made orthogonal to the
+            approach).
+        approach_axis: (3,) from the gripper toward the table.
+        opening: distance between the fingers' inner faces, metres.
+        top_height: how far the object's top lies above ``grasp_center`` (against the
+            approach), metres; 0 when unknown.
+        gripper: ``cfg.gripper``.
+
+    Returns:
+        ``(left, right)`` boxes; columns of their rotation: closing axis, across axis,
+        up (= -approach); extents (thickness, width, reach).
+    """
+    z = _unit(approach_axis)
+    x = np.asarray(closing_axis, dtype=np.float64).reshape(3)
+    x = _unit(x - (x @ z) * z)
+    up = -z
+    y = np.cross(up, x)
+    rot = np.stack([x, y, up], axis=1)
+    th = float(gripper.finger_thickness_m)
+    reach = max(float(gripper.finger_depth_m), float(top_height) + float(gripper.finger_box_above_top_m))
+    ext = np.array([th, float(gripper.finger_width_m), reach])
+    c = np.asarray(grasp_center, dtype=np.float64).reshape(3) + up * (0.5 * reach)
+    off = 0.5 * float(opening) + 0.5 * th
+    return Box3D(c - off * x, rot, ext), Box3D(c + off * x, rot, ext)
+
+
+def gripper_footprint(
+    grasp_center: np.ndarray,
+    closing_axis: np.ndarray,
+    approach_axis: np.ndarray,
+    opening: float,
+    gripper: "GripperConfig",
+) -> Box3D:
+    """The box swept by both fingers and the gap between them (for keep-out tests).
+
+    Extents: ``opening + 2 * thickness`` along the closing axis, ``finger_width_m``
+    across, ``finger_depth_m`` up from the fingertips.
+    """
+    z = _unit(approach_axis)
+    x = np.asarray(closing_axis, dtype=np.float64).reshape(3)
+    x = _unit(x - (x @ z) * z)
+    up = -z
+    y = np.cross(up, x)
+    rot = np.stack([x, y, up], axis=1)
+    reach = float(gripper.finger_depth_m)
+    ext = np.array([float(opening) + 2 * float(gripper.finger_thickness_m), float(gripper.finger_width_m), reach])
+    return Box3D(np.asarray(grasp_center, dtype=np.float64).reshape(3) + up * (0.5 * reach), rot, ext)

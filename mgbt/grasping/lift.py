@@ -1,0 +1,312 @@
+"""Lifting detections: a 2D rotated box -> its 3D points -> a 3D rotated box (paper §III-C).
+
+"The 2D position information of the target is mapped to the 3D point cloud, and 3D
+rotated boundary box of the target also helps to isolate it from the background."
+
+For one detection (all in table coordinates ``(u, v, h)``):
+
+1. the points whose pixel centres lie in its rotated box (only the box's bounding
+   rectangle is rasterised) and that stand above the table;
+2. isolation: the occupied ``(u, v)`` cells (about two point spacings) split into
+   8-connected parts; a neighbour's points beyond a strip of bare table fall apart
+   from the object. The biggest part is kept, with any part at least a quarter its
+   size at a similar height (an object cut in two by a band of depth holes);
+3. ``top`` = the ``1 - trim_quantile`` quantile of the heights (flying pixels, strays
+   of a taller neighbour); higher points are dropped;
+4. the main axis by PCA of the occupied cells (PCA of the raw points would lean toward
+   the side faces and the nearer, denser rows that a tilted camera sees); for a nearly
+   square footprint PCA's axis is noise and the 2D box's angle, cast onto the table, is
+   used (``axis_source = "rbox"``);
+5. extents along / across the axis: the dense body of the projections
+   (:func:`robust_range`: sparse strays and anything beyond a gap are cut), so
+   ``length`` (h_r) and ``width`` (w_r) are the footprint's, not the trimmed core's;
+   the box stands on the table (height axis = the table normal, extent = ``top``).
+
+Too few points (``cfg.lift.min_points``) -> ``liftable = False`` with a reason.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+from scipy import ndimage
+
+from mgbt.geometry import rbox as rb
+from mgbt.geometry.box3d import box_from_table_frame
+from mgbt.geometry.pca import canonical_direction2d, pca2d
+from mgbt.grasping.records import LiftedObject
+from mgbt.grasping.scene import PlanningScene
+
+if TYPE_CHECKING:  # pragma: no cover
+    from mgbt.config import Config
+    from mgbt.perception.detections import Detections
+
+__all__ = ["box_point_indices", "lift_detection", "lift_detections", "SQUARE_ELONGATION"]
+
+#: Below this sqrt(lambda1 / lambda2) the footprint counts as square and the main axis
+#: comes from the 2D box's angle instead of PCA.
+SQUARE_ELONGATION = 1.12
+#: Cell of the occupancy grid whose cells the footprint PCA uses, metres.
+FOOTPRINT_CELL_M = 0.002
+#: A footprint bin is dense when it holds this share of the typical central bin.
+DENSE_FRACTION = 0.15
+#: Footprint parts whose median heights differ less than this belong to one object.
+SAME_HEIGHT_M = 0.01
+
+_STRUCT8 = np.ones((3, 3), bool)
+
+
+def box_point_indices(scene: PlanningScene, box: np.ndarray, above_only: bool = True) -> np.ndarray:
+    """Scene point indices (int64, ascending by pixel row-major) whose pixel lies in ``box``.
+
+    Args:
+        scene: the planning scene.
+        box: (5,) rotated box, pixels.
+        above_only: keep only the points above the table.
+
+    Returns:
+        (K,) int64.
+    """
+    b = np.asarray(box, dtype=np.float64).reshape(5)
+    h, w = scene.shape
+    if not np.all(np.isfinite(b)):
+        return np.zeros(0, np.int64)
+    x0, y0, x1, y1 = rb.aabb(b)
+    c0, c1 = max(int(np.ceil(x0 - 1e-9)), 0), min(int(np.floor(x1 + 1e-9)), w - 1)
+    r0, r1 = max(int(np.ceil(y0 - 1e-9)), 0), min(int(np.floor(y1 + 1e-9)), h - 1)
+    if c1 < c0 or r1 < r0:
+        return np.zeros(0, np.int64)
+    shifted = b.copy()
+    shifted[0] -= c0
+    shifted[1] -= r0
+    mask = rb.rbox_pixel_mask(shifted, (r1 - r0 + 1, c1 - c0 + 1))
+    idx = scene.index_map[r0 : r1 + 1, c0 : c1 + 1][mask]
+    idx = idx[idx >= 0].astype(np.int64)
+    if above_only and len(idx):
+        idx = idx[scene.above[idx]]
+    return idx
+
+
+def _rbox_axis_uv(scene: PlanningScene, box: np.ndarray, height: float) -> np.ndarray | None:
+    """The 2D box's long side cast onto the plane ``h = height``: (2,) unit, or None."""
+    c, s = rb.cos_sin_deg(box[4])
+    half = 0.5 * max(float(box[2]), 1.0)
+    px = np.array([[box[0] - half * c, box[1] - half * s], [box[0] + half * c, box[1] + half * s]])
+    q = scene.pixel_rays_on_plane(px, height)
+    if not np.all(np.isfinite(q)):
+        return None
+    d = q[1, :2] - q[0, :2]
+    if float(np.hypot(*d)) < 1e-9:
+        return None
+    return canonical_direction2d(d)
+
+
+def lift_detection(
+    scene: PlanningScene,
+    index: int,
+    rbox: np.ndarray,
+    class_id: int,
+    score: float,
+    cfg: "Config",
+) -> LiftedObject:
+    """Lift one detection (see the module docstring).
+
+    Args:
+        scene: a planning scene (an invalid one lifts nothing).
+        index: the detection's index (kept in the record).
+        rbox: (5,) rotated box, pixels.
+        class_id, score: from the detector.
+        cfg: reads ``cfg.lift`` and the class list.
+
+    Returns:
+        A :class:`LiftedObject`.
+    """
+    rbox = np.asarray(rbox, dtype=np.float64).reshape(5)
+    covered = bool(cfg.is_covered_class(int(class_id)))
+    base = dict(index=int(index), class_id=int(class_id), score=float(score), covered=covered, rbox=rbox)
+    if not scene.valid:
+        return LiftedObject(**base, reason=f"no planning scene: {scene.reason}")
+    lc = cfg.lift
+    box = rbox
+    if lc.box_shrink != 1.0:
+        box = rb.scale(rbox, lc.box_shrink, lc.box_shrink)
+    idx = box_point_indices(scene, box)
+    if len(idx) < lc.min_points:
+        return LiftedObject(
+            **base,
+            n_points=int(len(idx)),
+            reason=f"only {len(idx)} points above the table in the box (needs {lc.min_points})",
+        )
+    uvh = scene.table_coords(idx)
+    uv = uvh[:, :2].astype(np.float64)
+    hgt = uvh[:, 2].astype(np.float64)
+    q = float(lc.trim_quantile)
+    # Point spacing on the table (one pixel at the object's depth): sets the bin widths.
+    spacing = float(np.median(scene.points[idx, 2])) / float(scene.K[0, 0])
+    bin_w = max(1e-3, 1.2 * spacing)
+    gap_w = max(3e-3, 3.0 * spacing)
+
+    # 1. Connected parts of the footprint (8-connected occupied cells of about two point
+    #    spacings): a neighbour's points beyond an empty strip of table fall apart from
+    #    the object. Keep the biggest part, and parts of at least a quarter its size at
+    #    a similar height (the object cut in two by a band of depth holes).
+    cell = max(FOOTPRINT_CELL_M, 1.5 * spacing)
+    comp = _main_component(uv, hgt, cell)
+    # 2. Height: the top is the 1 - q quantile (flying pixels, strays of a taller neighbour).
+    ch = hgt[comp]
+    top = float(np.quantile(ch, 1.0 - q)) if q > 0 else float(ch.max())
+    hkeep = comp & (hgt <= top + 1e-9)
+    kuv = uv[hkeep]
+    # 3. Main axis by PCA of the occupied cells (not of the raw points: a tilted camera
+    #    sees side faces and denser near rows, which would bias PCA).
+    p1 = pca2d(_cells(kuv, cell))
+    axis = p1.axes[0]
+    source = "pca"
+    if p1.elongation < SQUARE_ELONGATION:
+        alt = _rbox_axis_uv(scene, rbox, 0.5 * top)
+        if alt is not None:
+            axis, source = alt, "rbox"
+    # 4. Extents: the dense body along / across the axis (scattered strays trimmed).
+    minor = np.array([-axis[1], axis[0]])
+    frame = np.stack([axis, minor])  # rows: main, minor
+    lo, hi = _footprint_range(kuv, p1.mean, frame, bin_w, gap_w)
+    center_uv = p1.mean + (0.5 * (lo + hi)) @ frame
+    length, width = float(hi[0] - lo[0]), float(hi[1] - lo[1])
+    if width > length:  # keep h_r >= w_r: the main axis is the long one
+        length, width = width, length
+        axis = canonical_direction2d(minor)
+    t = (uv - p1.mean) @ frame.T
+    keep = hkeep & np.all((t >= lo - 1e-12) & (t <= hi + 1e-12), axis=1)
+    top = max(top, 1e-6)
+    box3d = box_from_table_frame(
+        scene.origin, scene.basis, np.array([center_uv[0], center_uv[1], 0.5 * top]), axis, np.array([length, width, top])
+    )
+    return LiftedObject(
+        **base,
+        n_points=int(keep.sum()),
+        liftable=True,
+        box=box3d,
+        center_uv=center_uv,
+        axis_uv=axis,
+        length=length,
+        width=width,
+        top=top,
+        axis_source=source,
+        point_index=idx[keep],
+    )
+
+
+def _main_component(uv: np.ndarray, hgt: np.ndarray, cell: float) -> np.ndarray:
+    """(M,) bool: the points of the object's connected footprint part(s) (see lift step 1)."""
+    i = np.floor(uv[:, 0] * (1.0 / cell)).astype(np.int64)
+    j = np.floor(uv[:, 1] * (1.0 / cell)).astype(np.int64)
+    i -= i.min()
+    j -= j.min()
+    nx, ny = int(i.max()) + 1, int(j.max()) + 1
+    code = i * ny + j
+    occ = np.zeros(nx * ny, bool)
+    occ[code] = True
+    labels, n = ndimage.label(occ.reshape(nx, ny), structure=_STRUCT8)
+    if n <= 1:
+        return np.ones(len(uv), bool)
+    lab = labels.ravel()[code]
+    sizes = np.bincount(lab, minlength=n + 1)
+    sizes[0] = 0
+    best = int(np.argmax(sizes))
+    keep_labels = [best]
+    med_best = float(np.median(hgt[lab == best]))
+    for k in np.flatnonzero(sizes >= 0.25 * sizes[best]):
+        if k != best and abs(float(np.median(hgt[lab == k])) - med_best) < SAME_HEIGHT_M:
+            keep_labels.append(int(k))
+    return np.isin(lab, keep_labels)
+
+
+def _cells(uv: np.ndarray, cell: float) -> np.ndarray:
+    """(M, 2) points -> (K, 2) centres of the distinct ``cell``-sized cells they occupy."""
+    i = np.floor(uv[:, 0] * (1.0 / cell)).astype(np.int64)
+    j = np.floor(uv[:, 1] * (1.0 / cell)).astype(np.int64)
+    i -= i.min()
+    j -= j.min()
+    ny = int(j.max()) + 1
+    nx = int(i.max()) + 1
+    code = np.flatnonzero(np.bincount(i * ny + j, minlength=nx * ny))
+    return (np.stack([code // ny, code % ny], axis=1) + 0.5) * cell
+
+
+def _footprint_range(
+    uv: np.ndarray, mean: np.ndarray, frame: np.ndarray, bin_w: float, gap_w: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Robust extent of ``uv`` (M, 2) along the rows of ``frame`` (2, 2), about ``mean``.
+
+    Returns ``(lo (2,), hi (2,))`` coordinates along each axis (see :func:`robust_range`).
+    """
+    t = (uv - mean) @ frame.T
+    lo = np.empty(2)
+    hi = np.empty(2)
+    for k in range(2):
+        lo[k], hi[k] = robust_range(t[:, k], bin_w, gap_w)
+    return lo, hi
+
+
+def robust_range(s: np.ndarray, bin_w: float, gap_w: float, frac: float = DENSE_FRACTION) -> tuple[float, float]:
+    """The extent of the dense body of 1D values that holds their median.
+
+    The values are binned (``bin_w``); a bin is dense when it holds at least ``frac``
+    of the typical count of the central bins (those between the quartiles). From the
+    median's bin the range grows outward and stops at a run of non-dense bins at least
+    ``gap_w`` long (a gap: a neighbour's points beyond it are dropped) or where only
+    sparse bins follow (scattered outliers); it ends on the last dense bin.
+
+    Args:
+        s: (M,) values, M >= 1.
+        bin_w, gap_w: metres.
+        frac: density fraction.
+
+    Returns:
+        ``(lo, hi)``: the smallest and largest value inside the range.
+    """
+    s = np.asarray(s, dtype=np.float64)
+    smin, smax = float(s.min()), float(s.max())
+    if smax - smin <= bin_w:
+        return smin, smax
+    nb = int((smax - smin) / bin_w) + 1
+    b = np.minimum(((s - smin) * (1.0 / bin_w)).astype(np.int64), nb - 1)
+    counts = np.bincount(b, minlength=nb)
+    cum = np.cumsum(counts)
+    n = int(cum[-1])
+    b1, bm, b3 = (int(np.searchsorted(cum, f * n)) for f in (0.25, 0.5, 0.75))
+    typical = float(np.median(counts[b1 : b3 + 1]))
+    dense = counts >= max(frac * typical, 1.0)
+    gap_bins = max(int(np.ceil(gap_w / bin_w)), 1)
+    # A window of gap_bins consecutive non-dense bins is a gap.
+    sp = np.concatenate(([0], np.cumsum(~dense)))
+    win = sp[gap_bins:] - sp[:-gap_bins]  # win[i]: non-dense bins among i .. i + gap_bins - 1
+    gap_start = np.flatnonzero(win >= gap_bins)
+    right = gap_start[gap_start > bm]
+    hi_bin = int(right[0]) - 1 if len(right) else nb - 1
+    left = gap_start[gap_start + gap_bins - 1 < bm]
+    lo_bin = int(left[-1]) + gap_bins if len(left) else 0
+    d = np.flatnonzero(dense[lo_bin : hi_bin + 1])
+    if len(d) == 0:
+        return smin, smax
+    lo_bin, hi_bin = lo_bin + int(d[0]), lo_bin + int(d[-1])
+    inside = (b >= lo_bin) & (b <= hi_bin)
+    return float(s[inside].min()), float(s[inside].max())
+
+
+def lift_detections(scene: PlanningScene, detections: "Detections", cfg: "Config") -> list[LiftedObject]:
+    """Lift every detection, in detection order (``result[i].index == i``).
+
+    Args:
+        scene: the planning scene.
+        detections: N rotated boxes with classes and scores.
+        cfg: reads ``cfg.lift`` and the class list.
+
+    Returns:
+        N :class:`LiftedObject` records (unliftable ones included, ``liftable=False``).
+    """
+    return [
+        lift_detection(scene, i, detections.rboxes[i], int(detections.classes[i]), float(detections.scores[i]), cfg)
+        for i in range(len(detections))
+    ]

@@ -1,0 +1,528 @@
+"""Records of what the planner found and tried (frozen dataclasses).
+
+Every record has ``to_json()`` returning plain dicts / lists / floats / ints / strings,
+floats rounded to 6 decimals (micrometres, 1e-6 of a unit vector) and ``-0.0`` folded
+to ``0.0``, so that the same input and config give the same plan byte for byte.
+
+Conventions (DESIGN §2, §5): camera frame (OpenCV), metres, degrees.
+
+* ``Grasp.approach_axis`` points from the gripper toward the table (= minus the table
+  normal, which points toward the camera).
+* ``Grasp.closing_axis`` lies in the table plane; its sign is canonical: its angle
+  ``yaw_deg`` from the table basis' u axis, turning toward v (counter-clockwise seen
+  from above the table), is in [0, 180).
+* ``Grasp.quaternion_xyzw`` is the gripper frame in the camera frame: x = closing
+  axis, z = approach axis, y = z x x; scalar part >= 0.
+* Finger boxes: ``(left, right)`` = the finger on the -closing side, then on the
+  +closing side.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mgbt.geometry.box3d import Box3D
+
+__all__ = [
+    "rounded",
+    "Grasp",
+    "make_grasp",
+    "quaternion_xyzw",
+    "LiftedObject",
+    "Attempt",
+    "RigidResult",
+    "PushPlan",
+    "Wrinkle",
+    "ExcludedRegion",
+    "TowelResult",
+    "Outcome",
+]
+
+NDIGITS = 6
+
+
+def rounded(x: Any, ndigits: int = NDIGITS) -> Any:
+    """Plain-JSON copy of ``x``: arrays -> nested lists, floats rounded, ``-0.0`` -> ``0.0``.
+
+    Non-finite floats become None (JSON has no NaN).
+    """
+    if isinstance(x, np.ndarray):
+        if x.dtype.kind in "iub":
+            return x.tolist()
+        return [rounded(v, ndigits) for v in x.tolist()] if x.ndim else rounded(float(x), ndigits)
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        f = float(x)
+        if not math.isfinite(f):
+            return None
+        return round(f, ndigits) + 0.0
+    if isinstance(x, (list, tuple)):
+        return [rounded(v, ndigits) for v in x]
+    if isinstance(x, dict):
+        return {str(k): rounded(v, ndigits) for k, v in x.items()}
+    if x is None or isinstance(x, str):
+        return x
+    if hasattr(x, "to_json"):
+        return x.to_json()
+    raise TypeError(f"rounded: cannot convert {type(x).__name__}")
+
+
+def quaternion_xyzw(rot: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation matrix -> (4,) unit quaternion (x, y, z, w) with w >= 0."""
+    m = np.asarray(rot, dtype=np.float64)
+    t = m[0, 0] + m[1, 1] + m[2, 2]
+    if t > 0:
+        s = math.sqrt(t + 1.0) * 2
+        q = np.array([(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s])
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2
+        q = np.array([0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s])
+    elif m[1, 1] > m[2, 2]:
+        s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2
+        q = np.array([(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s])
+    else:
+        s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2
+        q = np.array([(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s])
+    q /= np.linalg.norm(q)
+    if q[3] < 0:
+        q = -q
+    return q
+
+
+@dataclass(frozen=True, eq=False)
+class Grasp:
+    """A parallel-jaw grasp (DESIGN §5 ``grasp``).
+
+    Attributes:
+        position: (3,) point between the fingertips at grasp depth.
+        closing_axis: (3,) unit, in the table plane, canonical sign (see module doc).
+        approach_axis: (3,) unit, from the gripper toward the table (= -table normal).
+        opening: finger opening, metres.
+        yaw_deg: closing-axis angle in the table plane from the basis u axis, [0, 180).
+        quaternion_xyzw: (4,) gripper orientation (x closing, z approach).
+        kind: ``"rigid"`` or ``"towel"``.
+    """
+
+    position: np.ndarray
+    closing_axis: np.ndarray
+    approach_axis: np.ndarray
+    opening: float
+    yaw_deg: float
+    quaternion_xyzw: np.ndarray
+    kind: str = "rigid"
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """(3, 3) gripper frame, columns x (closing), y, z (approach)."""
+        x, z = self.closing_axis, self.approach_axis
+        return np.stack([x, np.cross(z, x), z], axis=1)
+
+    def to_json(self) -> dict:
+        return {
+            "position": rounded(self.position),
+            "closing_axis": rounded(self.closing_axis),
+            "approach_axis": rounded(self.approach_axis),
+            "yaw_deg": rounded(self.yaw_deg),
+            "quaternion_xyzw": rounded(self.quaternion_xyzw),
+            "opening": rounded(self.opening),
+        }
+
+
+def make_grasp(
+    position: np.ndarray,
+    closing_axis: np.ndarray,
+    basis: np.ndarray,
+    opening: float,
+    kind: str = "rigid",
+) -> Grasp:
+    """Build a :class:`Grasp` with canonical closing sign, yaw and quaternion.
+
+    Args:
+        position: (3,) camera frame.
+        closing_axis: (3,) any vector; its in-plane part is used.
+        basis: (3, 3) table basis, rows u, v, n (n toward the camera).
+        opening: metres.
+    """
+    basis = np.asarray(basis, dtype=np.float64)
+    c = np.asarray(closing_axis, dtype=np.float64)
+    cu, cv = float(c @ basis[0]), float(c @ basis[1])
+    yaw = math.degrees(math.atan2(cv, cu)) % 180.0
+    if yaw >= 180.0 - 1e-9:
+        yaw = 0.0
+    r = math.radians(yaw)
+    x = math.cos(r) * basis[0] + math.sin(r) * basis[1]
+    x /= np.linalg.norm(x)
+    z = -basis[2] / np.linalg.norm(basis[2])
+    rot = np.stack([x, np.cross(z, x), z], axis=1)
+    return Grasp(
+        position=np.asarray(position, dtype=np.float64).reshape(3),
+        closing_axis=x,
+        approach_axis=z,
+        opening=float(opening),
+        yaw_deg=float(yaw),
+        quaternion_xyzw=quaternion_xyzw(rot),
+        kind=kind,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class LiftedObject:
+    """A detection mapped to its 3D points and 3D rotated box (paper §III-C).
+
+    Attributes:
+        index: the detection's index in :class:`~mgbt.perception.detections.Detections`.
+        class_id, score, covered: from the detection and the config's class list.
+        rbox: (5,) the 2D box (px).
+        n_points: points kept after trimming (0 when nothing was found).
+        liftable: False when too few points (depth holes, box off the image ...).
+        reason: why not liftable ("" when liftable).
+        box: the 3D box (None unless liftable): columns length, width, height axes;
+            height from the table up to the top.
+        center_uv: (2,) footprint centre in table coordinates.
+        axis_uv: (2,) unit main (length) axis in table coordinates, angle in [0, 180).
+        length, width: h_r and w_r, metres (footprint along / across the main axis).
+        top: height of the top above the table, metres.
+        axis_source: ``"pca"`` or ``"rbox"`` (the 2D box's angle, when PCA is ambiguous).
+        point_index: (n_points,) int64 indices into the scene's points (kept, trimmed).
+    """
+
+    index: int
+    class_id: int
+    score: float
+    covered: bool
+    rbox: np.ndarray
+    n_points: int = 0
+    liftable: bool = False
+    reason: str = ""
+    box: Box3D | None = None
+    center_uv: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    axis_uv: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0]))
+    length: float = 0.0
+    width: float = 0.0
+    top: float = 0.0
+    axis_source: str = "pca"
+    point_index: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+
+    @property
+    def minor_uv(self) -> np.ndarray:
+        """(2,) unit width axis in table coordinates (main axis turned +90 deg)."""
+        return np.array([-self.axis_uv[1], self.axis_uv[0]])
+
+    def to_json(self, class_names: list[str] | None = None) -> dict:
+        name: Any = self.class_id
+        if class_names is not None and 0 <= self.class_id < len(class_names):
+            name = class_names[self.class_id]
+        return {
+            "index": int(self.index),
+            "class": name,
+            "score": rounded(self.score),
+            "rbox": rounded(np.asarray(self.rbox, dtype=np.float64)),
+            "box3d": self.box.to_json() if self.box is not None else None,
+            "length": rounded(self.length),
+            "width": rounded(self.width),
+            "top": rounded(self.top),
+            "n_points": int(self.n_points),
+            "liftable": bool(self.liftable),
+            "reason": self.reason,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class Attempt:
+    """One rigid candidate x sample (paper §III-C, §IV-C).
+
+    Attributes:
+        target: detection index.
+        sample: 0 = P_c, 1 = P_c - offset, 2 = P_c + offset (along the main axis; in a
+            rotated attempt along the width axis).
+        rotated: closing axis turned 90 degrees (the paper's first solution).
+        n_left, n_right: points in V(L), V(R) (-1: not counted).
+        collision: N(L) > C_T or N(R) > C_T.
+        opening: metres.
+        within_limit: opening <= the gripper's max opening.
+        reason: "" when feasible, else why not.
+        grasp: the grasp of this sample (also when rejected, to draw it); None if the
+            object could not be lifted.
+        finger_boxes: (V(L), V(R)) or () when not built.
+    """
+
+    target: int
+    sample: int
+    rotated: bool
+    n_left: int
+    n_right: int
+    collision: bool
+    opening: float
+    within_limit: bool
+    reason: str
+    grasp: Grasp | None = None
+    finger_boxes: tuple[Box3D, ...] = ()
+
+    @property
+    def feasible(self) -> bool:
+        return self.reason == ""
+
+    def to_json(self) -> dict:
+        return {
+            "target": int(self.target),
+            "sample": int(self.sample),
+            "rotated": bool(self.rotated),
+            "n_left": int(self.n_left),
+            "n_right": int(self.n_right),
+            "collision": bool(self.collision),
+            "opening": rounded(self.opening),
+            "within_limit": bool(self.within_limit),
+            "reason": self.reason,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class RigidResult:
+    """Result of a rigid search (plain or rotated).
+
+    ``grasp`` / ``target`` / ``sample`` are None when every attempt failed.
+    """
+
+    grasp: Grasp | None
+    target: int | None
+    attempts: tuple[Attempt, ...]
+    rotated: bool = False
+    sample: int | None = None
+    reason: str = ""
+
+    @property
+    def found(self) -> bool:
+        return self.grasp is not None
+
+    def to_json(self) -> dict:
+        return {
+            "grasp": self.grasp.to_json() if self.grasp is not None else None,
+            "target": self.target,
+            "sample": self.sample,
+            "rotated": bool(self.rotated),
+            "reason": self.reason,
+            "attempts": [a.to_json() for a in self.attempts],
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class PushPlan:
+    """A push (paper §IV-C, second solution): the pusher moves from ``start`` to ``end``.
+
+    Attributes:
+        start, end: (3,) camera frame, at the object's centre height.
+        direction: (3,) unit, from start to end (in the table plane).
+        target: detection index.
+        mode: ``"main_axis"`` (the paper) or ``"away_from_neighbour"``.
+        neighbour: detection index of the nearest neighbour used (away mode), else None.
+    """
+
+    start: np.ndarray
+    end: np.ndarray
+    direction: np.ndarray
+    target: int
+    mode: str = "main_axis"
+    neighbour: int | None = None
+    reason: str = ""
+
+    def to_json(self) -> dict:
+        return {
+            "start": rounded(self.start),
+            "end": rounded(self.end),
+            "direction": rounded(self.direction),
+            "target": int(self.target),
+            "mode": self.mode,
+            "neighbour": self.neighbour,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class Wrinkle:
+    """A candidate wrinkle (a convex ridge of the towel surface).
+
+    Attributes:
+        id: rank by score (0 = best).
+        kind: ``"ridge"`` or ``"highest"`` (the fallback: the highest free patch).
+        n_points, n_cells: size (points above the table, height-map cells).
+        center: (3,) camera-frame PCA centre at the crest height.
+        center_uv: (2,) table coordinates; crest_height: metres above the table.
+        axis_uv: (2,) unit main direction of the wrinkle (angle in [0, 180)).
+        length, width: extents along / across the main direction, metres.
+        prominence: max height above the smoothed surface; mean_prominence likewise.
+        elongation: sqrt(lambda1 / lambda2) of its cells.
+        score: ranking score (higher first).
+        status: ``"chosen"``, ``"rejected"`` or ``"untried"``; reason: why rejected.
+    """
+
+    id: int
+    kind: str
+    n_points: int
+    n_cells: int
+    center: np.ndarray
+    center_uv: np.ndarray
+    crest_height: float
+    axis_uv: np.ndarray
+    length: float
+    width: float
+    prominence: float
+    mean_prominence: float
+    elongation: float
+    score: float
+    status: str = "untried"
+    reason: str = ""
+
+    def to_json(self) -> dict:
+        return {
+            "id": int(self.id),
+            "kind": self.kind,
+            "n_points": int(self.n_points),
+            "n_cells": int(self.n_cells),
+            "center": rounded(self.center),
+            "crest_height": rounded(self.crest_height),
+            "axis_uv": rounded(self.axis_uv),
+            "length": rounded(self.length),
+            "width": rounded(self.width),
+            "prominence": rounded(self.prominence),
+            "elongation": rounded(min(self.elongation, 1e6)),
+            "score": rounded(self.score),
+            "status": self.status,
+            "reason": self.reason,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class ExcludedRegion:
+    """A region the towel branch removed (C(sob) or C'(rob), paper §IV-B).
+
+    Attributes:
+        target: detection index; class_id; kind ``"covered"`` or ``"rigid"``.
+        expand: the factor applied to length and width.
+        box: the grown 3D box (camera frame; height from the table to the object's top).
+            The points removed are all above-table points over its footprint, at any height.
+        footprint_uv: (4, 2) its corners in table coordinates.
+        source: ``"box3d"`` (lifted) or ``"rbox"`` (the 2D box cast onto the table, for
+            a detection that could not be lifted).
+        n_points: above-table points in this region (regions may overlap).
+    """
+
+    target: int
+    class_id: int
+    kind: str
+    expand: float
+    box: Box3D
+    footprint_uv: np.ndarray
+    source: str
+    n_points: int
+
+    def to_json(self) -> dict:
+        return {
+            "target": int(self.target),
+            "class_id": int(self.class_id),
+            "kind": self.kind,
+            "expand": rounded(self.expand),
+            "source": self.source,
+            "box3d": self.box.to_json(),
+            "n_points": int(self.n_points),
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class TowelResult:
+    """Result of the towel grasp search.
+
+    Attributes:
+        grasp: the towel grasp, or None (see ``reason``).
+        wrinkle: the chosen wrinkle or None.
+        wrinkles: every candidate, best first, with its status.
+        excluded: the removed regions (empty without exclusion).
+        n_excluded_points: above-table points removed (union of the regions).
+        n_free_points: above-table points left to search.
+        reason: one sentence.
+    """
+
+    grasp: Grasp | None
+    wrinkle: Wrinkle | None
+    wrinkles: tuple[Wrinkle, ...]
+    excluded: tuple[ExcludedRegion, ...]
+    n_excluded_points: int
+    n_free_points: int
+    reason: str
+
+    @property
+    def found(self) -> bool:
+        return self.grasp is not None
+
+    def to_json(self) -> dict:
+        return {
+            "grasp": self.grasp.to_json() if self.grasp is not None else None,
+            "wrinkle": self.wrinkle.to_json() if self.wrinkle is not None else None,
+            "wrinkles": [w.to_json() for w in self.wrinkles],
+            "excluded": self.excluded_json(),
+            "n_free_points": int(self.n_free_points),
+            "reason": self.reason,
+        }
+
+    def excluded_json(self) -> dict:
+        """DESIGN §5 ``excluded``: the regions and the number of points."""
+        return {"regions": [r.to_json() for r in self.excluded], "n_points": int(self.n_excluded_points)}
+
+
+@dataclass(frozen=True, eq=False)
+class Outcome:
+    """The whole policy's answer (:func:`mgbt.grasping.reference.plan_reference`).
+
+    Attributes:
+        action: ``grasp_towel`` | ``grasp_rigid`` | ``push`` | ``none``.
+        branch: ``towel_covered`` | ``rigid`` | ``rigid_rotated`` | ``push`` |
+            ``towel_only`` | ``none``.
+        reason: one sentence.
+        grasp / push: the chosen action's record (or None).
+        target: detection index of the object acted on (rigid grasp, push), else None.
+        objects: every lifted detection.
+        rigid, rotated, towel: the results of the searches that ran (or None).
+    """
+
+    action: str
+    branch: str
+    reason: str
+    grasp: Grasp | None = None
+    push: PushPlan | None = None
+    target: int | None = None
+    objects: tuple[LiftedObject, ...] = ()
+    rigid: RigidResult | None = None
+    rotated: RigidResult | None = None
+    towel: TowelResult | None = None
+
+    @property
+    def attempts(self) -> tuple[Attempt, ...]:
+        """Every rigid attempt, plain search then rotated."""
+        out: tuple[Attempt, ...] = ()
+        for r in (self.rigid, self.rotated):
+            if r is not None:
+                out += r.attempts
+        return out
+
+    def to_json(self, class_names: list[str] | None = None) -> dict:
+        target = None
+        if self.target is not None:
+            for o in self.objects:
+                if o.index == self.target:
+                    t = o.to_json(class_names)
+                    target = {k: t[k] for k in ("class", "score", "rbox", "box3d")}
+        return {
+            "action": self.action,
+            "branch": self.branch,
+            "reason": self.reason,
+            "grasp": self.grasp.to_json() if self.grasp is not None else None,
+            "push": self.push.to_json() if self.push is not None else None,
+            "target": target,
+            "attempts": [a.to_json() for a in self.attempts],
+            "excluded": self.towel.excluded_json() if self.towel is not None else None,
+        }

@@ -1,0 +1,95 @@
+"""The paper's whole policy in straight-line code: the oracle the behaviour tree must match.
+
+1. No planning scene (no depth, no table) -> ``none``.
+2. A covered shape was detected -> towel grasp on a wrinkle, excluding C(sob) and
+   C'(rob) (paper §IV-B) -> ``grasp_towel``, or ``none`` when no wrinkle is clear.
+3. Rigid objects were detected -> rigid search (§III-C, §IV-C) -> rotate-90 (first
+   solution) -> push (second solution) -> ``none`` when none of them could be lifted.
+4. Nothing detected -> towel-only grasp on the whole above-table cloud, or ``none``
+   ("nothing above the table") on an empty table.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from mgbt.grasping.lift import lift_detections
+from mgbt.grasping.push import plan_push
+from mgbt.grasping.records import Outcome
+from mgbt.grasping.rigid import rigid_search
+from mgbt.grasping.scene import PlanningScene
+from mgbt.grasping.towel import towel_grasp
+
+if TYPE_CHECKING:  # pragma: no cover
+    from mgbt.config import Config
+    from mgbt.perception.detections import Detections
+
+__all__ = ["BRANCHES", "plan_reference"]
+
+#: Branch names, in the order the policy tries them.
+BRANCHES = ("towel_covered", "rigid", "rigid_rotated", "push", "towel_only", "none")
+
+
+def plan_reference(scene: PlanningScene, detections: "Detections", cfg: "Config") -> Outcome:
+    """Run the paper's policy on one frame.
+
+    Args:
+        scene: from :func:`~mgbt.grasping.scene.build_planning_scene`.
+        detections: the detector's output (or ground truth, score 1.0).
+        cfg: the config.
+
+    Returns:
+        An :class:`~mgbt.grasping.records.Outcome` with every search result it ran.
+    """
+    if not scene.valid:
+        return Outcome("none", "none", f"no planning scene: {scene.reason}")
+    objects = tuple(lift_detections(scene, detections, cfg))
+    covered = [o for o in objects if o.covered]
+    if covered:
+        towel = towel_grasp(scene, objects, cfg, exclude=True)
+        if towel.grasp is not None:
+            return Outcome(
+                "grasp_towel",
+                "towel_covered",
+                f"{len(covered)} covered shapes detected; {towel.reason}",
+                grasp=towel.grasp,
+                objects=objects,
+                towel=towel,
+            )
+        return Outcome("none", "towel_covered", f"{len(covered)} covered shapes detected; {towel.reason}", objects=objects, towel=towel)
+    if objects:
+        rigid = rigid_search(scene, objects, cfg, rotated=False)
+        if rigid.grasp is not None:
+            return Outcome("grasp_rigid", "rigid", rigid.reason, grasp=rigid.grasp, target=rigid.target, objects=objects, rigid=rigid)
+        rot = rigid_search(scene, objects, cfg, rotated=True)
+        if rot.grasp is not None:
+            return Outcome(
+                "grasp_rigid",
+                "rigid_rotated",
+                f"every plain grasp failed; {rot.reason}",
+                grasp=rot.grasp,
+                target=rot.target,
+                objects=objects,
+                rigid=rigid,
+                rotated=rot,
+            )
+        push = plan_push(scene, objects, cfg)
+        if push is not None:
+            return Outcome(
+                "push",
+                "push",
+                f"every grasp and rotated grasp failed; {push.reason}",
+                push=push,
+                target=push.target,
+                objects=objects,
+                rigid=rigid,
+                rotated=rot,
+            )
+        return Outcome(
+            "none", "none", "no detected object could be lifted to 3D (too few depth points)", objects=objects, rigid=rigid, rotated=rot
+        )
+    towel = towel_grasp(scene, objects, cfg, exclude=False)
+    if towel.grasp is not None:
+        return Outcome("grasp_towel", "towel_only", f"nothing detected; {towel.reason}", grasp=towel.grasp, objects=objects, towel=towel)
+    reason = "nothing above the table" if towel.reason == "nothing above the table" else f"nothing detected; {towel.reason}"
+    return Outcome("none", "none", reason, objects=objects, towel=towel)

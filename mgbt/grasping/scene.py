@@ -1,0 +1,407 @@
+"""The planning scene: everything the grasp planner derives once per frame.
+
+``build_planning_scene`` back-projects the depth image (float32), finds the table plane
+by RANSAC (DESIGN §2: found in the data, never assumed), measures every point's height
+above it, expresses the points above the table in table coordinates ``(u, v, h)``
+(``plane.basis()``: u = camera x projected on the table, v = n x u, h = height along
+the table normal n, which points toward the camera) and buckets them in a uniform
+``(u, v)`` grid (CSR layout), so that counting points in a finger box touches only the
+cells under that box.
+
+The plane is fitted on a deterministic strided subset of about ``table.sample_points``
+points (RANSAC scores that many anyway). Per-point products are written column by
+column instead of ``(N, 3) @ (3,)``: with a multi-threaded BLAS on a few busy cores the
+latter is 10-30x slower.
+
+``count_points_in_boxes`` is the paper's collision counter N(.) (§III-C).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import TYPE_CHECKING, Sequence
+
+import numpy as np
+
+from mgbt.geometry.box3d import Box3D
+from mgbt.geometry.plane import Plane, fit_plane
+
+if TYPE_CHECKING:  # pragma: no cover
+    from mgbt.config import Config
+    from mgbt.frame import Frame
+
+__all__ = ["GridIndex", "PlanningScene", "build_planning_scene", "count_points_in_boxes", "points_in_box"]
+
+#: Grid cell of the spatial index over the above-table points, metres. A finger box
+#: (10 x 22 mm) then touches 3-4 x 3-4 cells.
+GRID_CELL_M = 0.01
+#: The grid never has more cells than this (the cell grows instead).
+MAX_GRID_CELLS = 1 << 22
+
+_SIGNS = np.array(
+    [[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64
+)
+
+
+@dataclass(frozen=True, eq=False)
+class GridIndex:
+    """Above-table points bucketed by ``(u, v)`` cell (CSR layout, row-major cells).
+
+    Attributes:
+        origin: (2,) ``(u, v)`` of the grid's lower corner.
+        cell: cell side, metres.
+        nx, ny: cells along u and v.
+        starts: (ny * nx + 1,) int64; the points of cell ``iy * nx + ix`` are
+            ``uvh[starts[c]:starts[c + 1]]``.
+        uvh: (A, 3) float32 table coordinates, sorted by cell.
+        index: (A,) int64 scene point index of each sorted entry.
+    """
+
+    origin: np.ndarray
+    cell: float
+    nx: int
+    ny: int
+    starts: np.ndarray
+    uvh: np.ndarray
+    index: np.ndarray
+
+    @staticmethod
+    def build(uvh: np.ndarray, index: np.ndarray, cell: float = GRID_CELL_M) -> "GridIndex":
+        """Index ``uvh`` (A, 3) float32 whose scene indices are ``index`` (A,)."""
+        if len(uvh) == 0:
+            return GridIndex(np.zeros(2), cell, 1, 1, np.zeros(2, np.int64), uvh[:0].copy(), index[:0].copy())
+        # Column-wise reductions: numpy's axis=0 reduce over (A, 3) is ~10x slower.
+        lo = np.array([float(uvh[:, 0].min()), float(uvh[:, 1].min())])
+        hi = np.array([float(uvh[:, 0].max()), float(uvh[:, 1].max())])
+        span = hi - lo
+        while (int(span[0] / cell) + 1) * (int(span[1] / cell) + 1) > MAX_GRID_CELLS:
+            cell *= 2.0
+        nx, ny = int(span[0] / cell) + 1, int(span[1] / cell) + 1
+        ix = np.minimum(((uvh[:, 0] - np.float32(lo[0])) * np.float32(1.0 / cell)).astype(np.int32), nx - 1)
+        iy = np.minimum(((uvh[:, 1] - np.float32(lo[1])) * np.float32(1.0 / cell)).astype(np.int32), ny - 1)
+        cid = iy * np.int32(nx) + ix
+        # Stable sort by cell; numpy radix-sorts 16-bit keys (15x faster than int32).
+        order = np.argsort(cid.astype(np.uint16) if nx * ny <= 65536 else cid, kind="stable")
+        counts = np.bincount(cid, minlength=nx * ny)
+        starts = np.zeros(nx * ny + 1, np.int64)
+        np.cumsum(counts, out=starts[1:])
+        return GridIndex(lo, float(cell), nx, ny, starts, np.ascontiguousarray(uvh[order]), index[order])
+
+    def candidates(self, umin: float, umax: float, vmin: float, vmax: float) -> np.ndarray:
+        """Sorted-entry indices (int64) of the cells overlapping ``[umin, umax] x [vmin, vmax]``.
+
+        A superset of the points in the rectangle; empty when it misses the grid.
+        """
+        inv = 1.0 / self.cell
+        ix0 = max(int(np.floor((umin - self.origin[0]) * inv)), 0)
+        ix1 = min(int(np.floor((umax - self.origin[0]) * inv)), self.nx - 1)
+        iy0 = max(int(np.floor((vmin - self.origin[1]) * inv)), 0)
+        iy1 = min(int(np.floor((vmax - self.origin[1]) * inv)), self.ny - 1)
+        if ix0 > ix1 or iy0 > iy1:
+            return np.zeros(0, np.int64)
+        rows = np.arange(iy0, iy1 + 1, dtype=np.int64) * self.nx
+        s = self.starts[rows + ix0]
+        e = self.starts[rows + ix1 + 1]
+        keep = e > s
+        s, e = s[keep], e[keep]
+        if len(s) == 0:
+            return np.zeros(0, np.int64)
+        if len(s) == 1:
+            return np.arange(s[0], e[0], dtype=np.int64)
+        # Concatenated ranges without a Python loop.
+        lens = e - s
+        total = int(lens.sum())
+        offs = np.repeat(s - np.concatenate(([0], np.cumsum(lens)[:-1])), lens)
+        return np.arange(total, dtype=np.int64) + offs
+
+
+@dataclass(frozen=True, eq=False)
+class PlanningScene:
+    """Per-frame geometry shared by every planning step.
+
+    Attributes:
+        valid: False when there are no valid points or no table plane; see ``reason``.
+        reason: "" when valid, else one sentence.
+        shape: (H, W) of the depth image; K: (3, 3) intrinsics.
+        points: (M, 3) float32 camera-frame points of the valid pixels.
+        pixels: (M,) int64 flat pixel index ``row * W + col`` of each point.
+        index_map: (H, W) int32 point index of each pixel, -1 where no reading.
+        plane: the table plane (None when not valid).
+        origin: (3,) camera-frame point of table coordinates (0, 0, 0): the foot of the
+            camera centre on the table.
+        basis: (3, 3) rows u, v, n (``plane.basis()``).
+        height: (M,) float32 height of every point above the table.
+        above: (M,) bool, height > ``cfg.table.above_table_m``.
+        above_index: (A,) int64 indices of the above-table points (ascending).
+        grid: :class:`GridIndex` over the above-table points.
+        above_table_m: the threshold used.
+    """
+
+    valid: bool
+    reason: str
+    shape: tuple[int, int]
+    K: np.ndarray
+    points: np.ndarray
+    pixels: np.ndarray
+    index_map: np.ndarray
+    plane: Plane | None = None
+    origin: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    basis: np.ndarray = field(default_factory=lambda: np.eye(3))
+    height: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    above: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    above_index: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    grid: GridIndex | None = None
+    above_table_m: float = 0.0
+
+    @property
+    def n_points(self) -> int:
+        return int(len(self.points))
+
+    @property
+    def n_above(self) -> int:
+        return int(len(self.above_index))
+
+    @property
+    def normal(self) -> np.ndarray:
+        """(3,) table normal toward the camera."""
+        return self.basis[2]
+
+    def table_coords(self, index: np.ndarray) -> np.ndarray:
+        """(K,) point indices -> (K, 3) float32 table coordinates ``(u, v, h)``."""
+        return _table_coords(self.points[np.asarray(index, dtype=np.int64)], self.origin, self.basis)
+
+    @cached_property
+    def uvh(self) -> np.ndarray:
+        """(M, 3) float32 table coordinates of every point (computed on first use)."""
+        return self.table_coords(np.arange(self.n_points))
+
+    def to_camera(self, uvh: np.ndarray) -> np.ndarray:
+        """Table coordinates (..., 3) -> camera frame (..., 3) float64."""
+        return self.origin + np.asarray(uvh, dtype=np.float64) @ self.basis
+
+    def to_table(self, points: np.ndarray) -> np.ndarray:
+        """Camera frame (..., 3) -> table coordinates (..., 3) float64."""
+        return (np.asarray(points, dtype=np.float64) - self.origin) @ self.basis.T
+
+    def direction(self, d_uv: np.ndarray) -> np.ndarray:
+        """In-plane direction (2,) in table coordinates -> (3,) camera frame (not normalised)."""
+        d = np.asarray(d_uv, dtype=np.float64).reshape(2)
+        return d[0] * self.basis[0] + d[1] * self.basis[1]
+
+    def pixel_rays_on_plane(self, uv_px: np.ndarray, height: float = 0.0) -> np.ndarray:
+        """Where pixel rays meet the plane ``h = height``: (N, 2) px -> (N, 3) table coords.
+
+        NaN rows for rays parallel to or pointing away from the plane.
+        """
+        px = np.asarray(uv_px, dtype=np.float64).reshape(-1, 2)
+        rays = np.concatenate([px, np.ones((len(px), 1))], axis=1) @ np.linalg.inv(self.K).T
+        n = self.basis[2]
+        offset = float(self.plane.offset) if self.plane is not None else 0.0
+        denom = rays @ n
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (height - offset) / denom
+        t[~(t > 0)] = np.nan
+        return self.to_table(rays * t[:, None])
+
+
+def _dot3(p: np.ndarray, v: np.ndarray, add: float = 0.0) -> np.ndarray:
+    """(N, 3) float32 . (3,) + add -> (N,) float32, column by column.
+
+    Not ``p @ v``: a multi-threaded BLAS on a few busy cores makes that matrix-vector
+    product 10-30x slower than these three passes; column arithmetic does not depend on
+    the BLAS threading at all.
+    """
+    f = np.float32
+    out = p[:, 0] * f(v[0])
+    out += p[:, 1] * f(v[1])
+    out += p[:, 2] * f(v[2])
+    if add:
+        out += f(add)
+    return out
+
+
+def _table_coords(p: np.ndarray, origin: np.ndarray, basis: np.ndarray) -> np.ndarray:
+    """(N, 3) camera-frame float32 points -> (N, 3) float32 ``(u, v, h)``."""
+    shift = origin @ basis.T
+    out = np.empty((len(p), 3), np.float32)
+    for k in range(3):
+        out[:, k] = _dot3(p, basis[k], -float(shift[k]))
+    return out
+
+
+def cloud_points(depth: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Camera-frame points of the valid pixels, float32 (``mgbt.frame.depth_to_cloud``'s
+    points and pixels, to float32 rounding, in a third of its time).
+
+    Args:
+        depth: (H, W) metres; 0, negative, NaN or inf = no reading.
+        K: (3, 3) intrinsics with last row (0, 0, 1).
+
+    Returns:
+        ``points (M, 3) float32, pixels (M,) int64`` (flat ``row * W + col``, ascending).
+    """
+    h, w = depth.shape
+    z_img = np.asarray(depth, dtype=np.float32)
+    with np.errstate(invalid="ignore"):
+        pixels = np.flatnonzero(np.isfinite(z_img) & (z_img > 0))
+    z = z_img.ravel()[pixels]
+    ki = np.linalg.inv(K).astype(np.float32)
+    cols = np.arange(w, dtype=np.float32)
+    rows = np.arange(h, dtype=np.float32)
+    # Per-pixel ray factors on the image grid, gathered (no integer division per point).
+    ax = (cols * ki[0, 0] + ki[0, 2])[None, :] + (rows * ki[0, 1])[:, None]
+    ay = np.repeat(rows * ki[1, 1] + ki[1, 2], w)
+    pts = np.empty((len(pixels), 3), np.float32)
+    pts[:, 0] = ax.ravel()[pixels] * z
+    pts[:, 1] = ay[pixels] * z
+    pts[:, 2] = z
+    return pts, pixels.astype(np.int64, copy=False)
+
+
+def _invalid(reason: str, shape: tuple[int, int], K: np.ndarray, points: np.ndarray, pixels: np.ndarray) -> PlanningScene:
+    index_map = np.full(shape[0] * shape[1], -1, np.int32)
+    index_map[pixels] = np.arange(len(pixels), dtype=np.int32)
+    return PlanningScene(
+        valid=False,
+        reason=reason,
+        shape=shape,
+        K=K,
+        points=points,
+        pixels=pixels,
+        index_map=index_map.reshape(shape),
+    )
+
+
+def build_planning_scene(
+    source: "Frame | tuple[np.ndarray, np.ndarray]",
+    cfg: "Config",
+    plane: Plane | None = None,
+    grid_cell_m: float = GRID_CELL_M,
+) -> PlanningScene:
+    """Build the per-frame planning scene.
+
+    Args:
+        source: a :class:`~mgbt.frame.Frame`, or ``(depth (H, W) metres, K (3, 3))``
+            with 0 / NaN / inf meaning no reading.
+        cfg: the config; reads ``cfg.table``.
+        plane: use this table plane instead of fitting one (e.g. a calibrated table).
+        grid_cell_m: cell of the spatial index.
+
+    Returns:
+        A :class:`PlanningScene`; ``valid`` is False (with a reason) when the depth has
+        fewer than 3 readings or no plane can be fitted.
+    """
+    if isinstance(source, tuple):
+        depth, K = source
+    else:
+        depth, K = source.depth, source.K
+    depth = np.asarray(depth)
+    K = np.asarray(K, dtype=np.float64)
+    if depth.ndim != 2 or K.shape != (3, 3):
+        raise ValueError(f"depth must be (H, W) and K (3, 3), got {depth.shape} and {K.shape}")
+    shape = (int(depth.shape[0]), int(depth.shape[1]))
+    points, pixels = cloud_points(depth, K)
+    if len(points) < 3:
+        return _invalid("the depth image has no valid readings", shape, K, points, pixels)
+    t = cfg.table
+    if plane is None:
+        # RANSAC scores on at most sample_points points anyway; fitting on a strided
+        # subset of about that many (deterministic) also keeps the least-squares
+        # refinement and the random subsampling off the full cloud (70 -> 10 ms at 640x480),
+        # for the same plane to ~1e-7.
+        stride = max(1, -(-len(points) // max(int(t.sample_points), 3)))
+        try:
+            plane = fit_plane(points[::stride], t.ransac_distance_m, t.ransac_iterations, t.sample_points, t.seed)
+        except ValueError:
+            return _invalid("no table plane could be fitted to the depth", shape, K, points, pixels)
+    basis = plane.basis()
+    n = basis[2]
+    origin = -float(plane.offset) * n
+    # Heights of all points; table coordinates only of those above the table.
+    height = _dot3(points, n, float(plane.offset))
+    above = height > np.float32(t.above_table_m)
+    above_index = np.flatnonzero(above).astype(np.int64, copy=False)
+    uvh_above = _table_coords(points[above_index], origin, basis)
+    grid = GridIndex.build(uvh_above, above_index, grid_cell_m)
+    index_map = np.full(shape[0] * shape[1], -1, np.int32)
+    index_map[pixels] = np.arange(len(pixels), dtype=np.int32)
+    return PlanningScene(
+        valid=True,
+        reason="",
+        shape=shape,
+        K=K,
+        points=points,
+        pixels=pixels,
+        index_map=index_map.reshape(shape),
+        plane=plane,
+        origin=origin,
+        basis=basis,
+        height=height,
+        above=above,
+        above_index=above_index,
+        grid=grid,
+        above_table_m=float(t.above_table_m),
+    )
+
+
+def _box_in_table(scene: PlanningScene, box: Box3D) -> tuple[np.ndarray, np.ndarray]:
+    """Centre (3,) and rotation (3, 3) of ``box`` in table coordinates."""
+    c = (box.center - scene.origin) @ scene.basis.T
+    r = scene.basis @ box.rotation
+    return c, r
+
+
+def points_in_box(scene: PlanningScene, box: Box3D) -> np.ndarray:
+    """(K,) int64 scene indices of the above-table points inside ``box`` (unordered)."""
+    if scene.grid is None or scene.n_above == 0:
+        return np.zeros(0, np.int64)
+    sel = _grid_select(scene, box)
+    return scene.grid.index[sel]
+
+
+def _grid_select(scene: PlanningScene, box: Box3D) -> np.ndarray:
+    grid = scene.grid
+    assert grid is not None
+    c, r = _box_in_table(scene, box)
+    half = box.half
+    corners = c + (_SIGNS * half) @ r.T
+    # Padded a little: cells were assigned in float32.
+    lo, hi = corners.min(axis=0) - 1e-4, corners.max(axis=0) + 1e-4
+    cand = grid.candidates(lo[0], hi[0], lo[1], hi[1])
+    if len(cand) == 0:
+        return cand
+    q = grid.uvh[cand]
+    # Cheap height cut first (most candidates of a finger box fail it or none do).
+    hz = q[:, 2]
+    keep = (hz >= np.float32(lo[2])) & (hz <= np.float32(hi[2]))
+    cand, q = cand[keep], q[keep]
+    if len(cand) == 0:
+        return cand
+    loc = (q - c.astype(np.float32)) @ r.astype(np.float32)
+    h = half.astype(np.float32)
+    inside = (np.abs(loc[:, 0]) <= h[0]) & (np.abs(loc[:, 1]) <= h[1]) & (np.abs(loc[:, 2]) <= h[2])
+    return cand[inside]
+
+
+def count_points_in_boxes(scene: PlanningScene, boxes: Sequence[Box3D]) -> np.ndarray:
+    """The collision counter N(.): above-table points inside each box.
+
+    Table points (height <= ``above_table_m``) are not obstacles: fingers stop
+    ``rigid.table_clearance_m`` above the table, and counting sensor noise of the table
+    would make every low grasp collide.
+
+    Args:
+        scene: a valid planning scene (an invalid one counts 0 everywhere).
+        boxes: K camera-frame boxes.
+
+    Returns:
+        (K,) int64 counts, equal to a brute-force ``Box3D.contains`` over the
+        above-table points (float32 arithmetic; a point on a face may differ by rounding).
+    """
+    out = np.zeros(len(boxes), np.int64)
+    if scene.grid is None or scene.n_above == 0:
+        return out
+    for i, b in enumerate(boxes):
+        out[i] = len(_grid_select(scene, b))
+    return out

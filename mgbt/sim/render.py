@@ -1,0 +1,501 @@
+"""Render a :class:`~mgbt.sim.scene.Scene`: open3d raycasting for depth, instance ids, normals;
+Lambert shading with cast shadows for colour; a structured-light depth-noise model.
+
+open3d is imported here only (``mgbt --help`` stays fast). All geometry is in the base
+frame (table z = 0); the table itself is the analytic plane z = 0, not a mesh.
+
+Depth noise (``noise=True``), like a structured-light sensor (RealSense D4xx / Kinect-1 class):
+
+* Gaussian noise with ``sigma(z) = 0.0012 z^2 + 0.0004`` m, plus a smooth low-frequency
+  offset (a few tenths of a millimetre);
+* no reading where the projector (5 cm beside the camera) cannot see the point (the
+  shadow band beside every object), at depth discontinuities (a ragged 1-2 px band), on
+  surfaces seen at grazing angles, in a few random holes and scattered pixels;
+* quantisation to 1 mm.
+
+Instance ids: -1 table, object k -> k, towel j -> 1000 + j (:data:`TOWEL_ID0`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from mgbt.sim.scene import RigidObject, Scene, Towel
+from mgbt.sim.towel import DEFAULT_CELL_M, SupportFn, TowelSurface, build_towel
+
+TOWEL_ID0 = 1000
+PROJECTOR_BASELINE_M = 0.05
+
+
+def _o3d():
+    import open3d as o3d  # heavy: import on first use
+
+    return o3d
+
+
+# ----------------------------------------------------------------------------- meshes
+
+_BOX_V = np.array(
+    [[-1, -1, -1], [1, -1, -1], [1, 1, -1], [-1, 1, -1], [-1, -1, 1], [1, -1, 1], [1, 1, 1], [-1, 1, 1]], float
+) * 0.5
+_BOX_T = np.array(
+    [
+        [0, 2, 1], [0, 3, 2],  # bottom
+        [4, 5, 6], [4, 6, 7],  # top
+        [0, 1, 5], [0, 5, 4],
+        [1, 2, 6], [1, 6, 5],
+        [2, 3, 7], [2, 7, 6],
+        [3, 0, 4], [3, 4, 7],
+    ],
+    np.int32,
+)
+
+
+def object_mesh(obj: RigidObject, segments: int = 32) -> tuple[np.ndarray, np.ndarray]:
+    """(V, 3) float32 base-frame vertices and (T, 3) int32 triangles of a rigid object.
+
+    Boxes: 8 vertices. Cylinders (lying, axis = length axis): ``segments`` around, capped.
+    """
+    if obj.shape == "box":
+        local = _BOX_V * obj.size
+        tris = _BOX_T
+    else:
+        L, r = obj.size[0], 0.5 * obj.size[1]
+        a = np.linspace(0, 2 * math.pi, segments, endpoint=False)
+        ring = np.stack([np.cos(a) * r, np.sin(a) * r], 1)
+        left = np.concatenate([np.full((segments, 1), -L / 2), ring], 1)
+        right = np.concatenate([np.full((segments, 1), L / 2), ring], 1)
+        local = np.concatenate([left, right, [[-L / 2, 0, 0], [L / 2, 0, 0]]])
+        i = np.arange(segments)
+        j = (i + 1) % segments
+        side = np.concatenate([np.stack([i, j, j + segments], 1), np.stack([i, j + segments, i + segments], 1)])
+        cl = np.stack([np.full(segments, 2 * segments), j, i], 1)
+        cr = np.stack([np.full(segments, 2 * segments + 1), i + segments, j + segments], 1)
+        tris = np.concatenate([side, cl, cr]).astype(np.int32)
+    verts = obj.center + local @ obj.rotation.T
+    return verts.astype(np.float32), tris
+
+
+def _raycasting_scene(meshes: list[tuple[np.ndarray, np.ndarray]]):
+    o3d = _o3d()
+    sc = o3d.t.geometry.RaycastingScene()
+    ids = []
+    for v, t in meshes:
+        ids.append(
+            sc.add_triangles(
+                o3d.core.Tensor(np.ascontiguousarray(v, np.float32)),
+                o3d.core.Tensor(np.ascontiguousarray(t, np.uint32)),
+            )
+        )
+    return sc, ids
+
+
+def support_function(meshes: list[tuple[np.ndarray, np.ndarray]], instance_ids: list[int]) -> SupportFn:
+    """What lies beneath a base-frame xy: rays cast straight down onto ``meshes``."""
+    if not meshes:
+        def flat(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            return np.zeros(len(xy), np.float32), np.full(len(xy), -1, np.int64)
+
+        return flat
+    o3d = _o3d()
+    sc, gids = _raycasting_scene(meshes)
+    lut = np.full(max(gids) + 2, -1, np.int64)
+    for g, inst in zip(gids, instance_ids):
+        lut[g] = inst
+    top = 2.0
+
+    def fn(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        rays = np.zeros((len(xy), 6), np.float32)
+        rays[:, 0:2] = xy
+        rays[:, 2] = top
+        rays[:, 5] = -1.0
+        r = sc.cast_rays(o3d.core.Tensor(rays))
+        t = r["t_hit"].numpy()
+        g = r["geometry_ids"].numpy().astype(np.int64)
+        hit = np.isfinite(t)
+        h = np.where(hit, top - np.where(hit, t, 0.0), 0.0).astype(np.float32)
+        inst = np.where(hit, lut[np.clip(g, 0, len(lut) - 1)], -1)
+        return np.maximum(h, 0.0), inst
+
+    return fn
+
+
+@dataclass
+class SceneGeometry:
+    """Meshes of a scene (base frame) with their instance ids, and the towel surfaces."""
+
+    meshes: list[tuple[np.ndarray, np.ndarray]]
+    instance_ids: list[int]
+    towels: list[TowelSurface]
+
+
+def build_geometry(scene: Scene, cell: float = DEFAULT_CELL_M) -> SceneGeometry:
+    """Object meshes, then every towel draped in order over what lies beneath it."""
+    meshes = [object_mesh(o) for o in scene.objects]
+    ids = list(range(len(scene.objects)))
+    footprints = [o.footprint() for o in scene.objects]
+    surfaces: list[TowelSurface] = []
+    for j, towel in enumerate(scene.towels):
+        surf = build_towel(towel, support_function(meshes, ids), footprints, cell=cell)
+        surfaces.append(surf)
+        meshes.append((surf.vertices, surf.triangles))
+        ids.append(TOWEL_ID0 + j)
+    return SceneGeometry(meshes=meshes, instance_ids=ids, towels=surfaces)
+
+
+# ----------------------------------------------------------------------------- rendering
+
+
+@dataclass
+class RenderResult:
+    """What the camera sees.
+
+    Attributes:
+        depth_clean: (H, W) float32 camera z, metres, every pixel valid (no noise).
+        depth: (H, W) float32 metres with noise and NaN where there is no reading
+            (equals ``depth_clean`` without noise).
+        rgb: (H, W, 3) uint8 RGB.
+        instance_ids: (H, W) int32 (-1 table, k object, 1000 + j towel).
+        normals_base: (H, W, 3) float32 unit surface normals, base frame, facing the camera
+            (:attr:`normals` gives them in the camera frame).
+        R_base_camera: (3, 3) camera-to-base rotation.
+        geometry: the meshes and towel surfaces.
+    """
+
+    depth_clean: np.ndarray
+    depth: np.ndarray
+    rgb: np.ndarray
+    instance_ids: np.ndarray
+    normals_base: np.ndarray
+    R_base_camera: np.ndarray
+    geometry: SceneGeometry = field(repr=False)
+
+    @property
+    def normals(self) -> np.ndarray:
+        """(H, W, 3) float32 unit normals in the camera frame, facing the camera."""
+        return _rotate(self.normals_base, self.R_base_camera.T)
+
+
+def _lowfreq(rng: np.random.Generator, shape: tuple[int, int], cells: int = 8) -> np.ndarray:
+    """Smooth noise in about [-1, 1], (H, W) float32."""
+    H, W = shape
+    small = rng.standard_normal((cells, max(2, int(cells * W / H)))).astype(np.float32)
+    return cv2.resize(small, (W, H), interpolation=cv2.INTER_CUBIC) * 0.6
+
+
+def _window(cam, pts: np.ndarray, box: bool = False, pad: int = 3):
+    """Image window (a pair of slices) holding the projection of 3D points, or None.
+
+    With ``box``, ``pts`` are two opposite corners (min, max) of an axis-aligned 3D box.
+    """
+    if box:
+        lo, hi = pts[0], pts[1]
+        pts = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    uv, z = cam.project(np.asarray(pts, np.float64))
+    if np.any(z <= 0) or not np.all(np.isfinite(uv)):
+        return (slice(0, cam.height), slice(0, cam.width))
+    c0 = max(int(np.floor(uv[:, 0].min())) - pad, 0)
+    c1 = min(int(np.ceil(uv[:, 0].max())) + pad + 1, cam.width)
+    r0 = max(int(np.floor(uv[:, 1].min())) - pad, 0)
+    r1 = min(int(np.ceil(uv[:, 1].max())) + pad + 1, cam.height)
+    if c1 <= c0 or r1 <= r0:
+        return None
+    return (slice(r0, r1), slice(c0, c1))
+
+
+def _rotate(v: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """``v @ R.T`` for (..., 3) float32 arrays without BLAS (which oversubscribes threads here)."""
+    R = np.asarray(R, np.float32)
+    out = np.empty(v.shape, np.float32)
+    for i in range(3):
+        out[..., i] = v[..., 0] * R[i, 0] + v[..., 1] * R[i, 1] + v[..., 2] * R[i, 2]
+    return out
+
+
+def _upsample2(mask: np.ndarray, H: int, W: int) -> np.ndarray:
+    """A mask computed on every second pixel, back to (H, W) bool (nearest)."""
+    m = np.asarray(mask).astype(bool)
+    return np.repeat(np.repeat(m, 2, axis=0), 2, axis=1)[:H, :W]
+
+
+_NOISE_BANK: np.ndarray | None = None
+
+
+def _normal_field(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    """Standard-normal float32 noise of ``shape``, cut at a random offset from a fixed bank.
+
+    Much cheaper than drawing fresh normals for every pixel, and as deterministic: the
+    offset comes from ``rng``.
+    """
+    global _NOISE_BANK
+    n = int(np.prod(shape))
+    if _NOISE_BANK is None or _NOISE_BANK.size < 2 * n:
+        size = max(1 << 22, 2 * n)
+        _NOISE_BANK = np.random.default_rng(20240601).standard_normal(size, dtype=np.float32)
+    start = int(rng.integers(0, _NOISE_BANK.size - n))
+    return _NOISE_BANK[start : start + n].reshape(shape)
+
+
+_VIGNETTE: dict[tuple[int, int], np.ndarray] = {}
+
+
+def _vignette(H: int, W: int) -> np.ndarray:
+    v = _VIGNETTE.get((H, W))
+    if v is None:
+        xx, yy = np.meshgrid(np.linspace(-1, 1, W, dtype=np.float32), np.linspace(-1, 1, H, dtype=np.float32))
+        v = (1.0 - 0.06 * (xx * xx + yy * yy)).astype(np.float32)
+        _VIGNETTE[(H, W)] = v
+    return v
+
+
+@dataclass
+class _Hits:
+    """First hits of the camera rays, planar (3, H, W) float32 arrays for speed."""
+
+    o: np.ndarray  # (3,) camera position, base frame
+    D: np.ndarray  # (3, H, W) ray directions, base frame, camera z = 1
+    t: np.ndarray  # (H, W) depth (ray parameter)
+    N: np.ndarray  # (3, H, W) unit normals facing the camera, base frame
+    inst: np.ndarray  # (H, W) int32
+
+    def points(self, rows=slice(None), cols=slice(None)) -> np.ndarray:
+        """(3, h, w) base-frame hit points of a window (basic slices)."""
+        t = self.t[rows, cols]
+        return self.o[:, None, None] + t[None] * self.D[:, rows, cols]
+
+
+def render_scene(scene: Scene, rng: np.random.Generator, noise: bool = True, cell: float = DEFAULT_CELL_M) -> RenderResult:
+    """Raycast ``scene``; shade colour; add depth noise when ``noise``.
+
+    Args:
+        scene: the scene (base frame).
+        rng: generator for textures, image noise and depth noise (deterministic per state).
+        noise: apply the depth-noise model.
+        cell: towel grid spacing.
+    """
+    o3d = _o3d()
+    f32 = np.float32
+    cam = scene.camera
+    H, W = cam.height, cam.width
+    geo = build_geometry(scene, cell)
+    o = cam.position.astype(f32)
+    K = cam.K
+    y = ((np.arange(H) - K[1, 2]) / K[1, 1]).astype(f32)[:, None]
+    x = ((np.arange(W)[None, :] - K[0, 2] - K[0, 1] * y) / K[0, 0]).astype(f32)
+    R = cam.R_bc.astype(f32)
+    D = np.empty((3, H, W), f32)
+    for i in range(3):
+        D[i] = R[i, 0] * x + R[i, 1] * y + R[i, 2]
+    with np.errstate(divide="ignore"):
+        t_table = np.where(D[2] < -1e-9, -o[2] / D[2], np.inf).astype(f32)
+    inst = np.full((H, W), -1, np.int32)
+    N = np.zeros((3, H, W), f32)
+    N[2] = 1.0
+    t = t_table
+    sc = None
+    if geo.meshes:
+        rays = np.empty((H, W, 6), f32)
+        for i in range(3):
+            rays[..., i] = o[i]
+            rays[..., 3 + i] = D[i]
+        sc, gids = _raycasting_scene(geo.meshes)
+        r = sc.cast_rays(o3d.core.Tensor(rays))
+        th = r["t_hit"].numpy()
+        g = r["geometry_ids"].numpy()
+        hit = th < t_table  # inf (miss) compares False
+        lut = np.full(max(gids) + 2, -1, np.int32)
+        for gid, iid in zip(gids, geo.instance_ids):
+            lut[gid] = iid
+        inst = np.where(hit, lut[np.minimum(g, len(lut) - 1)], -1).astype(np.int32)
+        pn = r["primitive_normals"].numpy()  # zero for rays that miss
+        for i in range(3):
+            N[i] = np.where(hit, pn[..., i], N[i])
+        # normals face the camera
+        sign = np.where(N[0] * D[0] + N[1] * D[1] + N[2] * D[2] > 0, f32(-1.0), f32(1.0))
+        N *= sign
+        t = np.where(hit, th, t_table)
+    depth_clean = t.astype(f32)
+    hits = _Hits(o=o, D=D, t=depth_clean, N=N, inst=inst)
+
+    rgb = _shade(scene, geo, hits, sc, rng)
+    if noise:
+        depth = _depth_noise(hits, cam, sc, rng)
+    else:
+        depth = depth_clean.copy()
+    return RenderResult(
+        depth_clean=depth_clean,
+        depth=depth,
+        rgb=rgb,
+        instance_ids=inst,
+        normals_base=np.ascontiguousarray(np.moveaxis(N, 0, -1)),
+        R_base_camera=cam.R_bc.copy(),
+        geometry=geo,
+    )
+
+
+def _shade(scene: Scene, geo: SceneGeometry, hits: _Hits, sc, rng: np.random.Generator) -> np.ndarray:
+    o3d = _o3d()
+    f32 = np.float32
+    inst, N = hits.inst, hits.N
+    H, W = inst.shape
+    cam = scene.camera
+    tex = 1.0 + 0.04 * _lowfreq(rng, (H, W), 6)
+    if scene.table_pattern == "wood":
+        ang = rng.uniform(0, math.pi)
+        ca, sa = f32(math.cos(ang)), f32(math.sin(ang))
+        q = (hits.o[0] * ca + hits.o[1] * sa) + hits.t * (hits.D[0] * ca + hits.D[1] * sa)
+        warp = 4.0 * _lowfreq(rng, (H, W), 4)
+        tex += 0.07 * np.sin(q * f32(2 * math.pi / rng.uniform(0.006, 0.014)) + warp)
+    elif scene.table_pattern == "speckle":
+        tex += f32(0.06 * scene.pixel_noise) * _normal_field(rng, (H, W))
+    else:
+        tex += f32(0.01 * scene.pixel_noise) * _normal_field(rng, (H, W))
+    A = [tex * f32(c) for c in scene.table_color]  # albedo planes R, G, B
+
+    def paint(win, m, col):
+        for c in range(3):
+            A[c][win][m] = col[:, c]
+
+    # rigid objects: colour, label band or coloured ends, metal can rims
+    for k, obj in enumerate(scene.objects):
+        win = _window(cam, obj.corners3d())
+        if win is None:
+            continue
+        m = inst[win] == k
+        if not m.any():
+            continue
+        P = hits.points(*win)[:, m]  # (3, n)
+        rel = P - obj.center.astype(f32)[:, None]
+        x = (obj.rotation[:, 0].astype(f32) @ rel) / f32(obj.size[0])
+        col = np.empty((len(x), 3), f32)
+        col[:] = obj.color
+        if obj.pattern == "band":
+            col[np.abs(x - obj.pattern_pos) < 0.12] = obj.color2
+        elif obj.pattern == "ends":
+            col[np.abs(x) > 0.40] = obj.color2
+        if obj.shape == "cylinder":
+            col[np.abs(x) > 0.46] = (0.72, 0.72, 0.74)
+        paint(win, m, col)
+
+    # towels: terry-cloth grain, a woven band near the edges
+    for j, (towel, surf) in enumerate(zip(scene.towels, geo.towels)):
+        v = surf.vertices[surf.keep.ravel()]
+        if not len(v):
+            continue
+        win = _window(cam, np.concatenate([v.min(0, keepdims=True), v.max(0, keepdims=True)]), box=True)
+        if win is None:
+            continue
+        m = inst[win] == TOWEL_ID0 + j
+        if not m.any():
+            continue
+        c, s = math.cos(towel.yaw), math.sin(towel.yaw)
+        P = hits.points(*win)[:, m]
+        rx = P[0] - f32(towel.center[0])
+        ry = P[1] - f32(towel.center[1])
+        lx = rx * f32(c) + ry * f32(s)
+        ly = -rx * f32(s) + ry * f32(c)
+        grain = 1.0 + f32(0.07 * scene.pixel_noise) * _normal_field(rng, (len(lx),))
+        col = np.empty((len(lx), 3), f32)
+        col[:] = towel.color
+        if towel.border:
+            e = np.minimum(0.5 * towel.size[0] - np.abs(lx), 0.5 * towel.size[1] - np.abs(ly))
+            col[(e > 0.02) & (e < 0.035)] *= 0.85
+        paint(win, m, col * grain[:, None])
+
+    L = np.asarray(scene.light, np.float64)
+    L = (L / np.linalg.norm(L)).astype(f32)
+    lam = np.clip(N[0] * L[0] + N[1] * L[1] + N[2] * L[2], 0.0, 1.0)
+    if sc is not None:  # cast shadows, tested on every second pixel (rows and columns)
+        Ph = hits.points(slice(None, None, 2), slice(None, None, 2))
+        Nh = N[:, ::2, ::2]
+        rays = np.empty(Ph.shape[1:] + (6,), f32)
+        for i in range(3):
+            rays[..., i] = Ph[i] + f32(0.002) * Nh[i]
+            rays[..., 3 + i] = L[i]
+        shadow = _upsample2(sc.test_occlusions(o3d.core.Tensor(rays)).numpy(), H, W)
+    else:
+        shadow = np.zeros((H, W), bool)
+    light = 0.38 + 0.62 * lam * np.where(shadow, f32(0.2), f32(1.0))
+    exposure = f32(rng.uniform(0.85, 1.1) * 255.0)
+    gain = _vignette(H, W) * exposure
+    light *= gain
+    # a little specular highlight on the rigid objects (plastic, metal) only
+    obj_px = (inst >= 0) & (inst < TOWEL_ID0) & ~shadow
+    spec = None
+    if obj_px.any():
+        Dm = hits.D[:, obj_px]
+        view = -Dm / np.sqrt((Dm * Dm).sum(0))
+        hv = view + L[:, None]
+        hv /= np.sqrt((hv * hv).sum(0))
+        sp = np.clip((N[:, obj_px] * hv).sum(0), 0, 1)
+        s8 = sp * sp
+        s8 *= s8
+        s8 *= s8
+        sp = s8 * s8
+        sp *= sp  # ** 32
+        sp *= s8  # ** 40
+        spec = np.zeros((H, W), f32)
+        spec[obj_px] = 0.25 * sp
+        spec *= gain
+    sigma = f32(2.5 * scene.pixel_noise)
+    planes = []
+    for c in range(3):
+        img = A[c] * light
+        if spec is not None:
+            img += spec
+        img += _normal_field(rng, (H, W)) * sigma
+        planes.append(np.clip(img, 0, 255).astype(np.uint8))
+    rgb = cv2.merge(planes)
+    return cv2.GaussianBlur(rgb, (3, 3), 0.6)
+
+
+def _depth_noise(hits: _Hits, cam, sc, rng: np.random.Generator) -> np.ndarray:
+    o3d = _o3d()
+    f32 = np.float32
+    z = hits.t
+    H, W = z.shape
+    sigma = f32(0.0012) * z * z + f32(0.0004)
+    out = z + sigma * _normal_field(rng, (H, W))
+    out += f32(0.0003) * _lowfreq(rng, (H, W), 5)
+    drop = np.zeros((H, W), bool)
+    # projector shadow: the projector sits beside the camera and cannot light every point
+    if sc is not None:  # tested on every second pixel (rows and columns)
+        proj = (cam.position + cam.R_bc[:, 0] * PROJECTOR_BASELINE_M).astype(f32)
+        Ph = hits.points(slice(None, None, 2), slice(None, None, 2))
+        rays = np.empty(Ph.shape[1:] + (6,), f32)
+        for i in range(3):
+            rays[..., i] = proj[i]
+            rays[..., 3 + i] = Ph[i] - proj[i]
+        tfar = 1.0 - 0.004 / float(np.median(z[::4, ::4]))
+        drop |= _upsample2(sc.test_occlusions(o3d.core.Tensor(rays), 0.0, tfar).numpy(), H, W)
+    # depth discontinuities: ragged band
+    jump = np.zeros((H, W), bool)
+    dzx = np.abs(np.diff(z, axis=1)) > 0.008
+    dzy = np.abs(np.diff(z, axis=0)) > 0.008
+    jump[:, 1:] |= dzx
+    jump[:, :-1] |= dzx
+    jump[1:, :] |= dzy
+    jump[:-1, :] |= dzy
+    band = cv2.dilate(jump.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    u = rng.random((H, W), dtype=f32)
+    drop |= band & (u < 0.45)
+    drop |= jump & (u < 0.7)
+    # grazing angles: |cos| between the ray and the normal below 0.2
+    D, N = hits.D, hits.N
+    dot = np.abs(N[0] * D[0] + N[1] * D[1] + N[2] * D[2])
+    drop |= (dot * dot < f32(0.04) * (D[0] * D[0] + D[1] * D[1] + D[2] * D[2])) & (u < 0.6)
+    # holes and scattered pixels
+    mask = np.zeros((H, W), np.uint8)
+    for _ in range(int(rng.poisson(1.5))):
+        cx, cy = int(rng.integers(0, W)), int(rng.integers(0, H))
+        ax = (int(rng.integers(2, 8)), int(rng.integers(2, 8)))
+        cv2.ellipse(mask, (cx, cy), ax, float(rng.uniform(0, 180)), 0, 360, 1, -1)
+    drop |= mask.astype(bool)
+    drop |= rng.random((H, W), dtype=f32) < 0.001
+    out = np.round(out * f32(1000.0)) * f32(0.001)
+    out[drop] = np.nan
+    return out

@@ -1,0 +1,829 @@
+"""Scene descriptions for synthetic mixed tables: pure data, sampled from a seeded Generator.
+
+A :class:`Scene` says what lies on the table and where the camera is; nothing here renders.
+Everything is built in the **base (table) frame**: z up, the table top at z = 0, metres.
+Rigid objects rest on the table (never on each other); towels lie over whatever is beneath
+them (their surface is made in :mod:`mgbt.sim.towel`). The camera pose is ``T_base_camera``
+(OpenCV camera axes: x right, y down, z forward).
+
+Scene kinds (``Scene.kind``, reported per kind by the benchmark):
+
+``clear_rigid``    rigid objects well apart (>= 5 cm), sometimes a towel lying aside;
+``crowded_rigid``  clusters of objects side by side, touching or nearly (0-5 mm gaps), so that
+                   centre grasps collide, plus some free objects;
+``covered``        one or two towels draped over 1-3 objects, maybe visible objects aside;
+``towel_only``     one to three towels, no rigid object;
+``empty``          the bare table.
+
+The paper's hard case (white objects on a white table under a white towel, only depth tells them
+apart) is drawn in ``hard_case_fraction`` of the frames, whatever the kind.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+KINDS: tuple[str, ...] = ("clear_rigid", "crowded_rigid", "covered", "towel_only", "empty")
+DEFAULT_KIND_WEIGHTS: dict[str, float] = {
+    "clear_rigid": 0.30,
+    "crowded_rigid": 0.25,
+    "covered": 0.30,
+    "towel_only": 0.10,
+    "empty": 0.05,
+}
+#: Rigid classes and their shapes (DESIGN §4); class ids come from the config's class list.
+RIGID_SHAPES: dict[str, str] = {"toothpaste": "box", "box": "box", "can": "cylinder"}
+#: Class an object of each shape gets when it is covered (visible share below the threshold).
+COVERED_CLASS: dict[str, str] = {"box": "covered_rectangle", "cylinder": "covered_cylinder"}
+
+
+# ----------------------------------------------------------------------------- records
+
+
+def rot_z(yaw: float) -> np.ndarray:
+    """(3, 3) rotation by ``yaw`` radians about the base z axis."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@dataclass
+class Camera:
+    """Pinhole camera: intrinsics, image size and pose in the base frame.
+
+    Attributes:
+        K: (3, 3) intrinsics; pixel (col, row) has its centre at (u, v) = (col, row).
+        T_base_camera: (4, 4) camera-to-base transform (columns: camera x, y, z axes, position).
+        width, height: image size in pixels.
+    """
+
+    K: np.ndarray
+    T_base_camera: np.ndarray
+    width: int
+    height: int
+
+    @property
+    def R_bc(self) -> np.ndarray:
+        return self.T_base_camera[:3, :3]
+
+    @property
+    def position(self) -> np.ndarray:
+        return self.T_base_camera[:3, 3]
+
+    def to_camera(self, p_base: np.ndarray) -> np.ndarray:
+        """(..., 3) base-frame points -> camera frame."""
+        return (np.asarray(p_base, dtype=np.float64) - self.position) @ self.R_bc
+
+    def project(self, p_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(..., 3) base points -> ((..., 2) pixel coordinates, (...,) camera depth z)."""
+        pc = self.to_camera(p_base)
+        z = pc[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = self.K[0, 0] * pc[..., 0] / z + self.K[0, 1] * pc[..., 1] / z + self.K[0, 2]
+            v = self.K[1, 1] * pc[..., 1] / z + self.K[1, 2]
+        return np.stack([u, v], axis=-1), z
+
+    def pixel_rays_camera(self) -> np.ndarray:
+        """(H, W, 3) float32 camera-frame ray directions ``(x, y, 1)`` of every pixel centre."""
+        K = self.K
+        u = np.arange(self.width, dtype=np.float64)
+        v = np.arange(self.height, dtype=np.float64)
+        y = (v - K[1, 2]) / K[1, 1]
+        x = (u[None, :] - K[0, 2] - K[0, 1] * y[:, None]) / K[0, 0]
+        d = np.empty((self.height, self.width, 3), np.float32)
+        d[..., 0] = x
+        d[..., 1] = y[:, None]
+        d[..., 2] = 1.0
+        return d
+
+    def pixel_rays(self) -> np.ndarray:
+        """(H, W, 3) float64 base-frame ray directions with unit camera z (t = depth)."""
+        d = self.pixel_rays_camera().astype(np.float64)
+        R = self.R_bc
+        return np.stack([d[..., 0] * R[i, 0] + d[..., 1] * R[i, 1] + d[..., 2] * R[i, 2] for i in range(3)], axis=-1)
+
+    def table_hit(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Base-frame points where the rays of pixels (u, v) meet the table z = 0. (N, 3)."""
+        K = self.K
+        y = (np.asarray(v, float) - K[1, 2]) / K[1, 1]
+        x = (np.asarray(u, float) - K[0, 2] - K[0, 1] * y) / K[0, 0]
+        d = np.stack([x, y, np.ones_like(x)], axis=-1) @ self.R_bc.T
+        t = -self.position[2] / d[..., 2]
+        return self.position + t[..., None] * d
+
+    def to_json(self) -> dict:
+        return {
+            "K": self.K.tolist(),
+            "T_base_camera": self.T_base_camera.tolist(),
+            "width": int(self.width),
+            "height": int(self.height),
+        }
+
+
+@dataclass
+class RigidObject:
+    """A rigid object resting on the table (base frame).
+
+    ``rotation`` columns are the length, width and height axes; ``size`` the full extents
+    ``[length, width, height]``. A cylinder (can) lies on its side: length = axis length,
+    width = height = diameter, axis = the length axis.
+    """
+
+    cls: str
+    shape: str  # "box" | "cylinder"
+    center: np.ndarray  # (3,)
+    rotation: np.ndarray  # (3, 3)
+    size: np.ndarray  # (3,)
+    color: tuple[float, float, float]
+    color2: tuple[float, float, float]  # label / band colour
+    pattern: str = "plain"  # plain | band | ends (texture drawn by the renderer)
+    pattern_pos: float = 0.0  # band centre along the length axis, fraction of the length in [-0.5, 0.5]
+
+    @property
+    def yaw(self) -> float:
+        return math.atan2(self.rotation[1, 0], self.rotation[0, 0])
+
+    def footprint(self) -> np.ndarray:
+        """(4, 2) base-frame xy corners of the footprint (counter-clockwise)."""
+        hl, hw = 0.5 * self.size[0], 0.5 * self.size[1]
+        local = np.array([[-hl, -hw], [hl, -hw], [hl, hw], [-hl, hw]])
+        return self.center[:2] + local @ self.rotation[:2, :2].T
+
+    def corners3d(self) -> np.ndarray:
+        """(8, 3) corners of the bounding box (bottom four, then top four), base frame."""
+        hl, hw, hh = 0.5 * self.size
+        sx = np.array([-1, 1, 1, -1, -1, 1, 1, -1]) * hl
+        sy = np.array([-1, -1, 1, 1, -1, -1, 1, 1]) * hw
+        sz = np.array([-1, -1, -1, -1, 1, 1, 1, 1]) * hh
+        return self.center + np.stack([sx, sy, sz], axis=1) @ self.rotation.T
+
+
+@dataclass
+class Wrinkle:
+    """One ridge of a towel, in towel-local coordinates (metres).
+
+    The crest runs through ``center`` along ``angle`` for ``length``; it bends sideways by
+    ``bend`` at its ends (a parabola); the cross-section is a Gaussian of height ``height``
+    and standard deviation ``sigma`` (full width at half height = 2.355 sigma).
+    """
+
+    center: tuple[float, float]
+    angle: float
+    length: float
+    height: float
+    sigma: float
+    bend: float = 0.0
+
+
+@dataclass
+class Towel:
+    """A towel lying on the table or over objects.
+
+    ``center`` is the base-frame xy of the towel's middle, ``yaw`` the direction of its
+    length; ``size`` = (length, width) of the flat cloth. The surface is made by
+    :func:`mgbt.sim.towel.build_towel` from these parameters and what lies beneath.
+    """
+
+    center: tuple[float, float]
+    yaw: float
+    size: tuple[float, float]
+    thickness: float
+    color: tuple[float, float, float]
+    wrinkles: list[Wrinkle] = field(default_factory=list)
+    slope: float = 0.9  # how steeply the cloth falls from a covered object (rise / run)
+    smooth: float = 0.006  # Gaussian rounding of the drape (metres)
+    fold: tuple[float, float, float] | None = None  # fold line (nx, ny, offset) in local coords: n.p > offset folds over
+    edge_coeffs: tuple[float, ...] = ()  # edge waviness: amplitudes (metres) of sinusoids along the edges
+    edge_phase: tuple[float, ...] = ()
+    undulation: tuple[tuple[float, float, float, float], ...] = ()  # (amplitude, kx, ky, phase) low-frequency swell
+    border: bool = True  # a woven band near the edges (texture only)
+
+    def rect_corners(self) -> np.ndarray:
+        """(4, 2) base-frame xy corners of the flat towel rectangle."""
+        hl, hw = 0.5 * self.size[0], 0.5 * self.size[1]
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        local = np.array([[-hl, -hw], [hl, -hw], [hl, hw], [-hl, hw]])
+        R = np.array([[c, -s], [s, c]])
+        return np.asarray(self.center) + local @ R.T
+
+
+@dataclass
+class Scene:
+    """Everything the renderer needs, as plain data (base frame).
+
+    Attributes:
+        kind: one of :data:`KINDS` (or a fixture's own name).
+        seed: the seeds the scene was drawn from (``[seed, index]`` for data sets).
+        camera: the :class:`Camera`.
+        objects: rigid objects; index k is instance id k.
+        towels: towels in lying order (later ones lie over earlier ones); index j is instance id 1000 + j.
+        table_color: RGB in [0, 1].
+        table_pattern: ``plain`` | ``wood`` | ``speckle``.
+        light: (3,) unit vector toward the light, base frame.
+        hard_case: white objects on a white table under a white towel.
+        pixel_noise: scale of the per-pixel colour noise (texture grain, sensor noise);
+            the committed fixtures use less, so that they compress well.
+    """
+
+    kind: str
+    seed: list[int]
+    camera: Camera
+    objects: list[RigidObject] = field(default_factory=list)
+    towels: list[Towel] = field(default_factory=list)
+    table_color: tuple[float, float, float] = (0.55, 0.42, 0.30)
+    table_pattern: str = "wood"
+    light: np.ndarray = field(default_factory=lambda: np.array([0.3, 0.2, 0.93]))
+    hard_case: bool = False
+    pixel_noise: float = 1.0
+
+
+# ----------------------------------------------------------------------------- parameters
+
+
+@dataclass(frozen=True)
+class SceneParams:
+    """What :func:`sample_scene` draws from (the ``sim`` config section feeds it)."""
+
+    width: int = 640
+    height: int = 480
+    focal_px: float = 600.0
+    focal_jitter: float = 0.03  # relative
+    camera_height_m: tuple[float, float] = (0.6, 0.8)
+    tilt_deg: tuple[float, float] = (0.0, 25.0)
+    kind_weights: tuple[tuple[str, float], ...] = tuple(DEFAULT_KIND_WEIGHTS.items())
+    hard_case_fraction: float = 0.15
+    max_objects: int = 7
+
+
+def camera_from_pose(
+    width: int,
+    height: int,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    height_m: float,
+    tilt_deg: float,
+    azimuth_rad: float,
+    look_at: Sequence[float] = (0.0, 0.0),
+) -> Camera:
+    """A camera ``height_m`` above the table, tilted ``tilt_deg`` from straight down.
+
+    The optical axis meets the table at ``look_at`` (base xy); the camera leans toward the
+    azimuth ``azimuth_rad`` (its image top points that way on the table).
+    """
+    t = math.radians(tilt_deg)
+    g = np.array([math.cos(azimuth_rad), math.sin(azimuth_rad), 0.0])
+    f = np.array([math.sin(t) * g[0], math.sin(t) * g[1], -math.cos(t)])
+    up = g - (g @ f) * f
+    y = -up / np.linalg.norm(up)
+    x = np.cross(y, f)
+    R = np.stack([x, y, f], axis=1)
+    pos = np.array([look_at[0], look_at[1], 0.0]) - f * (height_m / math.cos(t))
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = pos
+    K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+    return Camera(K=K, T_base_camera=T, width=int(width), height=int(height))
+
+
+def sample_camera(rng: np.random.Generator, p: SceneParams) -> Camera:
+    fx = p.focal_px * (1.0 + rng.uniform(-p.focal_jitter, p.focal_jitter))
+    fy = fx * (1.0 + rng.uniform(-0.004, 0.004))
+    cx = (p.width - 1) / 2.0 + rng.uniform(-4.0, 4.0)
+    cy = (p.height - 1) / 2.0 + rng.uniform(-4.0, 4.0)
+    return camera_from_pose(
+        p.width,
+        p.height,
+        fx,
+        fy,
+        cx,
+        cy,
+        height_m=rng.uniform(*p.camera_height_m),
+        tilt_deg=rng.uniform(*p.tilt_deg),
+        azimuth_rad=rng.uniform(0.0, 2.0 * math.pi),
+        look_at=rng.uniform(-0.02, 0.02, size=2),
+    )
+
+
+# ----------------------------------------------------------------------------- colours
+
+_OBJECT_COLOURS = [
+    (0.80, 0.10, 0.10),
+    (0.10, 0.35, 0.80),
+    (0.95, 0.75, 0.10),
+    (0.15, 0.60, 0.25),
+    (0.95, 0.45, 0.05),
+    (0.55, 0.20, 0.65),
+    (0.10, 0.10, 0.12),
+    (0.92, 0.92, 0.90),
+    (0.20, 0.70, 0.75),
+    (0.85, 0.30, 0.55),
+]
+_TOWEL_COLOURS = [
+    (0.93, 0.93, 0.91),
+    (0.35, 0.50, 0.80),
+    (0.75, 0.75, 0.78),
+    (0.90, 0.80, 0.65),
+    (0.90, 0.60, 0.65),
+    (0.45, 0.70, 0.50),
+    (0.95, 0.85, 0.35),
+    (0.55, 0.35, 0.30),
+]
+_TABLES = [
+    ((0.55, 0.40, 0.27), "wood"),
+    ((0.70, 0.55, 0.38), "wood"),
+    ((0.45, 0.45, 0.47), "speckle"),
+    ((0.25, 0.26, 0.28), "speckle"),
+    ((0.80, 0.80, 0.78), "plain"),
+    ((0.30, 0.40, 0.33), "plain"),
+]
+WHITE = (0.93, 0.93, 0.92)
+
+
+def _jitter(rng: np.random.Generator, c: Sequence[float], amount: float = 0.05) -> tuple[float, float, float]:
+    return tuple(float(np.clip(v + rng.uniform(-amount, amount), 0.0, 1.0)) for v in c)  # type: ignore[return-value]
+
+
+def _white(rng: np.random.Generator) -> tuple[float, float, float]:
+    b = rng.uniform(0.86, 0.96)
+    return tuple(float(np.clip(b + rng.uniform(-0.015, 0.015), 0, 1)) for _ in range(3))  # type: ignore[return-value]
+
+
+# ----------------------------------------------------------------------------- objects
+
+
+def make_object(
+    cls: str,
+    xy: Sequence[float],
+    yaw: float,
+    size: Sequence[float],
+    color: Sequence[float] = (0.8, 0.1, 0.1),
+    color2: Sequence[float] = (0.95, 0.95, 0.95),
+    pattern: str = "plain",
+    pattern_pos: float = 0.0,
+) -> RigidObject:
+    """A rigid object of class ``cls`` resting on the table at base ``xy`` with ``yaw`` (radians).
+
+    ``size`` is (length, width, height) for boxes and (length, diameter) or
+    (length, diameter, diameter) for cans.
+    """
+    shape = RIGID_SHAPES.get(cls, "box")
+    s = [float(v) for v in size]
+    if shape == "cylinder":
+        s = [s[0], s[1], s[1]]
+    if len(s) != 3:
+        raise ValueError(f"size of a {cls} needs 3 values, got {size}")
+    if s[1] > s[0]:
+        raise ValueError(f"{cls}: width {s[1]} exceeds length {s[0]}")
+    return RigidObject(
+        cls=cls,
+        shape=shape,
+        center=np.array([xy[0], xy[1], s[2] / 2.0]),
+        rotation=rot_z(yaw),
+        size=np.array(s),
+        color=tuple(float(c) for c in color),  # type: ignore[arg-type]
+        color2=tuple(float(c) for c in color2),  # type: ignore[arg-type]
+        pattern=pattern,
+        pattern_pos=pattern_pos,
+    )
+
+
+def sample_size(rng: np.random.Generator, cls: str) -> list[float]:
+    """Realistic (length, width, height) for a class, metres."""
+    if cls == "toothpaste":
+        return [rng.uniform(0.175, 0.20), rng.uniform(0.040, 0.050), rng.uniform(0.030, 0.040)]
+    if cls == "box":
+        length = rng.uniform(0.06, 0.11)
+        width = min(rng.uniform(0.04, 0.07), length * 0.95)
+        return [length, width, rng.uniform(0.03, 0.06)]
+    if cls == "can":
+        return [rng.uniform(0.09, 0.12), rng.uniform(0.055, 0.066)]
+    raise ValueError(f"unknown rigid class {cls!r}")
+
+
+def _sample_class(rng: np.random.Generator) -> str:
+    return str(rng.choice(["toothpaste", "box", "can"], p=[0.3, 0.4, 0.3]))
+
+
+def _object_look(rng: np.random.Generator, cls: str, hard: bool) -> dict:
+    if hard:
+        return {"color": _white(rng), "color2": _white(rng), "pattern": "plain"}
+    c1 = _jitter(rng, _OBJECT_COLOURS[rng.integers(len(_OBJECT_COLOURS))])
+    c2 = _jitter(rng, _OBJECT_COLOURS[rng.integers(len(_OBJECT_COLOURS))])
+    if cls == "toothpaste":
+        pattern = "ends" if rng.random() < 0.5 else "band"
+    elif cls == "can":
+        pattern = "band"
+    else:
+        pattern = str(rng.choice(["plain", "band"]))
+    return {"color": c1, "color2": c2, "pattern": pattern, "pattern_pos": float(rng.uniform(-0.2, 0.2))}
+
+
+def _random_object(rng: np.random.Generator, xy: Sequence[float], yaw: float, hard: bool, cls: str | None = None) -> RigidObject:
+    cls = cls or _sample_class(rng)
+    return make_object(cls, xy, yaw, sample_size(rng, cls), **_object_look(rng, cls, hard))
+
+
+# ----------------------------------------------------------------------------- 2D geometry
+
+
+def _sat_overlap(a: np.ndarray, b: np.ndarray) -> bool:
+    """Do two convex polygons (k, 2) overlap (separating-axis test)?"""
+    for poly in (a, b):
+        edges = np.roll(poly, -1, axis=0) - poly
+        normals = np.stack([-edges[:, 1], edges[:, 0]], axis=1)
+        pa = a @ normals.T
+        pb = b @ normals.T
+        if np.any((pa.max(0) < pb.min(0)) | (pb.max(0) < pa.min(0))):
+            return False
+    return True
+
+
+def _seg_point_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distances of points p (n, 2) to the segments a[i]-b[i] (m, 2). -> (n, m)."""
+    ab = b - a
+    ap = p[:, None, :] - a[None]
+    t = np.clip((ap * ab[None]).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-18)[None], 0.0, 1.0)
+    q = a[None] + t[..., None] * ab[None]
+    return np.linalg.norm(p[:, None, :] - q, axis=-1)
+
+
+def polygon_gap(a: np.ndarray, b: np.ndarray) -> float:
+    """Distance between two convex polygons; negative (-1) when they overlap."""
+    if _sat_overlap(a, b):
+        return -1.0
+    da = _seg_point_dist(a, b, np.roll(b, -1, axis=0)).min()
+    db = _seg_point_dist(b, a, np.roll(a, -1, axis=0)).min()
+    return float(min(da, db))
+
+
+def _point_in_convex(p: np.ndarray, poly: np.ndarray) -> bool:
+    e = np.roll(poly, -1, axis=0) - poly
+    r = p[None] - poly
+    cross = e[:, 0] * r[:, 1] - e[:, 1] * r[:, 0]
+    return bool(np.all(cross >= 0) or np.all(cross <= 0))
+
+
+# ----------------------------------------------------------------------------- sampling
+
+
+class _Layout:
+    """Rejection sampler for positions on the part of the table the camera sees."""
+
+    def __init__(self, rng: np.random.Generator, camera: Camera, margin_px: float = 24.0) -> None:
+        self.rng = rng
+        self.camera = camera
+        m = margin_px
+        W, H = camera.width, camera.height
+        u = np.array([m, W - 1 - m, W - 1 - m, m])
+        v = np.array([m, m, H - 1 - m, H - 1 - m])
+        self.quad = camera.table_hit(u, v)[:, :2]
+        self.lo = self.quad.min(0)
+        self.hi = self.quad.max(0)
+        self.objects: list[RigidObject] = []
+        self.keepout: list[np.ndarray] = []  # polygons (towels) objects must stay clear of
+
+    def sample_xy(self) -> np.ndarray:
+        for _ in range(200):
+            p = self.rng.uniform(self.lo, self.hi)
+            if _point_in_convex(p, self.quad):
+                return p
+        return 0.5 * (self.lo + self.hi)
+
+    def in_view(self, obj: RigidObject, margin_px: float = 6.0, whole: bool = True) -> bool:
+        pts = obj.corners3d() if whole else obj.center[None]
+        uv, z = self.camera.project(pts)
+        W, H = self.camera.width, self.camera.height
+        return bool(
+            np.all(z > 0.05)
+            and np.all(uv[:, 0] >= margin_px)
+            and np.all(uv[:, 0] <= W - 1 - margin_px)
+            and np.all(uv[:, 1] >= margin_px)
+            and np.all(uv[:, 1] <= H - 1 - margin_px)
+        )
+
+    def fits(self, obj: RigidObject, min_gap: float, whole: bool = True, ignore: Sequence[int] = ()) -> bool:
+        if not self.in_view(obj, whole=whole):
+            return False
+        fp = obj.footprint()
+        for i, other in enumerate(self.objects):
+            if i in ignore:
+                continue
+            if polygon_gap(fp, other.footprint()) < min_gap:
+                return False
+        for poly in self.keepout:
+            if polygon_gap(fp, poly) < 0.01:
+                return False
+        return True
+
+    def add(self, obj: RigidObject) -> int:
+        self.objects.append(obj)
+        return len(self.objects) - 1
+
+
+def _place_free(layout: _Layout, hard: bool, min_gap: float, whole: bool = True, tries: int = 40) -> int | None:
+    rng = layout.rng
+    for _ in range(tries):
+        obj = _random_object(rng, layout.sample_xy(), rng.uniform(0, math.pi), hard)
+        if layout.fits(obj, min_gap, whole=whole):
+            return layout.add(obj)
+    return None
+
+
+def _place_cluster(layout: _Layout, hard: bool, n: int) -> list[int]:
+    """An anchor object and up to ``n - 1`` neighbours side by side (gaps 0-5 mm)."""
+    rng = layout.rng
+    placed: list[int] = []
+    for _ in range(30):
+        anchor = _random_object(rng, layout.sample_xy(), rng.uniform(0, math.pi), hard)
+        if layout.fits(anchor, 0.03):
+            placed.append(layout.add(anchor))
+            break
+    if not placed:
+        return placed
+    members = [layout.objects[placed[0]]]
+    for _ in range(n - 1):
+        ok = False
+        for _ in range(25):
+            base = members[int(rng.integers(len(members)))]
+            cls = _sample_class(rng)
+            size = sample_size(rng, cls)
+            yaw_b = base.yaw
+            arrangement = rng.random()
+            gap = rng.uniform(0.0005, 0.005)
+            u = base.rotation[:2, 0]
+            v = base.rotation[:2, 1]
+            if arrangement < 0.75:  # side by side, parallel
+                yaw = yaw_b + rng.uniform(-0.03, 0.03)
+                wd = base.size[1] / 2 + (size[1] if RIGID_SHAPES[cls] == "box" else size[1]) / 2 + gap
+                side = rng.choice([-1.0, 1.0])
+                shift = rng.uniform(-0.25, 0.25) * base.size[0]
+                xy = base.center[:2] + side * wd * v + shift * u
+            else:  # end to end or T: perpendicular at an end
+                yaw = yaw_b + math.pi / 2 + rng.uniform(-0.05, 0.05)
+                wd = base.size[0] / 2 + size[1] / 2 + gap
+                side = rng.choice([-1.0, 1.0])
+                xy = base.center[:2] + side * wd * u + rng.uniform(-0.3, 0.3) * base.size[1] * v
+            obj = make_object(cls, xy, yaw, size, **_object_look(rng, cls, hard))
+            if layout.fits(obj, 0.0004):
+                placed.append(layout.add(obj))
+                members.append(obj)
+                ok = True
+                break
+        if not ok:
+            break
+    return placed
+
+
+def _towel_look(rng: np.random.Generator, hard: bool) -> tuple[float, float, float]:
+    if hard:
+        return _white(rng)
+    if rng.random() < 0.3:
+        return _white(rng)
+    return _jitter(rng, _TOWEL_COLOURS[rng.integers(len(_TOWEL_COLOURS))], 0.04)
+
+
+def sample_wrinkles(rng: np.random.Generator, size: tuple[float, float], n: int | None = None) -> list[Wrinkle]:
+    """Random ridges over a towel of ``size``: 1-3 cm high, a few cm wide."""
+    n = int(rng.integers(3, 7)) if n is None else n
+    out = []
+    hl, hw = 0.5 * size[0], 0.5 * size[1]
+    for _ in range(n):
+        c = (float(rng.uniform(-0.65, 0.65) * hl), float(rng.uniform(-0.65, 0.65) * hw))
+        length = float(rng.uniform(0.08, 0.24))
+        out.append(
+            Wrinkle(
+                center=c,
+                angle=float(rng.uniform(0, math.pi)),
+                length=length,
+                height=float(rng.uniform(0.010, 0.030)),
+                sigma=float(rng.uniform(0.006, 0.013)),
+                bend=float(rng.uniform(-0.25, 0.25) * length),
+            )
+        )
+    return out
+
+
+def make_towel(
+    rng: np.random.Generator,
+    center: Sequence[float],
+    yaw: float,
+    size: tuple[float, float],
+    color: tuple[float, float, float],
+    wrinkles: list[Wrinkle] | None = None,
+    fold: bool | None = None,
+) -> Towel:
+    """A towel with random thickness, drape, edge waviness, swell and (maybe) a folded corner."""
+    hl, hw = 0.5 * size[0], 0.5 * size[1]
+    fold_line = None
+    if fold if fold is not None else rng.random() < 0.35:
+        # cut one corner off along a line; the cut part lies folded back over the towel
+        cx_, cy_ = rng.choice([-1.0, 1.0]), rng.choice([-1.0, 1.0])
+        a = rng.uniform(0.25, 0.75) * math.pi / 2
+        n = np.array([cx_ * math.cos(a), cy_ * math.sin(a)])
+        corner = np.array([cx_ * hl, cy_ * hw])
+        depth = rng.uniform(0.05, 0.11)
+        fold_line = (float(n[0]), float(n[1]), float(n @ corner - depth))
+    k = 4
+    return Towel(
+        center=(float(center[0]), float(center[1])),
+        yaw=float(yaw),
+        size=(float(size[0]), float(size[1])),
+        thickness=float(rng.uniform(0.003, 0.006)),
+        color=color,
+        wrinkles=sample_wrinkles(rng, size) if wrinkles is None else wrinkles,
+        slope=float(rng.uniform(0.6, 1.3)),
+        smooth=float(rng.uniform(0.004, 0.009)),
+        fold=fold_line,
+        edge_coeffs=tuple(float(x) for x in rng.uniform(0.0, 0.003, size=k)),
+        edge_phase=tuple(float(x) for x in rng.uniform(0, 2 * math.pi, size=k)),
+        undulation=tuple(
+            (float(rng.uniform(0.0005, 0.002)), float(kx), float(ky), float(ph))
+            for kx, ky, ph in zip(
+                rng.uniform(-40, 40, size=3), rng.uniform(-40, 40, size=3), rng.uniform(0, 2 * math.pi, size=3)
+            )
+        ),
+        border=bool(rng.random() < 0.6),
+    )
+
+
+def _towel_size(rng: np.random.Generator) -> tuple[float, float]:
+    a = rng.uniform(0.25, 0.40)
+    b = float(np.clip(a * rng.uniform(0.75, 1.0), 0.25, 0.40))
+    return (float(max(a, b)), float(min(a, b)))
+
+
+def _towel_in_view(layout: _Layout, towel: Towel, frac: float = 0.6) -> bool:
+    """At least ``frac`` of a grid over the towel projects into the image."""
+    g = np.linspace(-0.5, 0.5, 5)
+    X, Y = np.meshgrid(g * towel.size[0], g * towel.size[1])
+    c, s = math.cos(towel.yaw), math.sin(towel.yaw)
+    pts = np.stack(
+        [towel.center[0] + c * X - s * Y, towel.center[1] + s * X + c * Y, np.zeros_like(X)], axis=-1
+    ).reshape(-1, 3)
+    uv, _ = layout.camera.project(pts)
+    W, H = layout.camera.width, layout.camera.height
+    ok = (uv[:, 0] >= 0) & (uv[:, 0] < W) & (uv[:, 1] >= 0) & (uv[:, 1] < H)
+    return bool(ok.mean() >= frac)
+
+
+def _towel_aside(layout: _Layout, rng: np.random.Generator, hard: bool, tries: int = 30) -> Towel | None:
+    """A towel that does not touch any object (>= 1 cm clear)."""
+    for _ in range(tries):
+        size = _towel_size(rng)
+        t = make_towel(rng, layout.sample_xy(), rng.uniform(0, math.pi), size, _towel_look(rng, hard))
+        poly = t.rect_corners()
+        if not _towel_in_view(layout, t, 0.5):
+            continue
+        if all(polygon_gap(poly, o.footprint()) > 0.015 for o in layout.objects):
+            return t
+    return None
+
+
+def _towel_over(layout: _Layout, rng: np.random.Generator, hard: bool, targets: list[int], partial: bool) -> Towel | None:
+    """A towel laid over the objects ``targets`` (fully, with >= 3 cm margin, unless ``partial``)."""
+    pts = np.concatenate([layout.objects[i].footprint() for i in targets])
+    centroid = pts.mean(0)
+    for _ in range(40):
+        size = _towel_size(rng)
+        yaw = rng.uniform(0, math.pi)
+        shift = rng.uniform(-0.04, 0.04, size=2)
+        if partial:
+            # slide the towel so that one target sticks out past an edge
+            d = rng.uniform(0, 2 * math.pi)
+            shift = np.array([math.cos(d), math.sin(d)]) * rng.uniform(0.12, 0.18)
+        t = make_towel(rng, centroid + shift, yaw, size, _towel_look(rng, hard))
+        c, s = math.cos(yaw), math.sin(yaw)
+        local = (pts - np.asarray(t.center)) @ np.array([[c, -s], [s, c]])
+        inside = (np.abs(local[:, 0]) <= size[0] / 2 - 0.03) & (np.abs(local[:, 1]) <= size[1] / 2 - 0.03)
+        if not partial and not inside.all():
+            continue
+        if partial and (inside.all() or not inside.any()):
+            continue
+        if t.fold is not None:  # keep the folded corner off the covered objects
+            n = np.array(t.fold[:2])
+            if np.any(local @ n > t.fold[2] - 0.12):
+                t.fold = None
+        if not _towel_in_view(layout, t, 0.6):
+            continue
+        return t
+    return None
+
+
+def sample_scene(
+    rng: np.random.Generator,
+    params: SceneParams | None = None,
+    kind: str | None = None,
+    seed: Sequence[int] = (),
+) -> Scene:
+    """Draw one scene.
+
+    Args:
+        rng: the frame's own generator (the same generator state gives the same scene).
+        params: what to draw from; defaults to :class:`SceneParams`.
+        kind: force a kind; default: drawn with ``params.kind_weights``.
+        seed: recorded in ``Scene.seed``.
+
+    Returns:
+        A :class:`Scene` in the base frame.
+    """
+    p = params or SceneParams()
+    if kind is None:
+        names = [k for k, w in p.kind_weights if w > 0]
+        w = np.array([w for _, w in p.kind_weights if w > 0], dtype=float)
+        kind = str(rng.choice(names, p=w / w.sum()))
+    if kind not in KINDS:
+        raise ValueError(f"unknown scene kind {kind!r}; expected one of {', '.join(KINDS)}")
+    camera = sample_camera(rng, p)
+    hard = bool(rng.random() < p.hard_case_fraction)
+    if hard:
+        table_color, pattern = _white(rng), "plain"
+    else:
+        tc, pattern = _TABLES[rng.integers(len(_TABLES))]
+        table_color = _jitter(rng, tc, 0.04)
+    el = math.radians(rng.uniform(50, 80))
+    az = rng.uniform(0, 2 * math.pi)
+    light = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+    layout = _Layout(rng, camera)
+    towels: list[Towel] = []
+    whole = rng.random() < 0.85  # otherwise objects may be cut by the image border
+
+    if kind == "clear_rigid":
+        n = int(rng.integers(1, min(6, p.max_objects) + 1))
+        for _ in range(n):
+            _place_free(layout, hard, 0.05, whole=whole)
+        if rng.random() < 0.4:
+            t = _towel_aside(layout, rng, hard)
+            if t is not None:
+                towels.append(t)
+    elif kind == "crowded_rigid":
+        n_clusters = int(rng.integers(1, 3))
+        for _ in range(n_clusters):
+            _place_cluster(layout, hard, int(rng.integers(2, 5)))
+        for _ in range(int(rng.integers(0, 3))):
+            if len(layout.objects) >= p.max_objects:
+                break
+            _place_free(layout, hard, 0.03, whole=whole)
+        if rng.random() < 0.25:
+            t = _towel_aside(layout, rng, hard)
+            if t is not None:
+                towels.append(t)
+    elif kind == "covered":
+        n_cov = int(rng.integers(1, 4))
+        first = _place_free(layout, hard, 0.02)
+        targets = [first] if first is not None else []
+        if targets:
+            anchor = layout.objects[targets[0]].center[:2]
+            for _ in range(n_cov - 1):
+                for _ in range(30):
+                    d = rng.uniform(0, 2 * math.pi)
+                    r = rng.uniform(0.06, 0.11)
+                    xy = anchor + r * np.array([math.cos(d), math.sin(d)])
+                    obj = _random_object(rng, xy, rng.uniform(0, math.pi), hard, cls=str(rng.choice(["box", "can", "box"])))
+                    if obj.size[0] > 0.12:
+                        continue
+                    if layout.fits(obj, 0.015):
+                        targets.append(layout.add(obj))
+                        break
+        # toothpastes are long; under a 0.3 m towel keep at most the first one
+        partial = rng.random() < 0.2
+        t = _towel_over(layout, rng, hard, targets, partial) if targets else None
+        if t is None and targets:
+            t = _towel_over(layout, rng, hard, targets[:1], False)
+            # objects the towel does not cover are simply visible objects
+        if t is not None:
+            towels.append(t)
+            layout.keepout.append(t.rect_corners())
+        for _ in range(int(rng.integers(0, 4))):
+            if len(layout.objects) >= p.max_objects:
+                break
+            _place_free(layout, hard, 0.04, whole=whole)
+        if t is not None and rng.random() < 0.2:
+            t2 = _towel_aside(layout, rng, hard)
+            if t2 is not None:
+                towels.append(t2)
+    elif kind == "towel_only":
+        for _ in range(int(rng.integers(1, 3))):
+            for _ in range(20):
+                size = _towel_size(rng)
+                t = make_towel(rng, layout.sample_xy() * 0.6, rng.uniform(0, math.pi), size, _towel_look(rng, hard))
+                if _towel_in_view(layout, t, 0.7):
+                    towels.append(t)
+                    break
+    # "empty": nothing
+
+    return Scene(
+        kind=kind,
+        seed=[int(s) for s in seed],
+        camera=camera,
+        objects=layout.objects,
+        towels=towels,
+        table_color=table_color,
+        table_pattern=pattern,
+        light=light,
+        hard_case=hard,
+    )

@@ -1,0 +1,54 @@
+"""Tests for mgbt.geometry.plane (the lead's RANSAC table plane)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mgbt.geometry.plane import fit_plane
+
+
+def _tilted_table(tilt_deg, n=20000, noise=0.001, outliers=0.3, seed=0):
+    """Points of a table 0.6 m from the camera, tilted about camera x, plus clutter above it."""
+    rng = np.random.default_rng(seed)
+    t = np.radians(tilt_deg)
+    normal = np.array([0.0, -np.sin(t), -np.cos(t)])  # toward the camera
+    u = np.array([1.0, 0, 0])
+    v = np.cross(normal, u)
+    origin = -0.6 * normal
+    k = int(n * (1 - outliers))
+    a = rng.uniform(-0.3, 0.3, size=(k, 2))
+    table = origin + a[:, :1] * u + a[:, 1:] * v + rng.normal(0, noise, (k, 1)) * normal
+    b = rng.uniform(-0.1, 0.1, size=(n - k, 2))
+    clutter = origin + b[:, :1] * u + b[:, 1:] * v + rng.uniform(0.01, 0.08, (n - k, 1)) * normal
+    return np.concatenate([table, clutter]).astype(np.float32), normal, origin
+
+
+@pytest.mark.parametrize("tilt", [0.0, 20.0, 40.0])
+def test_fit_plane_tilted_with_clutter(tilt):
+    pts, normal, origin = _tilted_table(tilt)
+    pl = fit_plane(pts, 0.004, 200, 5000, 0)
+    assert pl.normal @ normal > 0.9999  # toward the camera
+    assert abs(pl.height(origin[None].astype(np.float32))[0]) < 1e-3
+    assert pl.height(np.zeros((1, 3), np.float32))[0] == pytest.approx(0.6, abs=2e-3)
+    assert 0.6 < pl.inlier_fraction < 0.8
+
+
+def test_basis_right_handed_u_along_camera_x():
+    pts, normal, _ = _tilted_table(30.0)
+    pl = fit_plane(pts, 0.004, 200, 5000, 0)
+    b = pl.basis()
+    assert np.allclose(b @ b.T, np.eye(3), atol=1e-9)
+    assert np.linalg.det(b) == pytest.approx(1.0)
+    assert np.allclose(b[2], pl.normal)
+    assert b[0] @ [1, 0, 0] > 0.999
+
+
+def test_deterministic_and_errors():
+    pts, _, _ = _tilted_table(10.0)
+    a, b = fit_plane(pts, seed=3), fit_plane(pts, seed=3)
+    assert np.array_equal(a.normal, b.normal) and a.offset == b.offset
+    with pytest.raises(ValueError):
+        fit_plane(np.zeros((2, 3)))
+    with pytest.raises(ValueError):
+        fit_plane(np.zeros((10, 3)))  # all the same point

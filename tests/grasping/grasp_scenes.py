@@ -1,0 +1,147 @@
+"""Named constructed scenes of the grasping tests, rendered once and cached.
+
+Each returns ``(camera, depth, detections, boxes)``; world frame z up, table z = 0.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+
+from grasp_tabletop import BoxSpec, Camera, detections_for, render, ridge_field, rbox_of_points
+from mgbt.perception.detections import Detections
+
+TILTS = (0.0, 35.0)
+
+
+def _scene(tilt, boxes, heightfield=None, extra=None):
+    cam = Camera(tilt_deg=tilt)
+    depth = render(cam, boxes, heightfield)
+    det = detections_for(cam, boxes)
+    if extra is not None:
+        det = Detections(
+            np.concatenate([det.rboxes, extra.rboxes]),
+            np.concatenate([det.classes, extra.classes]),
+            np.concatenate([det.scores, extra.scores]),
+        )
+    return cam, depth, det, boxes
+
+
+@lru_cache(maxsize=None)
+def isolated(tilt: float):
+    return _scene(tilt, [BoxSpec(0.02, 0.01, 0.10, 0.04, 0.05, 30.0, cls=0, score=0.9)])
+
+
+@lru_cache(maxsize=None)
+def side_by_side_shifted(tilt: float):
+    """A beside B (1 cm gap), B shifted half a length: A's centre sample collides, P_c - 0.3 h_r is free."""
+    return _scene(
+        tilt,
+        [
+            BoxSpec(0.0, 0.0, 0.10, 0.04, 0.05, 0.0, cls=0, score=0.9),
+            BoxSpec(0.05, 0.05, 0.10, 0.04, 0.05, 0.0, cls=0, score=0.8),
+        ],
+    )
+
+
+@lru_cache(maxsize=None)
+def pair_and_free(tilt: float):
+    """A and B aligned side by side (1 cm gap): every sample collides; C (lower score) is free."""
+    return _scene(
+        tilt,
+        [
+            BoxSpec(0.0, 0.0, 0.10, 0.04, 0.05, 0.0, cls=0, score=0.9),
+            BoxSpec(0.0, 0.05, 0.10, 0.04, 0.05, 0.0, cls=0, score=0.8),
+            BoxSpec(-0.02, -0.12, 0.08, 0.035, 0.04, 80.0, cls=1, score=0.7),
+        ],
+    )
+
+
+@lru_cache(maxsize=None)
+def too_wide(tilt: float):
+    """1.5 w = 0.09 m and 1.2 h = 0.096 m both exceed the 0.085 m opening."""
+    return _scene(tilt, [BoxSpec(0.0, 0.0, 0.08, 0.06, 0.04, 20.0, cls=1, score=0.9)])
+
+
+def _grid(rows, cols, gap_across, gap_along, length=0.06, width=0.03, height=0.04, yaw=0.0):
+    boxes = []
+    a = math.radians(yaw)
+    ax, ay = math.cos(a), math.sin(a)
+    k = 0
+    for r in range(rows):
+        for c in range(cols):
+            along = (c - (cols - 1) / 2) * (length + gap_along)
+            across = (r - (rows - 1) / 2) * (width + gap_across)
+            x = along * ax - across * ay
+            y = along * ay + across * ax
+            boxes.append(BoxSpec(x, y, length, width, height, yaw, cls=0, score=0.9 - 0.01 * k))
+            k += 1
+    return boxes
+
+
+@lru_cache(maxsize=None)
+def ring(tilt: float):
+    """Three boxes side by side (8 mm gaps): every plain grasp collides, the ends are free."""
+    return _scene(tilt, _grid(3, 1, 0.008, 0.0, yaw=10.0))
+
+
+@lru_cache(maxsize=None)
+def tight_ring(tilt: float):
+    """A 3 x 3 pack (8 mm gaps both ways): plain and rotated grasps all collide -> push."""
+    return _scene(tilt, _grid(3, 3, 0.008, 0.008, yaw=10.0))
+
+
+RIDGE = (0.02, -0.01, 25.0, 0.14, 0.018, 0.007)  # x, y, yaw, length, height, sigma
+
+
+@lru_cache(maxsize=None)
+def towel_one_ridge(tilt: float):
+    return _scene(tilt, [], ridge_field(0.012, [RIDGE]))
+
+
+@lru_cache(maxsize=None)
+def towel_two_ridges(tilt: float):
+    small = (-0.06, 0.08, 100.0, 0.08, 0.010, 0.006)
+    return _scene(tilt, [], ridge_field(0.012, [RIDGE, small]))
+
+
+@lru_cache(maxsize=None)
+def towel_flat(tilt: float):
+    return _scene(tilt, [], ridge_field(0.012, []))
+
+
+HIDDEN = BoxSpec(-0.05, 0.0, 0.10, 0.05, 0.04, 0.0, cls=3, score=0.95)
+
+
+def _over_box_field(ridges, base=0.012, thickness=0.006):
+    towel = ridge_field(base, ridges)
+    b = HIDDEN
+
+    def f(x, y):
+        z = towel(x, y)
+        # A draped plateau over the hidden box, falling off over 1.5 cm.
+        dx = np.maximum(np.abs(x - b.x) - 0.5 * b.length, 0.0)
+        dy = np.maximum(np.abs(y - b.y) - 0.5 * b.width, 0.0)
+        d = np.hypot(dx, dy)
+        drape = (b.height + thickness) * np.clip(1.0 - d / 0.015, 0.0, 1.0)
+        return np.where(z > 0, np.maximum(z, drape), z)
+
+    return f
+
+
+@lru_cache(maxsize=None)
+def towel_over_box(tilt: float, near_only: bool = False):
+    """A towel over a hidden box (detected as covered_rectangle); a tall ridge runs 1.5 cm
+    beside the box (within the margin), a smaller one far away (unless ``near_only``)."""
+    near = (-0.05, 0.0 + 0.025 + 0.015, 0.0, 0.10, 0.02, 0.006)
+    far = (0.09, 0.02, 70.0, 0.09, 0.012, 0.006)
+    ridges = [near] if near_only else [near, far]
+    cam = Camera(tilt_deg=tilt)
+    f = _over_box_field(ridges)
+    depth = render(cam, [], f, hf_zmax=0.08)
+    b = HIDDEN
+    r = rbox_of_points(cam, b.corners(0.0, b.height + 0.006))
+    det = Detections(r[None], np.array([b.cls]), np.array([b.score]))
+    return cam, depth, det, [b]

@@ -1,0 +1,108 @@
+"""Lifting 2D rotated boxes to 3D boxes: accuracy, tilt, holes, strays, unliftable boxes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import grasp_scenes as gs
+from grasp_tabletop import BoxSpec, Camera, detections_for, render
+from mgbt.geometry.rbox import scale
+from mgbt.grasping.lift import lift_detections, robust_range
+from mgbt.grasping.scene import build_planning_scene
+from mgbt.perception.detections import Detections
+
+
+def _lift(cfg, depth, cam, det):
+    sc = build_planning_scene((depth, cam.K), cfg)
+    return sc, lift_detections(sc, det, cfg)
+
+
+def _check(sc, cam, obj, spec, tol=0.002, ang_tol=0.01):
+    assert obj.liftable, obj.reason
+    assert obj.length == pytest.approx(spec.length, abs=tol)
+    assert obj.width == pytest.approx(spec.width, abs=tol)
+    assert obj.top == pytest.approx(spec.height, abs=tol)
+    want_c = cam.world_to_camera([spec.x, spec.y, 0.5 * spec.height])
+    assert np.linalg.norm(obj.box.center - want_c) < tol
+    want_a = cam.camera_dir([*spec.axis, 0.0])
+    assert abs(abs(obj.box.rotation[:, 0] @ want_a) - 1.0) < ang_tol
+    assert np.allclose(obj.box.rotation[:, 2], sc.normal)
+    assert np.allclose(obj.box.extents, [obj.length, obj.width, obj.top])
+
+
+@pytest.mark.parametrize("tilt", gs.TILTS)
+def test_isolated_box_is_lifted_exactly(cfg, tilt):
+    cam, depth, det, boxes = gs.isolated(tilt)
+    sc, objs = _lift(cfg, depth, cam, det)
+    assert len(objs) == 1 and objs[0].index == 0 and objs[0].class_id == 0 and not objs[0].covered
+    _check(sc, cam, objs[0], boxes[0])
+    assert objs[0].axis_source == "pca"
+    assert objs[0].n_points == len(objs[0].point_index) > 1000
+
+
+@pytest.mark.parametrize("tilt", gs.TILTS)
+def test_robust_to_depth_holes(cfg, tilt):
+    cam, depth, det, boxes = gs.isolated(tilt)
+    d = depth.copy()
+    rng = np.random.default_rng(1)
+    d[rng.random(d.shape) < 0.4] = np.nan  # 40% of the readings missing
+    cx, cy = det.rboxes[0, :2].astype(int)
+    d[cy - 12 : cy + 12, cx - 15 : cx + 15] = np.nan  # and a specular hole in the middle
+    sc, objs = _lift(cfg, d, cam, det)
+    _check(sc, cam, objs[0], boxes[0], tol=0.003, ang_tol=0.02)
+
+
+@pytest.mark.parametrize("tilt", gs.TILTS)
+def test_robust_to_a_neighbours_stray_points(cfg, tilt):
+    target = BoxSpec(0.0, 0.0, 0.10, 0.04, 0.05, 15.0, cls=0)
+    nb = BoxSpec(-0.0118, 0.0437, 0.10, 0.04, 0.07, 15.0, cls=0)  # 5 mm gap, taller
+    cam = Camera(tilt_deg=tilt)
+    depth = render(cam, [target, nb])
+    det = detections_for(cam, [target, nb])
+    # A sloppy detection of the target: 40% too wide, 4 degrees off; it takes in a strip of
+    # the neighbour. Plus flying pixels high above the box.
+    sloppy = scale(det.rboxes[0], 1.05, 1.4)
+    sloppy[4] = (sloppy[4] + 4.0) % 180
+    d = depth.copy()
+    cx, cy = det.rboxes[0, :2].astype(int)
+    d[cy - 3 : cy + 3, cx - 3 : cx + 3] = d[cy, cx] - 0.15
+    sc, objs = _lift(cfg, d, cam, Detections(sloppy[None], [0], [1.0]))
+    o = objs[0]
+    _check(sc, cam, o, target, tol=0.003, ang_tol=0.01)
+
+
+def test_unliftable_boxes(cfg):
+    cam, depth, det, boxes = gs.isolated(0.0)
+    empty_table = np.array([[80.0, 80.0, 40.0, 20.0, 0.0]])  # nothing above the table there
+    off_image = np.array([[-500.0, -500.0, 40.0, 20.0, 0.0]])
+    sc, objs = _lift(cfg, depth, cam, Detections(np.concatenate([empty_table, off_image]), [1, 3], [0.9, 0.8]))
+    assert [o.liftable for o in objs] == [False, False]
+    assert "only 0 points" in objs[0].reason and objs[0].box is None
+    assert objs[1].covered and objs[1].n_points == 0
+
+
+def test_square_footprint_takes_the_rbox_angle(cfg):
+    spec = BoxSpec(0.0, 0.0, 0.05, 0.05, 0.04, 35.0, cls=1)
+    cam = Camera()
+    depth = render(cam, [spec])
+    det = detections_for(cam, [spec])
+    sc, objs = _lift(cfg, depth, cam, det)
+    o = objs[0]
+    assert o.liftable and o.axis_source == "rbox"
+    assert o.length == pytest.approx(0.05, abs=0.002) and o.width == pytest.approx(0.05, abs=0.002)
+    ang = np.degrees(np.arctan2(o.axis_uv[1], o.axis_uv[0])) % 90
+    # the rbox angle of a square (either side), seen in table coordinates (v = -image y)
+    want = (-det.rboxes[0, 4]) % 90
+    assert min(abs(ang - want), 90 - abs(ang - want)) < 1.0
+
+
+def test_robust_range():
+    rng = np.random.default_rng(0)
+    body = rng.uniform(0.0, 0.04, 4000)
+    strays = rng.uniform(0.05, 0.10, 30)  # sparse, beyond a gap
+    strip = rng.uniform(0.045, 0.048, 300)  # a dense strip beyond a 5 mm gap
+    lo, hi = robust_range(np.concatenate([body, strays, strip]), 0.001, 0.003)
+    assert lo == pytest.approx(0.0, abs=2e-4) and hi == pytest.approx(0.04, abs=2e-4)
+    lo, hi = robust_range(np.array([0.5]), 0.001, 0.003)
+    assert lo == hi == 0.5

@@ -1,0 +1,111 @@
+"""The reference policy (the oracle of the behaviour tree) on constructed scenes, and records."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import grasp_scenes as gs
+from grasp_tabletop import Camera, render
+from mgbt.grasping.records import make_grasp, quaternion_xyzw, rounded
+from mgbt.grasping.reference import BRANCHES, plan_reference
+from mgbt.grasping.scene import build_planning_scene
+from mgbt.perception.detections import Detections
+
+CASES = [
+    ("isolated", "rigid", "grasp_rigid"),
+    ("side_by_side_shifted", "rigid", "grasp_rigid"),
+    ("pair_and_free", "rigid", "grasp_rigid"),
+    ("ring", "rigid_rotated", "grasp_rigid"),
+    ("tight_ring", "push", "push"),
+    ("too_wide", "push", "push"),
+    ("towel_one_ridge", "towel_only", "grasp_towel"),
+    ("towel_over_box", "towel_covered", "grasp_towel"),
+]
+
+
+def _plan(cfg, name, tilt):
+    cam, depth, det, boxes = getattr(gs, name)(tilt)
+    sc = build_planning_scene((depth, cam.K), cfg)
+    return plan_reference(sc, det, cfg)
+
+
+@pytest.mark.parametrize("tilt", gs.TILTS)
+@pytest.mark.parametrize("name,branch,action", CASES)
+def test_branches(cfg, name, branch, action, tilt):
+    out = _plan(cfg, name, tilt)
+    assert (out.branch, out.action) == (branch, action), out.reason
+    assert out.branch in BRANCHES
+    if action.startswith("grasp"):
+        assert out.grasp is not None and out.push is None
+    if action == "push":
+        assert out.push is not None and out.grasp is None and out.target == out.push.target
+    j = out.to_json(cfg.class_names)
+    if action in ("grasp_rigid", "push"):
+        assert j["target"]["class"] in cfg.class_names and len(j["target"]["rbox"]) == 5
+        assert len(j["attempts"]) == len(out.attempts) >= 1
+    if branch == "towel_covered":
+        assert j["excluded"]["n_points"] > 0 and len(j["excluded"]["regions"]) == 1
+
+
+def test_plans_are_deterministic(cfg):
+    a = json.dumps(_plan(cfg, "tight_ring", 35.0).to_json(cfg.class_names), sort_keys=True)
+    gs.tight_ring.cache_clear()
+    b = json.dumps(_plan(cfg, "tight_ring", 35.0).to_json(cfg.class_names), sort_keys=True)
+    assert a == b
+    c = json.dumps(_plan(cfg, "towel_over_box", 0.0).to_json(cfg.class_names), sort_keys=True)
+    d = json.dumps(_plan(cfg, "towel_over_box", 0.0).to_json(cfg.class_names), sort_keys=True)
+    assert c == d and "NaN" not in c
+
+
+def test_empty_table_and_no_scene(cfg):
+    cam = Camera(tilt_deg=30.0)
+    sc = build_planning_scene((render(cam, []), cam.K), cfg)
+    out = plan_reference(sc, Detections(), cfg)
+    assert (out.action, out.branch, out.reason) == ("none", "none", "nothing above the table")
+    bad = build_planning_scene((np.full((40, 50), np.nan, np.float32), cam.K), cfg)
+    out = plan_reference(bad, Detections(), cfg)
+    assert out.action == "none" and "no planning scene" in out.reason
+
+
+def test_unliftable_detections_give_none(cfg):
+    cam = Camera()
+    sc = build_planning_scene((render(cam, []), cam.K), cfg)
+    det = Detections(np.array([[300.0, 200.0, 60.0, 30.0, 10.0]]), [0], [0.9])
+    out = plan_reference(sc, det, cfg)
+    assert out.action == "none" and "lifted" in out.reason and len(out.attempts) == 2
+
+
+def test_grasp_record_conventions():
+    basis = np.eye(3)[[0, 1, 2]] * [1, 1, 1]
+    basis = np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]])  # camera looking straight down
+    g = make_grasp([0.1, 0.2, 0.5], [-1.0, 0.0, 0.0], basis, 0.05)
+    assert g.yaw_deg == 0.0 and np.allclose(g.closing_axis, [1, 0, 0])  # canonical sign
+    assert np.allclose(g.approach_axis, [0, 0, 1])
+    g2 = make_grasp([0, 0, 0.5], [0.0, 1.0, 0.0], basis, 0.05)  # camera +y = -v
+    assert g2.yaw_deg == pytest.approx(90.0) and np.allclose(g2.closing_axis, [0, -1, 0])
+    r = g2.rotation
+    assert np.allclose(r.T @ r, np.eye(3)) and np.linalg.det(r) == pytest.approx(1)
+    q = np.array(g2.quaternion_xyzw)
+    assert np.linalg.norm(q) == pytest.approx(1) and q[3] >= 0
+    # the quaternion is the rotation
+    x, y, z, w = q
+    m = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    assert np.allclose(m, r)
+    for ang in np.linspace(0, 3, 7):
+        c, s = np.cos(ang), np.sin(ang)
+        rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]])
+        qq = quaternion_xyzw(rot)
+        assert qq[3] >= 0 and np.linalg.norm(qq) == pytest.approx(1)
+    j = g.to_json()
+    assert set(j) == {"position", "closing_axis", "approach_axis", "yaw_deg", "quaternion_xyzw", "opening"}
+    assert rounded(np.array([-0.0, 1.23456789, np.nan])) == [0.0, 1.234568, None]
+    assert json.dumps(j) == json.dumps(make_grasp([0.1, 0.2, 0.5], [1.0, -0.0, 0.0], basis, 0.05).to_json())

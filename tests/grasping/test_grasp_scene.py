@@ -1,0 +1,112 @@
+"""Planning scene: table plane, table coordinates, the grid index and the collision counter."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import grasp_scenes as gs
+from grasp_tabletop import Camera, render
+from mgbt.geometry.box3d import Box3D
+from mgbt.grasping.scene import build_planning_scene, count_points_in_boxes, points_in_box
+
+
+@pytest.mark.parametrize("tilt", gs.TILTS)
+def test_plane_and_heights(cfg, tilt):
+    cam, depth, det, boxes = gs.isolated(tilt)
+    sc = build_planning_scene((depth, cam.K), cfg)
+    assert sc.valid and sc.reason == ""
+    assert sc.points.dtype == np.float32 and sc.uvh.dtype == np.float32
+    up = cam.camera_dir([0, 0, 1])
+    assert sc.normal @ up > 0.99999
+    # the box top (0.05 m) is the highest thing; the table is at 0
+    h = sc.uvh[:, 2]
+    assert np.quantile(h[sc.above], 0.99) == pytest.approx(0.05, abs=1e-3)
+    assert np.abs(np.median(h[~sc.above])) < 1e-4
+    assert sc.n_above == int(sc.above.sum()) == len(sc.grid.uvh)
+    # table coordinates round-trip; the basis is the plane's
+    p = sc.points[:50].astype(np.float64)
+    assert np.allclose(sc.to_camera(sc.to_table(p)), p, atol=1e-6)
+    assert np.allclose(sc.basis, sc.plane.basis())
+    # the index map inverts pixels
+    assert np.array_equal(sc.index_map.ravel()[sc.pixels], np.arange(sc.n_points))
+
+
+def test_cloud_points_equal_frame_depth_to_cloud():
+    from mgbt.frame import depth_to_cloud
+    from mgbt.grasping.scene import cloud_points
+
+    cam, depth, det, boxes = gs.isolated(35.0)
+    d = depth.copy()
+    d[::7, ::5] = np.nan
+    d[3, :10] = 0.0
+    K = cam.K.copy()
+    K[0, 1] = 0.7  # skew
+    pts, pix = cloud_points(d, K)
+    ref = depth_to_cloud(d, K)
+    assert np.array_equal(pix, ref.pixels)
+    assert np.allclose(pts, ref.points, atol=2e-6, rtol=0)
+
+
+def test_invalid_scenes(cfg):
+    K = Camera().K
+    empty = np.full((48, 64), np.nan, np.float32)
+    sc = build_planning_scene((empty, K), cfg)
+    assert not sc.valid and "no valid readings" in sc.reason
+    assert count_points_in_boxes(sc, [Box3D([0, 0, 1], np.eye(3), [1, 1, 1])]).tolist() == [0]
+    two = empty.copy()
+    two[0, :2] = 0.5
+    assert not build_planning_scene((two, K), cfg).valid
+    line = empty.copy()
+    line[10, :] = 0.5  # collinear points: no plane
+    sc = build_planning_scene((line, K), cfg)
+    assert not sc.valid and "plane" in sc.reason
+
+
+def _random_boxes(sc, rng, n):
+    """Finger-sized and larger boxes near above-table points, some with tilted axes."""
+    out = []
+    above = sc.points[sc.above_index]
+    for i in range(n):
+        c = above[rng.integers(len(above))].astype(np.float64) + rng.normal(0, 0.01, 3)
+        q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        if i % 2 == 0:  # upright, like finger boxes
+            a = rng.uniform(0, np.pi)
+            r2 = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+            q = sc.basis.T @ r2
+        if np.linalg.det(q) < 0:
+            q[:, 0] = -q[:, 0]
+        out.append(Box3D(c, q, rng.uniform(0.005, 0.08, 3)))
+    return out
+
+
+@pytest.mark.parametrize("tilt", gs.TILTS)
+def test_counts_equal_brute_force(cfg, tilt):
+    cam, depth, det, boxes = gs.pair_and_free(tilt)
+    sc = build_planning_scene((depth, cam.K), cfg)
+    rng = np.random.default_rng(int(tilt))
+    bxs = _random_boxes(sc, rng, 60)
+    got = count_points_in_boxes(sc, bxs)
+    assert got.sum() > 1000  # the boxes do hold points
+    # Exact: the same float32 arithmetic over every above-table point, no grid.
+    uvh = sc.uvh[sc.above_index]
+    for b, n in zip(bxs, got):
+        c = ((b.center - sc.origin) @ sc.basis.T).astype(np.float32)
+        r = (sc.basis @ b.rotation).astype(np.float32)
+        loc = np.abs((uvh - c) @ r)
+        want = int(np.all(loc <= b.half.astype(np.float32), axis=1).sum())
+        assert n == want
+        # and float64 in the camera frame, up to rounding on a face
+        cam_count = int(b.contains(sc.points[sc.above_index].astype(np.float64)).sum())
+        assert abs(cam_count - n) <= 2
+        sel = points_in_box(sc, b)
+        assert len(sel) == n and sc.above[sel].all()
+
+
+def test_counter_ignores_table_points(cfg):
+    cam = Camera()
+    depth = render(cam, [])
+    sc = build_planning_scene((depth, cam.K), cfg)
+    assert sc.valid and sc.n_above == 0
+    b = Box3D(sc.to_camera([0, 0, 0.0]), sc.basis.T, [0.2, 0.2, 0.05])  # straddles the table
+    assert count_points_in_boxes(sc, [b]).tolist() == [0]

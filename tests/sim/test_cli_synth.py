@@ -1,0 +1,43 @@
+"""``mgbt synth`` end to end (small images, one worker, so it stays quick)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parents[2]
+SMALL = ["--width", "320", "--height", "240", "--set", "sim.focal_px=300"]
+
+
+def run(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "mgbt", *args], capture_output=True, text=True, timeout=300, cwd=cwd)
+
+
+def test_synth_writes_a_dataset_and_reports_the_rate(tmp_path: Path) -> None:
+    out = tmp_path / "ds"
+    r = run("synth", "--n", "3", "--seed", "5", "--out", str(out), "--workers", "2", "--kinds", "covered,towel_only", *SMALL, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "frames/s" in r.stderr and "wrote 3 frames" in r.stderr
+    doc = yaml.safe_load((out / "data.yaml").read_text())
+    assert doc["mgbt"]["kinds"] == ["covered", "towel_only"] and doc["mgbt"]["width"] == 320
+    assert len(list((out / "frames").rglob("0*.npz"))) == 3
+    again = run("synth", "--n", "3", "--seed", "5", "--out", str(out), "--workers", "1", "--kinds", "covered,towel_only", *SMALL, cwd=tmp_path)
+    assert again.returncode == 0 and "3 already there" in again.stderr
+
+
+def test_preview_only_writes_just_the_picture(tmp_path: Path) -> None:
+    png = tmp_path / "grid.png"
+    r = run("synth", "--n", "2", "--preview", str(png), "--no-noise", *SMALL, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not (tmp_path / "data").exists()
+
+
+def test_bad_options_exit_2_with_one_line(tmp_path: Path) -> None:
+    r = run("synth", "--n", "1", "--kinds", "picnic", "--out", str(tmp_path / "x"), cwd=tmp_path)
+    assert r.returncode == 2 and "unknown scene kind 'picnic'" in r.stderr
+    r = run("synth", "--n", "1", "--set", "sim.tilt_deg=[0,50]", "--out", str(tmp_path / "x"), cwd=tmp_path)
+    assert r.returncode == 2 and "sim.tilt_deg" in r.stderr
