@@ -54,7 +54,7 @@ class TableConfig(_Section):
 
     ransac_distance_m: float = Field(0.004, gt=0, le=0.1)
     ransac_iterations: int = Field(200, ge=10, le=100000)
-    sample_points: int = Field(20000, ge=100)
+    sample_points: int = Field(5000, ge=100)
     above_table_m: float = Field(0.006, ge=0, le=0.2)  # points higher than this are "above the table"
     seed: int = 0
 
@@ -200,7 +200,7 @@ class TrainConfig(_Section):
     depth_noise: float = Field(3.0, ge=0, le=64)  # max std of Gaussian noise on the depth channel (levels)
     colour_jitter: float = Field(0.2, ge=0, lt=1)  # gain and offset on the colour channels
     # Held-out evaluation each epoch.
-    val_max_frames: int = Field(200, ge=0)
+    val_max_frames: int = Field(200, ge=0)  # 0: all of the val split
     eval_score_threshold: float = Field(0.01, ge=0, le=1)  # scores kept for the precision-recall curve
 
 
