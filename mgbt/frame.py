@@ -629,8 +629,12 @@ def save_frame(
     instance_ids: np.ndarray | None = None,
     scene: Mapping | str | None = None,
     depth_scale: float | None = None,
+    compress_level: int = 6,
 ) -> Path:
     """Validate, then write a compressed frame file atomically; returns the path.
+
+    ``compress_level`` is zlib's 0-9: data-set writers use 1 (4x faster, files ~12%
+    larger); the default 6 is what ``numpy.savez_compressed`` uses.
 
     The file is written to a temporary file in the same directory, fsynced and
     renamed over ``path``, so a crash never leaves a half-written frame.
@@ -673,11 +677,19 @@ def save_frame(
             out[key] = value
     if frame.scene is not None:
         out["scene"] = np.asarray(_scene_to_json(source, frame.scene), dtype=np.str_)
-    _atomic_savez(p, source, out)
+    _atomic_savez(p, source, out, compress_level)
     return p
 
 
-def _atomic_savez(p: Path, source: str, arrays: Mapping[str, np.ndarray]) -> None:
+def _write_npz(fh, arrays: Mapping[str, np.ndarray], compress_level: int) -> None:
+    """``numpy.savez_compressed`` with a chosen zlib level (numpy offers none)."""
+    with zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=compress_level) as zf:
+        for key, value in arrays.items():
+            with zf.open(f"{key}.npy", "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
+
+
+def _atomic_savez(p: Path, source: str, arrays: Mapping[str, np.ndarray], compress_level: int = 6) -> None:
     directory = p.parent if str(p.parent) else Path(".")
     tmp = directory / f".{p.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
     try:
@@ -686,7 +698,7 @@ def _atomic_savez(p: Path, source: str, arrays: Mapping[str, np.ndarray]) -> Non
         raise _fail(source, None, f"cannot write ({exc.strerror or type(exc).__name__})") from None
     try:
         with os.fdopen(fd, "wb") as fh:
-            np.savez_compressed(fh, allow_pickle=False, **arrays)
+            _write_npz(fh, arrays, compress_level)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, p)

@@ -243,15 +243,24 @@ def test_save_is_atomic(tmp_path, monkeypatch):
     path = save_frame(tmp_path / "f.npz", depth=good_arrays()["depth"], K=good_intrinsics())
     before = path.read_bytes()
 
-    def crash(fh, **arrays):
+    def crash(fh, arrays, compress_level):
         fh.write(b"PK\x03\x04 half a file")
         raise KeyboardInterrupt("power cut")
 
-    monkeypatch.setattr(fr.np, "savez_compressed", crash)
+    monkeypatch.setattr(fr, "_write_npz", crash)
     with pytest.raises(KeyboardInterrupt):
         save_frame(path, **good_arrays())
     assert path.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["f.npz"]  # no temp file left
+
+
+@pytest.mark.parametrize("level", [0, 1, 9])
+def test_compress_level_round_trips(tmp_path, level):
+    arrays = good_arrays()
+    path = save_frame(tmp_path / f"f{level}.npz", **arrays, compress_level=level)
+    got = load_frame(path)
+    want = validate_arrays(arrays, str(path))
+    assert np.array_equal(got.depth, want.depth, equal_nan=True) and np.array_equal(got.K, want.K)
 
 
 def test_save_respects_umask_and_reports_unwritable_dir(tmp_path):

@@ -29,7 +29,9 @@ def height_map(depth: np.ndarray, K: np.ndarray, plane: Plane) -> np.ndarray:
     n = plane.normal.astype(np.float32)
     # height = n . (z * [u, v, 1]) + d, without materialising the (H, W, 3) cloud.
     ray_dot_n = n[0] * u[None, :] + n[1] * v[:, None] + n[2]
-    return (depth.astype(np.float32) * ray_dot_n + np.float32(plane.offset)).astype(np.float32)
+    z = depth.astype(np.float32)
+    z = np.where(z > 0, z, np.float32(np.nan))  # 0 and negatives are "no reading", like NaN
+    return (z * ray_dot_n + np.float32(plane.offset)).astype(np.float32)
 
 
 def table_plane_from_depth(depth: np.ndarray, K: np.ndarray, seed: int = 0, stride: int = 4) -> Plane:

@@ -44,6 +44,14 @@ def _parse_kinds(kinds: str | None) -> tuple[str, ...] | None:
     return out
 
 
+def default_fixture_dir() -> Path:
+    """The source checkout's ``fixtures/`` (beside ``pyproject.toml``), else ``./fixtures``."""
+    root = Path(__file__).resolve().parents[2]
+    if (root / "pyproject.toml").exists() and (root / "fixtures").is_dir():
+        return root / "fixtures"
+    return Path("fixtures")
+
+
 def default_workers() -> int:
     return 2 if (os.cpu_count() or 1) >= 2 else 1
 
@@ -79,7 +87,7 @@ def run_synth(
     if fixtures:
         from mgbt.sim.fixtures import FIXTURES, make_fixture, write_fixtures
 
-        target = out if out is not None else Path("fixtures")
+        target = out if out is not None else default_fixture_dir()
         t0 = time.perf_counter()
         paths = write_fixtures(target, class_names=names, covered_visible_fraction=cfg.sim.covered_visible_fraction)
         total = sum(p.stat().st_size for p in paths.values())

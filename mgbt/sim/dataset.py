@@ -40,7 +40,6 @@ optionally a ``depth`` folder, ``depth_scale`` and intrinsics (``K`` as 3x3 or
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import secrets
@@ -188,7 +187,7 @@ def write_frame_files(out: Path, split: str, name: str, sf: Any, opts: SynthOpti
     atomic_write_bytes(p["yolo"], format_yolo_obb(sf.gt_rboxes, sf.gt_classes, cam.width, cam.height).encode())
     atomic_write_bytes(p["dota"], format_dota(sf.gt_rboxes, sf.gt_classes, opts.class_names, difficult).encode())
     if opts.write_frames:
-        sf.save(p["frame"])
+        sf.save(p["frame"], compress_level=1)  # 4x faster to write, ~12% larger
 
 
 def frame_stats(sf: Any) -> dict:
@@ -295,6 +294,11 @@ def generate_dataset(
 ) -> SynthSummary:
     """Write frames ``start .. start + n - 1`` under ``opts.out`` (see the module docstring).
 
+    Complete frames already there are skipped; temporary files left by an interrupted run
+    are removed first (so do not point two runs at one folder at the same time). With
+    ``workers > 1`` frames are made in ``spawn``-ed processes: call this from the command
+    line or from a script guarded by ``if __name__ == "__main__"``.
+
     Args:
         opts: what to make.
         n: number of frames.
@@ -306,6 +310,11 @@ def generate_dataset(
     for sub in ("images", "rgb", "depth", "labels", "labelTxt") + (("frames",) if opts.write_frames else ()):
         for split in SPLITS:
             (out / sub / split).mkdir(parents=True, exist_ok=True)
+    for stale in out.rglob(".*.tmp"):
+        try:
+            stale.unlink()
+        except OSError:
+            pass
     write_data_yaml(out, opts)
     summary = SynthSummary()
     t0 = time.perf_counter()

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from mgbt.sim.scene import RigidObject, Scene, Towel
+from mgbt.sim.scene import RigidObject, Scene
 from mgbt.sim.towel import DEFAULT_CELL_M, SupportFn, TowelSurface, build_towel
 
 TOWEL_ID0 = 1000
@@ -160,8 +160,8 @@ class RenderResult:
             (equals ``depth_clean`` without noise).
         rgb: (H, W, 3) uint8 RGB.
         instance_ids: (H, W) int32 (-1 table, k object, 1000 + j towel).
-        normals_base: (H, W, 3) float32 unit surface normals, base frame, facing the camera
-            (:attr:`normals` gives them in the camera frame).
+        normals_planar: (3, H, W) float32 unit surface normals, base frame, facing the
+            camera (:attr:`normals_base` as (H, W, 3); :attr:`normals` in the camera frame).
         R_base_camera: (3, 3) camera-to-base rotation.
         geometry: the meshes and towel surfaces.
     """
@@ -170,9 +170,14 @@ class RenderResult:
     depth: np.ndarray
     rgb: np.ndarray
     instance_ids: np.ndarray
-    normals_base: np.ndarray
+    normals_planar: np.ndarray
     R_base_camera: np.ndarray
     geometry: SceneGeometry = field(repr=False)
+
+    @property
+    def normals_base(self) -> np.ndarray:
+        """(H, W, 3) float32 unit normals in the base frame, facing the camera."""
+        return np.ascontiguousarray(np.moveaxis(self.normals_planar, 0, -1))
 
     @property
     def normals(self) -> np.ndarray:
@@ -331,7 +336,7 @@ def render_scene(scene: Scene, rng: np.random.Generator, noise: bool = True, cel
         depth=depth,
         rgb=rgb,
         instance_ids=inst,
-        normals_base=np.ascontiguousarray(np.moveaxis(N, 0, -1)),
+        normals_planar=N,
         R_base_camera=cam.R_bc.copy(),
         geometry=geo,
     )

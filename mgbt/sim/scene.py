@@ -487,12 +487,16 @@ class _Layout:
         self.objects: list[RigidObject] = []
         self.keepout: list[np.ndarray] = []  # polygons (towels) objects must stay clear of
 
-    def sample_xy(self) -> np.ndarray:
+    def sample_xy(self, shrink: float = 1.0) -> np.ndarray:
+        """A random table point in view; ``shrink`` < 1 keeps it nearer the view's middle."""
+        mid = self.quad.mean(0)
+        quad = mid + shrink * (self.quad - mid)
+        lo, hi = quad.min(0), quad.max(0)
         for _ in range(200):
-            p = self.rng.uniform(self.lo, self.hi)
-            if _point_in_convex(p, self.quad):
+            p = self.rng.uniform(lo, hi)
+            if _point_in_convex(p, quad):
                 return p
-        return 0.5 * (self.lo + self.hi)
+        return mid
 
     def in_view(self, obj: RigidObject, margin_px: float = 6.0, whole: bool = True) -> bool:
         pts = obj.corners3d() if whole else obj.center[None]
@@ -525,19 +529,24 @@ class _Layout:
         return len(self.objects) - 1
 
 
-def _place_free(layout: _Layout, hard: bool, min_gap: float, whole: bool = True, tries: int = 40) -> int | None:
+def _place_free(
+    layout: _Layout, hard: bool, min_gap: float, whole: bool = True, tries: int = 40, shrink: float = 1.0
+) -> int | None:
     rng = layout.rng
     for _ in range(tries):
-        obj = _random_object(rng, layout.sample_xy(), rng.uniform(0, math.pi), hard)
+        obj = _random_object(rng, layout.sample_xy(shrink), rng.uniform(0, math.pi), hard)
         if layout.fits(obj, min_gap, whole=whole):
             return layout.add(obj)
     return None
 
 
-def _place_cluster(layout: _Layout, hard: bool, n: int) -> list[int]:
+def _place_cluster(layout: _Layout, hard: bool, n: int, max_objects: int = 99) -> list[int]:
     """An anchor object and up to ``n - 1`` neighbours side by side (gaps 0-5 mm)."""
     rng = layout.rng
     placed: list[int] = []
+    n = min(n, max_objects - len(layout.objects))
+    if n <= 0:
+        return placed
     for _ in range(30):
         anchor = _random_object(rng, layout.sample_xy(), rng.uniform(0, math.pi), hard)
         if layout.fits(anchor, 0.03):
@@ -763,7 +772,7 @@ def sample_scene(
     elif kind == "crowded_rigid":
         n_clusters = int(rng.integers(1, 3))
         for _ in range(n_clusters):
-            _place_cluster(layout, hard, int(rng.integers(2, 5)))
+            _place_cluster(layout, hard, int(rng.integers(2, 5)), p.max_objects)
         for _ in range(int(rng.integers(0, 3))):
             if len(layout.objects) >= p.max_objects:
                 break
@@ -774,7 +783,7 @@ def sample_scene(
                 towels.append(t)
     elif kind == "covered":
         n_cov = int(rng.integers(1, 4))
-        first = _place_free(layout, hard, 0.02)
+        first = _place_free(layout, hard, 0.02, shrink=0.55)  # keep the towel over it mostly in view
         targets = [first] if first is not None else []
         if targets:
             anchor = layout.objects[targets[0]].center[:2]

@@ -28,7 +28,7 @@ frame (OpenCV), metres, unless a key says ``_base``; the base frame is the table
         "under_towel": towel id | null,  # the lowest towel lying over it
         "covered": bool,                 # under a towel and visible_fraction < sim.covered_visible_fraction
         "label_class": name | null, "label_class_id": int | null,  # what gt_classes says (null: not labelled)
-        "gt_index": row in gt_rboxes | null, "rbox": [5] | null, "difficult": bool,
+        "gt_index": row in gt_rboxes | null, "rbox": [5] | null, "difficult": bool,   # rbox: pixels
         "bump_height": h | null          # under a towel: 95th-percentile height of the cloth over it
       }],
       "towels": [{                       # index j = instance id 1000 + j, in lying order
@@ -39,8 +39,14 @@ frame (OpenCV), metres, unless a key says ``_base``; the base frame is the table
         "covers": [object ids],          # objects (partly) under this towel
         "folded": bool, "max_height": h, # highest point of the cloth above the table
         "wrinkles": [{"crest": [[x, y, z], ...], "height": h, "width": w}]   # ridge crest on the cloth
-      }]
+      }],
+      "fixture": {"name", "expect_branch", "expect_action"}   # committed fixtures only
     }
+
+``rbox`` is the object's ground-truth rotated box in pixels (DESIGN §2), null where it is
+not labelled; ``visible_fraction`` and ``covered`` follow :mod:`mgbt.sim.labels`. A towel's
+``id`` is its index j; its pixels carry instance id ``1000 + j``. Towel sizes are those of the
+flat cloth; ``max_height`` and the wrinkle crests describe the draped surface.
 """
 
 from __future__ import annotations
@@ -113,10 +119,10 @@ class SynthFrame:
 
         return compose_input(self.render.rgb, self.render.depth, self.K, "gbd", depth_range_m, plane=self.plane)
 
-    def save(self, path: str | Path) -> Path:
+    def save(self, path: str | Path, compress_level: int = 6) -> Path:
         from mgbt.frame import save_frame
 
-        return save_frame(path, **self.frame_arrays())
+        return save_frame(path, **self.frame_arrays(), compress_level=compress_level)
 
 
 def table_plane(scene: Scene) -> Plane:

@@ -1,0 +1,47 @@
+"""The detector input: GBD puts the height above the table in the red channel."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mgbt.geometry.plane import Plane
+from mgbt.perception.inputs import compose_input, height_map, input_channels
+
+
+def _scene(tilt_free: bool = True):
+    H, W = 40, 60
+    K = np.array([[50.0, 0, W / 2], [0, 50.0, H / 2], [0, 0, 1]])
+    depth = np.full((H, W), 0.7, np.float32)
+    depth[10:20, 10:30] = 0.64  # a 6 cm box on a table 0.7 m away, camera straight down
+    plane = Plane(normal=np.array([0.0, 0.0, -1.0]), offset=0.7)
+    return depth, K, plane
+
+
+def test_height_map_and_gbd_channels() -> None:
+    depth, K, plane = _scene()
+    h = height_map(depth, K, plane)
+    assert np.allclose(h[15, 15], 0.06, atol=1e-5) and np.allclose(h[0, 0], 0.0, atol=1e-5)
+    rgb = np.full(depth.shape + (3,), 100, np.uint8)
+    rgb[..., 1], rgb[..., 2] = 150, 200
+    gbd = compose_input(rgb, depth, K, "gbd", depth_range_m=0.15, plane=plane)
+    assert gbd.shape == rgb.shape and gbd.dtype == np.uint8
+    assert gbd[15, 15, 0] == round(0.06 / 0.15 * 255) and gbd[0, 0, 0] == 0
+    assert (gbd[..., 1] == 150).all() and (gbd[..., 2] == 200).all()  # green and blue kept
+    assert compose_input(rgb, depth, K, "rgbd", 0.15, plane).shape == depth.shape + (4,)
+    assert (compose_input(rgb, depth, K, "rgb", 0.15, plane) == rgb).all()
+    assert input_channels("rgbd") == 4 and input_channels("gbd") == 3
+
+
+def test_missing_depth_reads_as_table_not_as_tall() -> None:
+    depth, K, plane = _scene()
+    depth[0:5, 0:5] = 0.0
+    depth[5:8, 0:5] = np.nan
+    gbd = compose_input(None, depth, K, "gbd", 0.15, plane)
+    assert (gbd[0:8, 0:5, 0] == 0).all()
+    assert np.isnan(height_map(depth, K, plane)[0, 0])
+
+
+def test_plane_fitted_when_not_given() -> None:
+    depth, K, _ = _scene()
+    gbd = compose_input(None, depth, K, "gbd", 0.15)
+    assert abs(int(gbd[15, 15, 0]) - round(0.06 / 0.15 * 255)) <= 1
