@@ -54,8 +54,7 @@ class _Timed:
     NAMES = (
         "build_planning_scene",
         "lift_detections",
-        "rigid_candidates",
-        "sample_count",
+        "rigid_plan_steps",
         "rigid_attempt",
         "plan_push",
         "towel_grasp",

@@ -76,6 +76,10 @@ class GripperConfig(_Section):
     finger_depth_m: float = Field(0.040, gt=0, le=0.3)  # how far fingers reach below the palm
     # (grasping issue) finger boxes V(L), V(R) reach at least this far above the object's top
     finger_box_above_top_m: float = Field(0.02, ge=0, le=0.3)
+    # (not in the paper) safety clearance: V(L), V(R) grown by this on every side but the
+    # fingertips' (padded collision geometry; 0 = the paper: the boxes are the fingers).
+    # 3 mm: C_T = 60 points let 3-60 point finger/neighbour overlaps through (mgbt bench)
+    clearance_m: float = Field(0.003, ge=0, le=0.05)
 
 
 class RigidConfig(_Section):
@@ -92,6 +96,10 @@ class RigidConfig(_Section):
     # (grasping issue) rotate-90 samples: 1 = P_c only (the paper); 3 = also P_c -+ offset * w_r
     # along the width axis
     rotated_samples: int = Field(1, ge=1, le=3)
+    # (not in the paper) an opening over the gripper's limit becomes the limit when the object
+    # (w_r, rotated h_r) plus min_clearance_m on each side fits; false = the paper: over the limit
+    clamp_opening: bool = True
+    min_clearance_m: float = Field(0.01, ge=0, le=0.1)  # per side, for clamp_opening
 
 
 class WrinkleConfig(_Section):
@@ -198,6 +206,7 @@ class TrainConfig(_Section):
     scale: float = Field(0.15, ge=0, lt=1)  # zoom in 1 +- scale
     shift: float = Field(0.08, ge=0, lt=1)  # shift up to this share of the image size
     depth_noise: float = Field(3.0, ge=0, le=64)  # max std of Gaussian noise on the depth channel (levels)
+    depth_shift: float = Field(4.0, ge=0, le=64)  # table-plane error: offset and tilt of the depth channel (levels)
     colour_jitter: float = Field(0.2, ge=0, lt=1)  # gain and offset on the colour channels
     # Held-out evaluation each epoch.
     val_max_frames: int = Field(200, ge=0)  # 0: all of the val split
@@ -214,7 +223,9 @@ class PlannerConfig(_Section):
 class SimConfig(_Section):
     """Synthetic scenes (mgbt synth)."""
 
-    covered_visible_fraction: float = Field(0.3, ge=0, le=1)  # below this visible share: covered
+    # An object a towel lies over is labelled covered_* when it shows at most this share of itself;
+    # 1.0 = any object partly under a towel (grasping it would drag the cloth along, paper §I).
+    covered_visible_fraction: float = Field(1.0, ge=0, le=1)
     image_width: int = Field(640, ge=64, le=4096)  # rendered image size, pixels
     image_height: int = Field(480, ge=64, le=4096)
     focal_px: float = Field(600.0, gt=0)  # fx = fy about this, jittered by focal_jitter

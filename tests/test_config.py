@@ -36,6 +36,9 @@ def test_paper_config_differs_only_where_the_paper_says() -> None:
     paper = load_config(CONFIG_DIR / "paper.yaml")
     assert paper.detector.angle_mode == "paper"
     assert paper.push.direction == "main_axis"
+    assert paper.rigid.clamp_opening is False and paper.gripper.clearance_m == 0.0  # the paper's rules
+    default = load_config()
+    assert default.rigid.clamp_opening is True and default.gripper.clearance_m == pytest.approx(0.003)
 
 
 def test_every_default_key_is_in_the_yaml_file() -> None:

@@ -16,11 +16,16 @@ that found nothing, a scene without a table) appends ``(branch, reason)`` to
 plan (or its own ``reason`` parameter).
 
 Reasons are worded as :func:`mgbt.grasping.reference.plan_reference` words them, so that
-on the default tree the plan agrees with the reference policy word for word.
+on the default tree the plan agrees with the reference policy word for word; the rigid
+searches' order, skips and reasons are not copied here but come from
+:mod:`mgbt.grasping.rigid`'s step API, which :func:`~mgbt.grasping.rigid.rigid_search`
+uses too.
 
-Iteration: :class:`RigidCandidate` and :class:`RotatedGrasp` try one candidate x
-sample per tick and return RUNNING until one is feasible (SUCCESS) or all were tried
-(FAILURE), so that a trace shows every attempt. Nothing here blocks.
+Iteration: :class:`RigidCandidate` and :class:`RotatedGrasp` take the steps of
+:func:`~mgbt.grasping.rigid.rigid_plan_steps` one candidate x sample per tick and
+return RUNNING until one is feasible (SUCCESS) or all were tried (FAILURE), so that a
+trace shows every attempt. :class:`TowelGrasp` is handed the regions that
+:class:`ExcludeCovered` computed. Nothing here blocks.
 """
 
 from __future__ import annotations
@@ -36,8 +41,8 @@ from py_trees.ports import NoDataAvailable, PortInformation, PortsMixin
 from mgbt.errors import TreeError
 from mgbt.grasping.lift import lift_detections
 from mgbt.grasping.push import plan_push
-from mgbt.grasping.records import Outcome, RigidResult
-from mgbt.grasping.rigid import rigid_attempt, rigid_candidates, sample_count
+from mgbt.grasping.records import Attempt, Outcome
+from mgbt.grasping.rigid import RigidStep, count_candidates, rigid_attempt, rigid_plan_steps, rigid_result
 from mgbt.grasping.scene import build_planning_scene
 from mgbt.grasping.towel import excluded_mask, exclusion_regions, towel_grasp
 
@@ -346,7 +351,7 @@ class TowelGrasp(MgbtLeaf):
         scene, objects, cfg = self.read("scene"), self.read("objects"), self.read("config")
         exclusion = self.read_optional("exclusion")
         exclude = exclusion is not None
-        towel = towel_grasp(scene, objects, cfg, exclude=exclude)
+        towel = towel_grasp(scene, objects, cfg, exclude=exclude, regions=exclusion)
         self.write("towel", towel)
         n_covered = sum(1 for o in objects if o.covered)
         if exclude and n_covered:
@@ -363,68 +368,59 @@ class TowelGrasp(MgbtLeaf):
 
 
 class _RigidSearch(MgbtLeaf, register=False):
-    """One candidate x sample per tick (see rigid_search for the order and the rules)."""
+    """One candidate x sample per tick: the steps of
+    :func:`~mgbt.grasping.rigid.rigid_plan_steps` (the order, the skips and the reasons
+    of :func:`~mgbt.grasping.rigid.rigid_search`), one :func:`rigid_attempt` a tick."""
 
     ROTATED: ClassVar[bool] = False
     RESULT: ClassVar[str] = "rigid"
-    ACTION_WORD: ClassVar[str] = "grasp"
 
     def initialise(self) -> None:
-        self._queue: list[tuple[Any, int]] | None = None
-        self._attempts: list[Any] = []
+        self._steps: list[RigidStep] | None = None
+        self._next = 0
+        self._attempts: list[Attempt] = []
         self._n_cands = 0
-        self._skip: int | None = None
 
     def _fill(self) -> None:
         # read once per search: the inputs do not change while it runs
-        self._cfg = cfg = self.read("config")
+        self._cfg = self.read("config")
         self._scene = self.read("scene")
-        cands = rigid_candidates(self.read("objects"))
-        n = sample_count(self.ROTATED, cfg)
-        self._queue = [(obj, s) for obj in cands for s in range(n)]
-        self._queue.reverse()  # pop() from the end
-        self._n_cands = len(cands)
+        self._steps = rigid_plan_steps(self.read("objects"), self._cfg, self.ROTATED)
+        self._n_cands = count_candidates(self._steps)
 
     def step(self) -> Status:
-        if self._queue is None:
+        if self._steps is None:
             self._fill()
-        assert self._queue is not None
-        while self._queue and self._skip is not None and self._queue[-1][0].index == self._skip:
-            self._queue.pop()
-        if not self._queue:
+        assert self._steps is not None
+        if self._next >= len(self._steps):
             return self._exhausted()
-        obj, s = self._queue.pop()
-        self._skip = None
+        st = self._steps[self._next]
+        self._next += 1
         cfg = self._cfg
-        att = rigid_attempt(self._scene, obj, s, self.ROTATED, cfg)
+        att = rigid_attempt(self._scene, st.obj, st.sample, self.ROTATED, cfg)
         self._attempts.append(att)
-        label = f"{_class_name(cfg, obj.class_id)} #{obj.index} sample {s}"
+        label = f"{_class_name(cfg, st.obj.class_id)} #{st.target} sample {st.sample}"
         if att.feasible:
-            how = "rotated 90 degrees, " if self.ROTATED else ""
-            reason = (
-                f"detection {obj.index}: {how}sample {s} is collision free (N(L)={att.n_left}, N(R)={att.n_right})"
-            )
-            result = RigidResult(att.grasp, obj.index, tuple(self._attempts), self.ROTATED, s, reason)
+            result = rigid_result(self._attempts, self.ROTATED, self._n_cands)
             self.write(self.RESULT, result)
             self.write(
                 "outcome",
                 Outcome(
                     action="grasp_rigid",
                     branch=self.branch,
-                    reason=self.before() + reason,
+                    reason=self.before() + result.reason,
                     grasp=att.grasp,
-                    target=obj.index,
+                    target=st.target,
                 ),
             )
-            self.feedback_message = f"{label}: free (N(L)={att.n_left}, N(R)={att.n_right}), opening {att.opening:.3f} m"
+            clamped = " (clamped to the limit)" if att.clamped else ""
+            self.feedback_message = (
+                f"{label}: free (N(L)={att.n_left}, N(R)={att.n_right}), opening {att.opening:.3f} m{clamped}"
+            )
             return Status.SUCCESS
-        if not obj.liftable or not att.within_limit:
-            self._skip = obj.index  # the samples share the opening; unliftable: nothing to sample
-        self.write(self.RESULT, RigidResult(None, None, tuple(self._attempts), self.ROTATED, None, "searching"))
+        self.write(self.RESULT, rigid_result(self._attempts, self.ROTATED, self._n_cands, finished=False))
         self.feedback_message = f"{label}: {att.reason}"
-        while self._queue and self._skip is not None and self._queue[-1][0].index == self._skip:
-            self._queue.pop()
-        if self._queue:
+        if self._next < len(self._steps):
             return Status.RUNNING
         return self._exhausted(last=f"{label}: {att.reason}")
 
@@ -435,15 +431,11 @@ class _RigidSearch(MgbtLeaf, register=False):
         return ""
 
     def _exhausted(self, last: str = "") -> Status:
-        if self._n_cands == 0:
-            reason = "no rigid candidates"
-        else:
-            what = "rotated grasp" if self.ROTATED else "grasp"
-            reason = f"no collision-free {what} within the opening limit on {self._n_cands} candidates"
-        self.write(self.RESULT, RigidResult(None, None, tuple(self._attempts), self.ROTATED, None, reason))
-        self.give_up(reason)
+        result = rigid_result(self._attempts, self.ROTATED, self._n_cands)
+        self.write(self.RESULT, result)
+        self.give_up(result.reason)
         if last:
-            self.feedback_message = f"{last}; {reason}"
+            self.feedback_message = f"{last}; {result.reason}"
         return Status.FAILURE
 
 

@@ -2,6 +2,12 @@
 ``N(L) <= C_T and N(R) <= C_T``, N(.) the number of scene points in a finger volume and
 ``C_T = cfg.rigid.collision_threshold`` (60), a tolerance for sensor noise.
 
+The finger volumes are :func:`mgbt.grasping.gripper.finger_boxes`, padded by the safety
+clearance ``gripper.clearance_m`` (default.yaml 3 mm; the paper's, in paper.yaml, 0): C_T
+alone is a point count, so it depends on the camera's resolution and distance and lets a
+real finger/neighbour overlap of a few millimetres through (a 4 mm clip is about 29 points
+at 640x480 from 0.7 m); the padding makes a near miss count as a collision.
+
 The counter itself is :func:`mgbt.grasping.scene.count_points_in_boxes` (a grid index
 over the above-table points).
 """

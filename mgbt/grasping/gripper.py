@@ -12,6 +12,12 @@ finger is a box
   at least a little past the object's top (the palm passes there).
 
 Left is the finger on the -closing side, right on the +closing side.
+
+``gripper.clearance_m`` (not in the paper, whose boxes are the fingers themselves; default
+0) pads both boxes with a safety clearance c, as collision geometry usually is: ``2 c``
+more thickness (c toward the object, c outward) and width, and c more reach at the top.
+The fingertip side is not padded (what lies below the fingertips is the object's own
+body or the table, never in the fingers' way).
 """
 
 from __future__ import annotations
@@ -58,7 +64,8 @@ def finger_boxes(
 
     Returns:
         ``(left, right)`` boxes; columns of their rotation: closing axis, across axis,
-        up (= -approach); extents (thickness, width, reach).
+        up (= -approach); extents (thickness, width, reach), each padded by
+        ``gripper.clearance_m`` (see the module docstring).
     """
     z = _unit(approach_axis)
     x = np.asarray(closing_axis, dtype=np.float64).reshape(3)
@@ -67,9 +74,10 @@ def finger_boxes(
     y = np.cross(up, x)
     rot = np.stack([x, y, up], axis=1)
     th = float(gripper.finger_thickness_m)
+    pad = float(gripper.clearance_m)
     reach = max(float(gripper.finger_depth_m), float(top_height) + float(gripper.finger_box_above_top_m))
-    ext = np.array([th, float(gripper.finger_width_m), reach])
-    c = np.asarray(grasp_center, dtype=np.float64).reshape(3) + up * (0.5 * reach)
+    ext = np.array([th + 2.0 * pad, float(gripper.finger_width_m) + 2.0 * pad, reach + pad])
+    c = np.asarray(grasp_center, dtype=np.float64).reshape(3) + up * (0.5 * (reach + pad))
     off = 0.5 * float(opening) + 0.5 * th
     return Box3D(c - off * x, rot, ext), Box3D(c + off * x, rot, ext)
 

@@ -251,6 +251,8 @@ class Attempt:
         grasp: the grasp of this sample (also when rejected, to draw it); None if the
             object could not be lifted.
         finger_boxes: (V(L), V(R)) or () when not built.
+        clamped: the opening is the gripper's limit instead of the factor's opening,
+            which was over it (``rigid.clamp_opening``, see :func:`~mgbt.grasping.rigid.rigid_opening`).
     """
 
     target: int
@@ -264,6 +266,7 @@ class Attempt:
     reason: str
     grasp: Grasp | None = None
     finger_boxes: tuple[Box3D, ...] = ()
+    clamped: bool = False
 
     @property
     def feasible(self) -> bool:
@@ -279,6 +282,7 @@ class Attempt:
             "collision": bool(self.collision),
             "opening": rounded(self.opening),
             "within_limit": bool(self.within_limit),
+            "clamped": bool(self.clamped),
             "reason": self.reason,
         }
 
@@ -410,6 +414,9 @@ class ExcludedRegion:
         source: ``"box3d"`` (lifted) or ``"rbox"`` (the 2D box cast onto the table, for
             a detection that could not be lifted).
         n_points: above-table points in this region (regions may overlap).
+        point_index: the scene grid entries of those points (``scene.grid`` order), or
+            None before they were counted (:func:`~mgbt.grasping.towel.excluded_mask`
+            fills it); not in the JSON.
     """
 
     target: int
@@ -420,6 +427,7 @@ class ExcludedRegion:
     footprint_uv: np.ndarray
     source: str
     n_points: int
+    point_index: np.ndarray | None = None
 
     def to_json(self) -> dict:
         return {

@@ -7,17 +7,31 @@
   means "along the primary direction"). The first sample whose fingers hold at most
   C_T points each wins; if all three collide, the next candidate.
 * An opening above ``gripper.max_opening_m`` is infeasible; the samples share the
-  opening, so the search records one such attempt per candidate and moves on.
+  opening, so the search makes one such attempt per candidate and skips its other
+  samples (likewise one attempt for a candidate that could not be lifted).
+* Opening clamp (``rigid.clamp_opening``; not in the paper, which would reject the
+  grasp): when the factor's opening is over the limit but the object's extent across
+  the closing axis plus ``rigid.min_clearance_m`` on each side fits, the gripper opens
+  to its limit instead (a 60 mm can in an 85 mm gripper: 1.5 x 60 = 90 mm is over,
+  60 + 2 x 10 = 80 mm fits). The attempt records ``clamped``. Off in ``paper.yaml``.
 * Rotate-90 (the paper's first solution): closing axis along the main axis, opening
-  ``1.2 h_r``; opening-limit and collision tests again. ``rigid.rotated_samples``
-  (default 1, the paper) adds samples offset by ``sample_offset * w_r`` across.
+  ``1.2 h_r`` (clamped the same way, against ``h_r``); opening-limit and collision tests
+  again. ``rigid.rotated_samples`` (default 1, the paper) adds samples offset by
+  ``sample_offset * w_r`` across.
 * Grasp depth (DESIGN §5): the fingertips are ``min(depth_fraction * top,
   finger_depth)`` below the object's top, at least ``table_clearance_m`` above the
   table.
+
+**Step API** (the one source of the search's rules, used by :func:`rigid_search` and by
+the behaviour tree's leaves, which take one step per tick):
+:func:`rigid_plan_steps` lists the candidate x sample steps in the order the search
+tries them, with the skip records; :func:`rigid_attempt` runs one step;
+:func:`rigid_result` / :func:`final_reason` say what the steps so far amount to.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
@@ -28,9 +42,22 @@ from mgbt.grasping.records import Attempt, LiftedObject, RigidResult, make_grasp
 from mgbt.grasping.scene import PlanningScene
 
 if TYPE_CHECKING:  # pragma: no cover
-    from mgbt.config import Config
+    from mgbt.config import Config, GripperConfig
 
-__all__ = ["SAMPLE_SIGNS", "grasp_tip_height", "rigid_candidates", "rigid_attempt", "rigid_search", "sample_count"]
+__all__ = [
+    "SAMPLE_SIGNS",
+    "RigidStep",
+    "grasp_tip_height",
+    "rigid_candidates",
+    "rigid_opening",
+    "rigid_plan_steps",
+    "count_candidates",
+    "rigid_attempt",
+    "rigid_result",
+    "final_reason",
+    "rigid_search",
+    "sample_count",
+]
 
 #: sample index -> sign of the offset (0 = P_c, 1 = minus, 2 = plus).
 SAMPLE_SIGNS = (0.0, -1.0, 1.0)
@@ -54,6 +81,98 @@ def sample_count(rotated: bool, cfg: "Config") -> int:
     return int(cfg.rigid.rotated_samples) if rotated else 3
 
 
+def rigid_opening(obj: LiftedObject, rotated: bool, cfg: "Config") -> tuple[float, bool]:
+    """The opening of a candidate's grasp, shared by its samples.
+
+    Plain: ``rigid.fixed_opening_m``, else ``opening_factor * w_r``; rotated:
+    ``rotated_opening_factor * h_r``. With ``rigid.clamp_opening``, an opening over
+    ``gripper.max_opening_m`` becomes the limit when the extent across the closing axis
+    (``w_r``, rotated ``h_r``) plus ``rigid.min_clearance_m`` on each side fits in it.
+
+    Returns:
+        ``(opening in metres, clamped)``.
+    """
+    rc, gc = cfg.rigid, cfg.gripper
+    if rotated:
+        extent = obj.length
+        opening = rc.rotated_opening_factor * obj.length
+    else:
+        extent = obj.width
+        opening = rc.fixed_opening_m if rc.fixed_opening_m is not None else rc.opening_factor * obj.width
+    if (
+        rc.clamp_opening
+        and not _within_limit(opening, gc)
+        and _within_limit(extent + 2.0 * rc.min_clearance_m, gc)
+    ):
+        return float(gc.max_opening_m), True
+    return float(opening), False
+
+
+def _within_limit(opening: float, gc: "GripperConfig") -> bool:
+    return bool(opening <= gc.max_opening_m + _EPS)
+
+
+def _over_limit_reason(opening: float, gc: "GripperConfig") -> str:
+    return f"opening {opening:.4f} m exceeds the gripper's {gc.max_opening_m:.4f} m"
+
+
+def _not_liftable_reason(obj: LiftedObject) -> str:
+    return f"not liftable: {obj.reason}"
+
+
+@dataclass(frozen=True, eq=False)
+class RigidStep:
+    """One step of a rigid search: try ``sample`` of the candidate ``obj``.
+
+    Attributes:
+        obj: the candidate (a lifted, non-covered detection).
+        sample: 0 = P_c, 1 = P_c - offset, 2 = P_c + offset.
+        skip: the skip record: "" when the candidate's other samples follow as steps of
+            their own, else why this step is the candidate's only attempt (it could not
+            be lifted, or its opening is over the limit, which the samples share).
+        skipped: the samples not tried because of ``skip``.
+    """
+
+    obj: LiftedObject
+    sample: int
+    skip: str = ""
+    skipped: tuple[int, ...] = ()
+
+    @property
+    def target(self) -> int:
+        """The candidate's detection index."""
+        return int(self.obj.index)
+
+
+def rigid_plan_steps(objects: Sequence[LiftedObject], cfg: "Config", rotated: bool = False) -> list[RigidStep]:
+    """Every candidate x sample a rigid search tries, in order, until one is feasible.
+
+    Candidates by :func:`rigid_candidates`; per candidate the samples ``0 ..
+    sample_count - 1``, except that an unliftable candidate and one whose opening
+    (:func:`rigid_opening`) is over the limit get a single step (sample 0) with a skip
+    record. The search stops at the first feasible step; the plan does not depend on
+    the point cloud.
+    """
+    n = sample_count(rotated, cfg)
+    rest = tuple(range(1, n))
+    steps: list[RigidStep] = []
+    for obj in rigid_candidates(objects):
+        if not obj.liftable:
+            steps.append(RigidStep(obj, 0, _not_liftable_reason(obj), rest))
+            continue
+        opening, _ = rigid_opening(obj, rotated, cfg)
+        if not _within_limit(opening, cfg.gripper):
+            steps.append(RigidStep(obj, 0, _over_limit_reason(opening, cfg.gripper), rest))
+            continue
+        steps.extend(RigidStep(obj, s) for s in range(n))
+    return steps
+
+
+def count_candidates(steps: Sequence[RigidStep]) -> int:
+    """How many candidates a list of steps covers."""
+    return len({st.target for st in steps})
+
+
 def rigid_attempt(scene: PlanningScene, obj: LiftedObject, sample: int, rotated: bool, cfg: "Config") -> Attempt:
     """One grasp sample of one object, with the opening-limit and collision tests.
 
@@ -73,23 +192,22 @@ def rigid_attempt(scene: PlanningScene, obj: LiftedObject, sample: int, rotated:
         raise ValueError(f"sample must be 0, 1 or 2, got {sample}")
     rc, gc = cfg.rigid, cfg.gripper
     if not obj.liftable:
-        return Attempt(obj.index, sample, rotated, -1, -1, False, 0.0, False, f"not liftable: {obj.reason}")
+        return Attempt(obj.index, sample, rotated, -1, -1, False, 0.0, False, _not_liftable_reason(obj))
     main = scene.direction(obj.axis_uv)
     minor = scene.direction(obj.minor_uv)
+    opening, clamped = rigid_opening(obj, rotated, cfg)
     if rotated:
         closing, shift_dir = main, obj.minor_uv
-        opening = rc.rotated_opening_factor * obj.length
         shift = SAMPLE_SIGNS[sample] * rc.sample_offset * obj.width
     else:
         closing, shift_dir = minor, obj.axis_uv
-        opening = rc.fixed_opening_m if rc.fixed_opening_m is not None else rc.opening_factor * obj.width
         shift = SAMPLE_SIGNS[sample] * rc.sample_offset * obj.length
     tip = grasp_tip_height(obj.top, cfg)
     uv = obj.center_uv + shift * shift_dir
     position = scene.to_camera(np.array([uv[0], uv[1], tip]))
     grasp = make_grasp(position, closing, scene.basis, opening, kind="rigid")
     boxes = finger_boxes(position, grasp.closing_axis, grasp.approach_axis, opening, max(obj.top - tip, 0.0), gc)
-    within = bool(opening <= gc.max_opening_m + _EPS)
+    within = _within_limit(opening, gc)
     if rc.collision_test:
         col = finger_collision(scene, boxes, rc.collision_threshold)
         nl, nr, collision = col.n_left, col.n_right, col.collision
@@ -97,7 +215,7 @@ def rigid_attempt(scene: PlanningScene, obj: LiftedObject, sample: int, rotated:
         nl, nr, collision = -1, -1, False
     reasons = []
     if not within:
-        reasons.append(f"opening {opening:.4f} m exceeds the gripper's {gc.max_opening_m:.4f} m")
+        reasons.append(_over_limit_reason(opening, gc))
     if collision:
         reasons.append(f"collision: N(L)={nl}, N(R)={nr}, C_T={rc.collision_threshold}")
     return Attempt(
@@ -112,43 +230,54 @@ def rigid_attempt(scene: PlanningScene, obj: LiftedObject, sample: int, rotated:
         reason="; ".join(reasons),
         grasp=grasp,
         finger_boxes=boxes,
+        clamped=clamped,
     )
+
+
+def final_reason(rotated: bool, n_candidates: int, winner: Attempt | None = None) -> str:
+    """The sentence a rigid search ends with: the feasible ``winner``, or why none was."""
+    if winner is not None:
+        how = "rotated 90 degrees, " if rotated else ""
+        clamp = f", opening clamped to the gripper's {winner.opening:.4f} m" if winner.clamped else ""
+        return (
+            f"detection {winner.target}: {how}sample {winner.sample} is collision free "
+            f"(N(L)={winner.n_left}, N(R)={winner.n_right}){clamp}"
+        )
+    if n_candidates == 0:
+        return "no rigid candidates"
+    what = "rotated grasp" if rotated else "grasp"
+    return f"no collision-free {what} within the opening limit on {n_candidates} candidates"
+
+
+def rigid_result(attempts: Sequence[Attempt], rotated: bool, n_candidates: int, finished: bool = True) -> RigidResult:
+    """What the attempts so far amount to.
+
+    Found when the last attempt is feasible; otherwise, ``finished`` (every step was
+    tried) gives the final failure, not finished a result whose reason is "searching".
+    """
+    atts = tuple(attempts)
+    if atts and atts[-1].feasible:
+        w = atts[-1]
+        return RigidResult(w.grasp, w.target, atts, rotated, w.sample, final_reason(rotated, n_candidates, w))
+    if not finished:
+        return RigidResult(None, None, atts, rotated, None, "searching")
+    return RigidResult(None, None, atts, rotated, None, final_reason(rotated, n_candidates))
 
 
 def rigid_search(
     scene: PlanningScene, objects: Sequence[LiftedObject], cfg: "Config", rotated: bool = False
 ) -> RigidResult:
-    """The paper's rigid grasp search (plain or rotate-90).
-
-    Candidates by score, highest first (covered classes never); per candidate the samples
-    0, 1, 2 (rotated: ``rigid.rotated_samples`` of them); the first feasible attempt wins.
-    A candidate whose opening is over the limit is given up after its first attempt (the
-    samples share the opening); an unliftable one is recorded with one attempt.
+    """The paper's rigid grasp search (plain or rotate-90): the steps of
+    :func:`rigid_plan_steps` in order, until the first feasible attempt.
 
     Returns:
         A :class:`RigidResult` with every attempt made, in order.
     """
-    cands = rigid_candidates(objects)
+    steps = rigid_plan_steps(objects, cfg, rotated)
     attempts: list[Attempt] = []
-    if not cands:
-        return RigidResult(None, None, (), rotated, None, "no rigid candidates")
-    for obj in cands:
-        for s in range(sample_count(rotated, cfg)):
-            att = rigid_attempt(scene, obj, s, rotated, cfg)
-            attempts.append(att)
-            if att.feasible:
-                how = "rotated 90 degrees, " if rotated else ""
-                return RigidResult(
-                    att.grasp,
-                    obj.index,
-                    tuple(attempts),
-                    rotated,
-                    s,
-                    f"detection {obj.index}: {how}sample {s} is collision free (N(L)={att.n_left}, N(R)={att.n_right})",
-                )
-            if not obj.liftable or not att.within_limit:
-                break
-    what = "rotated grasp" if rotated else "grasp"
-    return RigidResult(
-        None, None, tuple(attempts), rotated, None, f"no collision-free {what} within the opening limit on {len(cands)} candidates"
-    )
+    for st in steps:
+        att = rigid_attempt(scene, st.obj, st.sample, rotated, cfg)
+        attempts.append(att)
+        if att.feasible:
+            break
+    return rigid_result(attempts, rotated, count_candidates(steps))

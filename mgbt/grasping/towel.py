@@ -10,7 +10,9 @@ above-table point over it is removed whatever its height (the gripper comes from
 above). A detection that could not be lifted is cast onto the table through its 2D
 box. No grasp is placed whose gripper footprint (both fingers and the gap between
 them, ``opening + 2 thickness`` by ``finger_width``) comes within
-``exclusion_margin_m`` of a region.
+``exclusion_margin_m`` of a region. Regions computed once (the tree's ExcludeCovered
+leaf: :func:`exclusion_regions` + :func:`excluded_mask`, which records each region's
+points) are handed to :func:`towel_grasp` as ``regions`` and not computed again.
 
 **Wrinkles** (convex ridges of the towel surface): the free above-table points are
 rasterised into a ``(u, v)`` height map of ``wrinkle.grid_m`` cells (mean height per
@@ -156,6 +158,9 @@ def _points_in_footprint(scene: PlanningScene, fp: np.ndarray) -> np.ndarray:
 def excluded_mask(scene: PlanningScene, regions: list[ExcludedRegion]) -> tuple[np.ndarray, list[ExcludedRegion]]:
     """Mark the grid entries (above-table points, grid order) inside any region.
 
+    A region counted before (``point_index`` set, e.g. by an earlier call) is not
+    counted again.
+
     Returns:
         ``(removed (A,) bool over scene.grid entries, regions with n_points filled)``.
     """
@@ -167,9 +172,9 @@ def excluded_mask(scene: PlanningScene, regions: list[ExcludedRegion]) -> tuple[
         if n == 0:
             filled.append(r)
             continue
-        sel = _points_in_footprint(scene, r.footprint_uv)
+        sel = r.point_index if r.point_index is not None else _points_in_footprint(scene, r.footprint_uv)
         removed[sel] = True
-        filled.append(replace(r, n_points=int(len(sel))))
+        filled.append(replace(r, n_points=int(len(sel)), point_index=sel))
     return removed, filled
 
 
@@ -504,7 +509,11 @@ def _near_region(fp: np.ndarray, regions: list[ExcludedRegion], margin: float) -
 
 
 def towel_grasp(
-    scene: PlanningScene, objects: Sequence[LiftedObject], cfg: "Config", exclude: bool = True
+    scene: PlanningScene,
+    objects: Sequence[LiftedObject],
+    cfg: "Config",
+    exclude: bool = True,
+    regions: Sequence[ExcludedRegion] | None = None,
 ) -> TowelResult:
     """Grasp the towel on its best wrinkle clear of the excluded regions.
 
@@ -513,6 +522,11 @@ def towel_grasp(
         objects: every lifted detection (covered and rigid); ignored when not excluding.
         cfg: reads ``cfg.towel`` and ``cfg.gripper``.
         exclude: remove C(sob) and C'(rob) first (also needs ``towel.exclusion``).
+        regions: the excluded regions already computed (the ExcludeCovered leaf's
+            :func:`exclusion_regions` + :func:`excluded_mask`): used as given, not
+            computed again from ``objects`` (``exclude`` and ``towel.exclusion`` then do
+            not apply; ``()`` = no exclusion). Regions whose points were counted are not
+            counted again.
 
     Returns:
         A :class:`TowelResult`: the grasp (or None and why), every wrinkle considered,
@@ -523,11 +537,12 @@ def towel_grasp(
         return TowelResult(None, None, (), (), 0, 0, f"no planning scene: {scene.reason}")
     if scene.n_above < tc.wrinkle.min_points or scene.grid is None:
         return TowelResult(None, None, (), (), 0, scene.n_above, "nothing above the table")
-    regions: list[ExcludedRegion] = []
-    removed = np.zeros(len(scene.grid.uvh), bool)
-    if exclude and tc.exclusion and objects:
-        regions = exclusion_regions(scene, objects, cfg)
-        removed, regions = excluded_mask(scene, regions)
+    if regions is not None:
+        removed, regions = excluded_mask(scene, list(regions))
+    elif exclude and tc.exclusion and objects:
+        removed, regions = excluded_mask(scene, exclusion_regions(scene, objects, cfg))
+    else:
+        removed, regions = np.zeros(len(scene.grid.uvh), bool), []
     n_removed = int(removed.sum())
     free_uvh = scene.grid.uvh[~removed] if n_removed else scene.grid.uvh
     n_free = int(len(free_uvh))

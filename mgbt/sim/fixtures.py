@@ -252,7 +252,7 @@ def fixture_scene(name: str) -> Scene:
     raise KeyError(f"no fixture {name!r}; fixtures: {', '.join(fixture_names())}")
 
 
-def make_fixture(name: str, class_names: Sequence[str] | None = None, covered_visible_fraction: float = 0.3):
+def make_fixture(name: str, class_names: Sequence[str] | None = None, covered_visible_fraction: float = 1.0):
     """Render fixture ``name`` into a :class:`~mgbt.sim.synth.SynthFrame` (deterministic)."""
     from mgbt.sim.synth import DEFAULT_CLASS_NAMES, synthesize
 
@@ -300,7 +300,7 @@ def write_fixtures(
     out_dir: str | Path,
     names: Sequence[str] | None = None,
     class_names: Sequence[str] | None = None,
-    covered_visible_fraction: float = 0.3,
+    covered_visible_fraction: float = 1.0,
     readme: bool = True,
 ) -> dict[str, Path]:
     """Render and write fixtures (all by default) and ``README.md`` into ``out_dir``."""

@@ -10,7 +10,8 @@ Convention of DESIGN §2: ``(cx, cy, length, width, angle_deg)`` in pixels.
 **Visibility.** ``visible_fraction`` = pixels of the object in the rendered instance map /
 pixels its silhouette would cover if it were alone in the scene (the projected convex hull
 of its mesh, counted with the same pixel-centre rule as the raycaster, inside the image).
-An object under a towel showing less than ``covered_visible_fraction`` of itself is labelled
+An object under a towel showing at most ``covered_visible_fraction`` of itself (default 1.0:
+any object a towel lies over, since grasping it would drag the cloth) is labelled
 ``covered_rectangle`` (boxes) or ``covered_cylinder`` (cans); otherwise its own class. Only
 objects whose projected centre lies inside the image are labelled (``in_view``).
 
@@ -148,7 +149,7 @@ def annotate(
     scene: Scene,
     instance_ids: np.ndarray,
     towel_covers: Sequence[Sequence[int]],
-    covered_visible_fraction: float = 0.3,
+    covered_visible_fraction: float = 1.0,
 ) -> list[ObjectTruth]:
     """Per-object truth from the clean instance map (see the module docstring).
 
@@ -156,7 +157,7 @@ def annotate(
         scene: the scene.
         instance_ids: (H, W) int32 rendered instance ids.
         towel_covers: per towel, the objects it lies over (``TowelSurface.covers``).
-        covered_visible_fraction: below this visible share, an object under a towel is covered.
+        covered_visible_fraction: at or below this visible share, an object under a towel is covered.
     """
     cam = scene.camera
     W, H = cam.width, cam.height
@@ -174,7 +175,7 @@ def annotate(
         vis = int(counts[k]) if k < len(counts) else 0
         frac = float(min(vis / alone, 1.0)) if alone > 0 else 0.0
         ut = under.get(k)
-        covered = ut is not None and frac < covered_visible_fraction
+        covered = ut is not None and frac <= covered_visible_fraction
         label = None
         box = None
         difficult = False
@@ -183,7 +184,7 @@ def annotate(
                 label = COVERED_CLASS[obj.shape]
             elif frac >= 0.05:
                 label = obj.cls
-                difficult = frac < max(covered_visible_fraction, 0.5)
+                difficult = frac < 0.5  # mostly hidden by neighbours or cut by the border
             if label is not None:
                 box = object_rbox(obj, cam)
                 if box is None or box[3] < 1.0:

@@ -26,7 +26,7 @@ frame (OpenCV), metres, unless a key says ``_base``; the base frame is the table
         "visible_fraction": f,           # visible pixels / pixels if alone
         "pixels_visible": int, "pixels_alone": int,
         "under_towel": towel id | null,  # the lowest towel lying over it
-        "covered": bool,                 # under a towel and visible_fraction < sim.covered_visible_fraction
+        "covered": bool,                 # under a towel and visible_fraction <= sim.covered_visible_fraction
         "label_class": name | null, "label_class_id": int | null,  # what gt_classes says (null: not labelled)
         "gt_index": row in gt_rboxes | null, "rbox": [5] | null, "difficult": bool,   # rbox: pixels
         "bump_height": h | null          # under a towel: 95th-percentile height of the cloth over it
@@ -151,7 +151,7 @@ def synthesize(
     *,
     noise: bool = True,
     class_names: Sequence[str] = DEFAULT_CLASS_NAMES,
-    covered_visible_fraction: float = 0.3,
+    covered_visible_fraction: float = 1.0,
     towel_cell_m: float = 0.0025,
 ) -> SynthFrame:
     """Render ``scene`` and build its ground truth and scene JSON."""

@@ -1,10 +1,8 @@
 """Shared fixtures of the executive's tests: constructed frames (built once per session),
-the repository's fixtures when they exist, and a helper that runs the real CLI."""
+the planner. Paths and the CLI helper live in bt_helpers.py."""
 
 from __future__ import annotations
 
-import os
-import subprocess
 import sys
 from pathlib import Path
 
@@ -16,9 +14,7 @@ if str(HERE) not in sys.path:
 
 import bt_scenes as scenes  # noqa: E402
 
-REPO = HERE.parents[1]
-FIXTURES = REPO / "fixtures"
-DEFAULT_TREE = REPO / "mgbt" / "resources" / "trees" / "mixed_grasp.xml"
+from bt_helpers import DEFAULT_TREE, FIXTURES, REPO, assert_one_line_error, run_cli  # noqa: E402,F401
 
 
 @pytest.fixture(scope="session")
@@ -42,30 +38,3 @@ def planner(cfg):
     from mgbt.executive.runner import Planner
 
     return Planner(cfg, DEFAULT_TREE)
-
-
-def run_cli(*args: str, cwd: Path | None = None, timeout: float = 60) -> subprocess.CompletedProcess:
-    """``python -m mgbt ARGS`` in a subprocess (the real entry point, exit codes included)."""
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
-    env.setdefault("OMP_NUM_THREADS", "1")
-    return subprocess.run(
-        [sys.executable, "-m", "mgbt", *args],
-        cwd=str(cwd or REPO),
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
-
-
-def assert_one_line_error(proc: subprocess.CompletedProcess, *needles: str) -> None:
-    """Exit code 2, exactly one line on stderr starting ``mgbt: error:``, no traceback."""
-    assert proc.returncode == 2, (proc.returncode, proc.stderr)
-    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith("mgbt: error: "), proc.stderr
-    assert "Traceback" not in proc.stderr
-    for n in needles:
-        assert n in lines[0], (n, lines[0])
-    assert proc.stdout == ""

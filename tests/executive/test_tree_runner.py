@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 from bt_scenes import EXPECTED, LAYOUTS
-from conftest import DEFAULT_TREE
+from bt_helpers import DEFAULT_TREE
 
 from mgbt.errors import MgbtError, TreeError
 from mgbt.executive.runner import Planner
@@ -154,3 +154,25 @@ def test_timings_add_up(results) -> None:
     assert set(t) >= {"detect", "scene", "lift", "plan", "total"}
     assert t["total"] >= t["detect"] + t["scene"] + t["lift"] - 1e-3
     assert abs(t["detect"] + t["scene"] + t["lift"] + t["plan"] - t["total"]) < 0.01
+
+
+def test_towel_grasp_reuses_the_regions_of_exclude_covered(frames, planner, monkeypatch) -> None:
+    """ExcludeCovered computes C(sob), C'(rob) and their points once; TowelGrasp is handed them."""
+    from mgbt.grasping import towel as towel_mod
+
+    counted = []
+    inner = towel_mod._points_in_footprint
+
+    def points_in_footprint(scene, fp):
+        counted.append(1)
+        return inner(scene, fp)
+
+    def again(*a, **k):
+        raise AssertionError("TowelGrasp computed the exclusion regions again")
+
+    monkeypatch.setattr(towel_mod, "_points_in_footprint", points_in_footprint)
+    monkeypatch.setattr(towel_mod, "exclusion_regions", again)  # the leaf holds its own reference
+    run = planner.run(load_frame(frames["covered"]))
+    assert (run.plan.action, run.plan.branch) == ("grasp_towel", "towel_covered")
+    regions = run.plan.body["excluded"]["regions"]
+    assert regions and len(counted) == len(regions)  # each region's points counted once

@@ -65,6 +65,19 @@ def too_wide(tilt: float):
     return _scene(tilt, [BoxSpec(0.0, 0.0, 0.08, 0.06, 0.04, 20.0, cls=1, score=0.9)])
 
 
+@lru_cache(maxsize=None)
+def can_6cm(tilt: float):
+    """A 6 cm can lying on its side (its box: 12 x 6 x 6 cm): 1.5 w = 0.09 m is over the
+    0.085 m opening, 6 + 2 x 1 cm clearance fits; rotated 1.2 h = 0.144 m is over either way."""
+    return _scene(tilt, [BoxSpec(0.01, -0.01, 0.12, 0.06, 0.06, 40.0, cls=2, score=0.9)])
+
+
+@lru_cache(maxsize=None)
+def too_wide_to_clamp(tilt: float):
+    """1.5 w = 0.1125 m and 1.2 h = 0.096 m are over the limit, and so are w + 2 cm and h + 2 cm."""
+    return _scene(tilt, [BoxSpec(0.0, 0.0, 0.08, 0.075, 0.04, 20.0, cls=1, score=0.9)])
+
+
 def _grid(rows, cols, gap_across, gap_along, length=0.06, width=0.03, height=0.04, yaw=0.0):
     boxes = []
     a = math.radians(yaw)

@@ -10,7 +10,7 @@ from mgbt.grasping.gripper import finger_boxes, gripper_footprint
 
 
 def test_finger_boxes_geometry(cfg):
-    g = cfg.gripper
+    g = cfg.gripper.model_copy(update={"clearance_m": 0.0})  # the paper: the boxes are the fingers
     c = np.array([0.1, 0.0, 0.5])
     closing = np.array([1.0, 0.0, 0.2])  # not orthogonal to the approach: made so
     approach = np.array([0.0, 0.0, 1.0])
@@ -28,8 +28,24 @@ def test_finger_boxes_geometry(cfg):
         assert (b.center - c) @ -approach == pytest.approx(0.5 * g.finger_depth_m)
 
 
+def test_clearance_pads_every_side_but_the_fingertips(cfg):
+    bare = cfg.gripper.model_copy(update={"clearance_m": 0.0})
+    c = 0.004
+    pad = bare.model_copy(update={"clearance_m": c})
+    centre, closing, approach = np.array([0.1, 0.0, 0.5]), np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    for b0, b1 in zip(finger_boxes(centre, closing, approach, 0.06, 0.01, bare), finger_boxes(centre, closing, approach, 0.06, 0.01, pad)):
+        assert np.allclose(b1.extents, b0.extents + [2 * c, 2 * c, c])
+        assert np.allclose(b1.rotation, b0.rotation)
+        lo0, lo1 = b0.corners().min(axis=0), b1.corners().min(axis=0)
+        hi0, hi1 = b0.corners().max(axis=0), b1.corners().max(axis=0)
+        # x: c both ways; y: c both ways; up (-z here): c more; the fingertips (+z) stay
+        assert np.allclose(lo1[:2], lo0[:2] - c) and np.allclose(hi1[:2], hi0[:2] + c)
+        assert hi1[2] == pytest.approx(hi0[2]) and lo1[2] == pytest.approx(lo0[2] - c)
+    assert cfg.gripper.clearance_m == pytest.approx(0.003)  # default.yaml
+
+
 def test_finger_boxes_reach_past_a_tall_top(cfg):
-    g = cfg.gripper
+    g = cfg.gripper.model_copy(update={"clearance_m": 0.0})
     left, right = finger_boxes(np.zeros(3), [0, 1, 0], [0, 0, 1], 0.05, 0.08, g)
     assert left.extents[2] == pytest.approx(0.08 + g.finger_box_above_top_m)
     fp = gripper_footprint(np.zeros(3), [0, 1, 0], [0, 0, 1], 0.05, g)

@@ -20,7 +20,9 @@ CASES = [
     ("pair_and_free", "rigid", "grasp_rigid"),
     ("ring", "rigid_rotated", "grasp_rigid"),
     ("tight_ring", "push", "push"),
-    ("too_wide", "push", "push"),
+    ("too_wide", "rigid", "grasp_rigid"),  # 1.5 w = 90 mm is over 85 mm; w + 2 x 10 mm fits: clamped
+    ("too_wide_to_clamp", "push", "push"),
+    ("can_6cm", "rigid", "grasp_rigid"),
     ("towel_one_ridge", "towel_only", "grasp_towel"),
     ("towel_over_box", "towel_covered", "grasp_towel"),
 ]
@@ -48,6 +50,17 @@ def test_branches(cfg, name, branch, action, tilt):
         assert len(j["attempts"]) == len(out.attempts) >= 1
     if branch == "towel_covered":
         assert j["excluded"]["n_points"] > 0 and len(j["excluded"]["regions"]) == 1
+
+
+@pytest.mark.parametrize("tilt", gs.TILTS)
+@pytest.mark.parametrize("name", ["too_wide", "can_6cm"])
+def test_without_the_clamp_over_limit_objects_are_pushed(cfg, name, tilt):
+    paper = cfg.model_copy(update={"rigid": cfg.rigid.model_copy(update={"clamp_opening": False})})
+    out = _plan(paper, name, tilt)
+    assert (out.branch, out.action) == ("push", "push"), out.reason
+    assert [a.within_limit for a in out.attempts] == [False, False]  # one plain, one rotated
+    clamped = _plan(cfg, name, tilt)
+    assert clamped.attempts[0].clamped and "clamped" in clamped.reason
 
 
 def test_plans_are_deterministic(cfg):

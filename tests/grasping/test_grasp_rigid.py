@@ -7,7 +7,17 @@ import pytest
 
 import grasp_scenes as gs
 from mgbt.grasping.lift import lift_detections
-from mgbt.grasping.rigid import grasp_tip_height, rigid_attempt, rigid_candidates, rigid_search
+from mgbt.grasping.rigid import (
+    count_candidates,
+    final_reason,
+    grasp_tip_height,
+    rigid_attempt,
+    rigid_candidates,
+    rigid_opening,
+    rigid_plan_steps,
+    rigid_result,
+    rigid_search,
+)
 from mgbt.grasping.scene import build_planning_scene, count_points_in_boxes
 
 
@@ -63,9 +73,18 @@ def test_all_samples_collide_next_candidate_wins(cfg, tilt):
     assert tried[6] == (2, 0, False)
 
 
+def _paper_opening(cfg):
+    """The paper's rule: an opening over the limit is infeasible (no clamp)."""
+    return cfg.model_copy(update={"rigid": cfg.rigid.model_copy(update={"clamp_opening": False})})
+
+
 @pytest.mark.parametrize("tilt", gs.TILTS)
-def test_opening_over_the_limit_is_rejected(cfg, tilt):
-    cam, sc, objs, boxes = _setup(cfg, "too_wide", tilt)
+@pytest.mark.parametrize("name,clamp", [("too_wide", False), ("too_wide_to_clamp", True)])
+def test_opening_over_the_limit_is_rejected(cfg, tilt, name, clamp):
+    if not clamp:
+        cfg = _paper_opening(cfg)
+    assert cfg.rigid.clamp_opening is clamp
+    cam, sc, objs, boxes = _setup(cfg, name, tilt)
     res = rigid_search(sc, objs, cfg)
     assert not res.found and len(res.attempts) == 1  # the samples share the opening
     a = res.attempts[0]
@@ -74,6 +93,91 @@ def test_opening_over_the_limit_is_rejected(cfg, tilt):
     rot = rigid_search(sc, objs, cfg, rotated=True)
     assert not rot.found and not rot.attempts[0].within_limit
     assert rot.attempts[0].opening == pytest.approx(1.2 * objs[0].length)
+    assert not any(a.clamped for a in res.attempts + rot.attempts)
+
+
+@pytest.mark.parametrize("tilt", gs.TILTS)
+def test_6cm_can_is_grasped_with_the_clamp_and_rejected_without(cfg, tilt):
+    cam, sc, objs, boxes = _setup(cfg, "can_6cm", tilt)
+    (o,) = objs
+    gc, rc = cfg.gripper, cfg.rigid
+    assert rc.clamp_opening  # default.yaml
+    assert rc.opening_factor * o.width > gc.max_opening_m >= o.width + 2 * rc.min_clearance_m
+    res = rigid_search(sc, objs, cfg)
+    assert res.found and res.target == 0 and res.sample == 0 and len(res.attempts) == 1
+    a = res.attempts[0]
+    assert a.clamped and a.within_limit and not a.collision and a.to_json()["clamped"] is True
+    assert a.opening == res.grasp.opening == gc.max_opening_m
+    assert "clamped" in res.reason
+    # the fingers' inner faces stay outside the can by at least the clearance
+    for b in a.finger_boxes:
+        inner = abs((b.center - res.grasp.position) @ res.grasp.closing_axis) - 0.5 * b.extents[0]
+        assert inner - 0.5 * boxes[0].width >= rc.min_clearance_m - 0.002
+    # the paper's rule: over the limit, plain and rotated (1.2 h = 0.144 m) -> push
+    paper = _paper_opening(cfg)
+    rej = rigid_search(sc, objs, paper)
+    assert not rej.found and len(rej.attempts) == 1
+    r = rej.attempts[0]
+    assert not r.within_limit and not r.clamped and r.opening == pytest.approx(1.5 * o.width) and "exceeds" in r.reason
+    rot = rigid_search(sc, objs, paper, rotated=True)
+    assert not rot.found and not rot.attempts[0].within_limit
+    assert not rigid_search(sc, objs, cfg, rotated=True).found  # 12 cm + 2 cm does not fit either
+
+
+def test_opening_clamp_rule(cfg):
+    cam, sc, objs, boxes = _setup(cfg, "can_6cm", 0.0)
+    from dataclasses import replace
+
+    o = objs[0]
+    gc = cfg.gripper
+    for width, want in ((0.050, (0.075, False)), (0.060, (gc.max_opening_m, True)), (0.065, (gc.max_opening_m, True)), (0.066, (0.099, False))):
+        got = rigid_opening(replace(o, width=width), False, cfg)
+        assert got[0] == pytest.approx(want[0]) and got[1] is want[1], width
+    # rotated: 1.2 h_r against h_r + 2 clearance (with 1 cm never both: 1.2 h > 85 mm means h + 2 cm > 85 mm)
+    long = replace(o, length=0.072)
+    assert rigid_opening(long, True, cfg) == (pytest.approx(1.2 * 0.072), False)
+    small = cfg.model_copy(update={"rigid": cfg.rigid.model_copy(update={"min_clearance_m": 0.005})})
+    assert rigid_opening(long, True, small) == (gc.max_opening_m, True)
+    assert rigid_opening(long, True, _paper_opening(small)) == (pytest.approx(1.2 * 0.072), False)
+
+
+def test_plan_steps_order_skips_and_agree_with_the_search(cfg):
+    from dataclasses import replace
+
+    cam, sc, objs, boxes = _setup(cfg, "pair_and_free", 0.0)
+    steps = rigid_plan_steps(objs, cfg)
+    assert [(s.target, s.sample, s.skip) for s in steps] == [(i, k, "") for i in range(3) for k in range(3)]
+    assert count_candidates(steps) == 3
+    res = rigid_search(sc, objs, cfg)
+    assert [(a.target, a.sample) for a in res.attempts] == [(s.target, s.sample) for s in steps[: len(res.attempts)]]
+    # an unliftable and an over-limit candidate get one step each, with a skip record
+    bad = replace(objs[0], liftable=False, reason="only 3 points", box=None)
+    wide = replace(objs[1], width=0.2)
+    steps = rigid_plan_steps([bad, wide, objs[2]], cfg)
+    assert [(s.target, s.sample, s.skipped) for s in steps] == [(0, 0, (1, 2)), (1, 0, (1, 2)), (2, 0, ()), (2, 1, ()), (2, 2, ())]
+    assert steps[0].skip == "not liftable: only 3 points" and steps[1].skip.startswith("opening 0.3000 m exceeds")
+    res = rigid_search(sc, [bad, wide, objs[2]], cfg)
+    assert res.attempts[0].reason == steps[0].skip
+    assert res.attempts[1].reason.startswith(steps[1].skip)  # the fingers are still counted
+    rot = rigid_plan_steps(objs, cfg, rotated=True)
+    assert [(s.target, s.sample) for s in rot] == [(0, 0), (1, 0), (2, 0)]
+    assert rigid_plan_steps([replace(objs[2], covered=True)], cfg) == []
+
+
+def test_final_reason():
+    from mgbt.grasping.records import Attempt
+
+    assert final_reason(False, 0) == "no rigid candidates"
+    assert final_reason(True, 3) == "no collision-free rotated grasp within the opening limit on 3 candidates"
+    w = Attempt(4, 1, False, 2, 0, False, 0.05, True, "")
+    assert final_reason(False, 2, w) == "detection 4: sample 1 is collision free (N(L)=2, N(R)=0)"
+    w = Attempt(4, 0, True, 0, 0, False, 0.085, True, "", clamped=True)
+    assert final_reason(True, 2, w) == (
+        "detection 4: rotated 90 degrees, sample 0 is collision free (N(L)=0, N(R)=0), opening clamped to the gripper's 0.0850 m"
+    )
+    res = rigid_result([w], True, 2)
+    assert res.target == 4 and res.sample == 0 and res.reason == final_reason(True, 2, w)
+    assert rigid_result([], False, 1, finished=False).reason == "searching"
 
 
 @pytest.mark.parametrize("tilt", gs.TILTS)

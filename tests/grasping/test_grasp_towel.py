@@ -146,3 +146,27 @@ def test_wrinkle_footprint_is_the_grasps(cfg):
     b = _grasp_footprint_uv(sc, res.grasp, cfg)
     d = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)
     assert np.all(d.min(axis=1) < 1e-9)
+
+
+def test_regions_given_are_used_as_given_not_computed_again(cfg, monkeypatch):
+    import json
+
+    from mgbt.grasping import towel as towel_mod
+    from mgbt.grasping.towel import excluded_mask
+
+    cam, sc, objs, _ = _setup(cfg, "towel_over_box", 0.0)
+    own = towel_grasp(sc, objs, cfg, exclude=True)
+    _removed, regions = excluded_mask(sc, exclusion_regions(sc, objs, cfg))
+    assert all(r.point_index is not None and len(r.point_index) == r.n_points for r in regions)
+
+    def fail(*a, **k):
+        raise AssertionError("the regions were computed again")
+
+    monkeypatch.setattr(towel_mod, "exclusion_regions", fail)
+    monkeypatch.setattr(towel_mod, "_points_in_footprint", fail)
+    given = towel_grasp(sc, objs, cfg, exclude=True, regions=regions)
+    assert json.dumps(given.to_json()) == json.dumps(own.to_json())
+    assert given.n_excluded_points == own.n_excluded_points > 0
+    # () = no exclusion, whatever exclude says
+    none = towel_grasp(sc, objs, cfg, exclude=True, regions=())
+    assert none.excluded == () and none.n_excluded_points == 0

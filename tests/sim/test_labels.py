@@ -52,9 +52,11 @@ def test_covered_objects_get_covered_classes(full_frames) -> None:
             name = NAMES[int(f.gt_classes[row])]
             if t.covered:
                 n_cov += 1
-                assert t.under_towel is not None and t.visible_fraction < 0.3
+                assert t.under_towel is not None
                 assert name == ("covered_rectangle" if o.shape == "box" else "covered_cylinder")
             else:
+                # default sim.covered_visible_fraction = 1.0: no towel lies over a rigid-labelled object
+                assert t.under_towel is None
                 assert name == o.cls
     assert n_cov >= 3
 

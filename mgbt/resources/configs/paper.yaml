@@ -1,4 +1,6 @@
-# The paper exactly (Wang et al.): paper angle mode, paper push, no extras beyond what planning needs.
+# The paper exactly (Wang et al.): paper angle mode, paper push, no extras beyond what planning needs:
+# finger boxes without a safety clearance (gripper.clearance_m: 0.0), no opening clamp (rigid.clamp_opening: false).
+# Every key is validated (mgbt/config.py): an unknown key,
 # a wrong type or an out-of-range value fails with the file and the key path.
 # Override any key from the command line: mgbt plan f.npz --set rigid.collision_threshold=80
 # Section numbers refer to paper/mixed-soft-rigid-grasping.tex.
@@ -28,6 +30,7 @@ gripper:                       # two-finger parallel gripper
   finger_width_m: 0.022        # across the closing axis
   finger_depth_m: 0.040        # how far the fingers reach below the palm
   finger_box_above_top_m: 0.02 # not in the paper: finger boxes V(L), V(R) reach this far above the object's top
+  clearance_m: 0.0             # the paper: V(L), V(R) are the fingers themselves (default.yaml pads them by 3 mm)
 
 rigid:                         # §III-C "Grasping pose of rigid objects", §IV-C
   collision_threshold: 60      # C_T: a finger box holding <= C_T points is free (§III-C)
@@ -39,6 +42,9 @@ rigid:                         # §III-C "Grasping pose of rigid objects", §IV-
   fixed_opening_m: null        # ablation: a fixed opening instead of 1.5 w_r
   collision_test: true         # ablation: false = the first sample is always taken
   rotated_samples: 1           # rotate-90 samples: 1 = P_c only (the paper) | 3 = also P_c -+ 0.3 w_r across
+  clamp_opening: false         # the paper: an opening 1.5 w_r (rotated 1.2 h_r) over max_opening_m is infeasible
+                               # (true: open to max_opening_m when w_r (h_r) + 2 min_clearance_m fits)
+  min_clearance_m: 0.01        # clamp_opening: the object needs this much room on each side
 
 towel:                         # §III-C "Grasping pose of towels", §IV-B
   opening_m: 0.030             # g_w = 30 mm (§IV-B)
@@ -105,6 +111,7 @@ train:                         # mgbt train (the detector); weights files record
   scale: 0.15                  # zoom 1 +- 0.15
   shift: 0.08                  # shift up to 8% of the image size
   depth_noise: 3.0             # std (up to) of noise on the depth channel, in 0..255 levels
+  depth_shift: 4.0             # table-plane error: random offset and tilt of the depth channel (levels)
   colour_jitter: 0.2           # gain/offset on the colour channels
   val_max_frames: 200          # held-out frames evaluated each epoch (mAP50 by ArIOU, EMA weights)
   eval_score_threshold: 0.01   # lowest score kept for the precision-recall curve
@@ -114,7 +121,8 @@ planner:
   max_ticks: 500               # a runaway tree stops with an error after this many ticks
 
 sim:                           # synthetic scenes (mgbt synth, issue 3)
-  covered_visible_fraction: 0.3   # an object showing less than this share of its pixels is covered
+  covered_visible_fraction: 1.0   # an object under a towel showing at most this share of itself is labelled
+                                  # covered_*; 1.0 = any object partly under a towel (grasping it drags the cloth)
   image_width: 640             # rendered image size, pixels
   image_height: 480
   focal_px: 600.0              # fx = fy about this (pinhole), jittered by focal_jitter
