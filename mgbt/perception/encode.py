@@ -1,0 +1,347 @@
+"""Box encoding and decoding (paper eq. 1), anchor matching by ArIOU, letterboxing.
+
+Decoding, for a cell ``(c_x, c_y)`` of a scale with stride ``s`` and an anchor
+``(p_l, p_w, p_theta)``, as the paper's eq. 1 (in grid units, then times ``s``)::
+
+    b_x = sigma(t_x) + c_x          b_l = p_l exp(t_l)
+    b_y = sigma(t_y) + c_y          b_w = p_w exp(t_w)
+    b_theta = p_theta                           (angle_mode "paper")
+    b_theta = p_theta + r tanh(t_theta)         (angle_mode "regress", r = residual bound)
+
+The paper's ``(b_w, b_h)`` are our ``(width, length)``: ``length`` is the side along
+``theta``. Angles are 180-periodic: residual targets are ``wrap(theta_gt - p_theta)`` into
+``[-90, 90)``, and decoded boxes are normalised (length >= width, angle in [0, 180)).
+
+Matching (training): a ground-truth box is compared with every anchor of every scale by
+the ArIOU of their shapes placed on one centre (YOLOv3 compares sizes by IoU this way);
+its best anchor is always a positive, and so is any anchor reaching ``match_threshold``
+(in regress mode only those whose angle prior is within the residual bound, so that every
+positive can reach the box). Other anchors of the box's cell get no objectness loss when their prediction already overlaps the box (ArIOU >=
+``ignore_threshold``), as YOLOv3 ignores good predictions that are not the assigned one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mgbt.geometry.iou import ariou
+from mgbt.geometry.rbox import normalize
+
+from .anchors import AnchorSet
+
+__all__ = [
+    "Letterbox",
+    "letterbox_params",
+    "letterbox_image",
+    "wrap90",
+    "build_targets",
+    "TARGET_COLUMNS",
+    "decode_outputs",
+    "decode_candidates",
+    "postprocess",
+]
+
+TARGET_COLUMNS = ("scale", "anchor", "gy", "gx", "fx", "fy", "tl", "tw", "dtheta", "cls", "weight")
+"""Columns of the positive-target rows built by :func:`build_targets` (float32)."""
+
+IGNORE_CANDIDATE = 0.2  # anchors this close in shape are checked against YOLOv3's ignore rule
+MAX_LOG_SIZE = 6.0  # exp(6) = 403x the anchor: a clamp against overflow, not a constraint
+
+
+def wrap90(deg: np.ndarray) -> np.ndarray:
+    """Angle differences into ``[-90, 90)`` (180-periodic)."""
+    return np.mod(np.asarray(deg, np.float64) + 90.0, 180.0) - 90.0
+
+
+# --------------------------------------------------------------------------- letterbox
+
+
+@dataclass(frozen=True)
+class Letterbox:
+    """How an ``(h, w)`` image maps into the model's canvas.
+
+    Model pixel ``x_m = (x + 0.5) r - 0.5 + ox`` (pixel centres stay centres), lengths
+    times ``r``, angles unchanged.
+    """
+
+    r: float
+    new_w: int
+    new_h: int
+    canvas_w: int
+    canvas_h: int
+    ox: int
+    oy: int
+
+    def to_model(self, boxes: np.ndarray) -> np.ndarray:
+        b = np.array(boxes, np.float64).reshape(-1, 5)
+        b[:, 0] = (b[:, 0] + 0.5) * self.r - 0.5 + self.ox
+        b[:, 1] = (b[:, 1] + 0.5) * self.r - 0.5 + self.oy
+        b[:, 2:4] *= self.r
+        return b
+
+    def from_model(self, boxes: np.ndarray) -> np.ndarray:
+        b = np.array(boxes, np.float64).reshape(-1, 5)
+        b[:, 0] = (b[:, 0] - self.ox + 0.5) / self.r - 0.5
+        b[:, 1] = (b[:, 1] - self.oy + 0.5) / self.r - 0.5
+        b[:, 2:4] /= self.r
+        return b
+
+
+def letterbox_params(h: int, w: int, size: int, rect: bool = False, stride: int = 32) -> Letterbox:
+    """Scale the long side to ``size``; pad to ``size x size`` (or, ``rect``, the short side
+    only to a multiple of ``stride``), image centred."""
+    r = size / max(h, w)
+    new_w = max(1, int(round(w * r)))
+    new_h = max(1, int(round(h * r)))
+    if rect:
+        cw = int(math.ceil(new_w / stride) * stride)
+        ch = int(math.ceil(new_h / stride) * stride)
+    else:
+        cw = ch = int(math.ceil(size / stride) * stride)
+    return Letterbox(r, new_w, new_h, cw, ch, (cw - new_w) // 2, (ch - new_h) // 2)
+
+
+def letterbox_image(img: np.ndarray, lb: Letterbox) -> np.ndarray:
+    """(H, W, C) uint8 -> (canvas_h, canvas_w, C) uint8, zero padding, area resampling."""
+    import cv2
+
+    if img.shape[1] != lb.new_w or img.shape[0] != lb.new_h:
+        interp = cv2.INTER_AREA if lb.r < 1 else cv2.INTER_LINEAR
+        img = _resize(img, lb.new_w, lb.new_h, interp)
+    out = np.zeros((lb.canvas_h, lb.canvas_w, img.shape[2]), np.uint8)
+    out[lb.oy : lb.oy + lb.new_h, lb.ox : lb.ox + lb.new_w] = img
+    return out
+
+
+def _resize(img: np.ndarray, w: int, h: int, interp: int) -> np.ndarray:
+    import cv2
+
+    if img.shape[2] <= 4:
+        out = cv2.resize(img, (w, h), interpolation=interp)
+        return out.reshape(h, w, img.shape[2])
+    return np.concatenate([_resize(img[..., i : i + 1], w, h, interp) for i in range(img.shape[2])], axis=2)
+
+
+# --------------------------------------------------------------------------- targets
+
+
+def build_targets(
+    boxes: np.ndarray,
+    classes: np.ndarray,
+    anchors: AnchorSet,
+    canvas_hw: tuple[int, int],
+    match_threshold: float = 0.5,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Assign ground-truth boxes of one image to anchors.
+
+    Args:
+        boxes: (N, 5) boxes in model pixels (any form; normalised here).
+        classes: (N,) class indices.
+        anchors: the anchor set.
+        canvas_hw: model input ``(H, W)``.
+        match_threshold: ArIOU of a positive (module docstring).
+
+    Returns:
+        ``pos``: (M, 11) float32 rows of :data:`TARGET_COLUMNS`;
+        ``ignore``: (K, 9) float32 rows ``scale, anchor, gy, gx`` + the box ``cx, cy, l, w, angle``:
+        the non-positive anchors of the box's cell whose shape is close (ArIOU >=
+        :data:`IGNORE_CANDIDATE`); the loss ignores their objectness when their *prediction*
+        reaches ``ignore_threshold`` ArIOU with the box (YOLOv3's rule).
+    """
+    boxes = normalize(np.asarray(boxes, np.float64).reshape(-1, 5))
+    classes = np.asarray(classes, np.int64).reshape(-1)
+    keep = (boxes[:, 2] > 0) & (boxes[:, 3] > 0)
+    boxes, classes = boxes[keep], classes[keep]
+    if len(boxes) == 0:
+        return np.zeros((0, len(TARGET_COLUMNS)), np.float32), np.zeros((0, 9), np.float32)
+    H, W = canvas_hw
+    flat, scale_of, local = anchors.flat()
+    shapes_gt = np.concatenate([np.zeros((len(boxes), 2)), boxes[:, 2:5]], axis=1)
+    shapes_an = np.concatenate([np.zeros((len(flat), 2)), flat], axis=1)
+    ar = ariou(shapes_gt, shapes_an)  # (N, T)
+    dtheta = wrap90(boxes[:, None, 4] - flat[None, :, 2])  # (N, T)
+    pos = ar >= match_threshold
+    if anchors.mode == "regress":
+        pos &= np.abs(dtheta) <= anchors.residual_deg + 1e-9
+    best = np.argmax(ar, axis=1)
+    pos[np.arange(len(boxes)), best] = True
+    ign = (ar >= IGNORE_CANDIDATE) & ~pos
+    rows = []
+    ign_rows = []
+    for n, t in zip(*np.nonzero(pos | ign)):
+        s = int(scale_of[t])
+        stride = anchors.strides[s]
+        gh, gw = H // stride, W // stride
+        gxf = boxes[n, 0] / stride
+        gyf = boxes[n, 1] / stride
+        gx = int(np.clip(np.floor(gxf), 0, gw - 1))
+        gy = int(np.clip(np.floor(gyf), 0, gh - 1))
+        if ign[n, t]:
+            ign_rows.append((s, int(local[t]), gy, gx, *boxes[n]))
+            continue
+        pl, pw = flat[t, 0], flat[t, 1]
+        rows.append(
+            (
+                s,
+                int(local[t]),
+                gy,
+                gx,
+                float(np.clip(gxf - gx, 0.0, 1.0)),
+                float(np.clip(gyf - gy, 0.0, 1.0)),
+                math.log(boxes[n, 2] / pl),
+                math.log(boxes[n, 3] / pw),
+                float(dtheta[n, t]),
+                int(classes[n]),
+                2.0 - boxes[n, 2] * boxes[n, 3] / float(H * W),
+            )
+        )
+    pos_arr = np.asarray(rows, np.float32).reshape(-1, len(TARGET_COLUMNS))
+    ign_arr = np.asarray(ign_rows, np.float32).reshape(-1, 9)
+    return pos_arr, ign_arr
+
+
+# --------------------------------------------------------------------------- decoding
+
+
+def decode_outputs(outputs, anchors: AnchorSet, angle_output: bool):
+    """Decode raw head outputs into boxes (torch, batched, all anchors of all scales).
+
+    Args:
+        outputs: list over scales of ``(B, A, gh, gw, K)`` raw tensors.
+        anchors: the anchor set (pixels at the model input).
+        angle_output: whether the heads carry ``t_theta`` (regress mode).
+
+    Returns:
+        ``boxes`` (B, T, 5) model pixels (not yet normalised), ``obj`` (B, T) logits,
+        ``cls`` (B, T, C) logits; T = sum over scales of A * gh * gw.
+    """
+    import torch
+
+    all_boxes, all_obj, all_cls = [], [], []
+    io = 4 + int(angle_output)
+    for s, raw in enumerate(outputs):
+        b, a, gh, gw, _ = raw.shape
+        stride = float(anchors.strides[s])
+        an = torch.as_tensor(anchors.array(s), dtype=raw.dtype, device=raw.device)  # (A, 3)
+        gy, gx = torch.meshgrid(
+            torch.arange(gh, device=raw.device, dtype=raw.dtype),
+            torch.arange(gw, device=raw.device, dtype=raw.dtype),
+            indexing="ij",
+        )
+        cx = (torch.sigmoid(raw[..., 0]) + gx) * stride
+        cy = (torch.sigmoid(raw[..., 1]) + gy) * stride
+        ln = an[:, 0].view(1, a, 1, 1) * torch.exp(raw[..., 2].clamp(-MAX_LOG_SIZE, MAX_LOG_SIZE))
+        wd = an[:, 1].view(1, a, 1, 1) * torch.exp(raw[..., 3].clamp(-MAX_LOG_SIZE, MAX_LOG_SIZE))
+        th = an[:, 2].view(1, a, 1, 1).expand(b, a, gh, gw)
+        if angle_output:
+            th = th + anchors.residual_deg * torch.tanh(raw[..., 4])
+        all_boxes.append(torch.stack([cx, cy, ln, wd, th], dim=-1).reshape(b, -1, 5))
+        all_obj.append(raw[..., io].reshape(b, -1))
+        all_cls.append(raw[..., io + 1 :].reshape(b, a * gh * gw, -1))
+    return torch.cat(all_boxes, 1), torch.cat(all_obj, 1), torch.cat(all_cls, 1)
+
+
+def decode_candidates(outputs, anchors: AnchorSet, angle_output: bool, score_threshold: float):
+    """Decode only the anchors whose objectness can reach ``score_threshold`` (inference).
+
+    Score = sigmoid(obj) x sigmoid(cls) <= sigmoid(obj), so anchors with
+    ``sigmoid(obj) < score_threshold`` can never pass and are skipped before decoding.
+
+    Returns:
+        Per image ``(boxes (K, 5), obj (K,), cls (K, C))`` torch tensors (model pixels, logits).
+    """
+    import torch
+
+    io = 4 + int(angle_output)
+    thr = float(np.clip(score_threshold, 1e-12, 1 - 1e-12))
+    min_logit = math.log(thr / (1.0 - thr))
+    out = []
+    for i in range(outputs[0].shape[0]):
+        bs, os_, cs = [], [], []
+        for s, raw in enumerate(outputs):
+            r = raw[i]  # (A, gh, gw, K)
+            a, gy, gx = torch.nonzero(r[..., io] >= min_logit, as_tuple=True)
+            if a.numel() == 0:
+                continue
+            p = r[a, gy, gx]  # (k, K)
+            an = torch.as_tensor(anchors.array(s), dtype=p.dtype)[a]
+            st = float(anchors.strides[s])
+            cx = (torch.sigmoid(p[:, 0]) + gx.to(p.dtype)) * st
+            cy = (torch.sigmoid(p[:, 1]) + gy.to(p.dtype)) * st
+            ln = an[:, 0] * torch.exp(p[:, 2].clamp(-MAX_LOG_SIZE, MAX_LOG_SIZE))
+            wd = an[:, 1] * torch.exp(p[:, 3].clamp(-MAX_LOG_SIZE, MAX_LOG_SIZE))
+            th = an[:, 2] + (anchors.residual_deg * torch.tanh(p[:, 4]) if angle_output else 0.0)
+            bs.append(torch.stack([cx, cy, ln, wd, th], dim=1))
+            os_.append(p[:, io])
+            cs.append(p[:, io + 1 :])
+        if bs:
+            out.append((torch.cat(bs), torch.cat(os_), torch.cat(cs)))
+        else:
+            k = outputs[0].shape[-1]
+            z = outputs[0].new_zeros
+            out.append((z((0, 5)), z((0,)), z((0, k - io - 1))))
+    return out
+
+
+def postprocess(
+    boxes,
+    obj,
+    cls,
+    score_threshold: float,
+    nms_threshold: float,
+    nms_metric: str = "ariou",
+    max_detections: int = 100,
+    pre_nms: int = 300,
+) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Scores, threshold, class-aware rotated NMS, per image.
+
+    Score = sigmoid(objectness) x sigmoid(best class logit) (YOLOv3); NMS per class (boxes
+    of different classes never suppress each other) by ArIOU (or IoU); at most ``pre_nms``
+    best-scored boxes enter NMS.
+
+    Args:
+        boxes, obj, cls: batched outputs of :func:`decode_outputs` ((B, T, 5), (B, T), (B, T, C)),
+            or a list of per-image ``(boxes, obj, cls)`` from :func:`decode_candidates`.
+
+    Returns:
+        One ``(rboxes (N, 5) model pixels normalised, classes (N,), scores (N,))`` per image,
+        best score first.
+    """
+    import torch
+
+    from mgbt.geometry.iou import rotated_nms
+
+    per_image = boxes if isinstance(boxes, list) else [(boxes[i], obj[i], cls[i]) for i in range(boxes.shape[0])]
+    empty = (np.zeros((0, 5)), np.zeros((0,), np.int64), np.zeros((0,)))
+    out = []
+    with torch.no_grad():
+        for bx, ob, cl in per_image:
+            pobj = torch.sigmoid(ob)
+            cand = torch.nonzero(pobj >= score_threshold).flatten()
+            if cand.numel() == 0:
+                out.append(empty)
+                continue
+            pc = torch.sigmoid(cl[cand])
+            best_p, best_c = pc.max(dim=1)
+            sc = pobj[cand] * best_p
+            ok = sc >= score_threshold
+            cand, sc, best_c = cand[ok], sc[ok], best_c[ok]
+            if cand.numel() > pre_nms:
+                top = torch.topk(sc, pre_nms).indices
+                cand, sc, best_c = cand[top], sc[top], best_c[top]
+            if cand.numel() == 0:
+                out.append(empty)
+                continue
+            b = bx[cand].double().cpu().numpy()
+            s = sc.double().cpu().numpy()
+            c = best_c.cpu().numpy().astype(np.int64)
+            b = normalize(np.maximum(b, [-np.inf, -np.inf, 1e-3, 1e-3, -np.inf]))
+            shifted = b.copy()
+            span = float(np.abs(b[:, :2]).max() + b[:, 2].max()) * 2.0 + 1.0
+            shifted[:, 0] += c * span  # different classes never overlap
+            keep = rotated_nms(shifted, s, nms_threshold, metric=nms_metric)[:max_detections]
+            out.append((b[keep], c[keep], s[keep]))
+    return out

@@ -1,0 +1,128 @@
+"""YOLOv3's loss with an angle term (paper §III-B: "sum of squared error loss as YOLOv3").
+
+Per positive anchor (targets from :func:`mgbt.perception.encode.build_targets`)::
+
+    box   = (2 - l w / HW) [ (sigma(t_x) - f_x)^2 + (sigma(t_y) - f_y)^2
+                             + (t_l - log(l / p_l))^2 + (t_w - log(w / p_w))^2 ]
+    angle = (tanh(t_theta) - wrap(theta - p_theta) / r)^2          (regress mode only)
+    cls   = sum_c BCE(t_c, [c == class])
+
+and over every anchor ``obj = BCE(t_o, 1)`` for positives, ``BCE(t_o, 0)`` for the rest
+except the ignored near misses. Each term is summed and divided by the batch size (as
+YOLOv3 sums), then weighted by the ``train.*_weight`` config keys.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+__all__ = ["LossWeights", "yolo_loss"]
+
+
+@dataclass(frozen=True)
+class LossWeights:
+    box: float = 1.0
+    angle: float = 1.0
+    obj: float = 1.0
+    noobj: float = 1.0
+    cls: float = 1.0
+
+
+def yolo_loss(
+    outputs: list[torch.Tensor],
+    pos: torch.Tensor,
+    ignore: torch.Tensor,
+    anchors,
+    num_classes: int,
+    weights: LossWeights = LossWeights(),
+    ignore_threshold: float = 0.5,
+) -> tuple[torch.Tensor, dict[str, float]]:
+    """The training loss of one batch.
+
+    Args:
+        outputs: per scale ``(B, A, gh, gw, K)`` raw network outputs.
+        pos: (M, 12) float rows ``batch`` + :data:`~mgbt.perception.encode.TARGET_COLUMNS`.
+        ignore: (Q, 10) float rows ``batch, scale, anchor, gy, gx, cx, cy, l, w, angle``: candidate
+            anchors and the box they are near; ignored when their decoded prediction reaches
+            ``ignore_threshold`` ArIOU with it (YOLOv3).
+        anchors: the :class:`~mgbt.perception.anchors.AnchorSet` (its mode says whether the
+            heads carry t_theta; its residual bound scales the angle targets).
+        num_classes: C.
+        weights: term weights.
+        ignore_threshold: YOLOv3's ignore threshold.
+
+    Returns:
+        The scalar loss and its parts (floats, already weighted) for logging.
+    """
+    angle_output = anchors.mode == "regress"
+    residual_deg = float(anchors.residual_deg)
+    bsz = outputs[0].shape[0]
+    io = 4 + int(angle_output)
+    dev = outputs[0].device
+    zero = torch.zeros((), device=dev)
+    l_box, l_ang, l_obj, l_noobj, l_cls = zero, zero, zero, zero, zero
+    for s, raw in enumerate(outputs):
+        obj_logit = raw[..., io]
+        target = torch.zeros_like(obj_logit)
+        mask = torch.ones_like(obj_logit)
+        ig = ignore[ignore[:, 1] == s]
+        if len(ig):
+            good = _good_predictions(raw, ig, anchors, s, angle_output, ignore_threshold)
+            ig = ig[good].long()
+            mask[ig[:, 0], ig[:, 2], ig[:, 3], ig[:, 4]] = 0.0
+        ps = pos[pos[:, 1] == s]
+        if len(ps):
+            b = ps[:, 0].long()
+            a = ps[:, 2].long()
+            gy = ps[:, 3].long()
+            gx = ps[:, 4].long()
+            p = raw[b, a, gy, gx]  # (m, K)
+            w = ps[:, 11]
+            xy = (torch.sigmoid(p[:, 0]) - ps[:, 5]) ** 2 + (torch.sigmoid(p[:, 1]) - ps[:, 6]) ** 2
+            lw = (p[:, 2] - ps[:, 7]) ** 2 + (p[:, 3] - ps[:, 8]) ** 2
+            l_box = l_box + (w * (xy + lw)).sum()
+            if angle_output:
+                l_ang = l_ang + ((torch.tanh(p[:, 4]) - ps[:, 9] / residual_deg) ** 2).sum()
+            onehot = F.one_hot(ps[:, 10].long().clamp(0, num_classes - 1), num_classes).to(p.dtype)
+            l_cls = l_cls + F.binary_cross_entropy_with_logits(p[:, io + 1 :], onehot, reduction="sum")
+            target[b, a, gy, gx] = 1.0
+            mask[b, a, gy, gx] = 1.0
+        bce = F.binary_cross_entropy_with_logits(obj_logit, target, reduction="none")
+        l_obj = l_obj + (bce * target).sum()
+        l_noobj = l_noobj + (bce * mask * (1.0 - target)).sum()
+    parts = {
+        "box": weights.box * l_box / bsz,
+        "angle": weights.angle * l_ang / bsz,
+        "obj": weights.obj * l_obj / bsz,
+        "noobj": weights.noobj * l_noobj / bsz,
+        "cls": weights.cls * l_cls / bsz,
+    }
+    total = sum(parts.values())
+    return total, {k: float(v.detach()) for k, v in parts.items()}
+
+
+
+def _good_predictions(raw, ig, anchors, s: int, angle_output: bool, threshold: float) -> torch.Tensor:
+    """Which ignore candidates predict their box with ArIOU >= threshold (no gradient)."""
+    import numpy as np
+
+    from mgbt.geometry.iou import ariou_pairs
+    from mgbt.geometry.rbox import normalize
+
+    with torch.no_grad():
+        b, a, gy, gx = (ig[:, k].long() for k in (0, 2, 3, 4))
+        p = raw[b, a, gy, gx].detach().double()
+        an = torch.as_tensor(anchors.array(s), dtype=torch.float64, device=p.device)[a]
+        st = float(anchors.strides[s])
+        cx = (torch.sigmoid(p[:, 0]) + gx) * st
+        cy = (torch.sigmoid(p[:, 1]) + gy) * st
+        ln = an[:, 0] * torch.exp(p[:, 2].clamp(-6, 6))
+        wd = an[:, 1] * torch.exp(p[:, 3].clamp(-6, 6))
+        th = an[:, 2] + (anchors.residual_deg * torch.tanh(p[:, 4]) if angle_output else 0.0)
+        pred = torch.stack([cx, cy, ln, wd, th], 1).cpu().numpy()
+        gt = ig[:, 5:10].double().cpu().numpy()
+        ok = ariou_pairs(normalize(np.maximum(pred, [-np.inf, -np.inf, 1e-6, 1e-6, -np.inf])), normalize(gt)) >= threshold
+    return torch.from_numpy(ok).to(ig.device)

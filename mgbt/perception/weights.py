@@ -1,0 +1,172 @@
+"""Detector weights files: plain tensors + JSON metadata, read with ``weights_only=True``.
+
+A weights file (``torch.save``) holds only a dict of plain data, so that
+``torch.load(path, map_location="cpu", weights_only=True)`` can read it and an
+unrestricted pickle is never run::
+
+    {"format": "mgbt.detector/v1",
+     "state_dict": {name: tensor, ...},      # the network (EMA weights), float16 or float32
+     "meta": "<JSON text>"}                  # model spec, anchors, classes, input mode,
+                                             # config, training and data summary, metrics
+
+The shipped weights live in ``mgbt/resources/weights/`` as ``yolo_<input>_<angle_mode>.pt``
+with their model cards in ``model_card.json`` (one entry per weights file). A missing,
+corrupt or foreign file is one :class:`~mgbt.errors.WeightsError` line naming the path.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from mgbt.config import RESOURCES
+from mgbt.errors import WeightsError
+
+__all__ = [
+    "FORMAT",
+    "WEIGHTS_DIR",
+    "shipped_weights_path",
+    "save_weights",
+    "load_weights",
+    "atomic_torch_save",
+    "write_model_card",
+    "read_model_card",
+]
+
+FORMAT = "mgbt.detector/v1"
+CKPT_FORMAT = "mgbt.train-checkpoint/v1"  # mgbt train's last.pt (read for its EMA weights)
+WEIGHTS_DIR = RESOURCES / "weights"
+CARD_NAME = "model_card.json"
+
+
+def shipped_weights_path(input_mode: str, angle_mode: str) -> Path:
+    """Where the package's weights for an input and angle mode live."""
+    return WEIGHTS_DIR / f"yolo_{input_mode}_{angle_mode}.pt"
+
+
+def atomic_torch_save(obj: Any, path: str | Path) -> None:
+    """``torch.save`` to a temporary file beside ``path``, then rename over it."""
+    import torch
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        torch.save(obj, tmp)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would make shipped files unreadable to others
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def save_weights(path: str | Path, state_dict: dict, meta: dict, half: bool = True) -> None:
+    """Write a weights file (atomically). ``meta`` must be JSON-able."""
+    import torch
+
+    sd = {}
+    for k, v in state_dict.items():
+        t = v.detach().cpu().clone()
+        if half and t.is_floating_point():
+            t = t.half()
+        sd[k] = t.contiguous()
+    meta = dict(meta)
+    meta["dtype"] = "float16" if half else "float32"
+    atomic_torch_save({"format": FORMAT, "state_dict": sd, "meta": json.dumps(meta, sort_keys=True)}, path)
+
+
+def _one_line(text: str, limit: int = 160) -> str:
+    t = " ".join(str(text).split())
+    return t if len(t) <= limit else t[: limit - 3] + "..."
+
+
+def load_weights(path: str | Path) -> tuple[dict, dict]:
+    """Read a weights file with ``weights_only=True``.
+
+    Returns:
+        ``(state_dict, meta)``: float32 tensors, and the parsed metadata.
+
+    Raises:
+        WeightsError: ``"<path>: <problem>"`` on one line: missing, unreadable, refused
+        (objects other than plain data), or not an mgbt detector weights file.
+    """
+    import pickle
+
+    import torch
+
+    p = Path(path)
+    if not p.exists():
+        raise WeightsError(f"{p}: no such weights file (train one with 'mgbt train', see README)")
+    if not p.is_file():
+        raise WeightsError(f"{p}: not a file")
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(4)
+    except OSError as exc:
+        raise WeightsError(f"{p}: cannot read ({exc.strerror or type(exc).__name__})") from None
+    if head != b"PK\x03\x04":  # torch.save's zip archive; a bare pickle is never unpickled
+        raise WeightsError(f"{p}: not a torch weights file (no zip archive); expected a file written by mgbt train")
+    try:
+        obj = torch.load(p, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        msg = str(exc)
+        if "GLOBAL" in msg or "global" in msg:
+            raise WeightsError(
+                f"{p}: refused: the file holds objects other than tensors and plain data (loaded with weights_only=True)"
+            ) from None
+        raise WeightsError(f"{p}: corrupt weights file (cannot be unpickled as plain data)") from None
+    except Exception as exc:  # zip errors, EOF, RuntimeError from a truncated archive, ...
+        raise WeightsError(f"{p}: corrupt or truncated weights file ({type(exc).__name__}: {_one_line(exc)})") from None
+    if isinstance(obj, dict) and obj.get("format") == CKPT_FORMAT:  # a run's last.pt: its EMA weights
+        obj = {"format": FORMAT, "state_dict": obj.get("ema"), "meta": obj.get("meta")}
+    if not isinstance(obj, dict) or obj.get("format") != FORMAT:
+        raise WeightsError(f"{p}: not an mgbt detector weights file (expected format {FORMAT})")
+    sd, meta_text = obj.get("state_dict"), obj.get("meta")
+    if not isinstance(sd, dict) or not all(isinstance(v, torch.Tensor) for v in sd.values()):
+        raise WeightsError(f"{p}: state_dict: missing or not a dict of tensors")
+    try:
+        meta = json.loads(meta_text)
+    except (TypeError, ValueError):
+        raise WeightsError(f"{p}: meta: missing or not JSON") from None
+    for key in ("spec", "anchors", "classes", "input", "image_size"):
+        if key not in meta:
+            raise WeightsError(f"{p}: meta: no {key!r}")
+    sd = {k: (v.float() if v.is_floating_point() else v) for k, v in sd.items()}
+    return sd, meta
+
+
+def write_model_card(weights_path: str | Path, card: dict) -> Path:
+    """Merge ``card`` into ``model_card.json`` beside the weights, under the weights' file name."""
+    wp = Path(weights_path)
+    cp = wp.parent / CARD_NAME
+    cards: dict = {}
+    if cp.is_file():
+        try:
+            cards = json.loads(cp.read_text(encoding="utf-8"))
+        except ValueError:
+            cards = {}
+    cards[wp.name] = card
+    tmp = cp.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(cards, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    os.replace(tmp, cp)
+    return cp
+
+
+def read_model_card(weights_path: str | Path) -> dict | None:
+    wp = Path(weights_path)
+    cp = wp.parent / CARD_NAME
+    if not cp.is_file():
+        return None
+    try:
+        return json.loads(cp.read_text(encoding="utf-8")).get(wp.name)
+    except ValueError:
+        return None

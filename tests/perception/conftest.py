@@ -1,0 +1,10 @@
+"""Detector tests: make the helpers beside this file (yolo_tinydata, yolo_ddp_worker) importable."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+if str(HERE) not in sys.path:
+    sys.path.insert(0, str(HERE))
