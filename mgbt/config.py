@@ -13,6 +13,7 @@ Every section is its own model, so that each part of the code reads only its sec
 from __future__ import annotations
 
 import copy
+import reprlib
 from pathlib import Path
 from typing import Any, Iterable, Literal
 
@@ -28,7 +29,18 @@ DEFAULT_CONFIG = CONFIG_DIR / "default.yaml"
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+    # allow_inf_nan=False: `.inf` / `.nan` in YAML is no threshold (an infinite opening passed `gt=0`)
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True, allow_inf_nan=False)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_bool_as_number(cls, value: Any, info: Any) -> Any:
+        """``collision_threshold: true`` is a wrong type, not the number 1 (pydantic's lax mode)."""
+        if isinstance(value, bool):
+            ann = cls.model_fields[info.field_name].annotation
+            if ann in (int, float) or ann in (int | None, float | None):
+                raise ValueError(f"expected a number, got the boolean {str(value).lower()}")
+        return value
 
 
 class ClassSpec(_Section):
@@ -136,7 +148,7 @@ class PushConfig(_Section):
 class DetectorConfig(_Section):
     """Rotated-box detector (paper §III-B, §IV-A)."""
 
-    kind: Literal["yolo", "labels"] = "labels"
+    kind: Literal["yolo", "labels"] = "yolo"  # the weights shipped in resources/weights
     weights: str | None = None  # None: the weights shipped with the package
     input: Literal["gbd", "rgb", "rgbd"] = "gbd"  # Green-Blue-Depth, as the paper
     angle_mode: Literal["regress", "paper"] = "regress"
@@ -275,7 +287,7 @@ class SimConfig(_Section):
 
 
 class Config(_Section):
-    classes: list[ClassSpec] = Field(default_factory=_default_classes)
+    classes: list[ClassSpec] = Field(default_factory=_default_classes, min_length=1)
     table: TableConfig = TableConfig()
     lift: LiftConfig = LiftConfig()
     gripper: GripperConfig = GripperConfig()
@@ -303,6 +315,10 @@ class Config(_Section):
         return 0 <= index < len(self.classes) and self.classes[index].covered
 
 
+_SHORT_REPR = reprlib.Repr()
+_SHORT_REPR.maxlevel, _SHORT_REPR.maxlist, _SHORT_REPR.maxdict, _SHORT_REPR.maxstring = 3, 8, 8, 70
+
+
 def _format_error(source: str, err: ValidationError) -> str:
     first = err.errors()[0]
     loc = ".".join(str(p) for p in first["loc"]) or "(top level)"
@@ -310,7 +326,8 @@ def _format_error(source: str, err: ValidationError) -> str:
     if first["type"] == "extra_forbidden":
         msg = "unknown key"
     value = first.get("input")
-    shown = "" if first["type"] in ("extra_forbidden", "missing") else f" (got {value!r})"
+    # reprlib: bounded, so a YAML alias bomb (a billion shared elements) cannot hang the message
+    shown = "" if first["type"] in ("extra_forbidden", "missing") else f" (got {_SHORT_REPR.repr(value)})"
     if len(shown) > 80:
         shown = shown[:77] + "...)"
     more = f" [+{len(err.errors()) - 1} more]" if len(err.errors()) > 1 else ""

@@ -66,7 +66,7 @@ push:                          # §IV-C "The second solution"
   direction: main_axis         # main_axis (the paper) | away_from_neighbour
 
 detector:                      # §III-B, §IV-A
-  kind: labels                 # yolo (learned) | labels (ground truth boxes of a synthetic frame)
+  kind: yolo                   # yolo (learned, shipped weights) | labels (ground truth boxes of a synthetic frame)
   weights: null                # null: the weights shipped in the package
   input: gbd                   # gbd = Green-Blue-Depth (§IV-A) | rgb | rgbd
   angle_mode: regress          # regress: angle residual per anchor | paper: b_theta = p_theta (eq. 1)
