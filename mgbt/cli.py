@@ -379,6 +379,14 @@ def trace_show(
     show_trace(trace_file, tick, frame)
 
 
+def _printable(text: str) -> str:
+    """One line whatever the message holds: control characters (a newline in a --set value,
+    in a YAML key) are shown escaped, as Python writes them."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 def main() -> None:
     """Console entry point: user errors become one line and exit code 2.
 
@@ -388,7 +396,7 @@ def main() -> None:
     try:
         app()
     except MgbtError as exc:
-        typer.echo(f"mgbt: error: {exc}", err=True)
+        typer.echo(f"mgbt: error: {_printable(str(exc))}", err=True)
         sys.exit(EXIT_USAGE)
     except KeyboardInterrupt:
         typer.echo("mgbt: interrupted", err=True)

@@ -23,6 +23,7 @@ import logging
 import math
 import os
 import secrets
+import struct
 import zipfile
 import zlib
 from collections.abc import Mapping
@@ -73,6 +74,11 @@ MIN_SIDE = 8
 MAX_SIDE = 4096
 #: Largest number of elements accepted in any non-image array (gt boxes, ...).
 _MAX_ELEMENTS = 10_000_000
+#: Largest known member, bytes once read (a 4096 x 4096 float64 depth is 128 MiB).
+_MAX_MEMBER_BYTES = 256 * 2**20
+#: Most ground-truth boxes in a frame: planning costs ~0.5 ms a box (50,000 took 26 s), so
+#: a frame of millions would stall the planner for hours.
+MAX_BOXES = 10_000
 
 #: Median valid depth above this (metres) is taken for millimetres stored as metres.
 MAX_MEDIAN_DEPTH_M = 20.0
@@ -84,6 +90,9 @@ _ROW_TOL = 1e-6  # last rows of K and T_base_camera
 _MAX_COND_K = 1e12
 
 _ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
+#: What reading a damaged zip raises: zipfile reports a flipped flag bit, version or
+#: compression method as NotImplementedError, an "encrypted" member as RuntimeError.
+_ZIP_ERRORS = (zipfile.BadZipFile, zlib.error, EOFError, OSError, NotImplementedError, RuntimeError, struct.error)
 _NPY_MAGIC = b"\x93NUMPY"
 
 
@@ -374,14 +383,17 @@ def _validate_rboxes(source: str, boxes: np.ndarray) -> np.ndarray:
     _reject_object(source, key, boxes)
     if boxes.ndim != 2 or boxes.shape[1] != 5:
         raise _fail(source, key, f"expected shape (N, 5), got {_shape_str(boxes.shape)}")
-    if boxes.size > _MAX_ELEMENTS:
-        raise _fail(source, key, f"too many boxes ({boxes.shape[0]})")
+    if boxes.shape[0] > MAX_BOXES:
+        raise _fail(source, key, f"too many boxes ({boxes.shape[0]} > {MAX_BOXES})")
     if not _is_real_number(boxes):
         raise _fail(source, key, f"dtype {_dtype_str(boxes)} not supported; expected float")
     with np.errstate(all="ignore"):
         out = boxes.astype(np.float32)
     if not np.all(np.isfinite(out)):
         raise _fail(source, key, "holds non-finite values (NaN or inf, or beyond float32)")
+    if np.any(out[:, 2:4] < 0):
+        row = int(np.flatnonzero(np.any(out[:, 2:4] < 0, axis=1))[0])
+        raise _fail(source, key, f"box {row}: length and width must be >= 0, got {out[row, 2]:g} x {out[row, 3]:g}")
     return out
 
 
@@ -536,6 +548,9 @@ def _check_header(source: str, key: str, shape: tuple[int, ...], dtype: np.dtype
         raise _fail(source, key, "contains a pickled object; refusing to load")
     if not known:
         return
+    nbytes = float(np.prod(shape, dtype=np.float64)) * dtype.itemsize
+    if nbytes > _MAX_MEMBER_BYTES:  # a few KB of zeros can declare GBs (a zip bomb)
+        raise _fail(source, key, f"array of shape {_shape_str(shape)} and dtype {dtype} ({nbytes / 2**20:.0f} MiB) is too large")
     if key == "depth":
         _check_image_size(source, key, shape)
     if key in _IMAGE_KEYS:
@@ -580,7 +595,7 @@ def load_frame(path: str | os.PathLike[str]) -> Frame:
 
     try:
         z = np.load(p, allow_pickle=False)
-    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, KeyError) as exc:
+    except (*_ZIP_ERRORS, ValueError, KeyError) as exc:
         raise _fail(source, None, f"not a valid npz archive: truncated or corrupt zip ({_one_line(str(exc))})") from None
     if not isinstance(z, np.lib.npyio.NpzFile):  # pragma: no cover - magic checked above
         raise _fail(source, None, "not an npz archive")
@@ -597,7 +612,7 @@ def load_frame(path: str | os.PathLike[str]) -> Frame:
             known = key in KNOWN_KEYS
             try:
                 shape, dtype = _read_member_header(z.zip, member)
-            except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, TypeError, SyntaxError) as exc:
+            except (*_ZIP_ERRORS, ValueError, TypeError, SyntaxError) as exc:
                 raise _fail(source, key, f"corrupt or not a numpy array ({_one_line(str(exc)) or type(exc).__name__})") from None
             _check_header(source, key, shape, dtype, known)
             if not known:
@@ -609,7 +624,7 @@ def load_frame(path: str | os.PathLike[str]) -> Frame:
                 if "pickle" in str(exc).lower():
                     raise _fail(source, key, "contains a pickled object; refusing to load") from None
                 raise _fail(source, key, f"corrupt data ({_one_line(str(exc))})") from None
-            except (zipfile.BadZipFile, zlib.error, EOFError, OSError, KeyError) as exc:
+            except (*_ZIP_ERRORS, KeyError) as exc:
                 raise _fail(source, key, f"corrupt data ({_one_line(str(exc)) or type(exc).__name__})") from None
     return _validate(arrays, source, unknown)
 

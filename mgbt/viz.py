@@ -55,6 +55,11 @@ def _background(frame: Any) -> np.ndarray:
     return cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
 
 
+#: Pixel coordinates are clipped to this before the fixed-point (x16) int32 cast: a box of
+#: 1e30 px would otherwise overflow it (far off the image either way).
+_FAR_PX = 1e6
+
+
 def _project(points: np.ndarray, K: np.ndarray) -> np.ndarray:
     from mgbt.frame import project
 
@@ -67,7 +72,7 @@ def _hull(uv: np.ndarray) -> np.ndarray | None:
     uv = uv[np.all(np.isfinite(uv), axis=1)]
     if len(uv) < 3:
         return None
-    return cv2.convexHull(np.round(uv * 16).astype(np.int32)).reshape(-1, 2)
+    return cv2.convexHull(np.round(np.clip(uv, -_FAR_PX, _FAR_PX) * 16).astype(np.int32)).reshape(-1, 2)
 
 
 def _fill(img: np.ndarray, poly16: np.ndarray, colour, alpha: float) -> None:
@@ -227,7 +232,7 @@ def draw_plan(frame: Any, run: Any, cfg: Any) -> np.ndarray:
         for i in range(len(dets)):
             c = int(dets.classes[i])
             colour = CLASS_COLOURS[c % len(CLASS_COLOURS)]
-            pts = np.round(polys[i] * 16).astype(np.int32)
+            pts = np.round(np.clip(np.nan_to_num(polys[i]), -_FAR_PX, _FAR_PX) * 16).astype(np.int32)
             cv2.polylines(img, [pts], True, colour, 2, cv2.LINE_AA, shift=4)
             name = names[c] if 0 <= c < len(names) else str(c)
             texts.append(f"{i}:{name} {dets.scores[i]:.2f}")

@@ -196,6 +196,25 @@ def build_bad_frames(directory: Path) -> list[BadFrame]:
 
     add("member_not_npy", "K2: corrupt or not a numpy array", not_npy_member)
 
+    def patched_central_directory(offset: int, value: bytes) -> Callable[[Path], None]:
+        """A good frame whose first central-directory entry has ``value`` at ``offset``."""
+
+        def make(p: Path) -> None:
+            build_good_frame(p)
+            data = bytearray(p.read_bytes())
+            at = data.rfind(b"PK\x01\x02", 0, data.rfind(b"PK\x05\x06"))
+            while data.rfind(b"PK\x01\x02", 0, at) >= 0:
+                at = data.rfind(b"PK\x01\x02", 0, at)
+            data[at + offset : at + offset + len(value)] = value
+            p.write_bytes(bytes(data))
+
+        return make
+
+    # zipfile raises NotImplementedError / RuntimeError for these, not BadZipFile
+    add("zip_unknown_compression", "depth: corrupt or not a numpy array", patched_central_directory(10, (99).to_bytes(2, "little")))
+    add("zip_encrypted_flag", "depth: corrupt or not a numpy array", patched_central_directory(8, (1).to_bytes(2, "little")))
+    add("zip_needs_version_99", "not a valid npz archive", patched_central_directory(6, (990).to_bytes(2, "little")))
+
     # ---- pickles
     obj = np.empty(1, dtype=object)
     obj[0] = {"evil": True}
@@ -242,6 +261,22 @@ def build_bad_frames(directory: Path) -> list[BadFrame]:
     case("frame_4x100", "is too small",
          depth=np.full((4, 100), 0.7, np.float32), K=good_intrinsics(4, 100), rgb=None, instance_ids=None)
     add("frame_8000x8000", "limit is 4096", lambda p: _write_huge_depth(p, 8000, 8000))
+
+    def declared_only(key: str, descr: str, shape: tuple[int, ...]) -> Callable[[Path], None]:
+        """A good frame whose ``key`` member declares a huge array but holds 1 KB (a zip bomb's header)."""
+
+        def make(p: Path) -> None:
+            build_good_frame(p, **{key: None})
+            buf = io.BytesIO()
+            np.lib.format.write_array_header_1_0(buf, {"descr": descr, "fortran_order": False, "shape": shape})
+            with zipfile.ZipFile(p, "a", compression=zipfile.ZIP_DEFLATED) as zf:
+                zf.writestr(f"{key}.npy", buf.getvalue() + bytes(1024))
+
+        return make
+
+    add("scene_declares_800MB", "scene: array of shape () and dtype <U200000000 (763 MiB) is too large",
+        declared_only("scene", "<U200000000", ()))
+    add("K_declares_huge_strings", "K: array of shape (3, 3)", declared_only("K", "<U10000000", (3, 3)))
 
     # ---- K
     K = good["K"]
@@ -312,6 +347,19 @@ def build_bad_frames(directory: Path) -> list[BadFrame]:
     case("scene_1d", "scene: expected a 0-d string", scene=np.asarray(["{}"]))
     case("scene_int", "scene: expected a 0-d string", scene=np.asarray(3))
     case("scene_bad_utf8", "scene: bytes are not UTF-8", scene=np.asarray(b"\xff\xfe{}"))
+    case("scene_deeply_nested", "scene: not valid JSON", scene=np.asarray("[" * 200_000 + "]" * 200_000))
+
+    # ---- added by the hardening issue (cases the list above lacked)
+    case("instances_transposed", f"instance_ids: size {W}x{H} (HxW) differs from depth {H}x{W}",
+         instance_ids=good["instance_ids"].T.copy())
+    case("K_negative_fy", "K: focal lengths must be > 0", K=K * np.array([[1, 1, 1], [1, -1, 1], [1, 1, 1]]))
+    case("K_nearly_singular", "K: not invertible", K=np.array([[1e-13, 0.0, 32.0], [0.0, 70.0, 24.0], [0.0, 0.0, 1.0]]))
+    case("uint16_mm_scale_one", "looks like millimetres", depth=mm16, depth_scale=np.asarray(1.0))
+    case("rboxes_negative_size", "gt_rboxes: box 0: length and width must be >= 0",
+         gt_rboxes=np.array([[32.0, 24.0, 10.0, -4.0, 0.0]], np.float32))
+    case("rboxes_too_many", "gt_rboxes: too many boxes (10001 > 10000)",
+         gt_rboxes=np.tile(boxes, (10_001, 1)), gt_classes=np.ones(10_001, np.int64))
+    case("depth_float16_all_inf", "depth: no valid readings", **with_depth(np.full((H, W), np.inf, np.float16)))
     return out
 
 
@@ -331,4 +379,14 @@ GOOD_VARIANTS: dict[str, dict[str, Any]] = {
     "scene_bytes": {"scene": np.asarray(b'{"objects":[]}')},
     "depth_partly_invalid": {"depth": np.where(np.arange(GOOD_W)[None, :] < 20, np.nan,
                                                good_arrays()["depth"]).astype(np.float32)},
+    # added by the hardening issue: odd but legal frames (they load, and plan or say why not)
+    "depth_mixed_invalid": {"depth": np.where((np.arange(GOOD_H * GOOD_W) % 7).reshape(GOOD_H, GOOD_W) == 0,
+                                              np.array([np.inf, -0.7, np.nan, 0.0] * (GOOD_H * GOOD_W // 4),
+                                                       np.float32).reshape(GOOD_H, GOOD_W),
+                                              good_arrays()["depth"]).astype(np.float32)},
+    "depth_float16": {"depth": good_arrays()["depth"].astype(np.float16)},
+    "rboxes_outside_image": {"gt_rboxes": np.array([[-500.0, -400.0, 30.0, 10.0, 45.0]], np.float32)},
+    "rboxes_zero_size": {"gt_rboxes": np.array([[32.0, 24.0, 0.0, 0.0, 0.0]], np.float32)},
+    "rboxes_width_over_length": {"gt_rboxes": np.array([[32.0, 24.0, 8.0, 20.0, 200.0]], np.float32)},
+    "rboxes_huge": {"gt_rboxes": np.array([[32.0, 24.0, 1e30, 1e30, 0.0]], np.float32)},
 }

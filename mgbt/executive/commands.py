@@ -45,7 +45,7 @@ def run_plan(opts: PlanOptions) -> int:
     from mgbt.executive.runner import Planner
     from mgbt.executive.trace import Tracer
     from mgbt.frame import load_frame
-    from mgbt.plan import check_output_path, write_text_atomic
+    from mgbt.plan import InputFiles, check_output_path, write_text_atomic
 
     overrides = list(opts.overrides)
     if opts.detector is not None:
@@ -54,6 +54,7 @@ def run_plan(opts: PlanOptions) -> int:
     tree_path = resolve_tree_path(cfg, opts.config, opts.tree)
     paths = list(opts.frames)
     many = len(paths) > 1
+    inputs = InputFiles(paths)
 
     # where things go (checked before any work, never over an input)
     out_dir = None
@@ -63,7 +64,7 @@ def run_plan(opts: PlanOptions) -> int:
             if out_dir.exists() and not out_dir.is_dir():
                 raise MgbtError(f"{out_dir}: not a folder (--out with several frames needs one)")
         else:
-            check_output_path(opts.out, paths, "plan")
+            check_output_path(opts.out, inputs, "plan")
     viz_dir = None
     if opts.viz is not None:
         if many or (opts.viz.exists() and opts.viz.is_dir()):
@@ -73,9 +74,10 @@ def run_plan(opts: PlanOptions) -> int:
         else:
             if opts.viz.suffix.lower() != ".png":
                 raise MgbtError(f"{opts.viz}: --viz writes a PNG; give a .png file name")
-            check_output_path(opts.viz, paths, "picture")
+            check_output_path(opts.viz, inputs, "picture")
     if opts.trace_out is not None:
-        check_output_path(opts.trace_out, paths, "trace")
+        check_output_path(opts.trace_out, inputs, "trace")
+    _check_outputs_distinct(opts, paths, inputs, out_dir, viz_dir)
 
     planner = Planner(cfg, tree_path)
     sink = _TraceSink(opts.trace_out) if opts.trace_out is not None else None
@@ -108,7 +110,7 @@ def run_plan(opts: PlanOptions) -> int:
             plan = run.plan
             if out_dir is not None:
                 target = out_dir / f"{Path(frame.name).stem}.plan.json"
-                check_output_path(target, paths, "plan")
+                check_output_path(target, inputs, "plan")
                 write_text_atomic(target, plan.to_json())
             elif opts.out is not None:
                 write_text_atomic(opts.out, plan.to_json())
@@ -122,7 +124,7 @@ def run_plan(opts: PlanOptions) -> int:
                 from mgbt.viz import draw_plan, write_png
 
                 target = (viz_dir / f"{Path(frame.name).stem}.png") if viz_dir is not None else opts.viz
-                check_output_path(target, paths, "picture")
+                check_output_path(target, inputs, "picture")
                 write_png(target, draw_plan(frame, run, cfg))
             progress.advance()
     finally:
@@ -135,6 +137,40 @@ def run_plan(opts: PlanOptions) -> int:
         log.error("mgbt: error: %d of %d frames could not be planned", bad, len(paths))
         return 2
     return 0
+
+
+def _check_outputs_distinct(
+    opts: PlanOptions, paths: list[Path], inputs: Any, out_dir: Path | None, viz_dir: Path | None
+) -> None:
+    """No output over an input or another output, checked before any work: --out, --viz and
+    --trace-out name different files, no per-frame file in an output folder is an input, and
+    no two different frames write the same ``<stem>.plan.json`` / ``<stem>.png``."""
+    from mgbt.plan import _same_file
+
+    singles = [(opts.out if out_dir is None else None, "--out"), (opts.viz if viz_dir is None else None, "--viz"),
+               (opts.trace_out, "--trace-out")]
+    singles = [(Path(p), flag) for p, flag in singles if p is not None]
+    for i, (a, fa) in enumerate(singles):
+        for b, fb in singles[i + 1 :]:
+            if _same_file(a, b):
+                raise MgbtError(f"{a}: {fa} and {fb} name the same file; give each its own")
+    if out_dir is None and viz_dir is None:
+        return
+    from mgbt.plan import check_output_path
+
+    seen: dict[str, Path] = {}
+    for p in paths:
+        stem = Path(p).stem
+        if out_dir is not None:  # before any work, not when the loop gets there
+            check_output_path(out_dir / f"{stem}.plan.json", inputs, "plan")
+        if viz_dir is not None:
+            check_output_path(viz_dir / f"{stem}.png", inputs, "picture")
+        first = seen.setdefault(stem, Path(p))
+        if first != Path(p) and not _same_file(first, Path(p)):
+            where = out_dir if out_dir is not None else viz_dir
+            raise MgbtError(
+                f"{where}: {first} and {p} would write the same {stem}.* output file; give the frames distinct names"
+            )
 
 
 class _TraceSink:
@@ -151,23 +187,28 @@ class _TraceSink:
             parent.mkdir(parents=True, exist_ok=True)
             self.tmp = parent / f".{self.target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
             self.fh = open(self.tmp, "w", encoding="utf-8")
+            self.written = False
         except OSError as exc:
             raise MgbtError(f"{self.target}: cannot write the trace ({exc.__class__.__name__})") from None
 
     def write(self, text: str) -> None:
+        self.written = True
         self.fh.write(text)
 
     def flush(self) -> None:
         pass
 
     def finish(self) -> None:
+        """Move the trace into place; a run that traced no tick at all (its only frame
+        could not be read) leaves no file."""
         import os
 
         try:
             self.fh.flush()
             os.fsync(self.fh.fileno())
             self.fh.close()
-            os.replace(self.tmp, self.target)
+            if self.written:
+                os.replace(self.tmp, self.target)
         except OSError as exc:
             raise MgbtError(f"{self.target}: cannot write the trace ({exc.__class__.__name__})") from None
         finally:

@@ -54,6 +54,9 @@ from mgbt.executive import blackboard as bb
 
 MAX_TREE_BYTES = 1 << 20
 MAX_NODES = 5000
+#: Deepest nesting accepted (SubTrees expanded); deeper would exhaust Python's recursion
+#: limit in the parser, the tick and the trace (a real tree is under 10 deep).
+MAX_DEPTH = 64
 
 #: Composite tags -> allowed attributes (besides ``name``).
 COMPOSITES: dict[str, tuple[str, ...]] = {
@@ -181,6 +184,7 @@ class _Checker:
         self.registry = registry
         self.infos: list[NodeInfo] = []
         self.keys_used: set[str] = set(bb.SEEDED)
+        self.depth = 0
 
     def fail(self, elem: ET.Element | None, problem: str) -> TreeError:
         if elem is None:
@@ -253,6 +257,15 @@ class _Checker:
         return f"{_SYNTH}{len(self.infos) - 1}"
 
     def rewrite(self, elem: ET.Element, trees: dict[str, ET.Element], stack: tuple[str, ...]) -> ET.Element:
+        self.depth += 1
+        try:
+            if self.depth > MAX_DEPTH:
+                raise self.fail(elem, f"the tree nests deeper than {MAX_DEPTH} levels (SubTrees expanded)")
+            return self._rewrite(elem, trees, stack)
+        finally:
+            self.depth -= 1
+
+    def _rewrite(self, elem: ET.Element, trees: dict[str, ET.Element], stack: tuple[str, ...]) -> ET.Element:
         tag = elem.tag
         children = [c for c in elem if isinstance(c.tag, str)]
         if tag in self.registry:

@@ -232,6 +232,10 @@ def read_trace(path: Path) -> list[dict]:
             raise MgbtError(f"{path}: line {lineno}: not JSON ({exc.msg})") from None
         if not isinstance(rec, dict) or rec.get("schema") != TRACE_SCHEMA or not isinstance(rec.get("nodes"), list):
             raise MgbtError(f"{path}: line {lineno}: not an {TRACE_SCHEMA} record")
+        if isinstance(rec.get("tick"), bool) or not isinstance(rec.get("tick"), int):
+            raise MgbtError(f"{path}: line {lineno}: the record has no integer tick number")
+        if not isinstance(rec.get("frame", ""), (str, type(None))):
+            raise MgbtError(f"{path}: line {lineno}: frame must be a file name")
         for n in rec["nodes"]:
             if not isinstance(n, dict) or not {"path", "name", "depth", "status"} <= set(n):
                 raise MgbtError(f"{path}: line {lineno}: a node lacks path, name, depth or status")
@@ -255,6 +259,6 @@ def replay(records: list[dict], tick: int | None = None, frame: str | None = Non
         last_frame = r.get("frame")
         try:
             out.append(render(r))
-        except (KeyError, ValueError, TypeError) as exc:
-            raise MgbtError(f"tick {r.get('tick')}: malformed record ({exc})") from None
+        except (KeyError, ValueError, TypeError, RecursionError) as exc:
+            raise MgbtError(f"tick {r.get('tick')}: malformed record ({type(exc).__name__}: {exc})") from None
     return "".join(out)

@@ -55,6 +55,20 @@ DENSE_FRACTION = 0.15
 SAME_HEIGHT_M = 0.01
 
 _STRUCT8 = np.ones((3, 3), bool)
+#: Occupancy grids and histograms never have more cells (bins) than this; beyond it the
+#: cell grows instead (only absurd inputs get there: flying pixels metres away, a wrong K).
+MAX_CELLS = 1 << 22
+
+
+def _capped_cell(uv: np.ndarray, cell: float) -> float:
+    """``cell``, doubled until the ``(u, v)`` bounding box of ``uv`` (M, 2) spans at most
+    :data:`MAX_CELLS` cells."""
+    span = np.ptp(uv, axis=0) if len(uv) else np.zeros(2)
+    if not np.all(np.isfinite(span)):
+        return cell
+    while (float(span[0]) / cell + 1.0) * (float(span[1]) / cell + 1.0) > MAX_CELLS:
+        cell *= 2.0
+    return cell
 
 
 def box_point_indices(scene: PlanningScene, box: np.ndarray, above_only: bool = True) -> np.ndarray:
@@ -176,6 +190,12 @@ def lift_detection(
     if width > length:  # keep h_r >= w_r: the main axis is the long one
         length, width = width, length
         axis = canonical_direction2d(minor)
+    if not width > 1e-6:  # one row or column of points: w_r unknown, and an opening 1.5 w_r of 0
+        return LiftedObject(
+            **base,
+            n_points=int(hkeep.sum()),
+            reason=f"its {int(hkeep.sum())} points lie on one line on the table (no width to grasp across)",
+        )
     t = (uv - p1.mean) @ frame.T
     keep = hkeep & np.all((t >= lo - 1e-12) & (t <= hi + 1e-12), axis=1)
     top = max(top, 1e-6)
@@ -199,6 +219,7 @@ def lift_detection(
 
 def _main_component(uv: np.ndarray, hgt: np.ndarray, cell: float) -> np.ndarray:
     """(M,) bool: the points of the object's connected footprint part(s) (see lift step 1)."""
+    cell = _capped_cell(uv, cell)
     i = np.floor(uv[:, 0] * (1.0 / cell)).astype(np.int64)
     j = np.floor(uv[:, 1] * (1.0 / cell)).astype(np.int64)
     i -= i.min()
@@ -224,6 +245,7 @@ def _main_component(uv: np.ndarray, hgt: np.ndarray, cell: float) -> np.ndarray:
 
 def _cells(uv: np.ndarray, cell: float) -> np.ndarray:
     """(M, 2) points -> (K, 2) centres of the distinct ``cell``-sized cells they occupy."""
+    cell = _capped_cell(uv, cell)
     i = np.floor(uv[:, 0] * (1.0 / cell)).astype(np.int64)
     j = np.floor(uv[:, 1] * (1.0 / cell)).astype(np.int64)
     i -= i.min()
@@ -270,6 +292,9 @@ def robust_range(s: np.ndarray, bin_w: float, gap_w: float, frac: float = DENSE_
     smin, smax = float(s.min()), float(s.max())
     if smax - smin <= bin_w:
         return smin, smax
+    if (smax - smin) / bin_w >= MAX_CELLS:  # absurd spread: coarser bins, not a huge histogram
+        scale = (smax - smin) / bin_w / MAX_CELLS * 2.0
+        bin_w, gap_w = bin_w * scale, gap_w * scale
     nb = int((smax - smin) / bin_w) + 1
     b = np.minimum(((s - smin) * (1.0 / bin_w)).astype(np.int64), nb - 1)
     counts = np.bincount(b, minlength=nb)

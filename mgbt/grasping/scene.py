@@ -38,6 +38,9 @@ __all__ = ["GridIndex", "PlanningScene", "build_planning_scene", "count_points_i
 GRID_CELL_M = 0.01
 #: The grid never has more cells than this (the cell grows instead).
 MAX_GRID_CELLS = 1 << 22
+#: A point with a coordinate beyond this (metres) is no reading (no camera sees that far;
+#: bounded coordinates keep every grid over them finite).
+MAX_RANGE_M = 1e6
 
 _SIGNS = np.array(
     [[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64
@@ -256,6 +259,11 @@ def cloud_points(depth: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarr
     pts[:, 0] = ax.ravel()[pixels] * z
     pts[:, 1] = ay[pixels] * z
     pts[:, 2] = z
+    if len(z) and float(z.max()) * max(float(np.abs(ax).max()), float(np.abs(ay).max()), 1.0) > MAX_RANGE_M:
+        # absurd depth x intrinsics (float32 overflow, points light-seconds away): no reading
+        with np.errstate(invalid="ignore"):
+            ok = np.all(np.abs(pts) <= MAX_RANGE_M, axis=1)
+        pts, pixels = pts[ok], pixels[ok]
     return pts, pixels.astype(np.int64, copy=False)
 
 

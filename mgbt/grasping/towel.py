@@ -68,6 +68,13 @@ __all__ = [
     "HeightMap",
 ]
 
+#: The height map never has more cells than this; beyond it the cell grows (doubling)
+#: instead. Any real view fits (4 m x 4 m at 4 mm cells); absurd inputs (flying pixels
+#: metres away, a wrong K) would otherwise ask for tens of GB.
+MAX_HEIGHTMAP_CELLS = 1 << 20
+#: A ridge component is raised in at most this many levels (real ones need about 30).
+MAX_SPLIT_LEVELS = 500
+
 _STRUCT8 = np.ones((3, 3), bool)
 
 
@@ -195,12 +202,16 @@ class HeightMap:
         uv = uvh[:, :2].astype(np.float64)
         h = uvh[:, 2].astype(np.float64)
         pad = 2
-        self.cell = float(cell)
         lo = np.array([uv[:, 0].min(), uv[:, 1].min()])
         hi = np.array([uv[:, 0].max(), uv[:, 1].max()])
-        self.origin = lo - pad * cell
-        span = hi - self.origin
-        nx, ny = int(span[0] / cell) + 1 + pad, int(span[1] / cell) + 1 + pad
+        while True:
+            self.origin = lo - pad * cell
+            span = hi - self.origin
+            nx, ny = int(span[0] / cell) + 1 + pad, int(span[1] / cell) + 1 + pad
+            if nx * ny <= MAX_HEIGHTMAP_CELLS:
+                break
+            cell *= 2.0
+        self.cell = float(cell)
         self.shape = (ny, nx)
         ix = np.clip(((uv[:, 0] - self.origin[0]) / cell).astype(np.int64), 0, nx - 1)
         iy = np.clip(((uv[:, 1] - self.origin[1]) / cell).astype(np.int64), 0, ny - 1)
@@ -359,7 +370,8 @@ def split_ridges(prominence: np.ndarray, count: np.ndarray, t0: float, step: flo
         sub_p, sub_c = P[sl], count[sl]
         top = float(sub_p[mask].max())
         parts = None
-        tt = t + step
+        dt = max(step, (top - t) / MAX_SPLIT_LEVELS)  # a tower of flying pixels: not 10^4 levels
+        tt = t + dt
         while tt <= top:
             lab, n = ndimage.label(mask & (sub_p >= tt), structure=_STRUCT8)
             if n == 0:
@@ -371,7 +383,7 @@ def split_ridges(prominence: np.ndarray, count: np.ndarray, t0: float, step: flo
                 break
             if not big:
                 break
-            tt += step
+            tt += dt
         if parts is None:
             n_out += 1
             out[sl][mask] = n_out

@@ -1,0 +1,72 @@
+"""Helpers of the hardening tests: the committed plan schema, in-process CLI runs."""
+
+from __future__ import annotations
+
+import functools
+import json
+import re
+import sys
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parents[2]
+FIXTURES = REPO / "fixtures"
+FIXTURE_FILES = sorted(FIXTURES.glob("*.npz"))
+TIMING_RE = re.compile(r'"timing_ms": \{[^}]*\}')
+
+
+@functools.lru_cache(maxsize=1)
+def plan_validator():
+    import jsonschema
+
+    from mgbt.plan import load_schema
+
+    schema = load_schema()
+    cls = jsonschema.validators.validator_for(schema)
+    cls.check_schema(schema)
+    return cls(schema)
+
+
+def assert_valid_plan(plan: Any) -> dict:
+    """``plan`` (a Plan, a JSON text or a dict) validates against plan.schema.json; returns the dict."""
+    if hasattr(plan, "to_json"):
+        plan = plan.to_json()
+    d = json.loads(plan) if isinstance(plan, str) else plan
+    errors = sorted(plan_validator().iter_errors(d), key=lambda e: list(e.path))
+    assert not errors, f"{errors[0].message} at {list(errors[0].path)}"
+    assert d["reason"].strip(), "a plan always says why"
+    if d["action"] == "none":
+        assert d["grasp"] is None and d["push"] is None
+    return d
+
+
+def strip_timing(text: str) -> str:
+    """The plan JSON text without its ``timing_ms`` object (everything else byte for byte)."""
+    return TIMING_RE.sub('"timing_ms": {}', text)
+
+
+def run_main(monkeypatch, capsys, *args: str) -> tuple[int, str, str]:
+    """``mgbt ARGS`` in this process (``mgbt.cli.main``): exit code, stdout, stderr."""
+    import pytest
+
+    from mgbt import cli
+
+    monkeypatch.setattr(sys, "argv", ["mgbt", *map(str, args)])
+    with pytest.raises(SystemExit) as exc:
+        cli.main()
+    out, err = capsys.readouterr()
+    code = exc.value.code
+    return (0 if code is None else int(code)), out, err
+
+
+def assert_one_line(code: int, out: str, err: str, *needles: str) -> str:
+    """Exit 2, one ``mgbt: error:`` line on stderr holding every needle, nothing on stdout."""
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert code == 2, (code, err)
+    assert len(lines) == 1, err
+    assert lines[0].startswith("mgbt: error: "), err
+    assert "Traceback" not in err
+    for n in needles:
+        assert n in lines[0], (n, lines[0])
+    assert out == "", out
+    return lines[0]
