@@ -49,6 +49,7 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 
 import numpy as np
 
+from mgbt.atomic import atomic_write
 from mgbt.errors import MgbtError
 
 __all__ = [
@@ -761,17 +762,7 @@ def write_chart(report: dict, path: Path) -> str | None:
 
 
 def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
+    atomic_write(path, text, make_parents=True)
 
 def public_report(report: dict) -> dict:
     """The report without the per-scene records (what ``--json`` prints and bench.json holds)."""

@@ -22,7 +22,6 @@ import json
 import logging
 import math
 import os
-import secrets
 import struct
 import zipfile
 import zlib
@@ -33,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from mgbt.atomic import atomic_open
 from mgbt.errors import FrameError
 
 __all__ = [
@@ -705,36 +705,11 @@ def _write_npz(fh, arrays: Mapping[str, np.ndarray], compress_level: int) -> Non
 
 
 def _atomic_savez(p: Path, source: str, arrays: Mapping[str, np.ndarray], compress_level: int = 6) -> None:
-    directory = p.parent if str(p.parent) else Path(".")
-    tmp = directory / f".{p.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
     try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        with atomic_open(p) as fh:
+            _write_npz(fh, arrays, compress_level)
     except OSError as exc:
         raise _fail(source, None, f"cannot write ({exc.strerror or type(exc).__name__})") from None
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            _write_npz(fh, arrays, compress_level)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, p)
-    except BaseException as exc:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        if isinstance(exc, OSError):
-            raise _fail(source, None, f"cannot write ({exc.strerror or type(exc).__name__})") from None
-        raise
-    try:  # make the rename durable; not possible on every platform
-        dfd = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(dfd)
-    except OSError:
-        pass
-    finally:
-        os.close(dfd)
 
 
 # --------------------------------------------------------------------------- geometry

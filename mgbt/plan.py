@@ -19,14 +19,15 @@ from __future__ import annotations
 import json
 import math
 import os
-import secrets
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
 import numpy as np
 
+from mgbt.atomic import atomic_write
 from mgbt.errors import MgbtError
+from mgbt.grasping.records import rounded as _round
 
 SCHEMA = "mgbt.plan/v1"
 ACTIONS = ("grasp_towel", "grasp_rigid", "push", "none")
@@ -54,25 +55,6 @@ KEY_ORDER = (
 TIMING_KEYS = ("detect", "scene", "lift", "plan", "total")
 
 SCHEMA_PATH = Path(__file__).resolve().parent / "resources" / "schemas" / "plan.schema.json"
-
-
-def _round(x: Any, ndigits: int = 6) -> Any:
-    if isinstance(x, np.ndarray):
-        return _round(x.tolist(), ndigits)
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        f = float(x)
-        if not math.isfinite(f):
-            return None
-        return round(f, ndigits) + 0.0
-    if isinstance(x, (list, tuple)):
-        return [_round(v, ndigits) for v in x]
-    if isinstance(x, dict):
-        return {str(k): _round(v, ndigits) for k, v in x.items()}
-    return x
 
 
 # ----------------------------------------------------------------------------- base frame
@@ -282,10 +264,10 @@ def check_output_path(out: Path, inputs: Iterable[Path] | InputFiles, what: str 
 
 
 def write_text_atomic(path: Path, text: str | bytes) -> None:
-    """Write ``text`` to ``path`` atomically: a temporary file beside it, then os.replace.
+    """Write ``text`` to ``path`` atomically (:func:`mgbt.atomic.atomic_open`).
 
     A reader never sees half a file, and an interrupted write leaves the old file (or
-    nothing) in place.
+    nothing) in place. Problems are one-line :class:`MgbtError` naming the file.
     """
     path = Path(path)
     parent = path.parent if str(path.parent) else Path(".")
@@ -293,31 +275,7 @@ def write_text_atomic(path: Path, text: str | bytes) -> None:
         parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise MgbtError(f"{path}: cannot create the folder ({exc.__class__.__name__})") from None
-    data = text.encode("utf-8") if isinstance(text, str) else text
-    fd = -1
-    tmp = ""
     try:
-        for _ in range(100):
-            name = str(parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-            try:  # 0o666 and the umask, like any other file the user writes
-                fd = os.open(name, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-            except FileExistsError:
-                continue
-            tmp = name
-            break
-        if fd < 0:
-            raise MgbtError(f"{path}: cannot create a temporary file beside it")
-        with os.fdopen(fd, "wb") as fh:
-            fd = -1
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-        tmp = ""
+        atomic_write(path, text)
     except OSError as exc:
         raise MgbtError(f"{path}: cannot write ({exc.__class__.__name__}: {exc.strerror or exc})") from None
-    finally:
-        if fd >= 0:
-            os.close(fd)
-        if tmp and os.path.exists(tmp):
-            os.unlink(tmp)

@@ -17,11 +17,10 @@ corrupt or foreign file is one :class:`~mgbt.errors.WeightsError` line naming th
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
+from mgbt.atomic import atomic_open, atomic_write
 from mgbt.config import RESOURCES
 from mgbt.errors import WeightsError
 
@@ -51,23 +50,8 @@ def atomic_torch_save(obj: Any, path: str | Path) -> None:
     """``torch.save`` to a temporary file beside ``path``, then rename over it."""
     import torch
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        torch.save(obj, tmp)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would make shipped files unreadable to others
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-
+    with atomic_open(path, make_parents=True) as fh:
+        torch.save(obj, fh)
 
 def save_weights(path: str | Path, state_dict: dict, meta: dict, half: bool = True) -> None:
     """Write a weights file (atomically). ``meta`` must be JSON-able."""
@@ -155,9 +139,7 @@ def write_model_card(weights_path: str | Path, card: dict) -> Path:
         except ValueError:
             cards = {}
     cards[wp.name] = card
-    tmp = cp.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(cards, indent=2, sort_keys=True) + "\n", encoding="utf-8")
-    os.replace(tmp, cp)
+    atomic_write(cp, json.dumps(cards, indent=2, sort_keys=True) + "\n")
     return cp
 
 

@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import math
 import os
-import secrets
 import time
 from collections.abc import Sequence as SequenceABC
 from dataclasses import dataclass, field
@@ -52,6 +51,7 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 import numpy as np
 import yaml
 
+from mgbt.atomic import atomic_write
 from mgbt.errors import MgbtError
 from mgbt.sim.labels import format_dota, format_yolo_obb, parse_dota, parse_yolo_obb
 from mgbt.sim.scene import KINDS, SceneParams, sample_scene
@@ -65,20 +65,8 @@ IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to a temporary file beside ``path``, then rename it over ``path``."""
-    path = Path(path)
-    tmp = path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
-    try:
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-
+    """Write ``data`` to ``path`` atomically (:func:`mgbt.atomic.atomic_write`)."""
+    atomic_write(path, data)
 
 def _png_bytes(img: np.ndarray, rgb_order: bool = True) -> bytes:
     import cv2

@@ -1,0 +1,73 @@
+"""Atomic file writes: a reader never sees half a file.
+
+Everything mgbt writes (frames, plans, traces' neighbours, data-set files, weights, model
+cards, bench reports) goes through :func:`atomic_open`: a temporary file beside the target,
+flushed and fsynced, then ``os.replace`` over it. An interrupted write leaves the old file,
+or nothing, and no temporary file.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+from contextlib import contextmanager
+from pathlib import Path
+from typing import BinaryIO, Iterator
+
+
+def _temp_beside(path: Path) -> tuple[int, Path]:
+    """Create a fresh temporary file next to ``path``; 0o666 less the umask, like any file."""
+    for _ in range(100):
+        tmp = path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+        try:
+            return os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666), tmp
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"{path}: cannot create a temporary file beside it")
+
+
+def _fsync_dir(directory: Path) -> None:
+    """Make the rename durable where the platform allows it."""
+    try:
+        dfd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(dfd)
+    except OSError:
+        pass
+    finally:
+        os.close(dfd)
+
+
+@contextmanager
+def atomic_open(path: str | os.PathLike, make_parents: bool = False) -> Iterator[BinaryIO]:
+    """Open ``path`` for binary writing, atomically: the file appears whole when the block ends.
+
+    Raises:
+        OSError: the temporary file cannot be made or written (callers name the file).
+    """
+    target = Path(path)
+    directory = target.parent if str(target.parent) else Path(".")
+    if make_parents:
+        directory.mkdir(parents=True, exist_ok=True)
+    fd, tmp = _temp_beside(target)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    _fsync_dir(directory)
+
+
+def atomic_write(path: str | os.PathLike, data: str | bytes, make_parents: bool = False) -> None:
+    """Write ``data`` (text as UTF-8) to ``path`` atomically."""
+    with atomic_open(path, make_parents=make_parents) as fh:
+        fh.write(data.encode("utf-8") if isinstance(data, str) else data)
