@@ -304,7 +304,6 @@ def speed_report(cfg, weights: str | Path | None = None, frames: int = 60, train
     from .data import collate
     from .detector import YoloDetector
     from .encode import build_targets
-    from .inputs import input_channels
     from .loss import LossWeights, yolo_loss
     from .model import ModelSpec, RotatedYolo, count_parameters
 
@@ -339,15 +338,7 @@ def speed_report(cfg, weights: str | Path | None = None, frames: int = 60, train
         k = len(dc.anchor_angles_deg) if dc.angle_mode == "paper" else dc.anchors_per_scale * ns
         sizes = np.sort(np.column_stack([np.linspace(20, 100, k), np.linspace(12, 40, k)]), axis=1)[:, ::-1]
         anchors = build_anchors(sizes, dc.anchor_angles_deg, dc.strides, dc.angle_mode, dc.angle_residual_deg)
-        spec = ModelSpec(
-            in_channels=input_channels(dc.input),
-            num_classes=len(cfg.class_names),
-            anchors_per_scale=anchors.per_scale,
-            angle_output=dc.angle_mode == "regress",
-            strides=list(dc.strides),
-            width_multiple=dc.width_multiple,
-            depth_multiple=dc.depth_multiple,
-        )
+        spec = ModelSpec.from_config(dc, len(cfg.class_names), anchors.per_scale)
         model = RotatedYolo(spec)
         model.init_biases()
         meta = {

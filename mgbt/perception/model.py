@@ -65,6 +65,21 @@ class ModelSpec:
         return asdict(self)
 
     @classmethod
+    def from_config(cls, detector, num_classes: int, anchors_per_scale: list[int]) -> "ModelSpec":
+        """The network a ``DetectorConfig`` asks for, with anchors already built."""
+        from mgbt.perception.inputs import input_channels
+
+        return cls(
+            in_channels=input_channels(detector.input),
+            num_classes=num_classes,
+            anchors_per_scale=list(anchors_per_scale),
+            angle_output=detector.angle_mode == "regress",
+            strides=list(detector.strides),
+            width_multiple=detector.width_multiple,
+            depth_multiple=detector.depth_multiple,
+        )
+
+    @classmethod
     def from_json(cls, d: dict) -> "ModelSpec":
         return cls(
             in_channels=int(d["in_channels"]),

@@ -265,7 +265,6 @@ def run_training(opts: TrainOptions) -> TrainResult:
 
     from .anchors import AnchorSet, build_anchors, kmeans_sizes
     from .data import ObbDataset, check_channel_order, collate, open_dataset, read_split
-    from .inputs import input_channels
     from .loss import LossWeights, yolo_loss
     from .model import ModelSpec, RotatedYolo, count_parameters
     from .weights import atomic_torch_save, save_weights, write_model_card
@@ -354,15 +353,7 @@ def run_training(opts: TrainOptions) -> TrainResult:
                     )
             sizes = kmeans_sizes(_model_px_sizes(train_samples, dc.image_size), k, seed=tc.seed)
             anchors = build_anchors(sizes, dc.anchor_angles_deg, dc.strides, dc.angle_mode, dc.angle_residual_deg)
-            spec = ModelSpec(
-                in_channels=input_channels(dc.input),
-                num_classes=len(cfg.class_names),
-                anchors_per_scale=anchors.per_scale,
-                angle_output=dc.angle_mode == "regress",
-                strides=list(dc.strides),
-                width_multiple=dc.width_multiple,
-                depth_multiple=dc.depth_multiple,
-            )
+            spec = ModelSpec.from_config(dc, len(cfg.class_names), anchors.per_scale)
         model = RotatedYolo(spec)
         for m in model.modules():
             if isinstance(m, torch.nn.BatchNorm2d):
