@@ -42,6 +42,16 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / n
 
 
+def gripper_frame(closing_axis: np.ndarray, approach_axis: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation whose columns are the closing axis (made orthogonal to the
+    approach), the axis across the fingers, and up (= -approach)."""
+    z = _unit(approach_axis)
+    x = np.asarray(closing_axis, dtype=np.float64).reshape(3)
+    x = _unit(x - (x @ z) * z)
+    up = -z
+    return np.stack([x, np.cross(up, x), up], axis=1)
+
+
 def finger_boxes(
     grasp_center: np.ndarray,
     closing_axis: np.ndarray,
@@ -67,12 +77,8 @@ def finger_boxes(
         up (= -approach); extents (thickness, width, reach), each padded by
         ``gripper.clearance_m`` (see the module docstring).
     """
-    z = _unit(approach_axis)
-    x = np.asarray(closing_axis, dtype=np.float64).reshape(3)
-    x = _unit(x - (x @ z) * z)
-    up = -z
-    y = np.cross(up, x)
-    rot = np.stack([x, y, up], axis=1)
+    rot = gripper_frame(closing_axis, approach_axis)
+    x, up = rot[:, 0], rot[:, 2]
     th = float(gripper.finger_thickness_m)
     pad = float(gripper.clearance_m)
     reach = max(float(gripper.finger_depth_m), float(top_height) + float(gripper.finger_box_above_top_m))
@@ -94,12 +100,8 @@ def gripper_footprint(
     Extents: ``opening + 2 * thickness`` along the closing axis, ``finger_width_m``
     across, ``finger_depth_m`` up from the fingertips.
     """
-    z = _unit(approach_axis)
-    x = np.asarray(closing_axis, dtype=np.float64).reshape(3)
-    x = _unit(x - (x @ z) * z)
-    up = -z
-    y = np.cross(up, x)
-    rot = np.stack([x, y, up], axis=1)
+    rot = gripper_frame(closing_axis, approach_axis)
+    up = rot[:, 2]
     reach = float(gripper.finger_depth_m)
     ext = np.array([float(opening) + 2 * float(gripper.finger_thickness_m), float(gripper.finger_width_m), reach])
     return Box3D(np.asarray(grasp_center, dtype=np.float64).reshape(3) + up * (0.5 * reach), rot, ext)
