@@ -94,9 +94,13 @@ def fit_plane(
         raise ValueError("fit_plane: points are collinear")
     normals, a = normals[ok] / norms[ok, None], a[ok]
     offsets = -np.einsum("ij,ij->i", normals, a)
-    # (T, S) distances; T*S is 4M for the defaults, fine in float32.
-    dist = np.abs(sub.astype(np.float32) @ normals.T.astype(np.float32) + offsets.astype(np.float32))
-    counts = (dist < distance).sum(axis=0)
+    # (T, S) signed distances in float32 (1M for the defaults), C-contiguous and updated
+    # in place: the naive ``abs(sub @ normals.T + offsets)`` over an F-ordered product
+    # took 2.2 ms of the plane's 3 here, this 1 ms.
+    dist = np.ascontiguousarray(normals, dtype=np.float32) @ np.ascontiguousarray(sub.T, dtype=np.float32)
+    dist += offsets.astype(np.float32)[:, None]
+    np.abs(dist, out=dist)
+    counts = np.count_nonzero(dist < np.float32(distance), axis=1)
     best = int(np.argmax(counts))
     n, d = normals[best], offsets[best]
     # Least-squares refinement on the inliers of the whole cloud (twice: inliers move).

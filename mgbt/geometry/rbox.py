@@ -26,6 +26,8 @@ Pure numpy, float64, no I/O.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -41,6 +43,8 @@ __all__ = [
     "scale",
     "points_in_rbox",
     "rbox_pixel_mask",
+    "rbox_pixel_window",
+    "cos_sin_deg1",
     "cos_sin_deg",
     "INSIDE_TOL",
 ]
@@ -442,11 +446,55 @@ def rbox_pixel_mask(box: ArrayLike, shape: tuple[int, int]) -> BoolArray:
     Returns:
         (H, W) bool.
     """
-    b = _as_one_box(box)
     h, w = int(shape[0]), int(shape[1])
     mask = np.zeros((h, w), dtype=bool)
+    r0, c0, window = rbox_pixel_window(box, (h, w))
+    mask[r0 : r0 + window.shape[0], c0 : c0 + window.shape[1]] = window
+    return mask
+
+
+def rbox_pixel_window(box: ArrayLike, shape: tuple[int, int]) -> tuple[int, int, BoolArray]:
+    """:func:`rbox_pixel_mask` restricted to the box's bounding rectangle clipped to the image.
+
+    Args:
+        box: (5,) one box.
+        shape: ``(H, W)`` of the image.
+
+    Returns:
+        ``(r0, c0, window)``: ``window`` (h, w) bool is the mask of rows ``r0 .. r0 + h - 1``
+        and columns ``c0 .. c0 + w - 1``; (0, 0) when the box misses the image.
+    """
+    b = _as_one_box(box)
+    h, w = int(shape[0]), int(shape[1])
+    empty = (0, 0, np.zeros((0, 0), dtype=bool))
     if h == 0 or w == 0 or not np.all(np.isfinite(b)):
-        return mask
+        return empty
+    # Scalar arithmetic: a planner lifts one box at a time, and numpy's per-call overhead
+    # on (5,) arrays was most of the cost.
+    cx, cy, hl, hw = float(b[0]), float(b[1]), 0.5 * abs(float(b[2])), 0.5 * abs(float(b[3]))
+    c, s = cos_sin_deg1(float(b[4]))
+    ex, ey = hl * abs(c) + hw * abs(s), hl * abs(s) + hw * abs(c)
+    c0 = max(int(np.ceil(cx - ex - INSIDE_TOL)), 0)
+    c1 = min(int(np.floor(cx + ex + INSIDE_TOL)), w - 1)
+    r0 = max(int(np.ceil(cy - ey - INSIDE_TOL)), 0)
+    r1 = min(int(np.floor(cy + ey + INSIDE_TOL)), h - 1)
+    if c1 < c0 or r1 < r0:
+        return empty
+    dx = np.arange(c0, c1 + 1, dtype=np.float64)[None, :] - cx
+    dy = np.arange(r0, r1 + 1, dtype=np.float64)[:, None] - cy
+    lu = np.abs(dx * c + dy * s)
+    lv = np.abs(dy * c - dx * s)
+    return r0, c0, (lu <= hl + INSIDE_TOL) & (lv <= hw + INSIDE_TOL)
+
+
+def cos_sin_deg1(angle_deg: float) -> tuple[float, float]:
+    """:func:`cos_sin_deg` of one angle, as Python floats (exact at multiples of 90°)."""
+    a = float(angle_deg)
+    q = a / 90.0
+    if np.isfinite(q) and q == round(q):
+        return ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0))[int(round(q)) % 4]
+    r = math.radians(a)
+    return math.cos(r), math.sin(r)
     x0, y0, x1, y1 = aabb(b)
     c0 = max(int(np.ceil(x0 - INSIDE_TOL)), 0)
     c1 = min(int(np.floor(x1 + INSIDE_TOL)), w - 1)

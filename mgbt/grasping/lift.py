@@ -63,7 +63,8 @@ MAX_CELLS = 1 << 22
 def _capped_cell(uv: np.ndarray, cell: float) -> float:
     """``cell``, doubled until the ``(u, v)`` bounding box of ``uv`` (M, 2) spans at most
     :data:`MAX_CELLS` cells."""
-    span = np.ptp(uv, axis=0) if len(uv) else np.zeros(2)
+    # Column by column: numpy's axis=0 reduction over (M, 2) is several times slower.
+    span = np.array([np.ptp(uv[:, 0]), np.ptp(uv[:, 1])]) if len(uv) else np.zeros(2)
     if not np.all(np.isfinite(span)):
         return cell
     while (float(span[0]) / cell + 1.0) * (float(span[1]) / cell + 1.0) > MAX_CELLS:
@@ -82,20 +83,8 @@ def box_point_indices(scene: PlanningScene, box: np.ndarray, above_only: bool = 
     Returns:
         (K,) int64.
     """
-    b = np.asarray(box, dtype=np.float64).reshape(5)
-    h, w = scene.shape
-    if not np.all(np.isfinite(b)):
-        return np.zeros(0, np.int64)
-    x0, y0, x1, y1 = rb.aabb(b)
-    c0, c1 = max(int(np.ceil(x0 - 1e-9)), 0), min(int(np.floor(x1 + 1e-9)), w - 1)
-    r0, r1 = max(int(np.ceil(y0 - 1e-9)), 0), min(int(np.floor(y1 + 1e-9)), h - 1)
-    if c1 < c0 or r1 < r0:
-        return np.zeros(0, np.int64)
-    shifted = b.copy()
-    shifted[0] -= c0
-    shifted[1] -= r0
-    mask = rb.rbox_pixel_mask(shifted, (r1 - r0 + 1, c1 - c0 + 1))
-    idx = scene.index_map[r0 : r1 + 1, c0 : c1 + 1][mask]
+    r0, c0, window = rb.rbox_pixel_window(np.asarray(box, dtype=np.float64).reshape(5), scene.shape)
+    idx = scene.index_map[r0 : r0 + window.shape[0], c0 : c0 + window.shape[1]][window]
     idx = idx[idx >= 0].astype(np.int64)
     if above_only and len(idx):
         idx = idx[scene.above[idx]]
@@ -197,7 +186,8 @@ def lift_detection(
             reason=f"its {int(hkeep.sum())} points lie on one line on the table (no width to grasp across)",
         )
     t = (uv - p1.mean) @ frame.T
-    keep = hkeep & np.all((t >= lo - 1e-12) & (t <= hi + 1e-12), axis=1)
+    t0, t1 = t[:, 0], t[:, 1]
+    keep = hkeep & (t0 >= lo[0] - 1e-12) & (t0 <= hi[0] + 1e-12) & (t1 >= lo[1] - 1e-12) & (t1 <= hi[1] + 1e-12)
     top = max(top, 1e-6)
     box3d = box_from_table_frame(
         scene.origin, scene.basis, np.array([center_uv[0], center_uv[1], 0.5 * top]), axis, np.array([length, width, top])

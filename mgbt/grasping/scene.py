@@ -244,27 +244,62 @@ def cloud_points(depth: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarr
     Returns:
         ``points (M, 3) float32, pixels (M,) int64`` (flat ``row * W + col``, ascending).
     """
+    points, pixels, _, _, _ = _backproject(depth, K)
+    return points, pixels
+
+
+def _backproject(
+    depth: np.ndarray, K: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`cloud_points`, plus the flat (H * W,) float32 depth and ray factors
+    ``x / z`` and ``y / z`` of every pixel (for per-pixel products without the points)."""
     h, w = depth.shape
-    z_img = np.asarray(depth, dtype=np.float32)
+    z_img = np.asarray(depth, dtype=np.float32).reshape(-1)
     with np.errstate(invalid="ignore"):
         pixels = np.flatnonzero(np.isfinite(z_img) & (z_img > 0))
-    z = z_img.ravel()[pixels]
     ki = np.linalg.inv(K).astype(np.float32)
     cols = np.arange(w, dtype=np.float32)
     rows = np.arange(h, dtype=np.float32)
-    # Per-pixel ray factors on the image grid, gathered (no integer division per point).
-    ax = (cols * ki[0, 0] + ki[0, 2])[None, :] + (rows * ki[0, 1])[:, None]
+    # Per-pixel ray factors on the image grid; the products are formed over the whole
+    # image and the valid rows taken after (one gather of (M, 3) rows instead of three
+    # gathers and three strided column writes: 2.3 -> 1.6 ms at 640x480).
+    ax = ((cols * ki[0, 0] + ki[0, 2])[None, :] + (rows * ki[0, 1])[:, None]).reshape(-1)
     ay = np.repeat(rows * ki[1, 1] + ki[1, 2], w)
-    pts = np.empty((len(pixels), 3), np.float32)
-    pts[:, 0] = ax.ravel()[pixels] * z
-    pts[:, 1] = ay[pixels] * z
-    pts[:, 2] = z
-    if len(z) and float(z.max()) * max(float(np.abs(ax).max()), float(np.abs(ay).max()), 1.0) > MAX_RANGE_M:
+    full = np.empty((h * w, 3), np.float32)
+    with np.errstate(invalid="ignore", over="ignore"):
+        np.multiply(ax, z_img, out=full[:, 0])
+        np.multiply(ay, z_img, out=full[:, 1])
+    full[:, 2] = z_img
+    pts = full if len(pixels) == h * w else np.take(full, pixels, axis=0)
+    # The ray factors are affine in (row, col): their largest magnitude is at a corner.
+    reach = max([abs(float(a[i])) for a in (ax, ay) for i in (0, w - 1, -w, -1)] + [1.0]) if h * w else 1.0
+    with np.errstate(invalid="ignore"):  # a contiguous test, not a strided max over pts[:, 2]
+        far = len(pixels) > 0 and bool(np.any((z_img > np.float32(MAX_RANGE_M / reach)) & (z_img < np.inf)))
+    if far:
         # absurd depth x intrinsics (float32 overflow, points light-seconds away): no reading
         with np.errstate(invalid="ignore"):
             ok = np.all(np.abs(pts) <= MAX_RANGE_M, axis=1)
         pts, pixels = pts[ok], pixels[ok]
-    return pts, pixels.astype(np.int64, copy=False)
+    return pts, pixels.astype(np.int64, copy=False), z_img, ax, ay
+
+
+def _heights(
+    z: np.ndarray, ray_x: np.ndarray, ray_y: np.ndarray, pixels: np.ndarray, normal: np.ndarray, offset: float
+) -> np.ndarray:
+    """(M,) float32 height above the plane of the points of ``pixels``.
+
+    ``n . (z * ray) + offset`` is formed as ``z * (n . ray) + offset`` over the flat
+    (H * W,) image arrays: contiguous passes instead of three strided passes over the
+    (M, 3) points (0.9 -> 0.5 ms at 640x480), and no BLAS call.
+    """
+    f = np.float32
+    g = ray_x * f(normal[0])
+    g += ray_y * f(normal[1])
+    g += f(normal[2])
+    with np.errstate(invalid="ignore", over="ignore"):
+        g *= z
+    g += f(offset)
+    return g if len(pixels) == len(g) else g[pixels]
 
 
 def _invalid(reason: str, shape: tuple[int, int], K: np.ndarray, points: np.ndarray, pixels: np.ndarray) -> PlanningScene:
@@ -309,7 +344,7 @@ def build_planning_scene(
     if depth.ndim != 2 or K.shape != (3, 3):
         raise ValueError(f"depth must be (H, W) and K (3, 3), got {depth.shape} and {K.shape}")
     shape = (int(depth.shape[0]), int(depth.shape[1]))
-    points, pixels = cloud_points(depth, K)
+    points, pixels, z_flat, ray_x, ray_y = _backproject(depth, K)
     if len(points) < 3:
         return _invalid("the depth image has no valid readings", shape, K, points, pixels)
     t = cfg.table
@@ -327,13 +362,16 @@ def build_planning_scene(
     n = basis[2]
     origin = -float(plane.offset) * n
     # Heights of all points; table coordinates only of those above the table.
-    height = _dot3(points, n, float(plane.offset))
+    height = _heights(z_flat, ray_x, ray_y, pixels, n, float(plane.offset))
     above = height > np.float32(t.above_table_m)
     above_index = np.flatnonzero(above).astype(np.int64, copy=False)
     uvh_above = _table_coords(points[above_index], origin, basis)
     grid = GridIndex.build(uvh_above, above_index, grid_cell_m)
-    index_map = np.full(shape[0] * shape[1], -1, np.int32)
-    index_map[pixels] = np.arange(len(pixels), dtype=np.int32)
+    if len(pixels) == shape[0] * shape[1]:  # every pixel has a reading
+        index_map = np.arange(len(pixels), dtype=np.int32)
+    else:
+        index_map = np.full(shape[0] * shape[1], -1, np.int32)
+        index_map[pixels] = np.arange(len(pixels), dtype=np.int32)
     return PlanningScene(
         valid=True,
         reason="",
