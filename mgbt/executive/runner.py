@@ -3,8 +3,9 @@
 :class:`Planner` loads the tree once and plans any number of frames with it: for each
 frame it clears the ``/mgbt`` blackboard namespace, seeds ``frame``, ``config`` and
 ``detector``, resets the tree, and ticks the root until it is SUCCESS or FAILURE, at most
-``cfg.planner.max_ticks`` times (more is a runaway tree: an :class:`~mgbt.errors.MgbtError`
-naming the tree and the bound). The leaf ``EmitPlan`` leaves the frame's complete
+:func:`tick_bound` times: ``cfg.planner.max_ticks`` plus one tick per candidate x sample
+the rigid branches may try for the frame's detections (more is a runaway tree: an
+:class:`~mgbt.errors.MgbtError` naming the tree and the bound). The leaf ``EmitPlan`` leaves the frame's complete
 :class:`~mgbt.grasping.records.Outcome` under ``result``; a tree that ends without one
 (a user's tree without ``EmitPlan``, or one whose every branch failed) gives a ``none``
 plan that says why.
@@ -40,6 +41,18 @@ class RunResult:
     timing_ms: dict[str, float]
 
 
+#: Samples the plain rigid grasp tries per candidate (P_c and P_c -+ 0.3 h_r, paper §IV-C).
+RIGID_SAMPLES = 3
+
+
+def tick_bound(cfg: Any, n_detections: int) -> int:
+    """Ticks a frame may take: ``planner.max_ticks`` plus, for each detection, one per
+    rigid sample and one per rotate-90 sample (the tree tries one candidate x sample a
+    tick), so that a crowded frame of many detections is not mistaken for a runaway tree."""
+    per_detection = RIGID_SAMPLES + int(cfg.rigid.rotated_samples)
+    return int(cfg.planner.max_ticks) + per_detection * max(int(n_detections), 0)
+
+
 class Planner:
     """A loaded tree, a config and a detector, ready to plan frames.
 
@@ -72,7 +85,7 @@ class Planner:
         from mgbt.plan import build_plan
 
         root = self.tree.root
-        bound = int(self.cfg.planner.max_ticks)
+        bound = tick_bound(self.cfg, 0)  # grows once the detections are on the blackboard
         bb.clear_namespace()
         root.stop(Status.INVALID)
         for leaf in self.leaves:
@@ -85,9 +98,13 @@ class Planner:
         try:
             while True:
                 if ticks >= bound:
+                    bound = tick_bound(self.cfg, _n_detections())
+                if ticks >= bound:
+                    per = RIGID_SAMPLES + int(self.cfg.rigid.rotated_samples)
                     raise MgbtError(
                         f"{self.tree.path}: the tree is still {root.status.name} after {bound} ticks "
-                        f"(planner.max_ticks={bound}); a runaway tree?"
+                        f"(planner.max_ticks={self.cfg.planner.max_ticks} + {per} x {_n_detections()} detections); "
+                        "a runaway tree?"
                     )
                 ticks += 1
                 if tracer is None:
@@ -157,6 +174,15 @@ class Planner:
                 parts[leaf.TIMING] += leaf.elapsed_ms
         plan_ms = max(total_ms - sum(parts.values()), 0.0)
         return {**parts, "plan": plan_ms, "total": total_ms}
+
+
+def _n_detections() -> int:
+    """Number of detections on the blackboard (0 before the detector has run)."""
+    dets = bb_storage().get(bb.key(bb.DETECTIONS))
+    try:
+        return len(dets) if dets is not None else 0
+    except TypeError:
+        return 0
 
 
 def bb_storage() -> dict:

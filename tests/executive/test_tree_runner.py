@@ -9,6 +9,7 @@ import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import numpy as np
 import pytest
 from bt_scenes import EXPECTED, LAYOUTS
 from bt_helpers import DEFAULT_TREE
@@ -98,12 +99,42 @@ def test_a_renamed_branch_is_the_plan_branch(tmp_path: Path, frames, cfg) -> Non
     assert run.plan.branch == "grab_rigid"
 
 
-def test_tick_bound_stops_a_runaway_tree(frames) -> None:
+def test_tick_bound_stops_a_runaway_tree(tmp_path: Path, frames) -> None:
     from mgbt.config import load_config
 
+    def run_forever(root: ET.Element) -> None:  # SuccessIsRunning around the whole policy
+        bt = root.find("BehaviorTree")
+        top = bt[0]
+        bt.remove(top)
+        wrapper = ET.SubElement(bt, "SuccessIsRunning")
+        wrapper.append(top)
+
     cfg = load_config(None, ["detector.kind=labels", "planner.max_ticks=3"])
-    with pytest.raises(MgbtError, match=r"mixed_grasp.xml: the tree is still RUNNING after 3 ticks \(planner.max_ticks=3\)"):
-        Planner(cfg, DEFAULT_TREE).run(load_frame(frames["crowded"]))
+    # crowded holds 4 detections: 3 + (3 rigid samples + 1 rotated) x 4 = 19 ticks
+    with pytest.raises(
+        MgbtError,
+        match=r"edited.xml: the tree is still RUNNING after 19 ticks \(planner.max_ticks=3 \+ 4 x 4 detections\)",
+    ):
+        Planner(cfg, _edited_tree(tmp_path, run_forever)).run(load_frame(frames["crowded"]))
+
+
+def test_tick_bound_grows_with_the_detections(frames) -> None:
+    """Many detections that all collide are searched to the end (then pushed), not cut off."""
+    import dataclasses
+
+    from mgbt.config import load_config
+    from mgbt.executive.runner import tick_bound
+
+    frame = load_frame(frames["push"])
+    copies = 50  # 150 detections, every grasp collides
+    frame = dataclasses.replace(
+        frame, gt_rboxes=np.concatenate([frame.gt_rboxes] * copies), gt_classes=np.concatenate([frame.gt_classes] * copies)
+    )
+    cfg = load_config(None, ["detector.kind=labels", "rigid.rotated_samples=3", "planner.max_ticks=50"])
+    run = Planner(cfg, DEFAULT_TREE).run(frame)
+    assert run.plan.action == "push"
+    assert run.ticks > 50 + 150  # far beyond planner.max_ticks alone
+    assert run.ticks <= tick_bound(cfg, 150)
 
 
 def test_a_leaf_before_its_inputs_fails_with_the_node_named(tmp_path: Path, frames, cfg) -> None:

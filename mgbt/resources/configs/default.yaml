@@ -118,7 +118,7 @@ train:                         # mgbt train (the detector); weights files record
 
 planner:
   tree: mixed_grasp.xml        # a path, or a name in the package's trees/
-  max_ticks: 500               # a runaway tree stops with an error after this many ticks
+  max_ticks: 500               # a runaway tree stops with an error after this many ticks, plus (3 + rigid.rotated_samples) per detection
 
 sim:                           # synthetic scenes (mgbt synth, issue 3)
   covered_visible_fraction: 1.0   # an object under a towel showing at most this share of itself is labelled
