@@ -340,6 +340,26 @@ def _validate_K(source: str, K: np.ndarray) -> np.ndarray:
     return out
 
 
+#: Field of view (degrees, each image axis) a depth camera can have. Outside it K is in
+#: other units or for another image size, and plans would land metres off the table.
+FOV_RANGE_DEG = (0.01, 170.0)
+
+
+def _check_field_of_view(source: str, K: np.ndarray, hw: tuple[int, int]) -> None:
+    h, w = hw
+    fx, fy = float(K[0, 0]), float(K[1, 1])
+    fov_x = math.degrees(2.0 * math.atan2(0.5 * w, fx))
+    fov_y = math.degrees(2.0 * math.atan2(0.5 * h, fy))
+    lo, hi = FOV_RANGE_DEG
+    if not (lo <= fov_x <= hi and lo <= fov_y <= hi):
+        raise _fail(
+            source,
+            "K",
+            f"field of view {fov_x:.3g} x {fov_y:.3g} deg for a {w}x{h} depth image (fx={fx:g}, fy={fy:g}); "
+            f"expected {lo:g}-{hi:g} deg: is K in pixels, for this image size?",
+        )
+
+
 def _validate_rgb(source: str, rgb: np.ndarray, hw: tuple[int, int]) -> np.ndarray:
     _reject_object(source, "rgb", rgb)
     if rgb.ndim != 3 or rgb.shape[2] != 3:
@@ -483,6 +503,7 @@ def _validate(arrays: Mapping[str, Any], source: str, unknown: list[str]) -> Fra
     depth = _validate_depth(source, a["depth"], a.get("depth_scale"))
     hw = (int(depth.shape[0]), int(depth.shape[1]))
     K = _validate_K(source, a["K"])
+    _check_field_of_view(source, K, hw)
     rgb = _validate_rgb(source, a["rgb"], hw) if "rgb" in a else None
     T = _validate_T(source, a["T_base_camera"]) if "T_base_camera" in a else None
     boxes = _validate_rboxes(source, a["gt_rboxes"]) if "gt_rboxes" in a else None

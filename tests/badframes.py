@@ -354,6 +354,9 @@ def build_bad_frames(directory: Path) -> list[BadFrame]:
          instance_ids=good["instance_ids"].T.copy())
     case("K_negative_fy", "K: focal lengths must be > 0", K=K * np.array([[1, 1, 1], [1, -1, 1], [1, 1, 1]]))
     case("K_nearly_singular", "K: not invertible", K=np.array([[1e-13, 0.0, 32.0], [0.0, 70.0, 24.0], [0.0, 0.0, 1.0]]))
+    # invertible, but a field of view near 180 deg: plans kilometres off the table
+    case("K_focal_0.001", "K: field of view", K=np.array([[1e-3, 0.0, 32.0], [0.0, 1e-3, 24.0], [0.0, 0.0, 1.0]]))
+    case("K_focal_in_metres", "K: field of view", K=np.array([[0.0019, 0.0, 32.0], [0.0, 0.0019, 24.0], [0.0, 0.0, 1.0]]))
     case("uint16_mm_scale_one", "looks like millimetres", depth=mm16, depth_scale=np.asarray(1.0))
     case("rboxes_negative_size", "gt_rboxes: box 0: length and width must be >= 0",
          gt_rboxes=np.array([[32.0, 24.0, 10.0, -4.0, 0.0]], np.float32))
