@@ -138,9 +138,24 @@ def write_model_card(weights_path: str | Path, card: dict) -> Path:
             cards = json.loads(cp.read_text(encoding="utf-8"))
         except ValueError:
             cards = {}
-    cards[wp.name] = card
+    cards[wp.name] = _portable(card, [Path.cwd(), RESOURCES.parent.parent])
     atomic_write(cp, json.dumps(cards, indent=2, sort_keys=True) + "\n")
     return cp
+
+
+def _portable(value: Any, roots: list[Path]) -> Any:
+    """``value`` with absolute paths under one of ``roots`` made relative to it (a card that
+    ships names ``data/train3k``, not the folder of the machine that trained it)."""
+    if isinstance(value, dict):
+        return {k: _portable(v, roots) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_portable(v, roots) for v in value]
+    if isinstance(value, str) and value.startswith("/"):
+        for root in roots:
+            prefix = str(root.resolve()).rstrip("/") + "/"
+            if value.startswith(prefix):
+                return value[len(prefix):]
+    return value
 
 
 def read_model_card(weights_path: str | Path) -> dict | None:

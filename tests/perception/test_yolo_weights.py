@@ -122,3 +122,18 @@ def test_from_config_errors_name_the_path(tmp_path):
     cfg = load_config(None, [f"detector.weights={path}", "detector.input=rgbd"])
     with pytest.raises(WeightsError, match="trained on input 'gbd'"):
         YoloDetector.from_config(cfg)
+
+
+def test_model_card_paths_are_relative_to_the_working_folder(tmp_path, monkeypatch):
+    import json
+
+    from mgbt.perception.weights import read_model_card, write_model_card
+
+    monkeypatch.chdir(tmp_path)
+    w = tmp_path / "w" / "m.pt"
+    w.parent.mkdir()
+    card = {"data": {"path": str(tmp_path / "data" / "train3k")}, "elsewhere": "/opt/x", "runs": [str(tmp_path / "r")]}
+    write_model_card(w, card)
+    got = read_model_card(w)
+    assert got == {"data": {"path": "data/train3k"}, "elsewhere": "/opt/x", "runs": ["r"]}
+    assert str(tmp_path) not in json.dumps(got)
