@@ -66,7 +66,7 @@ push:                          # §IV-C "The second solution"
   direction: main_axis         # main_axis (the paper) | away_from_neighbour
 
 detector:                      # §III-B, §IV-A
-  kind: labels                 # labels until the paper-angle-mode weights (yolo_gbd_paper.pt) ship; then yolo
+  kind: yolo                   # the shipped yolo_gbd_paper.pt (angle_mode paper, trained like the default)
   weights: null                # null: the weights shipped in the package
   input: gbd                   # gbd = Green-Blue-Depth (§IV-A) | rgb | rgbd
   angle_mode: paper            # b_theta = p_theta: 9 anchors, one angle each, not regressed (eq. 1)

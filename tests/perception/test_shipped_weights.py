@@ -1,0 +1,65 @@
+"""The detector weights shipped in the package: each loads, matches its model card, and
+plans every fixture into the branch the fixture was made for (the learned detector in
+the loop, not ground-truth boxes)."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import pytest
+
+from mgbt.perception.weights import WEIGHTS_DIR, read_model_card
+
+ROOT = Path(__file__).resolve().parents[2]
+FIXTURES = sorted((ROOT / "fixtures").glob("*.npz"))
+
+#: weights file -> (config file, overrides) that select it (detector.weights: null = the shipped
+#: file); the paper's weights are checked with the paper's whole configuration
+SHIPPED = {
+    "yolo_gbd_regress.pt": (None, []),
+    "yolo_gbd_paper.pt": (ROOT / "configs" / "paper.yaml", []),
+    "yolo_rgb_regress.pt": (None, ["detector.input=rgb"]),
+}
+PRESENT = [name for name in SHIPPED if (WEIGHTS_DIR / name).is_file()]
+
+
+def test_the_default_weights_ship() -> None:
+    assert "yolo_gbd_regress.pt" in PRESENT
+
+
+@pytest.mark.parametrize("name", PRESENT)
+def test_card_describes_the_file(name: str) -> None:
+    path = WEIGHTS_DIR / name
+    card = read_model_card(path)
+    assert card is not None, f"{name}: no entry in model_card.json"
+    assert card["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+    assert card["size_bytes"] == path.stat().st_size < 20 * 1024 * 1024
+    assert card["training"]["elapsed_min"] <= 60.0
+    test = card["test_metrics"]
+    assert test["frames"] >= 300 and test["split"] == "all"
+    # every shipped model detects well on the held-out seed (the default: the issue's bar)
+    assert test["map50_ariou"] >= (0.90 if name == "yolo_gbd_regress.pt" else 0.80)
+    assert "/work/" not in str(card)  # paths relative to the checkout
+
+
+@pytest.mark.parametrize("name", PRESENT)
+def test_every_fixture_reaches_its_branch_with_these_weights(name: str) -> None:
+    from mgbt.config import load_config, resolve_tree_path
+    from mgbt.executive.runner import Planner
+    from mgbt.frame import load_frame
+
+    if not FIXTURES:
+        pytest.skip("fixtures/*.npz are not there")
+    config, overrides = SHIPPED[name]
+    cfg = load_config(config, ["detector.kind=yolo", *overrides])
+    planner = Planner(cfg, resolve_tree_path(cfg))
+    assert Path(planner.detector.source).name == name
+    wrong = []
+    for path in FIXTURES:
+        frame = load_frame(path)
+        want = frame.scene["fixture"]
+        plan = planner.run(frame).plan
+        if (plan.branch, plan.action) != (want["expect_branch"], want["expect_action"]):
+            wrong.append(f"{path.name}: {plan.branch}/{plan.action}, want {want['expect_branch']} ({plan.reason})")
+    assert not wrong, "\n".join(wrong)
