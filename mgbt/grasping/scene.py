@@ -244,15 +244,13 @@ def cloud_points(depth: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarr
     Returns:
         ``points (M, 3) float32, pixels (M,) int64`` (flat ``row * W + col``, ascending).
     """
-    points, pixels, _, _, _ = _backproject(depth, K)
+    points, pixels, _ = _backproject(depth, K)
     return points, pixels
 
 
-def _backproject(
-    depth: np.ndarray, K: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`cloud_points`, plus the flat (H * W,) float32 depth and ray factors
-    ``x / z`` and ``y / z`` of every pixel (for per-pixel products without the points)."""
+def _backproject(depth: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`cloud_points`, plus the flat (H * W,) float32 depth (for per-pixel products
+    without the points)."""
     h, w = depth.shape
     z_img = np.asarray(depth, dtype=np.float32).reshape(-1)
     with np.errstate(invalid="ignore"):
@@ -280,22 +278,26 @@ def _backproject(
         with np.errstate(invalid="ignore"):
             ok = np.all(np.abs(pts) <= MAX_RANGE_M, axis=1)
         pts, pixels = pts[ok], pixels[ok]
-    return pts, pixels.astype(np.int64, copy=False), z_img, ax, ay
+    return pts, pixels.astype(np.int64, copy=False), z_img
 
 
 def _heights(
-    z: np.ndarray, ray_x: np.ndarray, ray_y: np.ndarray, pixels: np.ndarray, normal: np.ndarray, offset: float
+    z: np.ndarray, K: np.ndarray, shape: tuple[int, int], pixels: np.ndarray, normal: np.ndarray, offset: float
 ) -> np.ndarray:
     """(M,) float32 height above the plane of the points of ``pixels``.
 
     ``n . (z * ray) + offset`` is formed as ``z * (n . ray) + offset`` over the flat
-    (H * W,) image arrays: contiguous passes instead of three strided passes over the
-    (M, 3) points (0.9 -> 0.5 ms at 640x480), and no BLAS call.
+    (H * W,) depth ``z``, with ``n . ray`` affine in (row, col) and so one broadcast sum of
+    a row and a column term: contiguous passes instead of three strided passes over the
+    (M, 3) points (0.9 -> 0.4 ms at 640x480), and no BLAS call.
     """
+    h, w = shape
+    ki = np.linalg.inv(K)
+    n0, n1, n2 = (float(x) for x in normal)
     f = np.float32
-    g = ray_x * f(normal[0])
-    g += ray_y * f(normal[1])
-    g += f(normal[2])
+    col = (np.arange(w, dtype=np.float64) * (n0 * ki[0, 0])).astype(f)
+    row = (np.arange(h, dtype=np.float64) * (n0 * ki[0, 1] + n1 * ki[1, 1]) + (n0 * ki[0, 2] + n1 * ki[1, 2] + n2)).astype(f)
+    g = (row[:, None] + col[None, :]).reshape(-1)
     with np.errstate(invalid="ignore", over="ignore"):
         g *= z
     g += f(offset)
@@ -344,7 +346,7 @@ def build_planning_scene(
     if depth.ndim != 2 or K.shape != (3, 3):
         raise ValueError(f"depth must be (H, W) and K (3, 3), got {depth.shape} and {K.shape}")
     shape = (int(depth.shape[0]), int(depth.shape[1]))
-    points, pixels, z_flat, ray_x, ray_y = _backproject(depth, K)
+    points, pixels, z_flat = _backproject(depth, K)
     if len(points) < 3:
         return _invalid("the depth image has no valid readings", shape, K, points, pixels)
     t = cfg.table
@@ -362,7 +364,7 @@ def build_planning_scene(
     n = basis[2]
     origin = -float(plane.offset) * n
     # Heights of all points; table coordinates only of those above the table.
-    height = _heights(z_flat, ray_x, ray_y, pixels, n, float(plane.offset))
+    height = _heights(z_flat, K, shape, pixels, n, float(plane.offset))
     above = height > np.float32(t.above_table_m)
     above_index = np.flatnonzero(above).astype(np.int64, copy=False)
     uvh_above = _table_coords(points[above_index], origin, basis)
