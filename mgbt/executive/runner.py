@@ -5,10 +5,10 @@ frame it clears the ``/mgbt`` blackboard namespace, seeds ``frame``, ``config`` 
 ``detector``, resets the tree, and ticks the root until it is SUCCESS or FAILURE, at most
 :func:`tick_bound` times: ``cfg.planner.max_ticks`` plus one tick per candidate x sample
 the rigid branches may try for the frame's detections (more is a runaway tree: an
-:class:`~mgbt.errors.MgbtError` naming the tree and the bound). The leaf ``EmitPlan`` leaves the frame's complete
-:class:`~mgbt.grasping.records.Outcome` under ``result``; a tree that ends without one
-(a user's tree without ``EmitPlan``, or one whose every branch failed) gives a ``none``
-plan that says why.
+:class:`~mgbt.errors.MgbtError` naming the tree and the bound). The leaf ``EmitPlan``
+leaves the frame's complete :class:`~mgbt.grasping.records.Outcome` under ``result``; a
+tree that ends without one (a user's tree without ``EmitPlan``, or one whose every branch
+failed) gives a ``none`` plan that says why.
 
 Tracing (a :class:`~mgbt.executive.trace.Tracer`) only observes: the plan is the same
 with and without it.
