@@ -89,18 +89,10 @@ def run_plan(opts: PlanOptions) -> int:
         for path in paths:
             try:
                 frame = load_frame(path)
-            except FrameError as exc:
-                if not many:
-                    raise
-                log.error("mgbt: error: %s", exc)
-                bad += 1
-                progress.advance()
-                continue
-            if tracer is not None and tracer.echo and many:
-                logging.getLogger("mgbt.trace").info("== %s", frame.name)
-            try:
+                if tracer is not None and tracer.echo and many:
+                    logging.getLogger("mgbt.trace").info("== %s", frame.name)
                 run = planner.run(frame, tracer=tracer)
-            except FrameError as exc:  # e.g. --detector labels on a frame without ground truth
+            except FrameError as exc:  # a bad file, or e.g. --detector labels on a frame without ground truth
                 if not many:
                     raise
                 log.error("mgbt: error: %s", exc)

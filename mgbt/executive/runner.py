@@ -45,12 +45,17 @@ class RunResult:
 RIGID_SAMPLES = 3
 
 
+def ticks_per_detection(cfg: Any) -> int:
+    """One tick per rigid sample and one per rotate-90 sample (the tree tries one
+    candidate x sample a tick)."""
+    return RIGID_SAMPLES + int(cfg.rigid.rotated_samples)
+
+
 def tick_bound(cfg: Any, n_detections: int) -> int:
-    """Ticks a frame may take: ``planner.max_ticks`` plus, for each detection, one per
-    rigid sample and one per rotate-90 sample (the tree tries one candidate x sample a
-    tick), so that a crowded frame of many detections is not mistaken for a runaway tree."""
-    per_detection = RIGID_SAMPLES + int(cfg.rigid.rotated_samples)
-    return int(cfg.planner.max_ticks) + per_detection * max(int(n_detections), 0)
+    """Ticks a frame may take: ``planner.max_ticks`` plus :func:`ticks_per_detection` for
+    each detection, so that a crowded frame of many detections is not mistaken for a
+    runaway tree."""
+    return int(cfg.planner.max_ticks) + ticks_per_detection(cfg) * max(int(n_detections), 0)
 
 
 class Planner:
@@ -98,14 +103,14 @@ class Planner:
         try:
             while True:
                 if ticks >= bound:
-                    bound = tick_bound(self.cfg, _n_detections())
-                if ticks >= bound:
-                    per = RIGID_SAMPLES + int(self.cfg.rigid.rotated_samples)
-                    raise MgbtError(
-                        f"{self.tree.path}: the tree is still {root.status.name} after {bound} ticks "
-                        f"(planner.max_ticks={self.cfg.planner.max_ticks} + {per} x {_n_detections()} detections); "
-                        "a runaway tree?"
-                    )
+                    n_det = _n_detections()
+                    bound = tick_bound(self.cfg, n_det)
+                    if ticks >= bound:
+                        raise MgbtError(
+                            f"{self.tree.path}: the tree is still {root.status.name} after {bound} ticks "
+                            f"(planner.max_ticks={self.cfg.planner.max_ticks} + "
+                            f"{ticks_per_detection(self.cfg)} x {n_det} detections); a runaway tree?"
+                        )
                 ticks += 1
                 if tracer is None:
                     for _ in root.tick():

@@ -304,9 +304,16 @@ def _heights(
     return g if len(pixels) == len(g) else g[pixels]
 
 
-def _invalid(reason: str, shape: tuple[int, int], K: np.ndarray, points: np.ndarray, pixels: np.ndarray) -> PlanningScene:
+def _index_map(pixels: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """(H, W) int32 point index of each pixel, -1 where no reading (``pixels`` ascending)."""
+    if len(pixels) == shape[0] * shape[1]:  # every pixel has a reading
+        return np.arange(len(pixels), dtype=np.int32).reshape(shape)
     index_map = np.full(shape[0] * shape[1], -1, np.int32)
     index_map[pixels] = np.arange(len(pixels), dtype=np.int32)
+    return index_map.reshape(shape)
+
+
+def _invalid(reason: str, shape: tuple[int, int], K: np.ndarray, points: np.ndarray, pixels: np.ndarray) -> PlanningScene:
     return PlanningScene(
         valid=False,
         reason=reason,
@@ -314,7 +321,7 @@ def _invalid(reason: str, shape: tuple[int, int], K: np.ndarray, points: np.ndar
         K=K,
         points=points,
         pixels=pixels,
-        index_map=index_map.reshape(shape),
+        index_map=_index_map(pixels, shape),
     )
 
 
@@ -369,11 +376,6 @@ def build_planning_scene(
     above_index = np.flatnonzero(above).astype(np.int64, copy=False)
     uvh_above = _table_coords(points[above_index], origin, basis)
     grid = GridIndex.build(uvh_above, above_index, grid_cell_m)
-    if len(pixels) == shape[0] * shape[1]:  # every pixel has a reading
-        index_map = np.arange(len(pixels), dtype=np.int32)
-    else:
-        index_map = np.full(shape[0] * shape[1], -1, np.int32)
-        index_map[pixels] = np.arange(len(pixels), dtype=np.int32)
     return PlanningScene(
         valid=True,
         reason="",
@@ -381,7 +383,7 @@ def build_planning_scene(
         K=K,
         points=points,
         pixels=pixels,
-        index_map=index_map.reshape(shape),
+        index_map=_index_map(pixels, shape),
         plane=plane,
         origin=origin,
         basis=basis,

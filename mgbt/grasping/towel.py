@@ -476,6 +476,14 @@ def _grasp_footprint_uv(scene: PlanningScene, g: Grasp, cfg: "Config") -> np.nda
     return _rect_corners(c, a, half)
 
 
+def _quad_sides(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, float]:
+    """A rectangle's corners (4, 2) -> ``(centre (2,), side q0->q1 (2,), its length,
+    side q0->q3 (2,), its length)``."""
+    a = q[1] - q[0]
+    b = q[3] - q[0]
+    return q.mean(axis=0), a, float(np.hypot(*a)), b, float(np.hypot(*b))
+
+
 def _keep_out_cells(hm: HeightMap, regions: list[ExcludedRegion], reach: float) -> np.ndarray:
     """(ny, nx) bool: cell centres within ``reach`` of a region's footprint."""
     ny, nx = hm.shape
@@ -484,12 +492,7 @@ def _keep_out_cells(hm: HeightMap, regions: list[ExcludedRegion], reach: float) 
         return out.reshape(ny, nx)
     c = hm.cell_center(np.arange(ny * nx))
     for r in regions:
-        q = r.footprint_uv
-        m = q.mean(axis=0)
-        a = q[1] - q[0]
-        la = float(np.hypot(*a))
-        b = q[3] - q[0]
-        lb = float(np.hypot(*b))
+        m, a, la, b, lb = _quad_sides(r.footprint_uv)
         if la <= 0 or lb <= 0:
             continue
         a, b = a / la, b / lb
@@ -505,12 +508,7 @@ def _near_region(fp: np.ndarray, regions: list[ExcludedRegion], margin: float) -
     fc = fp.mean(axis=0)
     fr = float(np.max(np.hypot(*(fp - fc).T)))
     for r in regions:
-        q = r.footprint_uv
-        c = q.mean(axis=0)
-        a = q[1] - q[0]
-        la = float(np.hypot(*a))
-        b = q[3] - q[0]
-        lb = float(np.hypot(*b))
+        c, a, la, b, lb = _quad_sides(r.footprint_uv)
         if float(np.hypot(*(fc - c))) > fr + 0.5 * float(np.hypot(la, lb)) + margin * 1.5:
             continue  # too far apart to touch (bounding circles)
         axis = a / la if la > 0 else np.array([1.0, 0.0])
