@@ -602,11 +602,19 @@ def load_frame(path: str | os.PathLike[str]) -> Frame:
         raise _fail(source, None, "is a directory, not a frame file")
     if not p.is_file():
         raise _fail(source, None, "is not a regular file")
+    # One file object for the whole read, closed here whatever happens: np.load(path) leaves
+    # its own file open when the zip turns out corrupt.
     try:
         with open(p, "rb") as fh:
-            head = fh.read(8)
-    except OSError as exc:
+            arrays, unknown = _read_npz(fh, source)
+    except OSError as exc:  # opening or the first read (zip reads report their own errors)
         raise _fail(source, None, f"cannot read ({exc.strerror or type(exc).__name__})") from None
+    return _validate(arrays, source, unknown)
+
+
+def _read_npz(fh: Any, source: str) -> tuple[dict[str, np.ndarray], list[str]]:
+    """The known arrays and the unknown keys of an npz file open at its start."""
+    head = fh.read(8)
     if not head:
         raise _fail(source, None, "empty file, not an npz archive")
     if head.startswith(_NPY_MAGIC):
@@ -615,7 +623,8 @@ def load_frame(path: str | os.PathLike[str]) -> Frame:
         raise _fail(source, None, "not an npz archive (no zip signature)")
 
     try:
-        z = np.load(p, allow_pickle=False)
+        fh.seek(0)
+        z = np.load(fh, allow_pickle=False)
     except (*_ZIP_ERRORS, ValueError, KeyError) as exc:
         raise _fail(source, None, f"not a valid npz archive: truncated or corrupt zip ({_one_line(str(exc))})") from None
     if not isinstance(z, np.lib.npyio.NpzFile):  # pragma: no cover - magic checked above
@@ -647,7 +656,7 @@ def load_frame(path: str | os.PathLike[str]) -> Frame:
                 raise _fail(source, key, f"corrupt data ({_one_line(str(exc))})") from None
             except (*_ZIP_ERRORS, KeyError) as exc:
                 raise _fail(source, key, f"corrupt data ({_one_line(str(exc)) or type(exc).__name__})") from None
-    return _validate(arrays, source, unknown)
+    return arrays, unknown
 
 
 # --------------------------------------------------------------------------- saving

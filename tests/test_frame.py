@@ -472,3 +472,18 @@ def test_fifo_is_not_opened(tmp_path):
     os.mkfifo(fifo)
     with pytest.raises(FrameError, match="pipe.npz: is not a regular file"):
         load_frame(fifo)
+
+
+def test_a_corrupt_zip_leaves_no_file_open(tmp_path):
+    """np.load(path) keeps its file open when the zip is corrupt; the loader owns the file."""
+    import gc
+
+    bad = tmp_path / "corrupt.npz"
+    bad.write_bytes(b"PK\x03\x04" + np.random.default_rng(1).bytes(4096))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for _ in range(3):
+            with pytest.raises(FrameError, match="not a valid npz archive"):
+                load_frame(bad)
+        gc.collect()
+    assert not [w for w in caught if issubclass(w.category, ResourceWarning)]
