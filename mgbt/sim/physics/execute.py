@@ -1,0 +1,428 @@
+"""Execute one plan in a :class:`~mgbt.sim.physics.world.World` and name what happened.
+
+The plan is the ``mgbt.plan/v1`` dict (camera frame); it is moved into the base frame with the
+world's ``T_base_camera``. The hand moves kinematically along straight lines at fixed speeds.
+
+``grasp_rigid``: the hand comes down along the plan's approach axis from 8 cm above
+``position``, open to ``opening`` (at most the gripper's limit), closes under its force limit,
+lifts 10 cm and holds. Outcomes, first that holds in this order:
+
+* ``collision``     a finger or the palm touched an object on the way down (a neighbour, or the
+  target itself: a finger landing on it);
+* ``multi_object``  more than one object was lifted;
+* ``slipped``       the fingers closed on an object but it was not held up at the end;
+* ``miss``          nothing was lifted and nothing was between the fingers when they closed;
+* success: exactly one object lifted 5 cm or more and still held: the *target*.
+
+``grasp_towel``: open to ``opening``, come down to ``position`` (never below 1 mm above the
+table: a real controller stops on it), close; the cloth vertices caught between the fingers
+(between their inner faces, across the finger width grown by half the vertex spacing, at most
+a finger depth above the fingertips) are attached to the hand — a pinch — while rigid
+objects caught between the fingers stay physical; lift 15 cm. Outcomes:
+
+* ``missed_cloth``  no cloth vertex was caught;
+* ``dragged_object`` a rigid object moved more than 1 cm (``detail.dragged`` names them);
+* success: the cloth near the grasp came up with the hand and nothing else moved.
+
+``push``: the closed fingers (closing axis ``push.closing_axis``, else the push direction) come
+down at ``start`` from 8 cm above, move to ``end``, and go up. Outcomes:
+
+* ``landed``        a finger or the palm touched an object on the way down;
+* ``lifted_object`` an object ended more than 2 cm higher than it started;
+* ``not_moved``     the target (the object whose footprint holds ``end``, else the nearest to
+  it) moved less than 1 cm along the push direction;
+* success: otherwise.
+
+``none``: nothing is executed; the outcome is ``none`` and not counted as an attempt.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from mgbt.sim.physics.world import World, points_in_polygon
+
+__all__ = [
+    "RIGID_OUTCOMES",
+    "TOWEL_OUTCOMES",
+    "PUSH_OUTCOMES",
+    "PhysicsOutcome",
+    "execute_plan",
+    "hand_rotation",
+]
+
+RIGID_OUTCOMES = ("collision", "multi_object", "slipped", "miss")
+TOWEL_OUTCOMES = ("missed_cloth", "dragged_object")
+PUSH_OUTCOMES = ("landed", "lifted_object", "not_moved")
+
+APPROACH_HEIGHT_M = 0.08
+RIGID_LIFT_M = 0.10
+TOWEL_LIFT_M = 0.15
+DESCENT_SPEED = 0.25  # m/s
+LIFT_SPEED = 0.25
+PUSH_SPEED = 0.15
+CLOSE_S = 0.35
+HOLD_S = 0.3
+LIFTED_M = 0.05  # an object this much higher than it started is lifted
+DRAG_M = 0.01  # an object that moved this far was dragged
+PUSH_MOVED_M = 0.01
+PUSH_LIFTED_M = 0.02
+
+
+@dataclass
+class PhysicsOutcome:
+    """What happened when a plan was executed.
+
+    Attributes:
+        action: the plan's action.
+        success: the plan did what it meant to.
+        failure: the first failing rule (None on success).
+        failures: every failing rule, in rule order.
+        target: the object id the grasp or push acted on (lifted, or pushed), if any.
+        lifted: object ids lifted and held (a rigid grasp) or taken away with a towel.
+        removed_towel: the towel id a successful towel grasp took away.
+        detail: what the simulator saw.
+        sim_s, wall_s: simulated and wall-clock seconds of the execution.
+    """
+
+    action: str
+    success: bool
+    failure: str | None = None
+    failures: tuple[str, ...] = ()
+    target: int | None = None
+    lifted: tuple[int, ...] = ()
+    removed_towel: int | None = None
+    detail: dict = field(default_factory=dict)
+    sim_s: float = 0.0
+    wall_s: float = 0.0
+
+    def to_dict(self) -> dict:
+        return {
+            "action": self.action,
+            "success": self.success,
+            "failure": self.failure,
+            "failures": list(self.failures),
+            "target": self.target,
+            "lifted": list(self.lifted),
+            "removed_towel": self.removed_towel,
+            "detail": self.detail,
+            "sim_s": round(self.sim_s, 3),
+            "wall_s": round(self.wall_s, 4),
+        }
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    v = np.asarray(v, float).reshape(3)
+    n = float(np.linalg.norm(v))
+    if not math.isfinite(n) or n < 1e-9:
+        raise ValueError("zero or non-finite direction")
+    return v / n
+
+
+def hand_rotation(closing_axis: np.ndarray, approach_axis: np.ndarray) -> np.ndarray:
+    """(3, 3) hand axes as columns: x = closing axis made orthogonal to z, z = approach, y = z × x."""
+    z = _unit(approach_axis)
+    x = np.asarray(closing_axis, float).reshape(3)
+    x = x - (x @ z) * z
+    if np.linalg.norm(x) < 1e-9:
+        x = np.array([1.0, 0.0, 0.0]) - z[0] * z
+    x = _unit(x)
+    return np.stack([x, np.cross(z, x), z], axis=1)
+
+
+class _Run:
+    """One execution: moves the hand, records contacts and time."""
+
+    def __init__(self, world: World) -> None:
+        self.w = world
+        self.m, self.d = world.model, world.data
+        self.dt = float(self.m.opt.timestep)
+        self.pins: list[tuple[np.ndarray, np.ndarray]] = []  # (qpos addresses (k, 3), hand-local offsets (k, 3))
+        self.R = np.eye(3)
+        self.steps = 0
+
+    def place(self, pos: np.ndarray, R: np.ndarray, opening: float) -> None:
+        """Put the hand at ``pos`` with axes ``R``, fingers at ``opening``, at rest."""
+        import mujoco
+
+        self.R = R
+        q = np.zeros(4)
+        mujoco.mju_mat2Quat(q, np.ascontiguousarray(R).reshape(9))
+        self.d.mocap_quat[self.w.hand_mocap] = q
+        self.d.mocap_pos[self.w.hand_mocap] = pos
+        a, v = self.w.hand_qpos, self.w.hand_dof
+        self.d.qpos[a : a + 3] = pos
+        self.d.qpos[a + 3 : a + 7] = q
+        self.d.qvel[v : v + 6] = 0.0
+        self.set_opening(opening, now=True)
+        mujoco.mj_forward(self.m, self.d)
+
+    def set_opening(self, opening: float, now: bool = False) -> None:
+        half = 0.5 * self.w.gripper.max_opening_m
+        q = float(np.clip(half - 0.5 * opening, 0.0, half))
+        self.d.ctrl[:] = q
+        if now:
+            for a, v in zip(self.w.finger_qpos, self.w.finger_dof):
+                self.d.qpos[a] = q
+                self.d.qvel[v] = 0.0
+
+    def opening(self) -> float:
+        q = sum(float(self.d.qpos[a]) for a in self.w.finger_qpos)
+        return self.w.gripper.max_opening_m - q
+
+    def hand_pos(self) -> np.ndarray:
+        return self.d.mocap_pos[self.w.hand_mocap].copy()
+
+    def _advance(self, watch: set[int] | None) -> None:
+        import mujoco
+
+        if self.pins:  # pinched cloth vertices follow the hand (a kinematic attachment)
+            hp = self.hand_pos()
+            for qadr, dadr, ref, local in self.pins:
+                self.d.qpos[qadr] = hp + local @ self.R.T - ref
+                self.d.qvel[dadr] = 0.0
+        mujoco.mj_step(self.m, self.d)
+        self.steps += 1
+        if watch is not None and self.d.ncon:
+            g = self.d.contact.geom[: self.d.ncon]
+            hand = np.isin(g, self.w.hand_geoms)
+            both = hand[:, 0] ^ hand[:, 1]
+            for a, b in g[both]:
+                other = b if a in self.w.hand_geoms else a
+                oid = self.w.geom_object.get(int(other))
+                if oid is not None:
+                    watch.add(oid)
+
+    def move(self, to: np.ndarray, speed: float, watch: set[int] | None = None) -> None:
+        start = self.hand_pos()
+        to = np.asarray(to, float)
+        dist = float(np.linalg.norm(to - start))
+        n = max(1, int(math.ceil(dist / (speed * self.dt))))
+        for i in range(1, n + 1):
+            self.d.mocap_pos[self.w.hand_mocap] = start + (to - start) * (i / n)
+            self._advance(watch)
+
+    def wait(self, seconds: float, watch: set[int] | None = None) -> None:
+        for _ in range(max(1, int(round(seconds / self.dt)))):
+            self._advance(watch)
+
+    def between_fingers(self) -> list[int]:
+        """Object ids that touch both fingers now."""
+        if not self.d.ncon:
+            return []
+        g = self.d.contact.geom[: self.d.ncon]
+        fl, fr = self.w.finger_geoms
+        left, right = set(), set()
+        for a, b in g:
+            for f, side in ((fl, left), (fr, right)):
+                if a == f or b == f:
+                    oid = self.w.geom_object.get(int(b if a == f else a))
+                    if oid is not None:
+                        side.add(oid)
+        return sorted(left & right)
+
+    def pin_cloth(self, opening: float) -> dict[int, int]:
+        """Attach the cloth vertices between the fingers to the hand; {towel id: vertices caught}."""
+        g = self.w.gripper
+        hp = self.hand_pos()
+        spacing, r = self.w.params.towel_spacing_m, self.w.params.towel_radius_m
+        caught: dict[int, int] = {}
+        for tid in self.w.towel_ids:
+            v = self.w.towel_vertices(tid)
+            local = (v - hp) @ self.R  # hand coordinates (z toward the table)
+            m = (
+                (np.abs(local[:, 0]) <= 0.5 * opening + r)
+                & (np.abs(local[:, 1]) <= 0.5 * g.finger_width_m + 0.5 * spacing)
+                & (local[:, 2] <= r + 0.004)  # down to just below the fingertips
+                & (local[:, 2] >= -g.finger_depth_m)
+            )
+            if not m.any():
+                continue
+            qadr, dadr = self.w.vertex_joints(tid)
+            qadr, dadr = qadr[m], dadr[m]
+            ref = v[m] - self.d.qpos[qadr]  # a vertex is at its reference position + its slide displacement
+            self.pins.append((qadr, dadr, ref, local[m]))
+            caught[tid] = int(m.sum())
+        return caught
+
+
+def _camera_to_base(world: World) -> tuple[np.ndarray, np.ndarray]:
+    T = np.asarray(world.state.camera.get("T_base_camera", np.eye(4)), float).reshape(4, 4)
+    return T[:3, :3], T[:3, 3]
+
+
+def _point(R: np.ndarray, t: np.ndarray, p: Any) -> np.ndarray:
+    a = np.asarray(p, dtype=np.float64).reshape(3)
+    if not np.all(np.isfinite(a)):
+        raise ValueError("non-finite point")
+    return R @ a + t
+
+
+def _outcome(action: str, fails: list[str], order: tuple[str, ...], **kw: Any) -> PhysicsOutcome:
+    ordered = tuple(f for f in order if f in fails)
+    return PhysicsOutcome(action, not ordered, ordered[0] if ordered else None, ordered, **kw)
+
+
+def execute_plan(world: World, plan: Mapping[str, Any]) -> PhysicsOutcome:
+    """Execute ``plan`` (``mgbt.plan/v1`` dict, camera frame) in ``world``; the world is changed.
+
+    A malformed plan is the outcome ``bad_plan``; ``none`` runs nothing.
+    """
+    t0 = time.perf_counter()
+    action = str(plan.get("action"))
+    run = _Run(world)
+    try:
+        R, t = _camera_to_base(world)
+        if action == "grasp_rigid":
+            out = _grasp_rigid(run, R, t, plan["grasp"])
+        elif action == "grasp_towel":
+            out = _grasp_towel(run, R, t, plan["grasp"])
+        elif action == "push":
+            out = _push(run, R, t, plan["push"])
+        elif action == "none":
+            out = PhysicsOutcome("none", False, "none", ("none",))
+        else:
+            out = PhysicsOutcome(action, False, "bad_plan", ("bad_plan",), detail={"error": f"unknown action {action!r}"})
+    except (KeyError, TypeError, ValueError) as exc:
+        out = PhysicsOutcome(action, False, "bad_plan", ("bad_plan",), detail={"error": f"{type(exc).__name__}: {exc}"})
+    out.sim_s = run.steps * run.dt
+    out.wall_s = time.perf_counter() - t0
+    return out
+
+
+def _grasp_frame(R: np.ndarray, t: np.ndarray, grasp: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray, float]:
+    p = _point(R, t, grasp["position"])
+    Rh = hand_rotation(R @ np.asarray(grasp["closing_axis"], float), R @ np.asarray(grasp["approach_axis"], float))
+    o = float(grasp["opening"])
+    if not math.isfinite(o) or o < 0:
+        raise ValueError("bad opening")
+    return p, Rh, o
+
+
+def _rise(world: World, before: dict[int, np.ndarray]) -> dict[int, float]:
+    now = world.object_positions()
+    return {oid: float(now[oid][2] - before[oid][2]) for oid in before}
+
+
+def _grasp_rigid(run: _Run, R: np.ndarray, t: np.ndarray, grasp: Mapping[str, Any]) -> PhysicsOutcome:
+    w = run.w
+    p, Rh, o = _grasp_frame(R, t, grasp)
+    o = min(o, w.gripper.max_opening_m)
+    up = -Rh[:, 2]
+    before = w.object_positions()
+    run.place(p + APPROACH_HEIGHT_M * up, Rh, o)
+    touched: set[int] = set()
+    run.move(p, DESCENT_SPEED, touched)
+    run.set_opening(0.0)
+    run.wait(CLOSE_S)
+    held = run.between_fingers()
+    run.move(p + RIGID_LIFT_M * up, LIFT_SPEED)
+    run.wait(HOLD_S)
+    rise = _rise(w, before)
+    lifted = sorted(oid for oid, dz in rise.items() if dz >= LIFTED_M)
+    fails = []
+    if touched:
+        fails.append("collision")
+    if len(lifted) > 1:
+        fails.append("multi_object")
+    if not lifted:
+        fails.append("slipped" if held else "miss")
+    detail = {
+        "touched": sorted(touched),
+        "between_fingers": held,
+        "rise": {str(k): round(v, 4) for k, v in rise.items() if abs(v) > 1e-3},
+        "closed_opening": round(run.opening(), 4),
+    }
+    target = lifted[0] if len(lifted) == 1 else (held[0] if held else None)
+    return _outcome("grasp_rigid", fails, RIGID_OUTCOMES, target=target, lifted=tuple(lifted), detail=detail)
+
+
+def _grasp_towel(run: _Run, R: np.ndarray, t: np.ndarray, grasp: Mapping[str, Any]) -> PhysicsOutcome:
+    w = run.w
+    p, Rh, o = _grasp_frame(R, t, grasp)
+    o = min(o, w.gripper.max_opening_m)
+    up = -Rh[:, 2]
+    # a real controller stops on the table: fingertips no lower than 1 mm above it
+    lowest = 0.001
+    if p[2] < lowest:
+        p = p + (lowest - p[2]) / max(float(up[2]), 1e-6) * up
+    before = w.object_positions()
+    run.place(p + APPROACH_HEIGHT_M * up, Rh, o)
+    run.move(p, DESCENT_SPEED)
+    caught = run.pin_cloth(o)
+    run.set_opening(0.0)
+    run.wait(CLOSE_S)
+    run.move(p + TOWEL_LIFT_M * up, LIFT_SPEED)
+    run.wait(HOLD_S)
+    now = w.object_positions()
+    moved = {oid: float(np.linalg.norm(now[oid] - before[oid])) for oid in before}
+    dragged = sorted(oid for oid, dist in moved.items() if dist > DRAG_M)
+    fails = []
+    if not caught:
+        fails.append("missed_cloth")
+    if dragged:
+        fails.append("dragged_object")
+    towel = max(caught, key=lambda k: caught[k]) if caught else None
+    detail = {
+        "caught_vertices": {str(k): v for k, v in caught.items()},
+        "dragged": dragged,
+        "moved": {str(k): round(v, 4) for k, v in moved.items() if v > 1e-3},
+    }
+    lifted = tuple(oid for oid, dz in _rise(w, before).items() if dz >= LIFTED_M)
+    return _outcome(
+        "grasp_towel", fails, TOWEL_OUTCOMES, target=None, lifted=lifted, removed_towel=towel, detail=detail
+    )
+
+
+def _push_target(world: World, end: np.ndarray) -> int | None:
+    best, target = math.inf, None
+    for o in world.snapshot().objects:
+        fp = o.footprint()
+        if points_in_polygon(end[None, :2], fp)[0]:
+            return o.id
+        d = float(np.min(np.linalg.norm(fp - end[:2], axis=1)))
+        if d < best:
+            best, target = d, o.id
+    return target if best < 0.05 else None
+
+
+def _push(run: _Run, R: np.ndarray, t: np.ndarray, push: Mapping[str, Any]) -> PhysicsOutcome:
+    w = run.w
+    start = _point(R, t, push["start"])
+    end = _point(R, t, push["end"])
+    d = end - start
+    d[2] = 0.0
+    direction = _unit(d)
+    closing = R @ np.asarray(push.get("closing_axis") or push.get("direction"), float)
+    approach = R @ np.asarray(push["approach_axis"], float) if push.get("approach_axis") is not None else np.array([0.0, 0.0, -1.0])
+    Rh = hand_rotation(closing, approach)
+    up = -Rh[:, 2]
+    target = _push_target(w, end)
+    before = w.object_positions()
+    run.place(start + APPROACH_HEIGHT_M * up, Rh, 0.0)
+    landed: set[int] = set()
+    run.move(start, DESCENT_SPEED, landed)
+    run.move(end, PUSH_SPEED)
+    run.move(end + APPROACH_HEIGHT_M * up, DESCENT_SPEED)
+    run.wait(0.1)
+    now = w.object_positions()
+    rise = {oid: float(now[oid][2] - before[oid][2]) for oid in before}
+    moved_along = float((now[target] - before[target]) @ direction) if target is not None else 0.0
+    fails = []
+    if landed:
+        fails.append("landed")
+    if any(dz > PUSH_LIFTED_M for dz in rise.values()):
+        fails.append("lifted_object")
+    if moved_along < PUSH_MOVED_M:
+        fails.append("not_moved")
+    detail = {
+        "landed_on": sorted(landed),
+        "moved_along": round(moved_along, 4),
+        "moved": {str(k): round(float(np.linalg.norm(now[k] - before[k])), 4) for k in before if np.linalg.norm(now[k] - before[k]) > 1e-3},
+    }
+    return _outcome("push", fails, PUSH_OUTCOMES, target=target, detail=detail)

@@ -1,0 +1,485 @@
+"""A MuJoCo world built from a scene's ground truth: table, rigid objects, cloth towels, a gripper.
+
+Everything is in the **base frame** of the scene (z up, the table top at z = 0, metres), the
+frame of ``camera.T_base_camera`` in a ``mgbt.scene/v1`` dict.
+
+What is modelled:
+
+* the table: a plane at z = 0;
+* each rigid object: one box or cylinder geom with a free joint, its pose and size from the
+  scene, a mass from a density (:class:`PhysicsParams`), Coulomb friction;
+* each towel: a MuJoCo flex (``flexcomp type="direct"``, dim 2): a grid of vertex spheres with
+  inextensible edges (equality constraints), no bending stiffness (a limp cloth), dropped flat
+  from just above whatever lies beneath its rectangle and let settle before anything is planned;
+* the gripper: a parallel-jaw hand moved kinematically (a mocap body), two finger boxes on slide
+  joints closed by position servos under a force limit, and a palm above them. Its sizes are the
+  config's ``gripper`` section (finger thickness, width, depth, opening limit).
+
+What is not: cloth bending and shear stiffness, cloth thickness beyond the vertex radius, suction
+or adhesion of cloth, deformable objects, the arm (only the hand exists and it goes where it is
+told), sensor noise. The world is deterministic: the same state and plan give the same outcome.
+
+The hand frame is the plan's gripper frame (README, "The plan"): x = closing axis, z = approach
+axis (from the gripper toward the table), y = z × x; the origin is between the fingertips. The
+fingers reach from the fingertips (z = 0) up to the palm (z = -finger depth).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from mgbt.errors import MgbtError
+
+__all__ = [
+    "PhysicsParams",
+    "GripperSpec",
+    "BodyState",
+    "ClothState",
+    "WorldState",
+    "World",
+    "state_from_scene",
+    "flat_cloth",
+]
+
+
+@dataclass(frozen=True)
+class PhysicsParams:
+    """The simulator's own constants (never the planner's tuning).
+
+    Friction is MuJoCo's: the larger of the two geoms' coefficients applies to a contact.
+    """
+
+    timestep: float = 0.004
+    density_box: float = 400.0  # kg/m^3: a toothpaste carton ~0.1 kg, a 9x6x4.5 cm box ~0.1 kg
+    density_cylinder: float = 500.0  # a 6 cm x 10 cm can ~0.14 kg
+    min_mass: float = 0.03
+    max_mass: float = 1.5
+    friction_table: float = 0.5
+    friction_object: float = 0.5
+    friction_finger: float = 1.0  # rubber pads
+    friction_cloth: float = 0.6
+    grip_force_n: float = 15.0  # per finger, the servo's force limit (a 0.3 kg object needs ~1.5 N at mu = 1)
+    finger_kp: float = 1000.0  # N/m: position servo gain of each finger
+    finger_damping: float = 20.0  # N s/m on each finger joint
+    finger_mass: float = 0.3  # heavy enough that contacts stay stiff at a 4 ms step
+    palm_height_m: float = 0.03
+    hand_mass: float = 1.0
+    weld_timeconst: float = 0.01  # how stiffly the hand follows its mocap target
+    towel_density: float = 0.4  # kg/m^2 (a terry towel is 0.3-0.6)
+    towel_spacing_m: float = 0.02  # target distance between cloth vertices
+    towel_max_vertices: int = 400
+    towel_radius_m: float = 0.003  # vertex sphere radius (half the cloth's collision thickness)
+    towel_damping: float = 0.002  # edge damping
+    settle_s: float = 0.6  # cloth settling before planning
+    solver_iterations: int = 30
+
+
+@dataclass(frozen=True)
+class GripperSpec:
+    """The physical gripper (from the config's ``gripper`` section)."""
+
+    max_opening_m: float = 0.085
+    finger_thickness_m: float = 0.010
+    finger_width_m: float = 0.022
+    finger_depth_m: float = 0.040
+
+    @classmethod
+    def from_config(cls, cfg: Any) -> "GripperSpec":
+        g = cfg.gripper
+        return cls(float(g.max_opening_m), float(g.finger_thickness_m), float(g.finger_width_m), float(g.finger_depth_m))
+
+
+@dataclass
+class BodyState:
+    """A rigid object: ``pos`` (3,) and ``quat`` (4,) w, x, y, z of its body frame, base frame.
+
+    The body frame's axes are the object's length, width and height axes (a cylinder's axis
+    is its length axis), as ``RigidObject.rotation`` in :mod:`mgbt.sim.scene`.
+    """
+
+    id: int
+    cls: str
+    shape: str
+    size: np.ndarray  # (3,) full extents
+    pos: np.ndarray
+    quat: np.ndarray
+    color: tuple[float, float, float] = (0.6, 0.6, 0.6)
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """(3, 3) body axes as columns."""
+        import mujoco
+
+        R = np.zeros(9)
+        mujoco.mju_quat2Mat(R, np.asarray(self.quat, np.float64))
+        return R.reshape(3, 3)
+
+    def mass(self, p: PhysicsParams) -> float:
+        L, W, H = (float(s) for s in self.size)
+        if self.shape == "cylinder":
+            vol = math.pi * (0.5 * W) ** 2 * L
+            rho = p.density_cylinder
+        else:
+            vol = L * W * H
+            rho = p.density_box
+        return float(np.clip(rho * vol, p.min_mass, p.max_mass))
+
+    def top(self) -> float:
+        """Highest point above the table (z of the highest box corner)."""
+        return float(_box_corners(self.pos, self.rotation, self.size)[:, 2].max())
+
+    def footprint(self) -> np.ndarray:
+        """(k, 2) convex hull of the corners in the table plane (base xy)."""
+        return _hull2d(_box_corners(self.pos, self.rotation, self.size)[:, :2])
+
+
+@dataclass
+class ClothState:
+    """A towel as a triangle mesh of vertex spheres (base frame)."""
+
+    id: int
+    vertices: np.ndarray  # (V, 3)
+    triangles: np.ndarray  # (T, 3) int
+    mass: float
+    radius: float
+    color: tuple[float, float, float] = (0.9, 0.9, 0.9)
+    thickness: float = 0.004
+
+
+@dataclass
+class WorldState:
+    """What lies on the table: enough to build a :class:`World` again."""
+
+    objects: list[BodyState] = field(default_factory=list)
+    towels: list[ClothState] = field(default_factory=list)
+    camera: dict = field(default_factory=dict)  # the scene's camera dict (K, T_base_camera, width, height)
+    kind: str = ""
+
+    def copy(self) -> "WorldState":
+        return WorldState(
+            [replace(o, size=o.size.copy(), pos=o.pos.copy(), quat=o.quat.copy()) for o in self.objects],
+            [replace(t, vertices=t.vertices.copy(), triangles=t.triangles.copy()) for t in self.towels],
+            dict(self.camera),
+            self.kind,
+        )
+
+
+# ----------------------------------------------------------------------------- geometry helpers
+
+
+_SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+
+
+def _box_corners(pos: np.ndarray, R: np.ndarray, size: np.ndarray) -> np.ndarray:
+    """(8, 3) corners of a box of full extents ``size`` (3,) at ``pos`` with axes ``R`` (3, 3)."""
+    return np.asarray(pos, float) + (_SIGNS * (0.5 * np.asarray(size, float))) @ np.asarray(R, float).T
+
+
+def _hull2d(points: np.ndarray) -> np.ndarray:
+    """(k, 2) counter-clockwise convex hull of (n, 2) points (monotone chain)."""
+    pts = sorted(set(map(tuple, np.round(np.asarray(points, float), 12))))
+    if len(pts) <= 2:
+        return np.array(pts, float).reshape(-1, 2)
+
+    def half(seq):
+        h: list = []
+        for p in seq:
+            while len(h) >= 2 and (h[-1][0] - h[-2][0]) * (p[1] - h[-2][1]) - (h[-1][1] - h[-2][1]) * (p[0] - h[-2][0]) <= 0:
+                h.pop()
+            h.append(p)
+        return h
+
+    lower, upper = half(pts), half(reversed(pts))
+    return np.array(lower[:-1] + upper[:-1], float)
+
+
+def points_in_polygon(points: np.ndarray, poly: np.ndarray, grow: float = 0.0) -> np.ndarray:
+    """(n,) bool: (n, 2) points inside the convex counter-clockwise polygon (k, 2) grown by ``grow``."""
+    pts = np.asarray(points, float).reshape(-1, 2)
+    poly = np.asarray(poly, float)
+    if len(poly) < 3:
+        return np.zeros(len(pts), bool)
+    inside = np.ones(len(pts), bool)
+    for i in range(len(poly)):
+        a, b = poly[i], poly[(i + 1) % len(poly)]
+        e = b - a
+        n = np.array([e[1], -e[0]]) / max(float(np.hypot(*e)), 1e-12)  # outward for CCW
+        inside &= (pts - a) @ n <= grow
+    return inside
+
+
+def _quat_from_matrix(R: np.ndarray) -> np.ndarray:
+    import mujoco
+
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, np.float64).reshape(9))
+    return q
+
+
+def _orthonormal(R: np.ndarray) -> np.ndarray:
+    u, _, vt = np.linalg.svd(np.asarray(R, float).reshape(3, 3))
+    Q = u @ vt
+    if np.linalg.det(Q) < 0:
+        Q = u @ np.diag([1.0, 1.0, -1.0]) @ vt
+    return Q
+
+
+# ----------------------------------------------------------------------------- from a scene
+
+
+def _need(d: Mapping[str, Any], key: str, where: str, source: str) -> Any:
+    if not isinstance(d, Mapping) or key not in d or d[key] is None:
+        raise MgbtError(f"{source}: scene: {where}{key}: missing")
+    return d[key]
+
+
+def _vec(x: Any, n: int, where: str, source: str) -> np.ndarray:
+    try:
+        a = np.asarray(x, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise MgbtError(f"{source}: scene: {where}: not a list of {n} numbers") from None
+    if a.size != n or not np.all(np.isfinite(a)):
+        raise MgbtError(f"{source}: scene: {where}: not {n} finite numbers")
+    return a
+
+
+def flat_cloth(
+    center: np.ndarray, yaw: float, size: tuple[float, float], z: float, p: PhysicsParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """A flat rectangular grid: ((V, 3) vertices, (T, 3) triangles), base frame.
+
+    ``size`` = (length, width) along (yaw, yaw + 90°); about ``p.towel_spacing_m`` apart, at
+    most ``p.towel_max_vertices`` vertices.
+    """
+    L, W = float(size[0]), float(size[1])
+    nx = max(2, int(math.ceil(L / p.towel_spacing_m)) + 1)
+    ny = max(2, int(math.ceil(W / p.towel_spacing_m)) + 1)
+    while nx * ny > p.towel_max_vertices:
+        nx, ny = max(2, int(nx * 0.93)), max(2, int(ny * 0.93))
+    xs = np.linspace(-0.5 * L, 0.5 * L, nx)
+    ys = np.linspace(-0.5 * W, 0.5 * W, ny)
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    c, s = math.cos(yaw), math.sin(yaw)
+    v = np.stack([center[0] + c * gx - s * gy, center[1] + s * gx + c * gy, np.full_like(gx, z)], -1).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(nx - 1), np.arange(ny - 1), indexing="ij")
+    a = (i * ny + j).reshape(-1)
+    b, cc, d = a + 1, a + ny, a + ny + 1
+    tris = np.concatenate([np.stack([a, cc, b], 1), np.stack([b, cc, d], 1)]).astype(np.int64)
+    return v, tris
+
+
+def state_from_scene(scene: Mapping[str, Any], params: PhysicsParams = PhysicsParams(), source: str = "scene") -> WorldState:
+    """The world of a ``mgbt.scene/v1`` dict: objects at their poses, towels flat above what they cover.
+
+    Raises:
+        MgbtError: a missing or malformed key, named with ``source``.
+    """
+    if not isinstance(scene, Mapping):
+        raise MgbtError(f"{source}: scene: not a JSON object")
+    cam = _need(scene, "camera", "", source)
+    T = np.asarray(_vec(_need(cam, "T_base_camera", "camera.", source), 16, "camera.T_base_camera", source)).reshape(4, 4)
+    R_bc, t_bc = T[:3, :3], T[:3, 3]
+    objects: list[BodyState] = []
+    raw_objects = scene.get("objects") or []
+    if not isinstance(raw_objects, list):
+        raise MgbtError(f"{source}: scene: objects: not a list")
+    for k, ob in enumerate(raw_objects):
+        w = f"objects[{k}]."
+        if not isinstance(ob, Mapping):
+            raise MgbtError(f"{source}: scene: objects[{k}]: not a JSON object")
+        size = _vec(_need(ob, "size", w, source), 3, w + "size", source)
+        if np.any(size <= 0) or np.any(size > 2.0):
+            raise MgbtError(f"{source}: scene: {w}size: each extent must be in (0, 2] m")
+        if "center_base" in ob:
+            pos = _vec(ob["center_base"], 3, w + "center_base", source)
+            Rb = _vec(_need(ob, "rotation_base", w, source), 9, w + "rotation_base", source).reshape(3, 3)
+        else:
+            pos = R_bc @ _vec(_need(ob, "center", w, source), 3, w + "center", source) + t_bc
+            Rb = R_bc @ _vec(_need(ob, "rotation", w, source), 9, w + "rotation", source).reshape(3, 3)
+        shape = str(ob.get("shape", "box"))
+        if shape not in ("box", "cylinder"):
+            raise MgbtError(f"{source}: scene: {w}shape: {shape!r} is not box or cylinder")
+        color = tuple(float(c) for c in (ob.get("color") or (0.6, 0.6, 0.6)))[:3]
+        objects.append(
+            BodyState(int(ob.get("id", k)), str(ob.get("class", "")), shape, size, pos, _quat_from_matrix(_orthonormal(Rb)), color)  # type: ignore[arg-type]
+        )
+    towels: list[ClothState] = []
+    raw_towels = scene.get("towels") or []
+    if not isinstance(raw_towels, list):
+        raise MgbtError(f"{source}: scene: towels: not a list")
+    for j, tw in enumerate(raw_towels):
+        w = f"towels[{j}]."
+        if not isinstance(tw, Mapping):
+            raise MgbtError(f"{source}: scene: towels[{j}]: not a JSON object")
+        size = _vec(_need(tw, "size", w, source), 2, w + "size", source)
+        if np.any(size <= 0.01) or np.any(size > 3.0):
+            raise MgbtError(f"{source}: scene: {w}size: each side must be in (0.01, 3] m")
+        if "center_base" in tw:
+            c = _vec(tw["center_base"], 3, w + "center_base", source)
+            yaw = math.radians(float(_vec(_need(tw, "yaw_base_deg", w, source), 1, w + "yaw_base_deg", source)[0]))
+        else:
+            c = R_bc @ _vec(_need(tw, "center", w, source), 3, w + "center", source) + t_bc
+            rot = R_bc @ _vec(_need(tw, "rotation", w, source), 9, w + "rotation", source).reshape(3, 3)
+            yaw = math.atan2(rot[1, 0], rot[0, 0])
+        thick = float(tw.get("thickness", 0.004) or 0.004)
+        # drop height: just above the highest thing under the rectangle (objects, earlier towels)
+        rect_v, _ = flat_cloth(c, yaw, (float(size[0]), float(size[1])), 0.0, params)
+        rect = _hull2d(rect_v[:, :2])
+        z = 0.0
+        for o in objects:
+            if points_in_polygon(o.footprint(), rect, grow=0.01).any() or points_in_polygon(rect, o.footprint()).any():
+                z = max(z, o.top())
+        for t in towels:
+            if points_in_polygon(t.vertices[:, :2], rect).any():
+                z = max(z, float(t.vertices[:, 2].max()))
+        v, tri = flat_cloth(c, yaw, (float(size[0]), float(size[1])), z + params.towel_radius_m + 0.01, params)
+        mass = params.towel_density * float(size[0] * size[1])
+        color = tuple(float(x) for x in (tw.get("color") or (0.9, 0.9, 0.9)))[:3]
+        towels.append(ClothState(int(tw.get("id", j)), v, tri, mass, params.towel_radius_m, color, thick))  # type: ignore[arg-type]
+    return WorldState(objects, towels, dict(cam), str(scene.get("kind", "")))
+
+
+# ----------------------------------------------------------------------------- the MuJoCo model
+
+
+def _f(x: Sequence[float] | np.ndarray) -> str:
+    return " ".join(f"{float(v):.9g}" for v in np.asarray(x, float).reshape(-1))
+
+
+def _mjcf(state: WorldState, gripper: GripperSpec, p: PhysicsParams) -> str:
+    t, w, d = gripper.finger_thickness_m, gripper.finger_width_m, gripper.finger_depth_m
+    half_open = 0.5 * gripper.max_opening_m
+    parts = [
+        "<mujoco model='mgbt'>",
+        f"<option timestep='{p.timestep}' integrator='implicitfast' cone='elliptic' impratio='10' "
+        f"solver='CG' iterations='{p.solver_iterations}'/>",
+        "<default><geom solref='0.004 1' solimp='0.95 0.99 0.001'/></default>",
+        "<worldbody>",
+        f"<geom name='table' type='plane' size='3 3 0.1' friction='{p.friction_table} 0.005 0.0001'/>",
+    ]
+    for o in state.objects:
+        L, W, H = (float(s) for s in o.size)
+        if o.shape == "cylinder":
+            geom = f"type='cylinder' size='{0.5 * W:.9g} {0.5 * L:.9g}' quat='0.70710678 0 0.70710678 0'"
+        else:
+            geom = f"type='box' size='{0.5 * L:.9g} {0.5 * W:.9g} {0.5 * H:.9g}'"
+        parts.append(
+            f"<body name='obj{o.id}' pos='{_f(o.pos)}' quat='{_f(o.quat)}'><freejoint/>"
+            f"<geom name='obj{o.id}' {geom} mass='{o.mass(p):.6g}' friction='{p.friction_object} 0.005 0.0001'/></body>"
+        )
+    for c in state.towels:
+        parts.append(
+            f"<flexcomp name='towel{c.id}' type='direct' dim='2' radius='{c.radius:.6g}' mass='{c.mass:.6g}' "
+            f"point='{_f(c.vertices)}' element='{' '.join(str(int(i)) for i in c.triangles.reshape(-1))}'>"
+            f"<edge equality='true' damping='{p.towel_damping}'/>"
+            f"<contact condim='3' selfcollide='none' friction='{p.friction_cloth}' solref='0.01 1'/></flexcomp>"
+        )
+    # The hand: a free body welded to a mocap target. A mocap body itself would teleport, and
+    # contacts would see fingers with no velocity (nothing could be lifted by friction).
+    fl = f"friction='{p.friction_finger} 0.005 0.0001' mass='{p.finger_mass}'"
+    parts += [
+                "<body name='hand_target' mocap='true' pos='0 0 1.5'/>",
+        "<body name='hand' pos='0 0 1.5' gravcomp='1'><freejoint name='hand'/>",
+        f"<inertial pos='0 0 {-d:.9g}' mass='{p.hand_mass}' diaginertia='0.005 0.005 0.005'/>",
+        f"<geom name='palm' type='box' size='{half_open + t:.9g} {0.5 * w:.9g} {0.5 * p.palm_height_m:.9g}' "
+        f"pos='0 0 {-(d + 0.5 * p.palm_height_m):.9g}' friction='{p.friction_finger} 0.005 0.0001' mass='0'/>",
+        f"<body name='finger_left' pos='{-(half_open + 0.5 * t):.9g} 0 {-0.5 * d:.9g}' gravcomp='1'>"
+        f"<joint name='left' type='slide' axis='1 0 0' range='0 {half_open:.9g}' damping='{p.finger_damping}'/>"
+        f"<geom name='finger_left' type='box' size='{0.5 * t:.9g} {0.5 * w:.9g} {0.5 * d:.9g}' {fl}/></body>",
+        f"<body name='finger_right' pos='{half_open + 0.5 * t:.9g} 0 {-0.5 * d:.9g}' gravcomp='1'>"
+        f"<joint name='right' type='slide' axis='-1 0 0' range='0 {half_open:.9g}' damping='{p.finger_damping}'/>"
+        f"<geom name='finger_right' type='box' size='{0.5 * t:.9g} {0.5 * w:.9g} {0.5 * d:.9g}' {fl}/></body>",
+        "</body>",
+        "</worldbody>",
+        f"<equality><weld body1='hand_target' body2='hand' solref='{p.weld_timeconst} 1'/></equality>",
+        "<actuator>",
+        f"<position name='left' joint='left' kp='{p.finger_kp}' forcerange='{-p.grip_force_n} {p.grip_force_n}' "
+        f"ctrlrange='0 {half_open:.9g}'/>",
+        f"<position name='right' joint='right' kp='{p.finger_kp}' forcerange='{-p.grip_force_n} {p.grip_force_n}' "
+        f"ctrlrange='0 {half_open:.9g}'/>",
+        "</actuator>",
+        "</mujoco>",
+    ]
+    return "\n".join(parts)
+
+
+class World:
+    """A MuJoCo model and data of one :class:`WorldState`, with the gripper parked above."""
+
+    def __init__(self, state: WorldState, gripper: GripperSpec = GripperSpec(), params: PhysicsParams = PhysicsParams()) -> None:
+        import mujoco
+
+        self.mj = mujoco
+        self.state = state
+        self.gripper = gripper
+        self.params = params
+        self.model = mujoco.MjModel.from_xml_string(_mjcf(state, gripper, params))
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.object_ids = [o.id for o in state.objects]
+        self.object_body = {o.id: m.body(f"obj{o.id}").id for o in state.objects}
+        self.object_geom = {o.id: m.geom(f"obj{o.id}").id for o in state.objects}
+        self.geom_object = {g: oid for oid, g in self.object_geom.items()}
+        self.finger_geoms = (m.geom("finger_left").id, m.geom("finger_right").id)
+        self.hand_geoms = self.finger_geoms + (m.geom("palm").id,)
+        self.table_geom = m.geom("table").id
+        self.hand_mocap = int(m.body("hand_target").mocapid[0])
+        hj = m.joint("hand").id
+        self.hand_qpos, self.hand_dof = int(m.jnt_qposadr[hj]), int(m.jnt_dofadr[hj])
+        self.towel_ids = [c.id for c in state.towels]
+        self.flex_of = {c.id: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_FLEX, f"towel{c.id}") for c in state.towels}
+        self.finger_qpos = (m.jnt_qposadr[m.joint("left").id], m.jnt_qposadr[m.joint("right").id])
+        self.finger_dof = (m.jnt_dofadr[m.joint("left").id], m.jnt_dofadr[m.joint("right").id])
+        self.time_steps = 0
+        mujoco.mj_forward(m, self.data)
+
+    # ---- state --------------------------------------------------------------------------
+    def object_pos(self, oid: int) -> np.ndarray:
+        return self.data.xpos[self.object_body[oid]].copy()
+
+    def object_positions(self) -> dict[int, np.ndarray]:
+        return {oid: self.data.xpos[b].copy() for oid, b in self.object_body.items()}
+
+    def towel_vertices(self, tid: int) -> np.ndarray:
+        f = self.flex_of[tid]
+        a, n = self.model.flex_vertadr[f], self.model.flex_vertnum[f]
+        return self.data.flexvert_xpos[a : a + n].copy()
+
+    def vertex_joints(self, tid: int) -> tuple[np.ndarray, np.ndarray]:
+        """((V, 3) qpos, (V, 3) dof) addresses of each cloth vertex's x, y, z slide joints."""
+        m = self.model
+        f = self.flex_of[tid]
+        a, n = m.flex_vertadr[f], m.flex_vertnum[f]
+        j0 = m.body_jntadr[m.flex_vertbodyid[a : a + n]]
+        joints = np.stack([j0 + k for k in range(3)], 1)
+        return m.jnt_qposadr[joints], m.jnt_dofadr[joints]
+
+    def snapshot(self) -> WorldState:
+        """The current state (poses from the simulation), to build a new world from."""
+        s = self.state.copy()
+        for o in s.objects:
+            b = self.object_body[o.id]
+            o.pos = self.data.xpos[b].copy()
+            o.quat = self.data.xquat[b].copy()
+        for c in s.towels:
+            c.vertices = self.towel_vertices(c.id)
+        return s
+
+    # ---- stepping -----------------------------------------------------------------------
+    def step(self, n: int = 1) -> None:
+        for _ in range(int(n)):
+            self.mj.mj_step(self.model, self.data)
+        self.time_steps += int(n)
+
+    def settle(self, seconds: float | None = None) -> None:
+        """Let the cloth fall and come to rest (the gripper stays parked)."""
+        s = self.params.settle_s if seconds is None else seconds
+        if self.towel_ids or self.object_ids:
+            self.step(int(round(s / self.model.opt.timestep)))
+            # what is left moving is cloth creep: stop it so that planning sees a still table
+            self.data.qvel[:] = 0.0
+            self.mj.mj_forward(self.model, self.data)
