@@ -70,20 +70,11 @@ def projected_outline(obj: RigidObject, camera: Camera) -> np.ndarray:
     """What the camera sees of an object's outline: convex hull (k, 2), pixels.
 
     Boxes: the eight corners projected. Cans: the cylinder itself (its two end circles,
-    sampled finely) projected, not its bounding box, whose corners stick out past the
-    silhouette by up to a quarter of the diameter under a tilted camera.
+    sampled finely: :meth:`~mgbt.sim.scene.RigidObject.outline_points`) projected, not its
+    bounding box, whose corners stick out past the silhouette by up to a quarter of the
+    diameter under a tilted camera. Any pose (toppled, leaning, rolled).
     """
-    if obj.shape == "cylinder":
-        L, r = obj.size[0], 0.5 * obj.size[1]
-        a = np.linspace(0.0, 2 * np.pi, 96, endpoint=False)
-        ring = np.stack([np.cos(a) * r, np.sin(a) * r], 1)
-        local = np.concatenate(
-            [np.concatenate([np.full((len(a), 1), s * L / 2), ring], 1) for s in (-1.0, 1.0)]
-        )
-        pts = obj.center + local @ obj.rotation.T
-    else:
-        pts = obj.corners3d()
-    uv, _ = camera.project(pts)
+    uv, _ = camera.project(obj.outline_points())
     return _hull(uv)
 
 

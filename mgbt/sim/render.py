@@ -14,21 +14,31 @@ Depth noise (``noise=True``), like a structured-light sensor (RealSense D4xx / K
 * quantisation to 1 mm.
 
 Instance ids: -1 table, object k -> k, towel j -> 1000 + j (:data:`TOWEL_ID0`).
+
+A towel with a cloth mesh (``Towel.mesh``, a simulator's state) is drawn as that mesh
+(:func:`mgbt.sim.towel.mesh_surface`) instead of the draped height field, and the objects it
+lies over are found by raycasting (:func:`cloth_covers`); rigid objects may have any pose.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
 
 from mgbt.sim.scene import RigidObject, Scene
-from mgbt.sim.towel import DEFAULT_CELL_M, SupportFn, TowelSurface, build_towel
+from mgbt.sim.towel import DEFAULT_CELL_M, SupportFn, TowelSurface, build_towel, mesh_surface
 
 TOWEL_ID0 = 1000
 PROJECTOR_BASELINE_M = 0.05
+#: cloth_covers: spacing of the xy samples over an object, and how many of them must see the
+#: cloth above the object (an absolute count, so that any lap of the cloth over an object
+#: counts whatever its size, as build_towel's 4 grid vertices do; more than one or two, so
+#: that a ray grazing the object's outline or a mesh seam does not)
+COVER_SAMPLE_M = 0.002
+COVER_MIN_SAMPLES = 3
 
 
 def _o3d():
@@ -133,14 +143,62 @@ class SceneGeometry:
     towels: list[TowelSurface]
 
 
+def cloth_covers(
+    objects: list[tuple[np.ndarray, np.ndarray]],
+    cloth: tuple[np.ndarray, np.ndarray],
+    spacing: float = COVER_SAMPLE_M,
+    min_samples: int = COVER_MIN_SAMPLES,
+) -> list[int]:
+    """Which rigid objects a cloth mesh lies over.
+
+    Rays cast straight down on a grid of ``spacing`` over each object's xy extent: where the
+    first object they meet is object k (k's top as seen from above, in any pose), the cloth
+    lies over k when the cloth, not k, is the first thing they meet with the cloth added.
+    k is covered when that holds at ``min_samples`` points or more. Other towels are left
+    out (towel-on-towel does not count), and a cloth lying under an object is not over it.
+
+    Args:
+        objects: per object k, (V, 3) vertices and (T, 3) triangles (:func:`object_mesh`).
+        cloth: the cloth's (V, 3) vertices and (T, 3) triangles, as drawn.
+        spacing: grid spacing, metres.
+        min_samples: samples that must see the cloth above the object.
+
+    Returns:
+        The indices k of the covered objects, ascending.
+    """
+    cv = np.asarray(cloth[0], np.float64)
+    if not objects or not len(cv) or not len(cloth[1]):
+        return []
+    ids = list(range(len(objects)))
+    tops = support_function(objects, ids)
+    with_cloth = support_function(objects + [cloth], ids + [TOWEL_ID0])
+    c_lo, c_hi = cv[:, :2].min(0), cv[:, :2].max(0)
+    out = []
+    for k, (v, _) in enumerate(objects):
+        lo, hi = v[:, :2].min(0), v[:, :2].max(0)
+        if np.any(hi < c_lo) or np.any(lo > c_hi):
+            continue  # the cloth is nowhere above it
+        gx = np.arange(lo[0] + 0.5 * spacing, hi[0], spacing)
+        gy = np.arange(lo[1] + 0.5 * spacing, hi[1], spacing)
+        xy = np.stack(np.meshgrid(gx, gy), -1).reshape(-1, 2)
+        xy = xy[tops(xy)[1] == k]
+        if len(xy) >= min_samples and int((with_cloth(xy)[1] == TOWEL_ID0).sum()) >= min_samples:
+            out.append(k)
+    return out
+
+
 def build_geometry(scene: Scene, cell: float = DEFAULT_CELL_M) -> SceneGeometry:
-    """Object meshes, then every towel draped in order over what lies beneath it."""
+    """Object meshes, then every towel in order: its cloth mesh, or draped over what lies beneath it."""
     meshes = [object_mesh(o) for o in scene.objects]
     ids = list(range(len(scene.objects)))
     footprints = [o.footprint() for o in scene.objects]
     surfaces: list[TowelSurface] = []
     for j, towel in enumerate(scene.towels):
-        surf = build_towel(towel, support_function(meshes, ids), footprints, cell=cell)
+        if towel.mesh is None:
+            surf = build_towel(towel, support_function(meshes, ids), footprints, cell=cell)
+        else:
+            surf = mesh_surface(towel)
+            surf = replace(surf, covers=cloth_covers(meshes[: len(scene.objects)], (surf.vertices, surf.triangles)))
         surfaces.append(surf)
         meshes.append((surf.vertices, surf.triangles))
         ids.append(TOWEL_ID0 + j)
@@ -406,7 +464,7 @@ def _shade(scene: Scene, geo: SceneGeometry, hits: _Hits, sc, rng: np.random.Gen
         grain = 1.0 + f32(0.07 * scene.pixel_noise) * _normal_field(rng, (len(lx),))
         col = np.empty((len(lx), 3), f32)
         col[:] = towel.color
-        if towel.border:
+        if towel.border and towel.mesh is None:  # a band fixed to the flat rectangle would not follow a moved cloth
             e = np.minimum(0.5 * towel.size[0] - np.abs(lx), 0.5 * towel.size[1] - np.abs(ly))
             col[(e > 0.02) & (e < 0.035)] *= 0.85
         paint(win, m, col * grain[:, None])

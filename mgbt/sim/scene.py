@@ -27,6 +27,8 @@ from typing import Sequence
 
 import numpy as np
 
+from mgbt.geometry.rbox import min_area_box
+
 KINDS: tuple[str, ...] = ("clear_rigid", "crowded_rigid", "covered", "towel_only", "empty")
 DEFAULT_KIND_WEIGHTS: dict[str, float] = {
     "clear_rigid": 0.30,
@@ -125,11 +127,13 @@ class Camera:
 
 @dataclass
 class RigidObject:
-    """A rigid object resting on the table (base frame).
+    """A rigid object on the table (base frame).
 
     ``rotation`` columns are the length, width and height axes; ``size`` the full extents
-    ``[length, width, height]``. A cylinder (can) lies on its side: length = axis length,
-    width = height = diameter, axis = the length axis.
+    ``[length, width, height]``. A cylinder (can): length = axis length, width = height =
+    diameter, axis = the length axis. Sampled scenes rest every object on a face (a can on
+    its side: ``rotation = rot_z(yaw)``); a physics state may leave any rotation (toppled,
+    leaning, rolled) and the object a hair below or above the table.
     """
 
     cls: str
@@ -147,10 +151,36 @@ class RigidObject:
         return math.atan2(self.rotation[1, 0], self.rotation[0, 0])
 
     def footprint(self) -> np.ndarray:
-        """(4, 2) base-frame xy corners of the footprint (counter-clockwise)."""
+        """Base-frame xy outline of the object seen from above, counter-clockwise.
+
+        (4, 2) rectangle corners when the height axis is vertical (the object rests on a
+        face, or a can lies on its side); otherwise (toppled, leaning) the (k, 2) convex
+        hull of :meth:`outline_points` in the table plane.
+        """
+        if abs(self.rotation[2, 2]) < 1.0 - 1e-9:
+            from mgbt.sim.labels import _hull  # cv2, imported on first use
+
+            return _hull(self.outline_points()[:, :2])
         hl, hw = 0.5 * self.size[0], 0.5 * self.size[1]
         local = np.array([[-hl, -hw], [hl, -hw], [hl, hw], [-hl, hw]])
         return self.center[:2] + local @ self.rotation[:2, :2].T
+
+    def outline_points(self, segments: int = 96) -> np.ndarray:
+        """(N, 3) base-frame points whose convex hull is the solid, in any pose.
+
+        A box's eight corners; a can's two end circles, ``segments`` points each (not its
+        bounding box, whose corners stick out past the cylinder). Any view of the solid
+        (a camera's silhouette, the shadow on the table) is the hull of their projection.
+        """
+        if self.shape != "cylinder":
+            return self.corners3d()
+        L, r = self.size[0], 0.5 * self.size[1]
+        a = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)
+        ring = np.stack([np.cos(a) * r, np.sin(a) * r], 1)
+        local = np.concatenate(
+            [np.concatenate([np.full((len(a), 1), s * L / 2), ring], 1) for s in (-1.0, 1.0)]
+        )
+        return self.center + local @ self.rotation.T
 
     def corners3d(self) -> np.ndarray:
         """(8, 3) corners of the bounding box (bottom four, then top four), base frame."""
@@ -185,6 +215,14 @@ class Towel:
     ``center`` is the base-frame xy of the towel's middle, ``yaw`` the direction of its
     length; ``size`` = (length, width) of the flat cloth. The surface is made by
     :func:`mgbt.sim.towel.build_towel` from these parameters and what lies beneath.
+
+    ``mesh`` (a cloth simulator's state): ``((V, 3) float base-frame vertices, (T, 3) int
+    triangles)``, the mid-surface of the cloth's vertex spheres of radius ``thickness / 2``.
+    When given, it is the towel's surface (:func:`mgbt.sim.towel.mesh_surface`) and the drape
+    parameters (wrinkles, slope, smooth, fold, edges, undulation, border) are not used;
+    ``center``, ``yaw`` and ``size`` should then be the cloth's current rectangle in the table
+    plane, which the scene JSON and the judge read as the towel's shape
+    (:func:`towel_from_mesh` sets them so).
     """
 
     center: tuple[float, float]
@@ -200,6 +238,7 @@ class Towel:
     edge_phase: tuple[float, ...] = ()
     undulation: tuple[tuple[float, float, float, float], ...] = ()  # (amplitude, kx, ky, phase) low-frequency swell
     border: bool = True  # a woven band near the edges (texture only)
+    mesh: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False, compare=False)
 
     def rect_corners(self) -> np.ndarray:
         """(4, 2) base-frame xy corners of the flat towel rectangle."""
@@ -657,6 +696,36 @@ def make_towel(
             )
         ),
         border=bool(rng.random() < 0.6),
+    )
+
+
+def towel_from_mesh(
+    vertices: np.ndarray,
+    triangles: np.ndarray,
+    thickness: float,
+    color: tuple[float, float, float] = (0.9, 0.9, 0.9),
+) -> Towel:
+    """A towel whose surface is a cloth mesh (see :class:`Towel`).
+
+    Args:
+        vertices: (V, 3) base-frame mid-surface vertices, V >= 1.
+        triangles: (T, 3) int vertex indices.
+        thickness: the cloth's thickness (twice its vertex-sphere radius), metres.
+        color: RGB in [0, 1].
+
+    Returns:
+        A :class:`Towel` with that mesh; its rectangle (``center``, ``yaw``, ``size``) is the
+        minimum-area rectangle of the vertices in the table plane, the cloth as it lies now.
+    """
+    v = np.array(vertices, dtype=np.float64)  # copies: the towel is a snapshot of the cloth
+    cx, cy, length, width, angle = min_area_box(v[:, :2])
+    return Towel(
+        center=(float(cx), float(cy)),
+        yaw=math.radians(float(angle)),
+        size=(float(length), float(width)),
+        thickness=float(thickness),
+        color=tuple(float(c) for c in color),  # type: ignore[arg-type]
+        mesh=(v, np.array(triangles)),
     )
 
 

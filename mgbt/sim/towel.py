@@ -18,6 +18,9 @@ Not physics, but it must look like a towel to a depth camera and to a wrinkle de
    the towel edge is a step of its thickness.
 
 The grid is triangulated (two triangles per cell whose four vertices are on the cloth).
+
+A towel that carries a cloth mesh (``Towel.mesh``, a simulator's state) skips all this:
+:func:`mesh_surface` turns the mesh into the same :class:`TowelSurface` record.
 """
 
 from __future__ import annotations
@@ -36,6 +39,9 @@ from mgbt.sim.scene import Towel
 SupportFn = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 DEFAULT_CELL_M = 0.0025
+#: lowest height of a cloth vertex, metres: never level with the table plane, where the
+#: raycaster could not tell the cloth from the table
+CLOTH_FLOOR_M = 0.0004
 
 
 @dataclass
@@ -52,6 +58,9 @@ class TowelSurface:
         covers: indices of rigid objects whose footprint lies (partly) under the cloth.
         wrinkles: per wrinkle, dict with ``crest`` (P, 3) base-frame crest points on the cloth,
             ``height`` and ``width`` (full width at half height), metres.
+
+    From a mesh (:func:`mesh_surface`) there is no grid: ``xs``, ``ys`` are empty, ``top``,
+    ``support`` and ``keep`` are (1, V) (vertex heights, zeros, all True).
     """
 
     vertices: np.ndarray
@@ -176,7 +185,7 @@ def build_towel(
     pad = np.pad(keep, 1, constant_values=False)
     interior = pad[:-2, 1:-1] & pad[2:, 1:-1] & pad[1:-1, :-2] & pad[1:-1, 2:]
     edge = keep & ~interior
-    top = np.where(edge, S + 0.0004, top).astype(np.float32)
+    top = np.where(edge, S + CLOTH_FLOOR_M, top).astype(np.float32)
 
     # ---- triangulate cells whose four corners are on the cloth
     idx = np.arange(ny * nx).reshape(ny, nx)
@@ -229,4 +238,45 @@ def build_towel(
         keep=keep,
         covers=covers,
         wrinkles=wr,
+    )
+
+
+def mesh_surface(towel: Towel) -> TowelSurface:
+    """The surface of a towel given as a cloth mesh (``towel.mesh``), as a :class:`TowelSurface`.
+
+    The mesh is the mid-surface of vertex spheres of radius ``thickness / 2``; it is lifted
+    by that radius along z, so that what is drawn is the top of the cloth (as the grid
+    towel's ``top``; a slanted part is off by a fraction of the radius). Vertices below
+    :data:`CLOTH_FLOOR_M` after the lift (a cloth pushed into the table by the simulator's
+    contact softness) are raised to it. Any triangle soup is fine (non-manifold,
+    self-intersecting, degenerate triangles): only rays are cast at it.
+    ``covers`` is left empty (:func:`mgbt.sim.render.cloth_covers` fills it); ``wrinkles``
+    is empty (a simulated cloth has no parametric ridges).
+
+    Raises:
+        ValueError: vertices not (V, 3) finite, triangles not (T, 3) integer indices below V.
+    """
+    if towel.mesh is None:
+        raise ValueError("towel has no mesh")
+    v = np.asarray(towel.mesh[0], dtype=np.float64)
+    t = np.asarray(towel.mesh[1])
+    if v.ndim != 2 or v.shape[1] != 3 or not np.all(np.isfinite(v)):
+        raise ValueError(f"towel mesh: vertices must be a finite (V, 3) array, got shape {v.shape}")
+    if t.size == 0:
+        t = t.reshape(0, 3).astype(np.int32)
+    if t.ndim != 2 or t.shape[1] != 3 or not np.issubdtype(t.dtype, np.integer):
+        raise ValueError(f"towel mesh: triangles must be an integer (T, 3) array, got {t.dtype} {t.shape}")
+    if t.size and (t.min() < 0 or t.max() >= len(v)):
+        raise ValueError(f"towel mesh: triangle indices must lie in [0, {len(v)})")
+    z = np.maximum(v[:, 2] + 0.5 * towel.thickness, CLOTH_FLOOR_M)
+    verts = np.stack([v[:, 0], v[:, 1], z], axis=1).astype(np.float32)
+    top = verts[None, :, 2].copy()
+    return TowelSurface(
+        vertices=verts,
+        triangles=t.astype(np.int32),
+        xs=np.zeros(0),
+        ys=np.zeros(0),
+        top=top,
+        support=np.zeros_like(top),
+        keep=np.ones(top.shape, bool),
     )
