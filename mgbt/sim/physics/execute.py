@@ -70,6 +70,7 @@ CLOSE_S = 0.35
 HOLD_S = 0.3
 LIFTED_M = 0.05  # an object this much higher than it started is lifted
 DRAG_M = 0.01  # an object that moved this far was dragged
+GUARDED_M = 0.03  # a towel pinch presses on at most this far below its planned position
 PUSH_MOVED_M = 0.01
 PUSH_LIFTED_M = 0.02
 
@@ -206,6 +207,28 @@ class _Run:
         for i in range(1, n + 1):
             self.d.mocap_pos[self.w.hand_mocap] = start + (to - start) * (i / n)
             self._advance(watch)
+
+    def fingers_touch_cloth_or_table(self) -> bool:
+        """A finger touches a towel, the table or an object now."""
+        n = self.d.ncon
+        if not n:
+            return False
+        g = self.d.contact.geom[:n]
+        fing = np.isin(g, self.w.finger_geoms).any(axis=1)
+        other = np.where(np.isin(g[:, 0], self.w.finger_geoms), g[:, 1], g[:, 0])
+        return bool(np.any(fing & (other != self.w.hand_geoms[2])))
+
+    def guarded_move(self, to: np.ndarray, speed: float) -> bool:
+        """Move toward ``to`` until a finger touches something; True if it did."""
+        start = self.hand_pos()
+        to = np.asarray(to, float)
+        n = max(1, int(math.ceil(float(np.linalg.norm(to - start)) / (speed * self.dt))))
+        for i in range(1, n + 1):
+            self.d.mocap_pos[self.w.hand_mocap] = start + (to - start) * (i / n)
+            self._advance(None)
+            if self.fingers_touch_cloth_or_table():
+                return True
+        return False
 
     def wait(self, seconds: float, watch: set[int] | None = None) -> None:
         for _ in range(max(1, int(round(seconds / self.dt)))):
@@ -354,6 +377,14 @@ def _grasp_towel(run: _Run, R: np.ndarray, t: np.ndarray, grasp: Mapping[str, An
     before = w.object_positions()
     run.place(p + APPROACH_HEIGHT_M * up, Rh, o)
     run.move(p, DESCENT_SPEED)
+    # A compliant pinch: where the cloth lies lower than planned, press on down to it
+    # (at most GUARDED_M further), as a robot does with a guarded move.
+    pressed = run.fingers_touch_cloth_or_table()
+    if not pressed:
+        down = -up
+        room = (p[2] - lowest) / max(-float(down[2]), 1e-6)  # to 1 mm above the table
+        bottom = p + min(GUARDED_M, max(room, 0.0)) * down
+        pressed = run.guarded_move(bottom, 0.5 * DESCENT_SPEED)
     caught = run.pin_cloth(o)
     run.set_opening(0.0)
     run.wait(CLOSE_S)

@@ -54,14 +54,14 @@ class PhysicsParams:
     """
 
     timestep: float = 0.004
-    density_box: float = 400.0  # kg/m^3: a toothpaste carton ~0.1 kg, a 9x6x4.5 cm box ~0.1 kg
-    density_cylinder: float = 500.0  # a 6 cm x 10 cm can ~0.14 kg
+    density_box: float = 600.0  # kg/m^3 (filled cartons): a toothpaste 0.15 kg, a 9x6x4.5 cm box 0.15 kg
+    density_cylinder: float = 900.0  # a full 6 cm x 10 cm can 0.25 kg
     min_mass: float = 0.03
     max_mass: float = 1.5
     friction_table: float = 0.5
     friction_object: float = 0.5
     friction_finger: float = 1.0  # rubber pads
-    friction_cloth: float = 0.6
+    friction_cloth: float = 0.3  # cotton on cardboard, tin, wood; cloth contacts use it (priority)
     grip_force_n: float = 15.0  # per finger, the servo's force limit (a 0.3 kg object needs ~1.5 N at mu = 1)
     finger_kp: float = 1000.0  # N/m: position servo gain of each finger
     finger_damping: float = 20.0  # N s/m on each finger joint
@@ -376,7 +376,7 @@ def _mjcf(state: WorldState, gripper: GripperSpec, p: PhysicsParams) -> str:
             f"<flexcomp name='towel{c.id}' type='direct' dim='2' radius='{c.radius:.6g}' mass='{c.mass:.6g}' "
             f"point='{_f(c.vertices)}' element='{' '.join(str(int(i)) for i in c.triangles.reshape(-1))}'>"
             f"<edge equality='true' damping='{p.towel_damping}'/>"
-            f"<contact condim='3' selfcollide='none' friction='{p.friction_cloth}' solref='0.01 1'/></flexcomp>"
+            f"<contact condim='3' selfcollide='none' friction='{p.friction_cloth}' priority='1' solref='0.01 1'/></flexcomp>"
         )
     # The hand: a free body welded to a mocap target. A mocap body itself would teleport, and
     # contacts would see fingers with no velocity (nothing could be lifted by friction).
