@@ -277,16 +277,15 @@ def _class_names(cfg: Any) -> tuple[str, ...]:
     return tuple(cfg.class_names)
 
 
-def generate_scenes(n: int, seed: int, cfg: Any, kinds: Sequence[str] | None = None, noise: bool = True) -> Iterator[Scene]:
-    """Scenes ``0 .. n-1`` of ``seed``, drawn and rendered in memory as ``mgbt synth`` would."""
-    from mgbt.frame import validate_arrays
-    from mgbt.sim.dataset import SynthOptions, make_frame, restricted_params
+def synth_options(seed: int, cfg: Any, kinds: Sequence[str] | None = None, noise: bool = True) -> Any:
+    """What ``mgbt synth`` would draw scenes of ``seed`` with (no files written)."""
+    from mgbt.sim.dataset import SynthOptions, restricted_params
     from mgbt.sim.scene import KINDS, SceneParams
 
     params = SceneParams()
     if kinds:
         params = restricted_params(params, kinds)
-    opts = SynthOptions(
+    return SynthOptions(
         out="",
         seed=int(seed),
         params=params,
@@ -298,6 +297,14 @@ def generate_scenes(n: int, seed: int, cfg: Any, kinds: Sequence[str] | None = N
         depth_range_m=float(cfg.detector.depth_range_m),
         write_frames=False,
     )
+
+
+def generate_scenes(n: int, seed: int, cfg: Any, kinds: Sequence[str] | None = None, noise: bool = True) -> Iterator[Scene]:
+    """Scenes ``0 .. n-1`` of ``seed``, drawn and rendered in memory as ``mgbt synth`` would."""
+    from mgbt.frame import validate_arrays
+    from mgbt.sim.dataset import make_frame
+
+    opts = synth_options(seed, cfg, kinds, noise)
     for i in range(int(n)):
         sf = make_frame(i, opts)
         name = f"seed{seed}_{i:06d}.npz"
