@@ -43,7 +43,7 @@ import tempfile
 import time
 import xml.etree.ElementTree as ET
 from collections import Counter
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
@@ -68,6 +68,7 @@ __all__ = [
 ]
 
 SCHEMA = "mgbt.bench/v1"
+JUDGES = ("geometry", "physics", "both")
 ABLATIONS: tuple[str, ...] = (
     "axis_aligned",
     "no_exclusion",
@@ -357,9 +358,18 @@ class Record:
     detail: dict
     timing_ms: dict
     excluded_points: int | None = None  # points the towel branch removed (None: it did not run)
+    physics: dict | None = None  # the plan executed in MuJoCo (--judge physics | both)
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    def judged(self, physics: bool) -> "Record":
+        """This record with the physics verdict as its success and failure (a ``none``
+        plan runs nothing: the geometric verdict stands)."""
+        if not physics or self.physics is None:
+            return self
+        p = self.physics
+        return replace(self, success=bool(p["success"]), failure=p["failure"], failures=list(p["failures"]))
 
 
 def _judge_models(cfg: Any):
@@ -368,7 +378,21 @@ def _judge_models(cfg: Any):
     return GripperModel.from_config(cfg), GraspFamily.from_config(cfg), JudgeMargins()
 
 
-def _run_one(variant: Variant, scene: Scene, gt: Any, models: tuple) -> Record:
+def _physics_verdict(plan: dict, settled: Any, gripper: Any, geometric: Any) -> dict:
+    """Execute ``plan`` in a world built from the scene's settled state."""
+    from mgbt.sim.physics.execute import execute_plan
+    from mgbt.sim.physics.world import World
+
+    if plan.get("action") == "none":  # nothing to execute: whether none was right is the judge's call
+        return {"success": bool(geometric.success), "failure": geometric.failure, "failures": list(geometric.failures),
+                "detail": {"executed": False}, "wall_s": 0.0}
+    out = execute_plan(World(settled.copy(), gripper), plan)
+    d = out.to_dict()
+    return {"success": d["success"], "failure": d["failure"], "failures": d["failures"], "detail": d["detail"],
+            "target": d["target"], "wall_s": d["wall_s"]}
+
+
+def _run_one(variant: Variant, scene: Scene, gt: Any, models: tuple, settled: Any = None, gripper: Any = None) -> Record:
     from mgbt.sim.judge import judge_plan
 
     t0 = time.perf_counter()
@@ -392,6 +416,7 @@ def _run_one(variant: Variant, scene: Scene, gt: Any, models: tuple) -> Record:
         "tree": float(t.get("plan", 0.0)),
     }
     outcome = judge_plan(plan, gt, *models)
+    physics = _physics_verdict(plan, settled, gripper, outcome) if settled is not None else None
     excluded = plan.get("excluded")
     n_excl = None
     if isinstance(excluded, dict) and excluded.get("regions"):  # the covered-towel branch excluded something
@@ -408,6 +433,7 @@ def _run_one(variant: Variant, scene: Scene, gt: Any, models: tuple) -> Record:
         outcome.detail,
         timing,
         n_excl,
+        physics,
     )
 
 
@@ -418,9 +444,20 @@ def _percentiles(values: Sequence[float]) -> dict:
     return {"p50": round(float(np.percentile(a, 50)), 3), "p90": round(float(np.percentile(a, 90)), 3)}
 
 
-def summarise(records: Sequence[Record]) -> dict:
+def failure_names(physics: bool) -> tuple[str, ...]:
+    """Every failure a judge can name (physics: the simulator's, and the judge's rules for ``none``)."""
+    from mgbt.sim.judge import FAILURE_NAMES, NONE_FAILURES
+
+    if not physics:
+        return FAILURE_NAMES
+    from mgbt.sim.physics.execute import PUSH_OUTCOMES, RIGID_OUTCOMES, TOWEL_OUTCOMES
+
+    return RIGID_OUTCOMES + TOWEL_OUTCOMES + PUSH_OUTCOMES + NONE_FAILURES + ("bad_plan",)
+
+
+def summarise(records: Sequence[Record], names: Sequence[str] | None = None) -> dict:
     """The figures of one variant: success overall and per kind, failures by name, push rate, latency."""
-    from mgbt.sim.judge import FAILURE_NAMES
+    FAILURE_NAMES = failure_names(False) if names is None else tuple(names)
 
     n = len(records)
     ok = sum(r.success for r in records)
@@ -496,6 +533,7 @@ class BenchOptions:
     overrides: Sequence[str] = ()
     tree: str | None = None
     noise: bool = True
+    judge: str = "geometry"  # geometry | physics | both
     warmup: bool = True  # plan the first scene once with every variant, untimed, before measuring
 
 
@@ -513,6 +551,14 @@ def run_bench(opts: BenchOptions, progress: Callable[[int, int, str], None] | No
     if opts.detector is not None:
         overrides.append(f"detector.kind={opts.detector}")
     cfg = load_config(opts.config, overrides)
+    if opts.judge not in JUDGES:
+        raise MgbtError(f"--judge: {opts.judge!r}; expected one of {', '.join(JUDGES)}")
+    physics = opts.judge in ("physics", "both")
+    gripper = None
+    if physics:
+        from mgbt.sim.physics.world import GripperSpec, World, state_from_scene
+
+        gripper = GripperSpec.from_config(cfg)
     models = _judge_models(cfg)
     records: dict[str, list[Record]] = {}
     t_start = time.perf_counter()
@@ -533,32 +579,22 @@ def run_bench(opts: BenchOptions, progress: Callable[[int, int, str], None] | No
             if scene.frame.scene is None:
                 raise MgbtError(f"{scene.name}: scene: missing; the benchmark needs ground truth")
             gt = GroundTruth.from_scene(scene.frame.scene)
+            settled = None
+            if physics:  # the towels settle once per scene; every variant's plan runs from there
+                world = World(state_from_scene(scene.frame.scene, source=scene.name), gripper)
+                world.settle()
+                settled = world.snapshot()
             if done == 0 and opts.warmup:  # first calls pay for imports and caches: not timed
                 for v in live:
                     _run_one(v, scene, gt, models)
             for v in live:
-                records[v.name].append(_run_one(v, scene, gt, models))
+                records[v.name].append(_run_one(v, scene, gt, models, settled, gripper))
             done += 1
             if progress is not None:
                 progress(done, opts.scenes, scene.name)
             t_gen = time.perf_counter()
-    main = summarise(records["main"])
-    ablations: dict[str, dict] = {}
-    for v in variants:
-        if v.name == "main":
-            continue
-        if v.unavailable is not None:
-            ablations[v.name] = {"unavailable": v.unavailable, "description": v.description}
-            continue
-        row = summarise(records[v.same_as or v.name])
-        if v.same_as is not None:
-            row["same_as"] = v.same_as
-        row["description"] = v.description
-        row["delta_success"] = (
-            round(row["success_rate"] - main["success_rate"], 4) if main["success_rate"] is not None else None
-        )
-        row["effect"] = _effect(v.name, main, row)
-        ablations[v.name] = row
+    primary = opts.judge == "physics"
+    main, ablations = _summaries(variants, records, primary)
     report = {
         "schema": SCHEMA,
         "command": _command_line(opts),
@@ -569,12 +605,56 @@ def run_bench(opts: BenchOptions, progress: Callable[[int, int, str], None] | No
         **main,
         "ablations": ablations,
         "judge": {"margins": asdict(JudgeMargins()), "gripper": asdict(models[0]), "family": asdict(models[1])},
+        "judged_by": opts.judge,
         "machine": _machine(),
         "seconds": round(time.perf_counter() - t_start, 1),
         "scene_generation_ms": _percentiles(gen_ms),
         "records": {name: [r.to_dict() for r in rs] for name, rs in records.items()},
     }
+    if opts.judge == "both":
+        pmain, pabl = _summaries(variants, records, True)
+        report["physics"] = {**pmain, "ablations": pabl}
+    if physics:
+        report["agreement"] = agreement(records)
     return report
+
+
+def _summaries(variants: Sequence[Variant], records: dict[str, list[Record]], physics: bool) -> tuple[dict, dict]:
+    """The main figures and each ablation's, by one judge."""
+    names = failure_names(physics)
+    main = summarise([r.judged(physics) for r in records["main"]], names)
+    ablations: dict[str, dict] = {}
+    for v in variants:
+        if v.name == "main":
+            continue
+        if v.unavailable is not None:
+            ablations[v.name] = {"unavailable": v.unavailable, "description": v.description}
+            continue
+        row = summarise([r.judged(physics) for r in records[v.same_as or v.name]], names)
+        if v.same_as is not None:
+            row["same_as"] = v.same_as
+        row["description"] = v.description
+        row["delta_success"] = (
+            round(row["success_rate"] - main["success_rate"], 4) if main["success_rate"] is not None else None
+        )
+        row["effect"] = _effect(v.name, main, row)
+        ablations[v.name] = row
+    return main, ablations
+
+
+def agreement(records: dict[str, list[Record]]) -> dict:
+    """How often the geometric judge and physics agree, per variant, and the main run's disagreements."""
+    per: dict[str, dict] = {}
+    for name, rs in records.items():
+        judged = [r for r in rs if r.physics is not None]
+        same = sum(r.success == bool(r.physics["success"]) for r in judged)
+        per[name] = {"plans": len(judged), "agree": same, "rate": round(same / len(judged), 4) if judged else None}
+    dis = [
+        {"scene": r.scene, "kind": r.kind, "action": r.action, "geometry": r.failure or "success",
+         "physics": r.physics["failure"] or "success"}
+        for r in records.get("main", []) if r.physics is not None and r.success != bool(r.physics["success"])
+    ]
+    return {**per.get("main", {}), "per_variant": per, "disagreements": dis}
 
 
 def _command_line(opts: BenchOptions) -> str:
@@ -629,7 +709,23 @@ def _kinds_of(report: dict) -> list[str]:
 
 
 def render_markdown(report: dict) -> str:
-    """The report as Markdown: the summary table, ablations, failures, latency."""
+    """The report as Markdown: the summary table, ablations, failures, latency; with
+    ``--judge both`` the physics table after it, and how the judges agree."""
+    text = _render_markdown(report)
+    if "physics" in report:
+        text += "\n## Executed in physics (MuJoCo), the same plans\n\n" + "\n".join(
+            _render_markdown({**report, **report["physics"]}).splitlines()[4:6 + 1 + len(report["ablations"])]
+        ) + "\n"
+    if "agreement" in report:
+        a = report["agreement"]
+        text += f"\n## Geometric judge vs physics\n\nThe main run: {a['agree']} of {a['plans']} plans judged alike ({_pct(a['rate'])}).\n\n"
+        if a["disagreements"]:
+            text += "| scene | kind | action | geometry | physics |\n|---|---|---|---|---|\n"
+            text += "".join(f"| {d['scene']} | {d['kind']} | {d['action']} | {d['geometry']} | {d['physics']} |\n" for d in a["disagreements"])
+    return text
+
+
+def _render_markdown(report: dict) -> str:
     kinds = _kinds_of(report)
     lines = [
         "# mgbt bench",
@@ -674,11 +770,22 @@ def render_markdown(report: dict) -> str:
 
 
 def render_rich(report: dict, console: Any) -> None:
-    """Print the report as rich tables."""
+    """Print the report as rich tables (with ``--judge both``, the physics table too)."""
+    _render_rich(report, console, "geometric judge" if report.get("judged_by") != "physics" else "physics")
+    if "physics" in report:
+        _render_rich({**report, **report["physics"]}, console, "physics (MuJoCo)", summary_only=True)
+    if "agreement" in report:
+        a = report["agreement"]
+        console.print(f"judges agree on {a['agree']} of {a['plans']} plans of the main run ({_pct(a['rate'])})", soft_wrap=True)
+        for d in a["disagreements"][:30]:
+            console.print(f"  {d['scene']} {d['kind']} {d['action']}: geometry {d['geometry']}, physics {d['physics']}", soft_wrap=True)
+
+
+def _render_rich(report: dict, console: Any, judge: str, summary_only: bool = False) -> None:
     from rich.table import Table
 
     kinds = _kinds_of(report)
-    t = Table(title=f"mgbt bench: {report['scenes']} scenes, {report['source']}, detector {report['detector']}")
+    t = Table(title=f"mgbt bench: {report['scenes']} scenes, {report['source']}, detector {report['detector']}, judged by {judge}")
     t.add_column("variant", style="bold", no_wrap=True)
     t.add_column("success", justify="right", no_wrap=True)
     for k in kinds:
@@ -705,6 +812,8 @@ def render_rich(report: dict, console: Any) -> None:
     for name, s in report["ablations"].items():
         add(name, s)
     console.print(t)
+    if summary_only:
+        return
     for name, s in report["ablations"].items():
         if "unavailable" in s:
             console.print(f"[dim]{name}: unavailable: {s['unavailable']}[/dim]", soft_wrap=True)

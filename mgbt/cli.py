@@ -312,6 +312,7 @@ def bench(
     set_: Optional[List[str]] = SetOpt,
     tree: Optional[str] = typer.Option(None, "--tree", help="Behaviour tree file (default: from the config)."),
     no_noise: bool = typer.Option(False, "--no-noise", help="Generate scenes without depth noise."),
+    judge: str = typer.Option("geometry", "--judge", help="geometry | physics (execute each plan in MuJoCo) | both."),
 ) -> None:
     """Benchmark grasp outcomes on held-out synthetic scenes, with the paper's claims as ablations."""
     import json as _json
@@ -333,6 +334,7 @@ def bench(
         overrides=list(set_ or []),
         tree=tree,
         noise=not no_noise,
+        judge=judge,
     )
     err = Console(stderr=True)
     columns = (TextColumn("bench"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), TextColumn("{task.description}"))
@@ -351,6 +353,60 @@ def bench(
         render_rich(report, console if console.is_terminal else Console(width=160))
     for key, value in written.items():
         err.print(f"{key}: {value}" if key != "note" else f"note: {value}")
+
+
+@app.command()
+def episode(
+    scenes: int = typer.Option(50, "--scenes", "-n", min=1, help="Number of episodes (scene i of the seed each)."),
+    seed: int = typer.Option(9100, "--seed", help="Seed of the held-out scenes (scene i is drawn from (seed, i))."),
+    detector: Optional[str] = typer.Option(None, "--detector", help="labels | yolo (default: from the config)."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Keep each episode's frames, plans and outcomes here."),
+    viz: bool = typer.Option(False, "--viz", help="Write a strip of overlays per episode (with --out)."),
+    json_: bool = typer.Option(False, "--json", help="Print one JSON object instead of a table."),
+    kinds: Optional[str] = typer.Option(None, "--kinds", help="Scene kinds, comma-separated (default: all)."),
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    tree: Optional[str] = typer.Option(None, "--tree", help="Behaviour tree file (default: from the config)."),
+    no_noise: bool = typer.Option(False, "--no-noise", help="Render frames without depth noise."),
+) -> None:
+    """Clear whole tables in closed loop in the MuJoCo simulator: render, plan, execute, take away, repeat."""
+    import json as _json
+
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from mgbt.bench import parse_list
+    from mgbt.sim.physics.command import EpisodeOptions, render_episode_table, run_episodes
+    from mgbt.sim.scene import KINDS
+
+    opts = EpisodeOptions(
+        scenes=scenes,
+        seed=seed,
+        detector=detector,
+        config=config,
+        overrides=list(set_ or []),
+        tree=tree,
+        kinds=parse_list(kinds, KINDS, "--kinds") if kinds else None,
+        out=out,
+        viz=viz,
+        noise=not no_noise,
+    )
+    err = Console(stderr=True)
+    columns = (TextColumn("episode"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), TextColumn("{task.description}"))
+    with Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bar:
+        task = bar.add_task("", total=scenes)
+
+        def step(done: int, total: int, name: str) -> None:
+            bar.update(task, completed=done, description=name)
+
+        report = run_episodes(opts, progress=step)
+    if json_:
+        typer.echo(_json.dumps(report, indent=2, allow_nan=False))
+    else:
+        console = Console()
+        render_episode_table(report, console if console.is_terminal else Console(width=160))
+    if out is not None:
+        err.print(f"episodes: {Path(out) / 'episodes.json'}")
 
 
 @tree_app.command("show")

@@ -1,0 +1,116 @@
+"""``mgbt episode``: closed-loop table clearing in the simulator, with a report."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from mgbt.errors import MgbtError
+
+__all__ = ["EpisodeOptions", "run_episodes", "render_episode_table", "check_out_dir"]
+
+
+def check_out_dir(out: Path) -> Path:
+    """``out`` made (if needed) and writable, before any work starts."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise MgbtError(f"{out}: --out: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise MgbtError(f"{out}: --out: cannot be made ({exc.strerror or exc})") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise MgbtError(f"{out}: --out: not writable")
+    return out
+
+
+class EpisodeOptions:
+    def __init__(
+        self,
+        scenes: int = 50,
+        seed: int = 9100,
+        detector: str | None = None,
+        config: Path | None = None,
+        overrides: Sequence[str] = (),
+        tree: str | None = None,
+        kinds: Sequence[str] | None = None,
+        out: Path | None = None,
+        viz: bool = False,
+        noise: bool = True,
+    ) -> None:
+        self.scenes, self.seed, self.detector, self.config = int(scenes), int(seed), detector, config
+        self.overrides, self.tree, self.kinds, self.out, self.viz, self.noise = list(overrides), tree, kinds, out, viz, noise
+
+
+def run_episodes(opts: EpisodeOptions, progress: Callable[[int, int, str], None] | None = None) -> dict:
+    """Run ``opts.scenes`` episodes; the report dict (what ``--json`` prints)."""
+    from mgbt.bench import synth_options
+    from mgbt.config import load_config, resolve_tree_path
+    from mgbt.executive.runner import Planner
+    from mgbt.sim.physics.episode import run_episode, summarise_episodes
+
+    if opts.viz and opts.out is None:
+        raise MgbtError("--viz: needs --out (the strips are written there)")
+    if opts.out is not None:
+        check_out_dir(opts.out)
+    overrides = list(opts.overrides)
+    if opts.detector is not None:
+        overrides.append(f"detector.kind={opts.detector}")
+    cfg = load_config(opts.config, overrides)
+    planner = Planner(cfg, opts.tree if opts.tree else resolve_tree_path(cfg))
+    synth = synth_options(opts.seed, cfg, opts.kinds, opts.noise)
+    t0 = time.perf_counter()
+    episodes = []
+    for i in range(opts.scenes):
+        ep = run_episode(i, synth, planner, cfg, out=opts.out, viz=opts.viz)
+        episodes.append(ep)
+        if progress is not None:
+            progress(i + 1, opts.scenes, ep.name)
+    report = {
+        "schema": "mgbt.episodes/v1",
+        "command": f"mgbt episode --scenes {opts.scenes} --seed {opts.seed}" + (f" --detector {opts.detector}" if opts.detector else ""),
+        "detector": cfg.detector.kind,
+        "seed": opts.seed,
+        **summarise_episodes(episodes),
+        "seconds": round(time.perf_counter() - t0, 1),
+        "per_episode": [
+            {k: v for k, v in e.to_dict().items() if k != "attempts"} | {"actions": [a.action for a in e.attempts]}
+            for e in episodes
+        ],
+    }
+    if opts.out is not None:
+        from mgbt.atomic import atomic_write
+
+        atomic_write(Path(opts.out) / "episodes.json", json.dumps(report, indent=1, allow_nan=False) + "\n")
+    return report
+
+
+def render_episode_table(report: dict, console: Any) -> None:
+    """The figures as a rich table."""
+    from rich.table import Table
+
+    def pct(x: float | None) -> str:
+        return "—" if x is None else f"{100 * x:.1f}%"
+
+    t = Table(title=f"mgbt episode: {report['episodes']} episodes, seed {report['seed']}, detector {report['detector']}")
+    t.add_column("measure")
+    t.add_column("value", justify="right")
+    rows = [
+        ("grasp success rate", f"{pct(report['grasp_success_rate'])} of {report['grasp_attempts']} grasps"),
+        ("declutter rate", f"{pct(report['declutter_rate'])} ({report['objects_removed']}/{report['objects_present']} objects, "
+         f"{report['towels_removed']}/{report['towels_present']} towels)"),
+        ("towel drags", str(report["towel_drags"])),
+        ("pushes", f"{report['pushes']} ({pct(report['push_success_rate'])} moved their target)"),
+        ("push then grasp", pct(report["push_then_grasp_rate"])),
+        ("attempts", str(report["attempts"])),
+        ("ends", ", ".join(f"{k} {v}" for k, v in report["ends"].items())),
+        ("failures", ", ".join(f"{k} {v}" for k, v in report["failures"].items()) or "—"),
+        ("s per attempt (p50 / p90)", f"{report['seconds_per_attempt']['p50']} / {report['seconds_per_attempt']['p90']}"),
+        ("wall time", f"{report['seconds']} s"),
+    ]
+    for k, v in rows:
+        t.add_row(k, v)
+    console.print(t)
