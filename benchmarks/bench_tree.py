@@ -56,7 +56,7 @@ class _Timed:
         "lift_detections",
         "rigid_plan_steps",
         "rigid_attempt",
-        "plan_push",
+        "push_search",
         "towel_grasp",
         "exclusion_regions",
         "excluded_mask",

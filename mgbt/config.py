@@ -141,8 +141,15 @@ class TowelConfig(_Section):
 class PushConfig(_Section):
     """Push fallback (paper §IV-C, "the second solution")."""
 
-    start_offset: float = Field(0.5, gt=0)  # P_start = P_c + n 0.5 h_r, P_end = P_c
+    start_offset: float = Field(0.5, gt=0)  # placement paper: P_start = P_c + n 0.5 h_r, P_end = P_c
     direction: Literal["main_axis", "away_from_neighbour"] = "main_axis"
+    # (not in the paper) where the pusher (the closed fingers) goes: "executable" = behind the
+    # object, clear of it and of the table, checked free (mgbt/grasping/push.py); "paper" = the
+    # paper's points, unchecked (the centre of the fingers on the end face: they land on the object)
+    placement: Literal["executable", "paper"] = "executable"
+    clearance_m: float = Field(0.01, ge=0, le=0.1)  # executable: gap pusher face - object face at the start
+    table_clearance_m: float = Field(0.005, ge=0, le=0.1)  # executable: fingertips at least this far above the table
+    height_fraction: float = Field(0.5, ge=0, le=1)  # executable: fingertip height = this share of the object's top
 
 
 class DetectorConfig(_Section):

@@ -93,12 +93,15 @@ def grasp_to_base(grasp: dict, T_base_camera: np.ndarray) -> dict:
 
 
 def push_to_base(push: dict, T_base_camera: np.ndarray) -> dict:
-    """A ``push`` JSON object (camera frame) in the robot base frame."""
+    """A ``push`` JSON object (camera frame) in the robot base frame: the points -> R p + t,
+    the axes (``direction``, ``closing_axis``, ``approach_axis``) -> R a, the rest as is."""
     R, t = _rigid(T_base_camera)
     out = dict(push)
-    out["start"] = _round(R @ np.asarray(push["start"], dtype=np.float64) + t)
-    out["end"] = _round(R @ np.asarray(push["end"], dtype=np.float64) + t)
-    out["direction"] = _round(R @ np.asarray(push["direction"], dtype=np.float64))
+    for k in ("start", "end"):
+        out[k] = _round(R @ np.asarray(push[k], dtype=np.float64) + t)
+    for k in ("direction", "closing_axis", "approach_axis"):
+        if k in push:  # a push record of before these axes has only the direction
+            out[k] = _round(R @ np.asarray(push[k], dtype=np.float64))
     return out
 
 

@@ -40,7 +40,7 @@ from py_trees.ports import NoDataAvailable, PortInformation, PortsMixin
 
 from mgbt.errors import TreeError
 from mgbt.grasping.lift import lift_detections
-from mgbt.grasping.push import plan_push
+from mgbt.grasping.push import push_search
 from mgbt.grasping.records import Attempt, Outcome
 from mgbt.grasping.rigid import RigidStep, count_candidates, rigid_attempt, rigid_plan_steps, rigid_result
 from mgbt.grasping.scene import build_planning_scene
@@ -468,7 +468,9 @@ class RotatedGrasp(_RigidSearch):
 
 
 class Push(MgbtLeaf):
-    """Push the best-scored object (paper §IV-C, second solution)."""
+    """Push the best-scored object (paper §IV-C, second solution); FAILURE when nothing
+    could be lifted or (``push.placement: executable``) no push direction is free, with
+    :func:`~mgbt.grasping.push.push_search`'s reason."""
 
     INPUT_PORTS = {
         "scene": _in("the planning scene"),
@@ -480,10 +482,11 @@ class Push(MgbtLeaf):
     OUTPUT_PORTS = {"outcome": _out("the chosen action"), **_FAILURES_OUT}
 
     def step(self) -> Status:
-        push = plan_push(self.read("scene"), self.read("objects"), self.read("config"))
+        pushed = push_search(self.read("scene"), self.read("objects"), self.read("config"))
+        push = pushed.push
         if push is None:
-            return self.give_up("no detected object could be lifted to 3D (too few depth points)")
-        reason = push.reason or f"push detection {push.target}"
+            return self.give_up(pushed.reason)
+        reason = pushed.reason
         ran_rigid = self.read_optional("rigid") is not None
         ran_rotated = self.read_optional("rotated") is not None
         if ran_rigid and ran_rotated:

@@ -18,6 +18,10 @@ Left is the finger on the -closing side, right on the +closing side.
 more thickness (c toward the object, c outward) and width, and c more reach at the top.
 The fingertip side is not padded (what lies below the fingertips is the object's own
 body or the table, never in the fingers' way).
+
+The pusher of the push fallback (:func:`pusher_box`) is the two fingers closed (opening
+0), closing along the push direction: the union of their two boxes, ``2 t`` thick along
+the push (plus the padding), as wide and as tall as a finger box.
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ from mgbt.geometry.box3d import Box3D
 if TYPE_CHECKING:  # pragma: no cover
     from mgbt.config import GripperConfig
 
-__all__ = ["finger_boxes", "gripper_footprint"]
+__all__ = ["finger_boxes", "gripper_footprint", "pusher_box"]
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -86,6 +90,41 @@ def finger_boxes(
     c = np.asarray(grasp_center, dtype=np.float64).reshape(3) + up * (0.5 * (reach + pad))
     off = 0.5 * float(opening) + 0.5 * th
     return Box3D(c - off * x, rot, ext), Box3D(c + off * x, rot, ext)
+
+
+def pusher_box(
+    tip_center: np.ndarray,
+    push_direction: np.ndarray,
+    approach_axis: np.ndarray,
+    top_height: float,
+    gripper: "GripperConfig",
+    travel: float = 0.0,
+) -> Box3D:
+    """The closed fingers used as a pusher, or the volume they sweep along a push.
+
+    The fingers closed on nothing (opening 0), closing axis along the push: the union of
+    :func:`finger_boxes` at opening 0, so the same padding and reach. With ``travel`` the
+    box is stretched ahead along the push: the volume swept while the fingertip centre
+    moves from ``tip_center`` to ``tip_center + travel * push_direction``.
+
+    Args:
+        tip_center: (3,) camera frame, the centre of the fingertips (where the push starts).
+        push_direction: (3,) the direction the pusher moves (made orthogonal to the approach).
+        approach_axis: (3,) from the gripper toward the table.
+        top_height: how far the object's top lies above the fingertips, metres.
+        gripper: ``cfg.gripper``.
+        travel: metres, >= 0.
+
+    Returns:
+        A box whose rotation's columns are the push direction, the axis across, up;
+        extents ``(2 t + 2 c + travel, finger_width + 2 c, reach + c)``
+        (t = ``finger_thickness_m``, c = ``clearance_m``).
+    """
+    left, right = finger_boxes(tip_center, push_direction, approach_axis, 0.0, top_height, gripper)
+    x = left.rotation[:, 0]
+    # The two boxes at opening 0 overlap by 2 c about the centre plane: their union is t longer.
+    ext = left.extents + np.array([float(gripper.finger_thickness_m) + float(travel), 0.0, 0.0])
+    return Box3D(0.5 * (left.center + right.center) + x * (0.5 * float(travel)), left.rotation, ext)
 
 
 def gripper_footprint(

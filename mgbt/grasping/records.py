@@ -36,6 +36,8 @@ __all__ = [
     "Attempt",
     "RigidResult",
     "PushPlan",
+    "PushTry",
+    "PushResult",
     "Wrinkle",
     "ExcludedRegion",
     "TowelResult",
@@ -320,30 +322,118 @@ class RigidResult:
 class PushPlan:
     """A push (paper §IV-C, second solution): the pusher moves from ``start`` to ``end``.
 
+    The pusher is the gripper's two fingers closed, closing axis along the push, approaching
+    along the table normal (:func:`~mgbt.grasping.gripper.pusher_box`).
+
     Attributes:
-        start, end: (3,) camera frame, at the object's centre height.
-        direction: (3,) unit, from start to end (in the table plane).
+        start, end: (3,) camera frame. Placement ``executable``: the centre of the
+            fingertips (like a grasp's ``position``), behind the object at the start, at the
+            object's centre at the end; ``paper``: the paper's points, at the object's
+            centre height.
+        direction: (3,) unit, from start to end (in the table plane): the way the object moves.
         target: detection index.
+        approach_axis: (3,) unit, from the gripper toward the table (= -table normal).
         mode: ``"main_axis"`` (the paper) or ``"away_from_neighbour"``.
         neighbour: detection index of the nearest neighbour used (away mode), else None.
+        reason: one sentence.
+        placement: ``"executable"`` or ``"paper"`` (``push.placement``).
     """
 
     start: np.ndarray
     end: np.ndarray
     direction: np.ndarray
     target: int
+    approach_axis: np.ndarray
     mode: str = "main_axis"
     neighbour: int | None = None
     reason: str = ""
+    placement: str = "executable"
+
+    @property
+    def closing_axis(self) -> np.ndarray:
+        """(3,) unit: the closed fingers' closing axis, along the push (= ``direction``)."""
+        return self.direction
 
     def to_json(self) -> dict:
         return {
             "start": rounded(self.start),
             "end": rounded(self.end),
             "direction": rounded(self.direction),
+            "closing_axis": rounded(self.closing_axis),
+            "approach_axis": rounded(self.approach_axis),
             "target": int(self.target),
             "mode": self.mode,
             "neighbour": self.neighbour,
+            "placement": self.placement,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class PushTry:
+    """One candidate push direction of the executable placement.
+
+    Attributes:
+        label: ``"-main" | "+main" | "-minor" | "+minor"``: where the object moves, along
+            or against its main axis ``axis_uv`` / width axis ``minor_uv``.
+        n_start: scene points in the pusher box at the start (-1: not counted).
+        n_path: scene points in the volume the pusher sweeps from start to end, the
+            target's own and the start box's left out (-1: not counted).
+        threshold: C_T (``rigid.collision_threshold``) the counts were held against.
+        push: this direction's push (also when blocked, to draw it).
+        start_box, path_box: the pusher at the start and its swept volume (camera frame).
+    """
+
+    label: str
+    n_start: int
+    n_path: int
+    threshold: int
+    push: PushPlan
+    start_box: Box3D | None = None
+    path_box: Box3D | None = None
+
+    @property
+    def start_blocked(self) -> bool:
+        return self.n_start > self.threshold
+
+    @property
+    def path_blocked(self) -> bool:
+        return self.n_path > self.threshold
+
+    @property
+    def free(self) -> bool:
+        return not (self.start_blocked or self.path_blocked)
+
+    def to_json(self) -> dict:
+        return {"label": self.label, "n_start": int(self.n_start), "n_path": int(self.n_path), "free": bool(self.free)}
+
+
+@dataclass(frozen=True, eq=False)
+class PushResult:
+    """Result of the push planner: the push (None when there is none), why, what was tried.
+
+    Attributes:
+        push: the chosen push, or None.
+        target: the push target's detection index (None when nothing could be pushed).
+        tries: the executable placement's directions tried, in order, up to the free one
+            (empty for placement ``paper``, which is not checked).
+        reason: one sentence.
+    """
+
+    push: PushPlan | None
+    target: int | None
+    tries: tuple[PushTry, ...]
+    reason: str
+
+    @property
+    def found(self) -> bool:
+        return self.push is not None
+
+    def to_json(self) -> dict:
+        return {
+            "push": self.push.to_json() if self.push is not None else None,
+            "target": self.target,
+            "tries": [t.to_json() for t in self.tries],
+            "reason": self.reason,
         }
 
 

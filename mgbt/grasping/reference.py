@@ -4,7 +4,8 @@
 2. A covered shape was detected -> towel grasp on a wrinkle, excluding C(sob) and
    C'(rob) (paper §IV-B) -> ``grasp_towel``, or ``none`` when no wrinkle is clear.
 3. Rigid objects were detected -> rigid search (§III-C, §IV-C) -> rotate-90 (first
-   solution) -> push (second solution) -> ``none`` when none of them could be lifted.
+   solution) -> push (second solution) -> ``none`` when none of them could be lifted or
+   no push direction is free (``push.placement: executable``).
 4. Nothing detected -> towel-only grasp on the whole above-table cloud, or ``none``
    ("nothing above the table") on an empty table.
 """
@@ -14,7 +15,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from mgbt.grasping.lift import lift_detections
-from mgbt.grasping.push import plan_push
+from mgbt.grasping.push import push_search
 from mgbt.grasping.records import Outcome
 from mgbt.grasping.rigid import rigid_search
 from mgbt.grasping.scene import PlanningScene
@@ -73,21 +74,20 @@ def plan_reference(scene: PlanningScene, detections: "Detections", cfg: "Config"
                 rigid=rigid,
                 rotated=rot,
             )
-        push = plan_push(scene, objects, cfg)
-        if push is not None:
+        pushed = push_search(scene, objects, cfg)
+        if pushed.push is not None:
             return Outcome(
                 "push",
                 "push",
-                f"every grasp and rotated grasp failed; {push.reason}",
-                push=push,
-                target=push.target,
+                f"every grasp and rotated grasp failed; {pushed.reason}",
+                push=pushed.push,
+                target=pushed.push.target,
                 objects=objects,
                 rigid=rigid,
                 rotated=rot,
             )
-        return Outcome(
-            "none", "none", "no detected object could be lifted to 3D (too few depth points)", objects=objects, rigid=rigid, rotated=rot
-        )
+        # nothing liftable to push, or (executable placement) no free push direction
+        return Outcome("none", "none", pushed.reason, objects=objects, rigid=rigid, rotated=rot)
     towel = towel_grasp(scene, objects, cfg, exclude=False)
     if towel.grasp is not None:
         return Outcome("grasp_towel", "towel_only", f"nothing detected; {towel.reason}", grasp=towel.grasp, objects=objects, towel=towel)

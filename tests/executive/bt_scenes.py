@@ -12,6 +12,8 @@ Layouts (what the default tree should do with them):
                                                          -> failed attempts, then rigid
 * ``rotate90``  three short boxes in a row                -> rigid_rotated
 * ``push``      three toothpastes side by side            -> push
+* ``boxed_in``  a 3 x 3 pack, the centre box first: every grasp collides and the
+                closed fingers fit behind it on no side   -> none (no free push)
 * ``towel``     a towel with one ridge, nothing detected  -> towel_only
 * ``covered``   a towel over a box (covered_rectangle)    -> towel_covered
 * ``empty``     a bare table                              -> none
@@ -32,12 +34,13 @@ K = np.array([[F, 0.0, (W - 1) / 2], [0.0, F, (H - 1) / 2], [0.0, 0.0, 1.0]])
 # class ids (DESIGN §4)
 TOOTHPASTE, BOX, CAN, COVERED_RECT, COVERED_CYL = range(5)
 
-LAYOUTS = ("apart", "crowded", "rotate90", "push", "towel", "covered", "empty")
+LAYOUTS = ("apart", "crowded", "rotate90", "push", "boxed_in", "towel", "covered", "empty")
 EXPECTED = {
     "apart": ("grasp_rigid", "rigid"),
     "crowded": ("grasp_rigid", "rigid"),
     "rotate90": ("grasp_rigid", "rigid_rotated"),
     "push": ("push", "push"),
+    "boxed_in": ("none", "none"),
     "towel": ("grasp_towel", "towel_only"),
     "covered": ("grasp_towel", "towel_covered"),
     "empty": ("none", "none"),
@@ -115,6 +118,12 @@ def make_frame(layout: str, path: Path, with_base: bool = False) -> Path:
     elif layout == "push":
         for i, dy in enumerate((-0.047, 0.0, 0.047)):
             add(TOOTHPASTE, 0.0, dy, 0.19, 0.045, 0.035, 0.0, colour=(235, 235 - 15 * i, 225))
+    elif layout == "boxed_in":
+        # 8 mm gaps: narrower than a finger (every grasp collides) and than the pusher
+        # (the closed fingers, 20 mm, plus 10 mm clearance behind the object's face)
+        cells = [(0, 0)] + [(i, j) for j in (-1, 0, 1) for i in (-1, 0, 1) if (i, j) != (0, 0)]
+        for k, (i, j) in enumerate(cells):
+            add(BOX, i * (0.06 + 0.008), j * (0.03 + 0.008), 0.06, 0.03, 0.04, 0.0, colour=(205 - 8 * k, 185, 140 + 8 * k))
     elif layout == "towel":
         _towel(depth, rgb, 0.0, 0.0, 0.3, 30.0)
     elif layout == "covered":

@@ -57,6 +57,9 @@ def test_fixture_reaches_its_branch_and_agrees_with_the_reference(path: Path, pl
     assert (plan["branch"], plan["action"]) == (branch, action), plan["reason"]
     if path.name.startswith("rigid_crowded_"):
         assert any(a["collision"] for a in plan["attempts"]), "the crowded fixture's first candidates must collide"
+    if path.name.startswith("push_"):  # the default placement: the closed fingers behind the object, checked free
+        push = plan["push"]
+        assert push["placement"] == "executable" and push["closing_axis"] == push["direction"]
     ref = plan_reference(build_planning_scene(frame, cfg), LabelsDetector(len(cfg.classes)).detect(frame), cfg)
     assert run.outcome.to_json(cfg.class_names) == ref.to_json(cfg.class_names)
 

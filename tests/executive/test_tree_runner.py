@@ -53,6 +53,19 @@ def test_one_attempt_per_tick(results) -> None:
     assert push.ticks == len(push.plan.body["attempts"]) - 1
 
 
+def test_a_push_with_no_free_direction_ends_with_none_and_says_why(results) -> None:
+    boxed = results["boxed_in"]
+    reason = boxed.plan.reason
+    assert (boxed.plan.action, boxed.plan.branch) == ("none", "none")
+    assert reason.startswith("no free push for detection 0: -main start blocked (")
+    for label in ("-main", "+main", "-minor", "+minor"):
+        assert f"{label} start blocked (" in reason
+    assert boxed.plan.body["push"] is None and len(boxed.plan.body["attempts"]) == 9 * 3 + 9
+    pushed = results["push"].plan.body["push"]
+    assert pushed["placement"] == "executable" and pushed["closing_axis"] == pushed["direction"]
+    np.testing.assert_allclose(pushed["approach_axis"], [0.0, 0.0, 1.0], atol=1e-3)  # straight down
+
+
 def _edited_tree(tmp_path: Path, edit) -> Path:
     tree = ET.parse(DEFAULT_TREE)
     edit(tree.getroot())

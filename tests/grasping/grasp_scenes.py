@@ -158,3 +158,42 @@ def towel_over_box(tilt: float, near_only: bool = False):
     r = rbox_of_points(cam, b.corners(0.0, b.height + 0.006))
     det = Detections(r[None], np.array([b.cls]), np.array([b.score]))
     return cam, depth, det, [b]
+
+
+# ----------------------------------------------------------------------------- push placement
+
+
+@lru_cache(maxsize=None)
+def boxed_in(tilt: float):
+    """The 3 x 3 pack of ``tight_ring`` (8 mm gaps) with the centre box first and best
+    scored: every grasp collides, and the closed fingers fit behind it on no side -> none."""
+    boxes = _grid(3, 3, 0.008, 0.008, yaw=10.0)
+    centre = boxes.pop(4)
+    centre.score = 0.95
+    return _scene(tilt, [centre] + boxes)
+
+
+PUSHED = BoxSpec(0.0, 0.01, 0.10, 0.04, 0.05, 30.0, cls=0, score=0.9)
+
+
+@lru_cache(maxsize=None)
+def neighbour_behind(tilt: float, gap: float):
+    """``PUSHED`` (yaw 30 deg, so its canonical main axis n is the yaw's) and a lower-scored
+    box ``gap`` beyond its +n end face: right where the paper's push (along -n) starts."""
+    a = PUSHED.axis
+    off = 0.5 * PUSHED.length + gap + 0.03
+    nb = BoxSpec(PUSHED.x + off * a[0], PUSHED.y + off * a[1], 0.06, 0.04, 0.05, 30.0, cls=1, score=0.5)
+    return _scene(tilt, [PUSHED, nb])
+
+
+@lru_cache(maxsize=None)
+def narrow_between(tilt: float):
+    """A narrow box (16 mm wide: the closed fingers are 22 mm) between two boxes 2 mm from
+    its long sides, all as long: along the main axis the pusher starts free but its sides
+    sweep through the neighbours; across, it does not fit behind."""
+    # along world y: the camera tilts about world x, so it sees no neighbour's side face
+    # inside the narrow box's detection (which would widen its lifted box)
+    boxes = [BoxSpec(0.0, 0.0, 0.10, 0.016, 0.03, 90.0, cls=0, score=0.9)]
+    for sign in (-1.0, 1.0):
+        boxes.append(BoxSpec(sign * (0.008 + 0.002 + 0.02), 0.0, 0.10, 0.04, 0.04, 90.0, cls=1, score=0.5))
+    return _scene(tilt, boxes)

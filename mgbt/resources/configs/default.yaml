@@ -62,8 +62,12 @@ towel:                         # §III-C "Grasping pose of towels", §IV-B
     max_wrinkles: 10
 
 push:                          # §IV-C "The second solution"
-  start_offset: 0.5            # P_start = P_c + n 0.5 h_r, P_end = P_c
-  direction: main_axis         # main_axis (the paper) | away_from_neighbour
+  start_offset: 0.5            # placement paper: P_start = P_c + n 0.5 h_r, P_end = P_c
+  direction: main_axis         # main_axis (the paper; executable placement then tries the other axis directions) | away_from_neighbour
+  placement: executable        # not in the paper: the pusher (closed fingers) starts behind the object, clear of it, checked free | paper
+  clearance_m: 0.01            # executable: gap between the pusher's leading face and the object at the start
+  table_clearance_m: 0.005     # executable: fingertips at least this far above the table
+  height_fraction: 0.5         # executable: fingertips at this share of the object's top (at most 5 mm below the top)
 
 detector:                      # §III-B, §IV-A
   kind: yolo                   # yolo (learned, shipped weights) | labels (ground truth boxes of a synthetic frame)

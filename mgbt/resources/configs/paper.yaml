@@ -1,4 +1,4 @@
-# The paper exactly (Wang et al.): paper angle mode, paper push, no extras beyond what planning needs:
+# The paper exactly (Wang et al.): paper angle mode, the paper's push points (push.placement: paper), no extras beyond what planning needs:
 # finger boxes without a safety clearance (gripper.clearance_m: 0.0), no opening clamp (rigid.clamp_opening: false).
 # Every key is validated (mgbt/config.py): an unknown key,
 # a wrong type or an out-of-range value fails with the file and the key path.
@@ -62,8 +62,12 @@ towel:                         # §III-C "Grasping pose of towels", §IV-B
     max_wrinkles: 10
 
 push:                          # §IV-C "The second solution"
-  start_offset: 0.5            # P_start = P_c + n 0.5 h_r, P_end = P_c
-  direction: main_axis         # main_axis (the paper) | away_from_neighbour
+  start_offset: 0.5            # placement paper: P_start = P_c + n 0.5 h_r, P_end = P_c
+  direction: main_axis         # main_axis (the paper; executable placement then tries the other axis directions) | away_from_neighbour
+  placement: paper             # the paper's points, unchecked: the fingers' centre on the end face, at mid-height | executable
+  clearance_m: 0.01            # executable: gap between the pusher's leading face and the object at the start
+  table_clearance_m: 0.005     # executable: fingertips at least this far above the table
+  height_fraction: 0.5         # executable: fingertips at this share of the object's top (at most 5 mm below the top)
 
 detector:                      # §III-B, §IV-A
   kind: yolo                   # the shipped yolo_gbd_paper.pt (angle_mode paper, trained like the default)
