@@ -114,6 +114,11 @@ CLAIMS: dict[str, tuple[str, list[tuple[str, str]]]] = {
     ),
     "paper_angles": ("regressed angles vs the paper's fixed anchor angles (eq. 1)", [("success_rate", "down")]),
 }
+#: What the geometric judge's failure names become when the plans are executed in physics.
+PHYSICS_METRICS = {
+    "failures.hit_covered": "failures.dragged_object",
+    "failures.too_narrow+collision+multi_object": "failures.collision+multi_object+miss",
+}
 
 
 # ----------------------------------------------------------------------------- variants
@@ -511,8 +516,10 @@ def _verdict(a: float | None, b: float | None, direction: str) -> str:
     return "shown" if (b < a if direction == "down" else b > a) else "opposite"
 
 
-def _effect(name: str, main: dict, row: dict) -> dict:
+def _effect(name: str, main: dict, row: dict, physics: bool = False) -> dict:
     claim, metrics = CLAIMS[name]
+    if physics:
+        metrics = [(PHYSICS_METRICS.get(m, m), d) for m, d in metrics]
     checks = []
     for metric, direction in metrics:
         a, b = _metric(main, metric), _metric(row, metric)
@@ -637,7 +644,7 @@ def _summaries(variants: Sequence[Variant], records: dict[str, list[Record]], ph
         row["delta_success"] = (
             round(row["success_rate"] - main["success_rate"], 4) if main["success_rate"] is not None else None
         )
-        row["effect"] = _effect(v.name, main, row)
+        row["effect"] = _effect(v.name, main, row, physics)
         ablations[v.name] = row
     return main, ablations
 

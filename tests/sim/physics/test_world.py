@@ -1,0 +1,79 @@
+"""The MuJoCo world of a scene: what it holds, and bad scene JSON as one-line errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mgbt.errors import MgbtError
+from mgbt.sim.physics.world import PhysicsParams, World, flat_cloth, state_from_scene
+
+pytest.importorskip("mujoco")
+
+
+def _scene():
+    return {
+        "camera": {"T_base_camera": np.eye(4).tolist()},
+        "objects": [
+            {"id": 0, "shape": "box", "size": [0.09, 0.06, 0.045], "center_base": [0, 0, 0.0225], "rotation_base": np.eye(3).tolist()},
+            {"id": 3, "shape": "cylinder", "size": [0.1, 0.06, 0.06], "center_base": [0.2, 0, 0.03], "rotation_base": np.eye(3).tolist()},
+        ],
+        "towels": [{"id": 0, "size": [0.3, 0.25], "center_base": [0.0, 0.0, 0.0], "yaw_base_deg": 30.0}],
+    }
+
+
+def test_objects_rest_where_the_scene_puts_them_and_the_towel_drapes_the_box():
+    w = World(state_from_scene(_scene()))
+    w.settle()
+    assert np.allclose(w.object_pos(0), [0, 0, 0.0225], atol=2e-3)
+    assert np.allclose(w.object_pos(3), [0.2, 0, 0.03], atol=2e-3)
+    v = w.towel_vertices(0)
+    over_box = (np.abs(v[:, 0]) < 0.03) & (np.abs(v[:, 1]) < 0.02)
+    assert over_box.any() and v[over_box, 2].min() > 0.045  # on top of the box
+    far = np.hypot(v[:, 0], v[:, 1]) > 0.12
+    assert far.any() and np.median(v[far, 2]) < 0.01  # and down on the table away from it
+    assert len(v) <= PhysicsParams().towel_max_vertices
+
+
+def test_masses_are_plausible():
+    st = state_from_scene(_scene())
+    masses = [o.mass(PhysicsParams()) for o in st.objects]
+    assert all(0.05 < m < 0.5 for m in masses)
+
+
+def test_a_snapshot_builds_the_same_world_again():
+    w = World(state_from_scene(_scene()))
+    w.settle()
+    s = w.snapshot()
+    w2 = World(s)
+    assert np.allclose(w2.towel_vertices(0), w.towel_vertices(0), atol=1e-9)
+    assert np.allclose(w2.object_pos(3), w.object_pos(3), atol=1e-9)
+
+
+def test_flat_cloth_is_a_grid_of_triangles():
+    v, t = flat_cloth(np.zeros(2), 0.0, (0.3, 0.2), 0.01, PhysicsParams())
+    assert v.shape[1] == 3 and np.allclose(v[:, 2], 0.01)
+    assert t.min() == 0 and t.max() == len(v) - 1
+    assert np.ptp(v[:, 0]) == pytest.approx(0.3) and np.ptp(v[:, 1]) == pytest.approx(0.2)
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda s: s.pop("camera"), "scene: camera: missing"),
+        (lambda s: s["objects"][0].pop("size"), "objects[0].size: missing"),
+        (lambda s: s["objects"][0].update(size=[0.1, "x", 0.1]), "objects[0].size"),
+        (lambda s: s["objects"][0].update(size=[0.1, -1, 0.1]), "objects[0].size"),
+        (lambda s: s["objects"][1].update(shape="cone"), "objects[1].shape"),
+        (lambda s: s["towels"][0].pop("size"), "towels[0].size: missing"),
+        (lambda s: s.update(objects={"a": 1}), "objects: not a list"),
+        (lambda s: s["objects"][0].update(center_base=[0, float("nan"), 0]), "objects[0].center_base"),
+    ],
+)
+def test_a_bad_scene_is_one_line_naming_the_file(edit, message):
+    s = _scene()
+    edit(s)
+    with pytest.raises(MgbtError) as e:
+        state_from_scene(s, source="f.npz")
+    text = str(e.value)
+    assert text.startswith("f.npz: ") and message in text and "\n" not in text
