@@ -585,12 +585,15 @@ def run_bench(opts: BenchOptions, progress: Callable[[int, int, str], None] | No
             gen_ms.append((time.perf_counter() - t_gen) * 1e3)
             if scene.frame.scene is None:
                 raise MgbtError(f"{scene.name}: scene: missing; the benchmark needs ground truth")
-            gt = GroundTruth.from_scene(scene.frame.scene)
             settled = None
             if physics:  # the towels settle once per scene; every variant's plan runs from there
                 world = World(state_from_scene(scene.frame.scene, source=scene.name), gripper)
                 world.settle()
                 settled = world.snapshot()
+            try:
+                gt = GroundTruth.from_scene(scene.frame.scene)
+            except (KeyError, TypeError, ValueError, IndexError) as exc:
+                raise MgbtError(f"{scene.name}: scene: cannot be read ({type(exc).__name__}: {exc})") from None
             if done == 0 and opts.warmup:  # first calls pay for imports and caches: not timed
                 for v in live:
                     _run_one(v, scene, gt, models)

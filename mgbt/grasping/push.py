@@ -96,9 +96,21 @@ _MAIN_AXIS_ORDER = (("-main", -1.0, "main"), ("+main", 1.0, "main"), ("-minor", 
 _AWAY_TIES = (("+main", 1.0, "main"), ("-main", -1.0, "main"), ("+minor", 1.0, "minor"), ("-minor", -1.0, "minor"))
 
 
-def push_target(objects: Sequence[LiftedObject]) -> LiftedObject | None:
-    """The best-scored liftable non-covered object (ties by index), or None."""
+def fits_gripper(obj: LiftedObject, cfg: "Config") -> bool:
+    """The object's narrower side, with ``rigid.min_clearance_m`` on each side, fits the opening.
+
+    A push moves an object, it does not shrink it: one that no opening fits stays ungraspable
+    however often it is pushed (in closed loop the policy would push it until the attempts ran out).
+    """
+    return min(obj.width, obj.length) + 2.0 * cfg.rigid.min_clearance_m <= cfg.gripper.max_opening_m
+
+
+def push_target(objects: Sequence[LiftedObject], cfg: "Config | None" = None) -> LiftedObject | None:
+    """The best-scored liftable non-covered object (ties by index), or None; with ``cfg`` and
+    ``push.placement: executable``, only objects that a grasp could then take (:func:`fits_gripper`)."""
     cands = [o for o in objects if o.liftable and not o.covered]
+    if cfg is not None and cfg.push.placement == "executable":
+        cands = [o for o in cands if fits_gripper(o, cfg)]
     if not cands:
         return None
     return min(cands, key=lambda o: (-o.score, o.index))
@@ -224,8 +236,15 @@ def push_search(scene: PlanningScene, objects: Sequence[LiftedObject], cfg: "Con
         A :class:`PushResult`: ``push`` (None when nothing can be pushed or, placement
         ``executable``, no direction is free), the directions tried and one sentence.
     """
-    obj = push_target(objects)
+    obj = push_target(objects, cfg)
     if obj is None or not scene.valid:
+        free = [o for o in objects if o.liftable and not o.covered]
+        if free and scene.valid:  # there are objects, but none that a grasp could take after a push
+            k = min(free, key=lambda o: (-o.score, o.index))
+            why = (f"no push would help: detection {k.index} is {1000 * min(k.width, k.length):.0f} mm across at its "
+                   f"narrowest, more than the gripper opens ({1000 * cfg.gripper.max_opening_m:.0f} mm) with "
+                   f"{1000 * cfg.rigid.min_clearance_m:.0f} mm a side")
+            return PushResult(None, None, (), why)
         return PushResult(None, None, (), NOTHING_TO_PUSH)
     mode, neighbour, options = push_directions(obj, objects, cfg)
     base = _base_reason(obj, mode, neighbour)

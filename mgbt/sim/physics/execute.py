@@ -12,7 +12,7 @@ lifts 10 cm and holds. Outcomes, first that holds in this order:
 * ``multi_object``  more than one object was lifted;
 * ``slipped``       the fingers closed on an object but it was not held up at the end;
 * ``miss``          nothing was lifted and nothing was between the fingers when they closed;
-* success: exactly one object lifted 5 cm or more and still held: the *target*.
+* success: exactly one object lifted 5 cm or more and still touching a finger: the *target*.
 
 ``grasp_towel``: open to ``opening``, come down to ``position`` (never below 1 mm above the
 table: a real controller stops on it), close; the cloth vertices caught between the fingers
@@ -249,6 +249,20 @@ class _Run:
                         side.add(oid)
         return sorted(left & right)
 
+    def touching_fingers(self) -> list[int]:
+        """Object ids that touch either finger now."""
+        n = self.d.ncon
+        if not n:
+            return []
+        g = self.d.contact.geom[:n]
+        out = set()
+        for a, b in g:
+            if a in self.w.finger_geoms or b in self.w.finger_geoms:
+                oid = self.w.geom_object.get(int(b if a in self.w.finger_geoms else a))
+                if oid is not None:
+                    out.add(oid)
+        return sorted(out)
+
     def pin_cloth(self, opening: float) -> dict[int, int]:
         """Attach the cloth vertices between the fingers to the hand; {towel id: vertices caught}."""
         g = self.w.gripper
@@ -347,7 +361,9 @@ def _grasp_rigid(run: _Run, R: np.ndarray, t: np.ndarray, grasp: Mapping[str, An
     run.move(p + RIGID_LIFT_M * up, LIFT_SPEED)
     run.wait(HOLD_S)
     rise = _rise(w, before)
-    lifted = sorted(oid for oid, dz in rise.items() if dz >= LIFTED_M)
+    # lifted = up with the hand and still touching a finger (an object flung up is not held)
+    touching = set(run.touching_fingers())
+    lifted = sorted(oid for oid, dz in rise.items() if dz >= LIFTED_M and oid in touching)
     fails = []
     if touched:
         fails.append("collision")
