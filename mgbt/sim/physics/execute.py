@@ -161,6 +161,13 @@ class _Run:
         self.d.qpos[a + 3 : a + 7] = q
         self.d.qvel[v : v + 6] = 0.0
         self.set_opening(opening, now=True)
+        # the palm spans the fingers as they are set (outer face to outer face), as the geometric
+        # judge's palm does; a palm as wide as the full opening would land on objects beside
+        # a narrow towel pinch that no finger comes near
+        g, t = self.w.palm_geom, self.w.gripper.finger_thickness_m
+        half = 0.5 * min(opening, self.w.gripper.max_opening_m) + t
+        self.m.geom_size[g][0] = half
+        self.m.geom_rbound[g] = float(np.linalg.norm(self.m.geom_size[g]))
         mujoco.mj_forward(self.m, self.d)
 
     def set_opening(self, opening: float, now: bool = False) -> None:
@@ -208,26 +215,29 @@ class _Run:
             self.d.mocap_pos[self.w.hand_mocap] = start + (to - start) * (i / n)
             self._advance(watch)
 
-    def fingers_touch_cloth_or_table(self) -> bool:
-        """A finger touches a towel, the table or an object now."""
+    def fingers_touch_solid(self) -> bool:
+        """A finger touches the table or an object now (cloth does not count)."""
         n = self.d.ncon
         if not n:
             return False
         g = self.d.contact.geom[:n]
-        fing = np.isin(g, self.w.finger_geoms).any(axis=1)
-        other = np.where(np.isin(g[:, 0], self.w.finger_geoms), g[:, 1], g[:, 0])
-        return bool(np.any(fing & (other != self.w.hand_geoms[2])))
+        fing = np.isin(g, self.w.finger_geoms)
+        other = np.where(fing[:, 0], g[:, 1], g[:, 0])
+        return bool(np.any(fing.any(axis=1) & (other >= 0) & ~np.isin(other, self.w.hand_geoms)))
 
-    def guarded_move(self, to: np.ndarray, speed: float) -> bool:
-        """Move toward ``to`` until a finger touches something; True if it did."""
+    def guarded_move(self, to: np.ndarray, speed: float, opening: float) -> bool:
+        """Move toward ``to`` until cloth lies between the fingers (True) or a finger meets the
+        table or an object (False)."""
         start = self.hand_pos()
         to = np.asarray(to, float)
         n = max(1, int(math.ceil(float(np.linalg.norm(to - start)) / (speed * self.dt))))
         for i in range(1, n + 1):
             self.d.mocap_pos[self.w.hand_mocap] = start + (to - start) * (i / n)
             self._advance(None)
-            if self.fingers_touch_cloth_or_table():
+            if self.cloth_between(opening):
                 return True
+            if self.fingers_touch_solid():
+                return False
         return False
 
     def wait(self, seconds: float, watch: set[int] | None = None) -> None:
@@ -249,6 +259,12 @@ class _Run:
                         side.add(oid)
         return sorted(left & right)
 
+    def fingers_touch_cloth(self, on: bool) -> None:
+        bits = 3 if on else 1
+        for g in self.w.finger_geoms:
+            self.m.geom_contype[g] = bits
+            self.m.geom_conaffinity[g] = bits
+
     def touching_fingers(self) -> list[int]:
         """Object ids that touch either finger now."""
         n = self.d.ncon
@@ -263,26 +279,35 @@ class _Run:
                     out.add(oid)
         return sorted(out)
 
-    def pin_cloth(self, opening: float) -> dict[int, int]:
-        """Attach the cloth vertices between the fingers to the hand; {towel id: vertices caught}."""
+    def pinch_masks(self, opening: float) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+        """Per towel: ((V,) bool: vertices between the fingers, (V, 3) their hand coordinates)."""
         g = self.w.gripper
         hp = self.hand_pos()
         spacing, r = self.w.params.towel_spacing_m, self.w.params.towel_radius_m
-        caught: dict[int, int] = {}
+        out = {}
         for tid in self.w.towel_ids:
-            v = self.w.towel_vertices(tid)
-            local = (v - hp) @ self.R  # hand coordinates (z toward the table)
+            local = (self.w.towel_vertices(tid) - hp) @ self.R  # hand coordinates (z toward the table)
             m = (
                 (np.abs(local[:, 0]) <= 0.5 * opening + r)
                 & (np.abs(local[:, 1]) <= 0.5 * g.finger_width_m + 0.5 * spacing)
                 & (local[:, 2] <= r + 0.004)  # down to just below the fingertips
                 & (local[:, 2] >= -g.finger_depth_m)
             )
+            out[tid] = (m, local)
+        return out
+
+    def cloth_between(self, opening: float) -> bool:
+        return any(m.any() for m, _ in self.pinch_masks(opening).values())
+
+    def pin_cloth(self, opening: float) -> dict[int, int]:
+        """Attach the cloth vertices between the fingers to the hand; {towel id: vertices caught}."""
+        caught: dict[int, int] = {}
+        for tid, (m, local) in self.pinch_masks(opening).items():
             if not m.any():
                 continue
             qadr, dadr = self.w.vertex_joints(tid)
             qadr, dadr = qadr[m], dadr[m]
-            ref = v[m] - self.d.qpos[qadr]  # a vertex is at its reference position + its slide displacement
+            ref = self.w.towel_vertices(tid)[m] - self.d.qpos[qadr]  # a vertex is at its reference + its slide displacement
             self.pins.append((qadr, dadr, ref, local[m]))
             caught[tid] = int(m.sum())
         return caught
@@ -394,14 +419,16 @@ def _grasp_towel(run: _Run, R: np.ndarray, t: np.ndarray, grasp: Mapping[str, An
     run.place(p + APPROACH_HEIGHT_M * up, Rh, o)
     run.move(p, DESCENT_SPEED)
     # A compliant pinch: where the cloth lies lower than planned, press on down to it
-    # (at most GUARDED_M further), as a robot does with a guarded move.
-    pressed = run.fingers_touch_cloth_or_table()
-    if not pressed:
+    # (at most GUARDED_M further, never below 1 mm above the table), as a robot does with a
+    # guarded move.
+    if not run.cloth_between(o):
         down = -up
-        room = (p[2] - lowest) / max(-float(down[2]), 1e-6)  # to 1 mm above the table
-        bottom = p + min(GUARDED_M, max(room, 0.0)) * down
-        pressed = run.guarded_move(bottom, 0.5 * DESCENT_SPEED)
+        room = (p[2] - lowest) / max(-float(down[2]), 1e-6)
+        run.guarded_move(p + min(GUARDED_M, max(room, 0.0)) * down, 0.5 * DESCENT_SPEED, o)
     caught = run.pin_cloth(o)
+    # the caught cloth now moves with the hand; the fingers stop touching cloth, or they would
+    # crush the vertices beside the pinch between them and fling what the cloth lies over
+    run.fingers_touch_cloth(False)
     run.set_opening(0.0)
     run.wait(CLOSE_S)
     run.move(p + TOWEL_LIFT_M * up, LIFT_SPEED)

@@ -53,13 +53,17 @@ class PhysicsParams:
     Friction is MuJoCo's: the larger of the two geoms' coefficients applies to a contact.
     """
 
-    timestep: float = 0.004
+    timestep: float = 0.002  # executing plans: at 4 ms, boxes squeezed between the fingers were flung out
+    settle_timestep: float = 0.004  # the cloth settling (nothing is gripped yet)
     density_box: float = 600.0  # kg/m^3 (filled cartons): a toothpaste 0.15 kg, a 9x6x4.5 cm box 0.15 kg
     density_cylinder: float = 900.0  # a full 6 cm x 10 cm can 0.25 kg
     min_mass: float = 0.03
     max_mass: float = 1.5
     friction_table: float = 0.5
     friction_object: float = 0.5
+    # rolling resistance (m: torque / normal force). Without it a lying can, once nudged, rolls
+    # on for metres; 2 mm stops a 6 cm can within a few centimetres.
+    rolling_friction_m: float = 0.002
     friction_finger: float = 1.0  # rubber pads
     friction_cloth: float = 0.3  # cotton on cardboard, tin, wood; cloth contacts use it (priority)
     grip_force_n: float = 15.0  # per finger, the servo's force limit (a 0.3 kg object needs ~1.5 N at mu = 1)
@@ -357,7 +361,8 @@ def _mjcf(state: WorldState, gripper: GripperSpec, p: PhysicsParams) -> str:
         "<mujoco model='mgbt'>",
         f"<option timestep='{p.timestep}' integrator='implicitfast' cone='elliptic' impratio='10' "
         f"solver='CG' iterations='{p.solver_iterations}'/>",
-        "<default><geom solref='0.004 1' solimp='0.95 0.99 0.001'/></default>",
+        # collision bits: 1 solids (table, objects, fingers), 2 cloth; fingers drop bit 2 while pinching
+        "<default><geom solref='0.004 1' solimp='0.95 0.99 0.001' contype='3' conaffinity='3'/></default>",
         "<worldbody>",
         f"<geom name='table' type='plane' size='3 3 0.1' friction='{p.friction_table} 0.005 0.0001'/>",
     ]
@@ -369,14 +374,14 @@ def _mjcf(state: WorldState, gripper: GripperSpec, p: PhysicsParams) -> str:
             geom = f"type='box' size='{0.5 * L:.9g} {0.5 * W:.9g} {0.5 * H:.9g}'"
         parts.append(
             f"<body name='obj{o.id}' pos='{_f(o.pos)}' quat='{_f(o.quat)}'><freejoint/>"
-            f"<geom name='obj{o.id}' {geom} mass='{o.mass(p):.6g}' friction='{p.friction_object} 0.005 0.0001'/></body>"
+            f"<geom name='obj{o.id}' {geom} mass='{o.mass(p):.6g}' friction='{p.friction_object} 0.005 {p.rolling_friction_m}' condim='6'/></body>"
         )
     for c in state.towels:
         parts.append(
             f"<flexcomp name='towel{c.id}' type='direct' dim='2' radius='{c.radius:.6g}' mass='{c.mass:.6g}' "
             f"point='{_f(c.vertices)}' element='{' '.join(str(int(i)) for i in c.triangles.reshape(-1))}'>"
             f"<edge equality='true' damping='{p.towel_damping}'/>"
-            f"<contact condim='3' selfcollide='none' friction='{p.friction_cloth}' priority='1' solref='0.01 1'/></flexcomp>"
+            f"<contact condim='3' selfcollide='none' contype='2' conaffinity='2' friction='{p.friction_cloth}' priority='1' solref='0.01 1'/></flexcomp>"
         )
     # The hand: a free body welded to a mocap target. A mocap body itself would teleport, and
     # contacts would see fingers with no velocity (nothing could be lifted by friction).
@@ -425,7 +430,8 @@ class World:
         self.object_geom = {o.id: m.geom(f"obj{o.id}").id for o in state.objects}
         self.geom_object = {g: oid for oid, g in self.object_geom.items()}
         self.finger_geoms = (m.geom("finger_left").id, m.geom("finger_right").id)
-        self.hand_geoms = self.finger_geoms + (m.geom("palm").id,)
+        self.palm_geom = m.geom("palm").id
+        self.hand_geoms = self.finger_geoms + (self.palm_geom,)
         self.table_geom = m.geom("table").id
         self.hand_mocap = int(m.body("hand_target").mocapid[0])
         hj = m.joint("hand").id
@@ -479,7 +485,9 @@ class World:
         """Let the cloth fall and come to rest (the gripper stays parked)."""
         s = self.params.settle_s if seconds is None else seconds
         if self.towel_ids or self.object_ids:
-            self.step(int(round(s / self.model.opt.timestep)))
+            self.model.opt.timestep = self.params.settle_timestep
+            self.step(int(round(s / self.params.settle_timestep)))
+            self.model.opt.timestep = self.params.timestep
             # what is left moving is cloth creep: stop it so that planning sees a still table
             self.data.qvel[:] = 0.0
             self.mj.mj_forward(self.model, self.data)
