@@ -111,7 +111,7 @@ class RigidConfig(_Section):
     # (not in the paper) an opening over the gripper's limit becomes the limit when the object
     # (w_r, rotated h_r) plus min_clearance_m on each side fits; false = the paper: over the limit
     clamp_opening: bool = True
-    min_clearance_m: float = Field(0.01, ge=0, le=0.1)  # per side, for clamp_opening
+    min_clearance_m: float = Field(0.005, ge=0, le=0.1)  # per side, for clamp_opening (5 mm: a 75 mm box fits 85 mm)
 
 
 class WrinkleConfig(_Section):
@@ -293,6 +293,15 @@ class SimConfig(_Section):
         return v
 
 
+class ServeConfig(_Section):
+    """``mgbt serve``: plans over HTTP from one long-lived process (mgbt/serve.py)."""
+
+    host: str = Field("127.0.0.1", min_length=1)  # loopback only unless told otherwise
+    port: int = Field(8765, ge=0, le=65535)  # 0: any free port (printed at start)
+    max_body_mb: float = Field(64.0, gt=0, le=4096)  # a larger POST /plan body is refused (413)
+    max_planners: int = Field(8, ge=1, le=256)  # planners kept for distinct per-request configs
+
+
 class Config(_Section):
     classes: list[ClassSpec] = Field(default_factory=_default_classes, min_length=1)
     table: TableConfig = TableConfig()
@@ -305,6 +314,7 @@ class Config(_Section):
     train: TrainConfig = TrainConfig()
     planner: PlannerConfig = PlannerConfig()
     sim: SimConfig = SimConfig()
+    serve: ServeConfig = ServeConfig()
 
     @model_validator(mode="after")
     def _unique_class_names(self) -> "Config":

@@ -84,6 +84,7 @@ class EpisodeResult:
     removed_towels: int = 0
     fell: int = 0
     end: str = ""  # clear | failures | none | limit
+    end_reason: str = ""  # the reason of the plan that ended it (end = none)
 
     def to_dict(self) -> dict:
         return {
@@ -95,6 +96,7 @@ class EpisodeResult:
             "removed_towels": self.removed_towels,
             "fell": self.fell,
             "end": self.end,
+            "end_reason": self.end_reason,
             "attempts": [a.to_dict() for a in self.attempts],
         }
 
@@ -197,6 +199,7 @@ def run_episode(
         plan = run.plan.to_dict()
         if plan["action"] == "none":
             ep.end = "none"
+            ep.end_reason = str(plan.get("reason", ""))
             if ep_dir is not None:
                 _write_step(ep_dir, len(ep.attempts), sf, plan, None, save_frame)
             break

@@ -34,6 +34,9 @@ down at ``start`` from 8 cm above, move to ``end``, and go up. Outcomes:
 * success: otherwise.
 
 ``none``: nothing is executed; the outcome is ``none`` and not counted as an attempt.
+
+``sim_unstable``: MuJoCo met NaN or huge accelerations and reset its state during the run; the
+outcome is void (the simulator's failure, not the plan's) and counted apart.
 """
 
 from __future__ import annotations
@@ -59,6 +62,7 @@ __all__ = [
 RIGID_OUTCOMES = ("collision", "multi_object", "slipped", "miss")
 TOWEL_OUTCOMES = ("missed_cloth", "dragged_object")
 PUSH_OUTCOMES = ("landed", "lifted_object", "not_moved")
+SIM_FAILURES = ("sim_unstable",)
 
 APPROACH_HEIGHT_M = 0.08
 RIGID_LIFT_M = 0.10
@@ -352,6 +356,8 @@ def execute_plan(world: World, plan: Mapping[str, Any]) -> PhysicsOutcome:
             out = PhysicsOutcome(action, False, "bad_plan", ("bad_plan",), detail={"error": f"unknown action {action!r}"})
     except (KeyError, TypeError, ValueError) as exc:
         out = PhysicsOutcome(action, False, "bad_plan", ("bad_plan",), detail={"error": f"{type(exc).__name__}: {exc}"})
+    if world.unstable:  # MuJoCo reset the state mid-run: whatever it measured is void
+        out = PhysicsOutcome(action, False, "sim_unstable", ("sim_unstable",), detail={"was": out.failure or "success", **out.detail})
     out.sim_s = run.steps * run.dt
     out.wall_s = time.perf_counter() - t0
     return out

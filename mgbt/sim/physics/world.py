@@ -276,6 +276,43 @@ def flat_cloth(
     return v, tris
 
 
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(n,) distances of (n, 2) points to the segment a-b (2,)."""
+    ab = b - a
+    t = np.clip(((p - a) @ ab) / max(float(ab @ ab), 1e-18), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
+
+
+def wrinkle_heights(xy: np.ndarray, wrinkles: Sequence[Any], R_bc: np.ndarray, t_bc: np.ndarray, where: str) -> np.ndarray:
+    """(n,) heights to add to cloth vertices at (n, 2) base xy for a towel's wrinkles.
+
+    Each wrinkle of the scene (``crest``: camera-frame points, ``height``, ``width`` = full
+    width at half height) is a Gaussian ridge along its crest polyline. A limp inextensible
+    cloth keeps such ridges as it settles (their feet hold by friction), so the simulated
+    towel shows folds as the rendered one does; a cloth dropped flat would settle flat, at
+    the table's height, where depth cannot tell it from the table.
+    """
+    out = np.zeros(len(xy))
+    for k, wr in enumerate(wrinkles):
+        if not isinstance(wr, Mapping):
+            raise MgbtError(f"{where}[{k}]: not a JSON object")
+        crest = wr.get("crest") or []
+        try:
+            pts = np.asarray(crest, dtype=np.float64).reshape(-1, 3)
+            h, width = float(wr.get("height", 0.0)), float(wr.get("width", 0.0))
+        except (TypeError, ValueError):
+            raise MgbtError(f"{where}[{k}]: crest, height and width must be numbers") from None
+        if len(pts) == 0 or not (np.all(np.isfinite(pts)) and math.isfinite(h) and math.isfinite(width)) or h <= 0 or width <= 0:
+            continue
+        base = (pts @ R_bc.T + t_bc)[:, :2]
+        d = _segment_distance(xy, base[0], base[0]) if len(base) == 1 else np.min(
+            np.stack([_segment_distance(xy, base[i], base[i + 1]) for i in range(len(base) - 1)]), axis=0
+        )
+        sigma = width / 2.3548
+        out = np.maximum(out, min(h, 0.05) * np.exp(-0.5 * (d / sigma) ** 2))
+    return out
+
+
 def state_from_scene(scene: Mapping[str, Any], params: PhysicsParams = PhysicsParams(), source: str = "scene") -> WorldState:
     """The world of a ``mgbt.scene/v1`` dict: objects at their poses, towels flat above what they cover.
 
@@ -341,6 +378,7 @@ def state_from_scene(scene: Mapping[str, Any], params: PhysicsParams = PhysicsPa
             if points_in_polygon(t.vertices[:, :2], rect).any():
                 z = max(z, float(t.vertices[:, 2].max()))
         v, tri = flat_cloth(c, yaw, (float(size[0]), float(size[1])), z + params.towel_radius_m + 0.01, params)
+        v[:, 2] += wrinkle_heights(v[:, :2], tw.get("wrinkles") or [], R_bc, t_bc, f"{source}: scene: {w}wrinkles")
         mass = params.towel_density * float(size[0] * size[1])
         color = tuple(float(x) for x in (tw.get("color") or (0.9, 0.9, 0.9)))[:3]
         towels.append(ClothState(int(tw.get("id", j)), v, tri, mass, params.towel_radius_m, color, thick))  # type: ignore[arg-type]
@@ -412,6 +450,16 @@ def _mjcf(state: WorldState, gripper: GripperSpec, p: PhysicsParams) -> str:
     return "\n".join(parts)
 
 
+def _route_warnings(mujoco: Any) -> None:
+    """MuJoCo's warnings go to the ``mgbt.physics`` logger, not to MUJOCO_LOG.TXT in the working
+    folder (nothing may be written where the user did not ask). Instability is read from
+    ``MjData.warning`` instead (:attr:`World.unstable`)."""
+    import logging
+
+    log = logging.getLogger("mgbt.physics")
+    mujoco.set_mju_user_warning(lambda msg: log.debug("mujoco: %s", msg))
+
+
 class World:
     """A MuJoCo model and data of one :class:`WorldState`, with the gripper parked above."""
 
@@ -419,6 +467,7 @@ class World:
         import mujoco
 
         self.mj = mujoco
+        _route_warnings(mujoco)
         self.state = state
         self.gripper = gripper
         self.params = params
@@ -474,6 +523,11 @@ class World:
         for c in s.towels:
             c.vertices = self.towel_vertices(c.id)
         return s
+
+    @property
+    def unstable(self) -> bool:
+        """MuJoCo met NaN / huge accelerations (and reset the state): the run means nothing."""
+        return int(self.data.warning[self.mj.mjtWarning.mjWARN_BADQACC].number) > 0
 
     # ---- stepping -----------------------------------------------------------------------
     def step(self, n: int = 1) -> None:
