@@ -44,7 +44,8 @@ rigid:                         # §III-C "Grasping pose of rigid objects", §IV-
   rotated_samples: 1           # rotate-90 samples: 1 = P_c only (the paper) | 3 = also P_c -+ 0.3 w_r across
   clamp_opening: true          # not in the paper: an opening 1.5 w_r (rotated 1.2 h_r) over max_opening_m becomes max_opening_m
                                # when w_r (h_r) + 2 min_clearance_m fits (a 60 mm can in an 85 mm gripper); false = the paper
-  min_clearance_m: 0.01        # clamp_opening: the object needs this much room on each side
+  min_clearance_m: 0.005       # clamp_opening: the object needs this much room on each side (in MuJoCo a 69 mm box
+                               # is lifted at 85 mm with 8 mm a side; 10 mm left 65-70 mm boxes to no grasp and no push)
 
 towel:                         # §III-C "Grasping pose of towels", §IV-B
   opening_m: 0.030             # g_w = 30 mm (§IV-B)
@@ -138,3 +139,9 @@ sim:                           # synthetic scenes (mgbt synth, issue 3)
   depth_noise: true            # structured-light noise, dropouts, 1 mm quantisation (--no-noise: off)
   val_fraction: 0.1            # share of frames in the val split
   towel_cell_m: 0.0025         # towel height-field grid spacing
+
+serve:                         # mgbt serve: plans over HTTP (README "Serving plans to a robot")
+  host: 127.0.0.1              # listen on the loopback only, unless told otherwise (--host)
+  port: 8765                   # 0: any free port, printed at start (--port)
+  max_body_mb: 64.0            # a POST /plan body larger than this is refused with 413
+  max_planners: 8              # planners kept for distinct per-request configs (?detector=, ?set=)
