@@ -79,6 +79,7 @@ PUSH_MOVED_M = 0.01
 PUSH_LIFTED_M = 0.02
 
 
+
 @dataclass
 class PhysicsOutcome:
     """What happened when a plan was executed.
@@ -147,7 +148,9 @@ class _Run:
         self.w = world
         self.m, self.d = world.model, world.data
         self.dt = float(self.m.opt.timestep)
-        self.pins: list[tuple[np.ndarray, np.ndarray]] = []  # (qpos addresses (k, 3), hand-local offsets (k, 3))
+        # pinched cloth: (qpos addresses (k, 3), dof addresses (k, 3), reference positions (k, 3),
+        # hand-frame offsets (k, 3)) of the caught vertices
+        self.pins: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
         self.R = np.eye(3)
         self.steps = 0
 

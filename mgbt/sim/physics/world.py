@@ -527,7 +527,8 @@ class World:
     @property
     def unstable(self) -> bool:
         """MuJoCo met NaN / huge accelerations (and reset the state): the run means nothing."""
-        return int(self.data.warning[self.mj.mjtWarning.mjWARN_BADQACC].number) > 0
+        W = self.mj.mjtWarning
+        return any(int(self.data.warning[k].number) > 0 for k in (W.mjWARN_BADQACC, W.mjWARN_BADQVEL, W.mjWARN_BADQPOS))
 
     # ---- stepping -----------------------------------------------------------------------
     def step(self, n: int = 1) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -75,7 +76,7 @@ def test_bench_judges_by_physics_beside_geometry():
 def test_a_scene_json_missing_keys_is_one_line_from_the_cli(tmp_path):
     from mgbt.frame import load_frame, save_frame
 
-    src = load_frame("fixtures/rigid_apart_three.npz")
+    src = load_frame(Path(__file__).resolve().parents[3] / "fixtures" / "rigid_apart_three.npz")
     scene = json.loads(json.dumps(src.scene))
     del scene["objects"][0]["size"]
     arrays = {"depth": src.depth, "K": src.K, "scene": json.dumps(scene)}

@@ -77,3 +77,35 @@ def test_a_bad_scene_is_one_line_naming_the_file(edit, message):
         state_from_scene(s, source="f.npz")
     text = str(e.value)
     assert text.startswith("f.npz: ") and message in text and "\n" not in text
+
+
+def test_a_wrinkle_of_the_scene_is_a_ridge_of_the_cloth_and_it_stays():
+    s = _scene()
+    s["objects"] = []
+    crest = [[-0.1, 0.05, 0.7], [0.1, 0.05, 0.7]]  # camera frame = base frame here; z is ignored
+    s["towels"][0].update(yaw_base_deg=0.0, wrinkles=[{"crest": crest, "height": 0.02, "width": 0.02}])
+    st = state_from_scene(s)
+    v = st.towels[0].vertices
+    on = np.abs(v[:, 1] - 0.05) < 0.005
+    assert v[on, 2].max() - v[~on, 2].min() > 0.015  # raised along the crest
+    w = World(st)
+    w.settle()
+    v = w.towel_vertices(0)
+    near = (np.abs(v[:, 1] - 0.05) < 0.012) & (np.abs(v[:, 0]) < 0.08)
+    assert v[near, 2].max() > 0.012  # still a ridge after settling, far above a flat cloth's 3 mm
+
+
+def test_bad_wrinkles_are_one_line():
+    s = _scene()
+    s["towels"][0]["wrinkles"] = [{"crest": [["a", 1, 2]], "height": 0.01, "width": 0.01}]
+    with pytest.raises(MgbtError, match=r"^f.npz: scene: towels\[0\].wrinkles\[0\]"):
+        state_from_scene(s, source="f.npz")
+
+
+def test_nothing_is_written_to_the_working_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    w = World(state_from_scene(_scene()))
+    w.data.qvel[:] = np.inf  # provoke MuJoCo's instability warning (it resets the state)
+    w.step(2)
+    assert w.unstable
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()

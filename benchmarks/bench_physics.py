@@ -1,0 +1,59 @@
+"""Wall time of one physics trial (build the world, settle the towels, execute the plan).
+
+    python benchmarks/bench_physics.py [--scenes 60] [--seed 9000]
+
+Plans every scene with ground-truth boxes, then times, per scene, building the MuJoCo world
+from the scene JSON, settling it and executing the plan, apart for scenes with and without
+towels. Targets (issue 12): a cloth scene's trial <= 2 s, a rigid-only trial <= 0.3 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenes", type=int, default=60)
+    ap.add_argument("--seed", type=int, default=9000)
+    args = ap.parse_args()
+
+    from mgbt.bench import generate_scenes
+    from mgbt.config import load_config, resolve_tree_path
+    from mgbt.executive.runner import Planner
+    from mgbt.sim.physics.execute import execute_plan
+    from mgbt.sim.physics.world import GripperSpec, World, state_from_scene
+
+    cfg = load_config(None, ["detector.kind=labels"])
+    planner = Planner(cfg, resolve_tree_path(cfg))
+    gripper = GripperSpec.from_config(cfg)
+    rows: dict[str, list[tuple[float, float, float]]] = {"cloth": [], "rigid": []}
+    for scene in generate_scenes(args.scenes, args.seed, cfg):
+        plan = planner.run(scene.frame).plan.to_dict()
+        if plan["action"] == "none":
+            continue
+        t0 = time.perf_counter()
+        world = World(state_from_scene(scene.frame.scene, source=scene.name), gripper)
+        t1 = time.perf_counter()
+        world.settle()
+        t2 = time.perf_counter()
+        execute_plan(world, plan)
+        t3 = time.perf_counter()
+        rows["cloth" if world.towel_ids else "rigid"].append((t1 - t0, t2 - t1, t3 - t2))
+    print(f"| trial ({args.scenes} scenes, seed {args.seed}) | n | build ms | settle ms | execute ms | total s p50 | total s max |")
+    print("|---|---|---|---|---|---|---|")
+    for name, rs in rows.items():
+        if not rs:
+            continue
+        tot = [sum(r) for r in rs]
+        med = [statistics.median(c) * 1e3 for c in zip(*rs)]
+        print(f"| {name} | {len(rs)} | {med[0]:.1f} | {med[1]:.0f} | {med[2]:.0f} | {statistics.median(tot):.3f} | {max(tot):.3f} |")
+
+
+if __name__ == "__main__":
+    main()
