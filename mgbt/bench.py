@@ -49,7 +49,7 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 
 import numpy as np
 
-from mgbt.atomic import atomic_write
+from mgbt.atomic import atomic_write, check_out_dir
 from mgbt.errors import MgbtError
 
 __all__ = [
@@ -378,9 +378,11 @@ class Record:
 
 
 def _judge_models(cfg: Any):
+    """The referee: the gripper's physical limits from ``cfg.gripper``, and the judge's own
+    fixed grasp family and margins (never the planner's ``rigid.*`` / ``towel.*`` tuning)."""
     from mgbt.sim.judge import GraspFamily, GripperModel, JudgeMargins
 
-    return GripperModel.from_config(cfg), GraspFamily.from_config(cfg), JudgeMargins()
+    return GripperModel.from_config(cfg), GraspFamily(), JudgeMargins()
 
 
 def _physics_verdict(plan: dict, settled: Any, gripper: Any, geometric: Any) -> dict:
@@ -455,9 +457,9 @@ def failure_names(physics: bool) -> tuple[str, ...]:
 
     if not physics:
         return FAILURE_NAMES
-    from mgbt.sim.physics.execute import PUSH_OUTCOMES, RIGID_OUTCOMES, TOWEL_OUTCOMES
+    from mgbt.sim.physics.execute import PUSH_OUTCOMES, RIGID_OUTCOMES, SIM_FAILURES, TOWEL_OUTCOMES
 
-    return RIGID_OUTCOMES + TOWEL_OUTCOMES + PUSH_OUTCOMES + NONE_FAILURES + ("bad_plan",)
+    return RIGID_OUTCOMES + TOWEL_OUTCOMES + PUSH_OUTCOMES + NONE_FAILURES + ("bad_plan",) + SIM_FAILURES
 
 
 def summarise(records: Sequence[Record], names: Sequence[str] | None = None) -> dict:
@@ -542,6 +544,7 @@ class BenchOptions:
     noise: bool = True
     judge: str = "geometry"  # geometry | physics | both
     warmup: bool = True  # plan the first scene once with every variant, untimed, before measuring
+    out: Path | None = None  # where write_outputs will write: checked before any work starts
 
 
 def run_bench(opts: BenchOptions, progress: Callable[[int, int, str], None] | None = None) -> dict:
@@ -552,8 +555,10 @@ def run_bench(opts: BenchOptions, progress: Callable[[int, int, str], None] | No
         progress: called after every scene with ``(done, total, scene name)``.
     """
     from mgbt.config import load_config
-    from mgbt.sim.judge import GroundTruth, JudgeMargins
+    from mgbt.sim.judge import GroundTruth, JudgeMargins, SceneFormatError
 
+    if opts.out is not None:
+        check_out_dir(opts.out)
     overrides = list(opts.overrides)
     if opts.detector is not None:
         overrides.append(f"detector.kind={opts.detector}")
@@ -584,7 +589,7 @@ def run_bench(opts: BenchOptions, progress: Callable[[int, int, str], None] | No
         for scene in scenes:
             gen_ms.append((time.perf_counter() - t_gen) * 1e3)
             if scene.frame.scene is None:
-                raise MgbtError(f"{scene.name}: scene: missing; the benchmark needs ground truth")
+                raise MgbtError(f"{scene.frame.path}: scene: missing; the benchmark needs ground truth")
             settled = None
             if physics:  # the towels settle once per scene; every variant's plan runs from there
                 world = World(state_from_scene(scene.frame.scene, source=scene.name), gripper)
@@ -592,8 +597,10 @@ def run_bench(opts: BenchOptions, progress: Callable[[int, int, str], None] | No
                 settled = world.snapshot()
             try:
                 gt = GroundTruth.from_scene(scene.frame.scene)
+            except SceneFormatError as exc:  # names the key and the object
+                raise MgbtError(f"{scene.frame.path}: scene: {exc}") from None
             except (KeyError, TypeError, ValueError, IndexError) as exc:
-                raise MgbtError(f"{scene.name}: scene: cannot be read ({type(exc).__name__}: {exc})") from None
+                raise MgbtError(f"{scene.frame.path}: scene: cannot be read ({type(exc).__name__}: {exc})") from None
             if done == 0 and opts.warmup:  # first calls pay for imports and caches: not timed
                 for v in live:
                     _run_one(v, scene, gt, models)
@@ -681,6 +688,8 @@ def _command_line(opts: BenchOptions) -> str:
         parts.append(f"--ablations {','.join(opts.ablations) or 'none'}")
     for o in opts.overrides:
         parts.append(f"--set {o}")
+    if opts.judge != "geometry":
+        parts.append(f"--judge {opts.judge}")
     return " ".join(parts)
 
 
@@ -900,9 +909,18 @@ def write_outputs(report: dict, out: Path) -> dict[str, str]:
 
     Returns:
         what was written (name -> path) and, under ``note``, why the chart was not.
+
+    Raises:
+        MgbtError: ``out`` cannot be written (a full disk: one line naming the file).
     """
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_out_dir(out)
+    try:
+        return _write_outputs(report, out)
+    except OSError as exc:
+        raise MgbtError(f"{exc.filename or out}: --out: cannot write ({exc.strerror or type(exc).__name__})") from None
+
+
+def _write_outputs(report: dict, out: Path) -> dict[str, str]:
     written: dict[str, str] = {}
     _atomic_write(out / "bench.json", json.dumps(public_report(report), indent=2, allow_nan=False) + "\n")
     written["json"] = str(out / "bench.json")
