@@ -71,3 +71,57 @@ def atomic_write(path: str | os.PathLike, data: str | bytes, make_parents: bool 
     """Write ``data`` (text as UTF-8) to ``path`` atomically."""
     with atomic_open(path, make_parents=make_parents) as fh:
         fh.write(data.encode("utf-8") if isinstance(data, str) else data)
+
+
+def _probe(folder: Path, flag: str) -> None:
+    """Create and remove a file in ``folder``: the only test that also holds for root and
+    for read-only file systems (``os.access`` says yes to root everywhere)."""
+    import tempfile
+
+    from mgbt.errors import MgbtError
+
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".mgbt-probe-", dir=folder)
+    except OSError as exc:
+        raise MgbtError(f"{folder}: {flag}: not writable ({exc.strerror or type(exc).__name__})") from None
+    os.close(fd)
+    os.unlink(tmp)
+
+
+def check_out_dir(out: str | os.PathLike, flag: str = "--out") -> Path:
+    """``out`` made (if needed) and writable, before any work starts.
+
+    Raises:
+        MgbtError: ``"<out>: --out: <problem>"``: a file is there, it cannot be made, or
+        nothing can be written in it.
+    """
+    from mgbt.errors import MgbtError
+
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise MgbtError(f"{out}: {flag}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise MgbtError(f"{out}: {flag}: cannot be made ({exc.strerror or exc})") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise MgbtError(f"{out}: {flag}: not writable")
+    _probe(out, flag)
+    return out
+
+
+def check_out_file(path: str | os.PathLike, flag: str = "--out") -> Path:
+    """A file can be written at ``path`` (its folder made if needed), before any work starts.
+
+    Raises:
+        MgbtError: ``"<path>: --out: <problem>"``: a folder is there, or its folder cannot be
+        made or written.
+    """
+    from mgbt.errors import MgbtError
+
+    path = Path(path)
+    if path.is_dir():
+        raise MgbtError(f"{path}: {flag}: is a folder; give a file name")
+    parent = path.parent if str(path.parent) else Path(".")
+    check_out_dir(parent, flag)
+    return path

@@ -2,7 +2,9 @@
 
 Heavy imports (torch, open3d, py_trees) happen inside the commands that need them, so
 that ``mgbt --help`` stays fast. Every user error (a bad frame, config, tree, weights
-file) is an :class:`~mgbt.errors.MgbtError`: one line on stderr, exit code 2.
+file, data set, scene) is an :class:`~mgbt.errors.MgbtError`: one line on stderr, exit
+code 2. Anything else is a bug and says so in one line (exit code 1); ``--debug`` or
+``MGBT_DEBUG=1`` adds the traceback (:func:`main`).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from typing import List, Optional
 
 import typer
 
-from mgbt.errors import EXIT_USAGE, MgbtError
+from mgbt.errors import EXIT_BUG, EXIT_USAGE, MgbtError
 
 app = typer.Typer(
     name="mgbt",
@@ -43,15 +45,6 @@ ConfigOpt = typer.Option(None, "--config", "-c", help="Config YAML (default: the
 SetOpt = typer.Option(None, "--set", help="Override a config key: --set rigid.collision_threshold=80 (repeatable).")
 
 
-def _fail(message: str) -> None:
-    typer.echo(f"mgbt: error: {message}", err=True)
-    raise typer.Exit(EXIT_USAGE)
-
-
-def _not_built(what: str, issue: str) -> None:
-    _fail(f"{what} is not built yet ({issue})")
-
-
 def _setup_logging(verbose: bool) -> None:
     logging.basicConfig(
         level=logging.DEBUG if verbose else logging.INFO,
@@ -60,8 +53,17 @@ def _setup_logging(verbose: bool) -> None:
     )
 
 
+#: ``--debug`` (or ``MGBT_DEBUG=1``): an error also prints its Python traceback.
+_DEBUG = False
+
+
 @app.callback()
-def _root(verbose: bool = typer.Option(False, "--verbose", "-v", help="Debug logging on stderr.")) -> None:
+def _root(
+    verbose: bool = typer.Option(False, "--verbose", "-v", help="Debug logging on stderr."),
+    debug: bool = typer.Option(False, "--debug", help="On an error, also print the Python traceback (or set MGBT_DEBUG=1)."),
+) -> None:
+    global _DEBUG
+    _DEBUG = _DEBUG or debug
     _setup_logging(verbose)
 
 
@@ -133,6 +135,26 @@ def _expand_frames(items: List[Path]) -> List[Path]:
         else:
             paths.append(item)
     return paths
+
+
+# ---------------------------------------------------------------------------- serve
+@app.command()
+def serve(
+    host: Optional[str] = typer.Option(None, "--host", help="Address to listen on (default: serve.host, 127.0.0.1)."),
+    port: Optional[int] = typer.Option(None, "--port", min=0, max=65535, help="Port (default: serve.port, 8765; 0: any free port)."),
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    tree: Optional[str] = typer.Option(None, "--tree", help="Behaviour tree file (default: from the config)."),
+) -> None:
+    """Serve plans over HTTP: POST /plan (an mgbt.frame/v1 npz body) -> the plan JSON of mgbt plan.
+
+    Loads the config, the tree and the weights once; also GET /health, /config, /tree; stops cleanly on SIGINT / SIGTERM.
+    """
+    from mgbt.serve import run_server
+
+    code = run_server(host=host, port=port, config=config, overrides=list(set_ or []), tree=tree)
+    if code:
+        raise typer.Exit(code)
 
 
 # ---------------------------------------------------------------------------- later issues
@@ -257,10 +279,16 @@ def eval_(
     if data is None:
         raise MgbtError("eval: --data is required (or --speed)")
     kind = detector or "yolo"
-    res = evaluate_dataset(cfg, data, split, kind, weights, max_frames, latency_frames)
-    if card:
+    if card:  # checked before the evaluation: the card goes beside the weights
+        from mgbt.atomic import check_out_file
+        from mgbt.perception.weights import CARD_NAME, shipped_weights_path
+
         if kind != "yolo":
             raise MgbtError("--card: only for --detector yolo")
+        wp = Path(weights or cfg.detector.weights or shipped_weights_path(cfg.detector.input, cfg.detector.angle_mode))
+        check_out_file(wp.parent / CARD_NAME, "--card")
+    res = evaluate_dataset(cfg, data, split, kind, weights, max_frames, latency_frames)
+    if card:
         from mgbt.perception.weights import read_model_card, write_model_card
 
         wp = Path(res["weights"])
@@ -335,6 +363,7 @@ def bench(
         tree=tree,
         noise=not no_noise,
         judge=judge,
+        out=out,
     )
     err = Console(stderr=True)
     columns = (TextColumn("bench"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), TextColumn("{task.description}"))
@@ -443,17 +472,58 @@ def _printable(text: str) -> str:
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
+def _debug() -> bool:
+    return _DEBUG or os.environ.get("MGBT_DEBUG", "").strip() not in ("", "0")
+
+
+def _one_line(exc: BaseException, limit: int = 400) -> str:
+    text = _printable(" ".join(str(exc).split()))
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def main() -> None:
-    """Console entry point: user errors become one line and exit code 2.
+    """Console entry point: every error is one line on stderr.
 
     click (inside typer) already turns usage errors into exit code 2 and handles
-    ``typer.Exit``; what reaches us here is our own :class:`MgbtError`.
+    ``typer.Exit``; what reaches us here is our own :class:`MgbtError` (a problem with
+    the input: exit code 2), an ``OSError`` (the file system refused: a file named, exit
+    code 2), or a bug: ``mgbt: internal error (a bug, please report): <type>: <message>``
+    and exit code 1. With ``--debug`` or ``MGBT_DEBUG=1`` the traceback comes first.
     """
+    import traceback
+
     try:
         app()
     except MgbtError as exc:
+        if _debug():
+            traceback.print_exc()
         typer.echo(f"mgbt: error: {_printable(str(exc))}", err=True)
         sys.exit(EXIT_USAGE)
     except KeyboardInterrupt:
         typer.echo("mgbt: interrupted", err=True)
         sys.exit(130)
+    except BrokenPipeError:  # `mgbt plan dir | head`: the reader left; nothing to report
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except OSError:
+            pass
+        sys.exit(141)  # 128 + SIGPIPE, as a shell reports it
+    except (OSError, MemoryError) as exc:  # a file that cannot be read or written, a full disk
+        if _debug():
+            traceback.print_exc()
+        if isinstance(exc, MemoryError):
+            what = "out of memory"
+        else:
+            what = exc.strerror or _one_line(exc) or type(exc).__name__
+            where = f"{_printable(str(exc.filename))}" if exc.filename is not None else type(exc).__name__
+            what = f"{where}: {what}"
+        typer.echo(f"mgbt: error: {what}", err=True)
+        sys.exit(EXIT_USAGE)
+    except Exception as exc:  # noqa: BLE001 - a bug: one line that says so, the traceback on request
+        debug = _debug()
+        if debug:
+            traceback.print_exc()
+        hint = "" if debug else " — run with --debug for the traceback"
+        typer.echo(f"mgbt: internal error (a bug, please report): {type(exc).__name__}: {_one_line(exc)}{hint}", err=True)
+        sys.exit(EXIT_BUG)

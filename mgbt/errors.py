@@ -28,3 +28,7 @@ class WeightsError(MgbtError):
 
 
 EXIT_USAGE = 2
+"""Exit code of every error the input caused (this family, a usage error, a refused file)."""
+
+EXIT_BUG = 1
+"""Exit code of an internal error: ``mgbt: internal error (a bug, please report): ...``."""

@@ -43,6 +43,7 @@ __all__ = [
     "Frame",
     "Cloud",
     "load_frame",
+    "load_frame_bytes",
     "validate_arrays",
     "save_frame",
     "backproject",
@@ -263,6 +264,18 @@ def _scalar_float(source: str, key: str, arr: np.ndarray) -> float:
     return float(arr.reshape(()))
 
 
+def _median_f64(values: np.ndarray) -> float:
+    """``np.median(values.astype(np.float64))`` of float32 ``values``, without the float64
+    copy: the middle values are the same, averaged in float64 (half the time of a frame's
+    validation went here)."""
+    n = int(values.size)
+    k = n // 2
+    if n % 2:
+        return float(np.partition(values, k)[k])
+    part = np.partition(values, [k - 1, k])
+    return float(np.mean(np.array([part[k - 1], part[k]], dtype=np.float64)))
+
+
 def _validate_depth(source: str, depth: np.ndarray, scale_arr: np.ndarray | None) -> np.ndarray:
     """Depth in metres, float32, NaN for no reading.
 
@@ -289,15 +302,16 @@ def _validate_depth(source: str, depth: np.ndarray, scale_arr: np.ndarray | None
             source, "depth_scale", "missing; uint16 depth needs depth_scale (metres per unit, e.g. 0.001 for RealSense)"
         )
     with np.errstate(all="ignore"):
-        metres = depth.astype(np.float64)
-        if scale is not None:
-            metres = metres * scale
-        out = metres.astype(np.float32)
-        out[~(np.isfinite(out) & (out > 0))] = np.nan
-    valid = out[np.isfinite(out)]
+        if scale is None and depth.dtype.itemsize <= 8:  # float16/32/64 -> float32: as through float64
+            out = depth.astype(np.float32)
+        else:
+            out = (depth.astype(np.float64) * scale).astype(np.float32)
+        ok = np.isfinite(out) & (out > 0)
+        out[~ok] = np.nan
+    valid = out[ok]
     if valid.size == 0:
         raise _fail(source, "depth", "no valid readings (every pixel is 0, NaN, inf or negative)")
-    median = float(np.median(valid.astype(np.float64)))
+    median = _median_f64(valid)
     if median > MAX_MEDIAN_DEPTH_M:
         raise _fail(
             source,
@@ -609,6 +623,21 @@ def load_frame(path: str | os.PathLike[str]) -> Frame:
             arrays, unknown = _read_npz(fh, source)
     except OSError as exc:  # opening or the first read (zip reads report their own errors)
         raise _fail(source, None, f"cannot read ({exc.strerror or type(exc).__name__})") from None
+    return _validate(arrays, source, unknown)
+
+
+def load_frame_bytes(data: bytes | bytearray | memoryview, source: str = "frame.npz") -> Frame:
+    """Read and validate a frame from the bytes of an npz file, as :func:`load_frame` reads
+    a file (``mgbt serve`` gets frames this way): the same checks, the same one-line
+    messages, with ``source`` in place of the path (and as ``Frame.path``).
+
+    Raises:
+        FrameError: one line ``"<source>: <key>: <problem>"`` for any malformed input.
+    """
+    import io
+
+    source = str(source)
+    arrays, unknown = _read_npz(io.BytesIO(data), source)
     return _validate(arrays, source, unknown)
 
 

@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # Set up mgbt on a fresh Debian/Ubuntu machine: system libraries, a virtual
 # environment in .venv, the CPU build of torch, and the package itself.
-#   bash scripts/install.sh          # runtime
+#   bash scripts/install.sh          # runtime (with mgbt serve's starlette + uvicorn)
 #   bash scripts/install.sh --test   # runtime + test dependencies
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-extras=""
-[ "${1:-}" = "--test" ] && extras="[test]"
+extras="[serve]"
+[ "${1:-}" = "--test" ] && extras="[test,serve]"
 
 # open3d links libusb-1.0; py_trees' image export needs graphviz.
 need=""
@@ -35,5 +35,8 @@ pipq() {  # quiet pip; on failure show its log and stop
 # torch first and pinned: an open range would pull a multi-GB CUDA build.
 pipq "torch==2.13.0"
 pipq -e ".${extras}"
-python -c "import mgbt, torch, open3d, py_trees, cv2" 
+# Byte-compile the package once: where PYTHONDONTWRITEBYTECODE is set, every mgbt command
+# would otherwise compile its modules again (0.13 s of each start; README "Fast start").
+python -m compileall -q mgbt >/dev/null
+python -c "import mgbt, torch, open3d, py_trees, cv2, mujoco, starlette, uvicorn"
 echo "mgbt installed in .venv (torch $(python -c 'import torch; print(torch.__version__)'))"

@@ -165,3 +165,43 @@ def test_bench_reads_frames(tmp_path: Path):
     (tmp_path / "sub").mkdir()
     with pytest.raises(MgbtError, match="holds no .npz"):
         run_bench(BenchOptions(scenes=1, data=tmp_path / "sub", ablations=[]))
+
+
+def test_the_judge_ignores_the_planners_tuning():
+    """The referee's grasp search and margins are its own: two planner configs that differ
+    in every ``rigid.*`` / ``towel.*`` number the judge once read give the same verdicts
+    on the same plans (issue 15). Only the gripper's physical limits come from the config.
+
+    The tuned planner opens 3 x w with no clamp, so it cannot grasp and pushes everything;
+    a referee that read ``rigid.*`` searched with the same family, found no grasp either
+    and called each of those pushes a success (measured before the fix: 8 of 8)."""
+    from mgbt.bench import _judge_models, generate_scenes
+    from mgbt.config import load_config, resolve_tree_path
+    from mgbt.executive.runner import Planner
+    from mgbt.sim.judge import GroundTruth, judge_plan
+
+    base = load_config(None, ["detector.kind=labels"])
+    tuned = load_config(None, [
+        "detector.kind=labels",
+        "rigid.opening_factor=3.0",
+        "rigid.rotated_opening_factor=3.0",
+        "rigid.clamp_opening=false",
+        "rigid.sample_offset=0.1",
+        "rigid.depth_fraction=0.2",
+        "rigid.table_clearance_m=0.02",
+        "towel.opening_m=0.05",
+    ])
+    ma, mb = _judge_models(base), _judge_models(tuned)
+    assert ma == mb  # the same gripper, family and margins
+    assert _judge_models(load_config(None, ["gripper.max_opening_m=0.1"]))[0].max_opening_m == 0.1  # physical: followed
+    planners = [Planner(c, resolve_tree_path(c)) for c in (base, tuned)]
+    verdicts = []
+    for scene in generate_scenes(6, 9000, base, ["crowded_rigid", "clear_rigid"]):
+        for planner in planners:
+            plan = planner.run(scene.frame).plan.to_dict()
+            a = judge_plan(plan, GroundTruth.from_scene(scene.frame.scene), *ma)
+            b = judge_plan(plan, GroundTruth.from_scene(scene.frame.scene), *mb)
+            assert a.to_dict() == b.to_dict(), (scene.name, plan["action"])
+            verdicts.append((planner is planners[1], plan["action"], a.failure))
+    tuned_pushes = [v for v in verdicts if v[0] and v[1] == "push"]
+    assert tuned_pushes and all(f == "needless_push" for _, _, f in tuned_pushes), verdicts

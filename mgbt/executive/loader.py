@@ -442,6 +442,35 @@ def _split_subtrees(main: ET.Element, keys: set[str]) -> dict[str, ET.Element]:
 
 # ----------------------------------------------------------------------------- building
 
+#: The py_trees versions the loader works with (pyproject.toml pins the same range): it calls
+#: the experimental XML parser's building blocks, whose signatures changed in 2.6 (and the
+#: ports API with them); 2.5.0 fails the loader's tests, 2.6.0 passes them.
+PY_TREES_MIN, PY_TREES_BELOW = (2, 6), (2, 7)
+
+
+def py_trees_range() -> str:
+    return f"py_trees>={'.'.join(map(str, PY_TREES_MIN))},<{'.'.join(map(str, PY_TREES_BELOW))}"
+
+
+def check_py_trees(version: str | None = None) -> None:
+    """The installed py_trees is one the loader was made for.
+
+    Raises:
+        MgbtError: ``"py_trees 2.5.0 is installed; mgbt's tree loader needs py_trees>=2.6,<2.7 ..."``.
+    """
+    from mgbt.errors import MgbtError
+
+    if version is None:
+        import py_trees
+
+        version = str(getattr(getattr(py_trees, "version", None), "__version__", "unknown"))
+    nums = tuple(int(x) for x in re.findall(r"\d+", version)[:2])
+    if len(nums) < 2 or not (PY_TREES_MIN <= nums < PY_TREES_BELOW):
+        raise MgbtError(
+            f"py_trees {version} is installed; mgbt's tree loader needs {py_trees_range()} "
+            f"(pip install '{py_trees_range()}')"
+        )
+
 
 def _build(path: Path, main_id: str, doc: dict[str, ET.Element], registry: dict[str, type]) -> Any:
     from py_trees.parsers import behaviour_tree_xml as bx
@@ -473,6 +502,7 @@ def load_tree(path: str | Path, registry: dict[str, type] | None = None) -> Load
     if path.suffix.lower() not in (".xml",):
         raise TreeError(f"{path}: not a tree file (expected a BehaviorTree.CPP v4 .xml file)")
     root_elem = _read_document(path)
+    check_py_trees()
     if registry is None:  # imported after the file is read: a missing file fails fast
         from mgbt.executive.behaviours import REGISTRY as registry  # noqa: N811
     checker = _Checker(path, dict(registry))

@@ -30,9 +30,8 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import ndimage
-
 from mgbt.geometry import rbox as rb
+from mgbt.geometry.components import label8
 from mgbt.geometry.box3d import box_from_table_frame
 from mgbt.geometry.pca import canonical_direction2d, pca2d
 from mgbt.grasping.records import LiftedObject
@@ -54,7 +53,6 @@ DENSE_FRACTION = 0.15
 #: Footprint parts whose median heights differ less than this belong to one object.
 SAME_HEIGHT_M = 0.01
 
-_STRUCT8 = np.ones((3, 3), bool)
 #: Occupancy grids and histograms never have more cells (bins) than this; beyond it the
 #: cell grows instead (only absurd inputs get there: flying pixels metres away, a wrong K).
 MAX_CELLS = 1 << 22
@@ -218,7 +216,7 @@ def _main_component(uv: np.ndarray, hgt: np.ndarray, cell: float) -> np.ndarray:
     code = i * ny + j
     occ = np.zeros(nx * ny, bool)
     occ[code] = True
-    labels, n = ndimage.label(occ.reshape(nx, ny), structure=_STRUCT8)
+    labels, n = label8(occ.reshape(nx, ny))  # 8-connected, as ndimage.label with a 3x3 structure
     if n <= 1:
         return np.ones(len(uv), bool)
     lab = labels.ravel()[code]

@@ -47,7 +47,6 @@ from dataclasses import replace
 from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
-from scipy import ndimage
 
 from mgbt.geometry import rbox as rb
 from mgbt.geometry.box3d import box_from_table_frame
@@ -76,6 +75,19 @@ MAX_HEIGHTMAP_CELLS = 1 << 20
 MAX_SPLIT_LEVELS = 500
 
 _STRUCT8 = np.ones((3, 3), bool)
+
+
+class _LazyNdimage:
+    """``scipy.ndimage``, imported on first use: it costs about 0.15 s at start, and only the
+    towel branches need it (a rigid scene is planned without it)."""
+
+    def __getattr__(self, name: str):
+        from scipy import ndimage as _nd
+
+        return getattr(_nd, name)
+
+
+ndimage = _LazyNdimage()
 
 
 # --------------------------------------------------------------------------- 2D rectangles

@@ -98,15 +98,17 @@ def open_dataset(root: str | Path) -> DataSet:
         if p.is_file():
             try:
                 meta = yaml.safe_load(p.read_text(encoding="utf-8")) or {}
-            except yaml.YAMLError:
+            except (yaml.YAMLError, UnicodeDecodeError):
                 raise MgbtError(f"{p}: not valid YAML") from None
+            except OSError as exc:
+                raise MgbtError(f"{p}: cannot read ({exc.strerror or type(exc).__name__})") from None
+            except RecursionError:
+                raise MgbtError(f"{p}: nested too deeply") from None
             if not isinstance(meta, dict):
                 raise MgbtError(f"{p}: expected a mapping")
-            raw = meta.get("names")
-            if isinstance(raw, dict):
-                names = [str(raw[k]) for k in sorted(raw, key=lambda k: int(k))]
-            elif isinstance(raw, list):
-                names = [str(n) for n in raw]
+            checked = _jsonable(meta, path=p)  # first: YAML aliases may expand it a billion-fold
+            names = _names(p, meta.get("names"))
+            meta = checked
             break
     for fmt, folder in (("yolo-obb", "labels"), ("dota", "labelTxt")):
         d = root / folder
@@ -115,18 +117,62 @@ def open_dataset(root: str | Path) -> DataSet:
             if not splits and any(d.glob("*.txt")):
                 splits = [""]
             if splits:
-                return DataSet(root, names, splits, fmt, _jsonable(meta))
+                return DataSet(root, names, splits, fmt, meta)
     raise MgbtError(f"{root}: no labels/ (YOLO-OBB) or labelTxt/ (DOTA) folder with label files")
 
 
-def _jsonable(x):
+def _names(path: Path, raw) -> list[str] | None:
+    """data.yaml's ``names``: a list, or a mapping class index -> name (indices 0..N-1)."""
+    if raw is None:
+        return None
+    if isinstance(raw, dict):
+        keys = {}
+        for k in raw:
+            try:
+                i = int(k)
+                if isinstance(k, float) or isinstance(k, bool) or str(i) != str(k).strip():
+                    raise ValueError
+            except (TypeError, ValueError):
+                raise MgbtError(f"{path}: names: key {_short(k)} is not a class index (0, 1, ...)") from None
+            if i in keys:
+                raise MgbtError(f"{path}: names: class index {i} given twice")
+            keys[i] = k
+        if sorted(keys) != list(range(len(keys))):
+            raise MgbtError(f"{path}: names: class indices must be 0..{len(keys) - 1} without gaps")
+        return [str(raw[keys[i]]) for i in range(len(keys))]
+    if isinstance(raw, list):
+        return [str(n) for n in raw]
+    raise MgbtError(f"{path}: names: expected a list or a mapping class index -> name")
+
+
+def _short(x, limit: int = 40) -> str:
+    t = " ".join(repr(x).split())
+    return t if len(t) <= limit else t[: limit - 3] + "..."
+
+
+#: data.yaml is a few dozen values; YAML aliases can make a small file a huge tree.
+MAX_YAML_NODES = 100_000
+
+
+def _jsonable(x, path: Path | None = None, budget: list[int] | None = None, depth: int = 0):
+    """A JSON-able copy of data.yaml (keys as strings, other scalars as text).
+
+    Raises:
+        MgbtError: more than :data:`MAX_YAML_NODES` values once aliases are expanded, or
+        nested over 100 deep.
+    """
+    if budget is None:
+        budget = [MAX_YAML_NODES]
+    budget[0] -= 1
+    if budget[0] < 0 or depth > 100:
+        raise MgbtError(f"{path}: too large (over {MAX_YAML_NODES} values or 100 levels once YAML aliases are expanded)")
     if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
+        return {str(k): _jsonable(v, path, budget, depth + 1) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
+        return [_jsonable(v, path, budget, depth + 1) for v in x]
     if isinstance(x, (str, int, float, bool)) or x is None:
         return x
-    return str(x)
+    return str(x)[:200]
 
 
 def _find(folder: Path, stem: str) -> Path | None:
@@ -218,7 +264,7 @@ def read_split(ds: DataSet, split: str, class_names: Sequence[str]) -> list[Samp
 def _read_yolo_obb(path: Path, hw: tuple[int, int], cmap, num_classes: int):
     h, w = hw
     boxes, classes = [], []
-    for k, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+    for k, line in enumerate(_label_lines(path), 1):
         parts = line.split()
         if not parts:
             continue
@@ -227,8 +273,10 @@ def _read_yolo_obb(path: Path, hw: tuple[int, int], cmap, num_classes: int):
         try:
             c = int(float(parts[0]))
             xy = np.array([float(v) for v in parts[1:]], np.float64).reshape(4, 2)
-        except ValueError:
+        except (ValueError, OverflowError):
             raise MgbtError(f"{path}:{k}: not numbers") from None
+        if not np.isfinite(xy).all():
+            raise MgbtError(f"{path}:{k}: coordinates must be finite numbers")
         if cmap is not None:
             if c not in cmap:
                 raise MgbtError(f"{path}:{k}: class {c} is not in data.yaml's names")
@@ -237,14 +285,16 @@ def _read_yolo_obb(path: Path, hw: tuple[int, int], cmap, num_classes: int):
             raise MgbtError(f"{path}:{k}: class {c} is not in the config's {num_classes} classes")
         xy[:, 0] *= w
         xy[:, 1] *= h
-        boxes.append(from_corners(xy))
+        if not np.isfinite(xy).all():
+            raise MgbtError(f"{path}:{k}: coordinates out of range")
+        boxes.append(_box(path, k, xy))
         classes.append(c)
     return _pack(boxes, classes)
 
 
 def _read_dota(path: Path, class_names: Sequence[str]):
     boxes, classes = [], []
-    for k, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+    for k, line in enumerate(_label_lines(path), 1):
         parts = line.split()
         if not parts or parts[0].startswith(("imagesource", "gsd")):
             continue
@@ -254,12 +304,31 @@ def _read_dota(path: Path, class_names: Sequence[str]):
             xy = np.array([float(v) for v in parts[:8]], np.float64).reshape(4, 2)
         except ValueError:
             raise MgbtError(f"{path}:{k}: not numbers") from None
+        if not np.isfinite(xy).all():
+            raise MgbtError(f"{path}:{k}: coordinates must be finite numbers")
         name = parts[8]
         if name not in class_names:
             raise MgbtError(f"{path}:{k}: class {name!r} is not in the config's classes")
-        boxes.append(from_corners(xy))
+        boxes.append(_box(path, k, xy))
         classes.append(list(class_names).index(name))
     return _pack(boxes, classes)
+
+
+def _box(path: Path, k: int, xy: np.ndarray) -> np.ndarray:
+    """The rotated box of one label's four corners; a point or a line is no box."""
+    b = from_corners(xy)
+    if not (np.isfinite(b).all() and b[3] > 1e-6):
+        raise MgbtError(f"{path}:{k}: degenerate box (its four corners enclose no area)")
+    return b
+
+
+def _label_lines(path: Path) -> list[str]:
+    try:
+        return path.read_text(encoding="utf-8").splitlines()
+    except UnicodeDecodeError:
+        raise MgbtError(f"{path}: not a text file (UTF-8)") from None
+    except OSError as exc:
+        raise MgbtError(f"{path}: cannot read ({exc.strerror or type(exc).__name__})") from None
 
 
 def _pack(boxes, classes):

@@ -15,7 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
-from mgbt.errors import WeightsError
+from mgbt.errors import FrameError, WeightsError
 from mgbt.geometry.rbox import normalize
 
 from .detections import Detections
@@ -25,11 +25,19 @@ log = logging.getLogger(__name__)
 __all__ = ["YoloDetector", "build_model"]
 
 
-def build_model(meta: dict):
-    """The network described by a weights file's metadata (untrained)."""
+def build_model(meta: dict, device: str | None = None):
+    """The network described by a weights file's metadata (untrained). ``device="meta"``:
+    tensors without storage, for ``load_state_dict(..., assign=True)`` to give them the
+    weights' own (the random init it skips took 20-35 ms of every start)."""
     from .model import ModelSpec, RotatedYolo
 
-    return RotatedYolo(ModelSpec.from_json(meta["spec"]))
+    spec = ModelSpec.from_json(meta["spec"])
+    if device is None:
+        return RotatedYolo(spec)
+    import torch
+
+    with torch.device(device):
+        return RotatedYolo(spec)
 
 
 class YoloDetector:
@@ -87,9 +95,9 @@ class YoloDetector:
         from .weights import load_weights
 
         sd, meta = load_weights(path)
-        model = build_model(meta)
+        model = build_model(meta, device="meta")
         try:
-            model.load_state_dict(sd, strict=True)
+            model.load_state_dict(sd, strict=True, assign=True)  # every tensor is the file's (strict)
         except RuntimeError as exc:
             first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             raise WeightsError(f"{path}: the tensors do not fit the network in its metadata ({first})") from None
@@ -121,6 +129,14 @@ class YoloDetector:
     @classmethod
     def from_config(cls, cfg, **kw) -> "YoloDetector":
         """The detector the config describes; ``torch.set_num_threads(cfg.detector.num_threads)``."""
+        import os
+        import sys
+
+        if "torch" not in sys.modules:
+            # Idle OpenMP threads sleep instead of spinning (read once, when torch loads; a
+            # user's setting wins): on a CPU shared with other work, spinning threads made
+            # the network 1.3 s a frame instead of 20 ms (2 threads, 2 cores, one busy).
+            os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
         import torch
 
         from .weights import shipped_weights_path
@@ -138,7 +154,10 @@ class YoloDetector:
 
         plane = None
         if self.input_mode != "rgb":
-            plane = table_plane_from_depth(frame.depth, frame.K, stride=self.plane_stride)
+            try:
+                plane = table_plane_from_depth(frame.depth, frame.K, stride=self.plane_stride)
+            except ValueError as exc:  # too few readings, or all on one line: the frame's fault
+                raise FrameError(f"{frame.path}: depth: no table plane for the detector's depth channel ({exc})") from None
         return compose_input(frame.rgb, frame.depth, frame.K, self.input_mode, self.depth_range_m, plane=plane)
 
     def detect(self, frame) -> Detections:

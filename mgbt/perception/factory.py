@@ -1,8 +1,9 @@
 """Pick the detector the config names (``detector.kind``).
 
-``labels`` (the default until weights ship) reads a synthetic frame's ground truth;
-``yolo`` is the learned rotated-box detector, imported only when asked for (it pulls in
-torch), so that planning from labels never pays for it.
+``yolo`` (the default) is the learned rotated-box detector with the weights shipped in
+``mgbt/resources/weights/``, imported only when asked for (it pulls in torch), so that
+planning from labels never pays for it; ``labels`` reads a synthetic frame's ground-truth
+boxes (the planner measured apart from perception).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ def make_detector(cfg: "Config") -> Detector:
     """The detector of ``cfg.detector.kind``.
 
     Raises:
-        MgbtError: unknown kind, or the yolo detector is not available.
+        MgbtError: unknown kind, or a package the yolo detector needs (torch) is missing.
     """
     kind = cfg.detector.kind
     if kind == "labels":
@@ -31,10 +32,11 @@ def make_detector(cfg: "Config") -> Detector:
         try:
             from mgbt.perception.detector import YoloDetector
         except ModuleNotFoundError as exc:
-            if exc.name is not None and exc.name.startswith("mgbt"):
-                raise MgbtError("the yolo detector is not built yet; use --detector labels") from None
-            raise MgbtError(f"the yolo detector needs {exc.name}, which is not installed") from None
-        except ImportError:
-            raise MgbtError("the yolo detector is not built yet; use --detector labels") from None
+            if exc.name is None or exc.name.startswith("mgbt"):
+                raise  # our own module missing is a broken install, not the user's input
+            raise MgbtError(
+                f"the yolo detector needs {exc.name}, which is not installed (see README: set-up); "
+                "or plan from ground truth with --detector labels"
+            ) from None
         return YoloDetector.from_config(cfg)
     raise MgbtError(f"detector.kind: unknown detector {kind!r} (known: {', '.join(KINDS)})")

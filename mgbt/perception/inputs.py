@@ -35,17 +35,39 @@ def height_map(depth: np.ndarray, K: np.ndarray, plane: Plane) -> np.ndarray:
 
 
 def table_plane_from_depth(depth: np.ndarray, K: np.ndarray, seed: int = 0, stride: int = 4) -> Plane:
-    """RANSAC table plane from a (subsampled) depth image."""
-    d = depth[::stride, ::stride]
+    """RANSAC table plane from a (subsampled) depth image.
+
+    The readings on every ``stride``-th row and column are used. When that grid misses
+    most of the valid depth (an interlaced or striped image whose readings lie between
+    its rows or columns), every ``stride**2``-th valid reading in raster order is used
+    instead, so that a frame with enough depth for a planning scene has enough for this.
+
+    Raises:
+        ValueError: fewer than 3 valid readings, or all of them on one line.
+    """
     H, W = depth.shape
-    rows, cols = np.mgrid[0:H:stride, 0:W:stride]
-    ok = np.isfinite(d) & (d > 0)
-    if ok.sum() < 3:
+    d = depth[::stride, ::stride]
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(d) & (d > 0)
+        valid = np.isfinite(depth) & (depth > 0)
+    n_grid, n_all = int(ok.sum()), int(valid.sum())
+    if n_all < 3:
         raise ValueError("no valid depth to fit the table plane")
-    z = d[ok].astype(np.float64)
-    x = (cols[ok] - K[0, 2]) / K[0, 0] * z
-    y = (rows[ok] - K[1, 2]) / K[1, 1] * z
-    return fit_plane(np.stack([x, y, z], axis=1), seed=seed)
+    if n_grid >= max(3, n_all // (4 * stride * stride)):
+        rows, cols = np.mgrid[0:H:stride, 0:W:stride]
+        rows, cols, z = rows[ok], cols[ok], d[ok].astype(np.float64)
+    else:  # the grid falls between the readings: subsample the readings themselves
+        rows, cols = np.nonzero(valid)
+        step = max(1, min(stride * stride, n_all // 3))
+        rows, cols = rows[::step], cols[::step]
+        z = depth[rows, cols].astype(np.float64)
+    x = (cols - K[0, 2]) / K[0, 0] * z
+    y = (rows - K[1, 2]) / K[1, 1] * z
+    pts = np.stack([x, y, z], axis=1)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    if len(pts) < 3:
+        raise ValueError("no valid depth to fit the table plane")
+    return fit_plane(pts, seed=seed)
 
 
 def encode_height(height: np.ndarray, depth_range_m: float) -> np.ndarray:

@@ -235,11 +235,12 @@ def fuse_conv_bn(model: nn.Module) -> nn.Module:
             conv, bn = m.conv, m.bn
             std = torch.sqrt(bn.running_var + bn.eps)
             scale = bn.weight / std
-            fused = nn.Conv2d(
-                conv.in_channels, conv.out_channels, conv.kernel_size, conv.stride, conv.padding, bias=True
+            fused = nn.Conv2d(  # on "meta": no random init; both tensors are given below
+                conv.in_channels, conv.out_channels, conv.kernel_size, conv.stride, conv.padding, bias=True,
+                device="meta",
             )
-            fused.weight.copy_(conv.weight * scale.view(-1, 1, 1, 1))
-            fused.bias.copy_(bn.bias - bn.running_mean * scale)
+            fused.weight = nn.Parameter(conv.weight * scale.view(-1, 1, 1, 1))
+            fused.bias = nn.Parameter(bn.bias - bn.running_mean * scale)
             m.conv = fused
             m.bn = nn.Identity()
     return model

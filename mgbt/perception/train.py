@@ -269,9 +269,13 @@ def run_training(opts: TrainOptions) -> TrainResult:
     from .model import ModelSpec, RotatedYolo, count_parameters
     from .weights import atomic_torch_save, save_weights, write_model_card
 
+    from mgbt.atomic import check_out_dir, check_out_file
+
     wall0 = time.time()
+    if opts.export is not None:  # before any work (and before --out is made)
+        check_out_file(opts.export, "--export")
+    out = check_out_dir(opts.out)  # a run folder that cannot be written fails now, not after the run
     dist_ = _Dist()
-    out = Path(opts.out)
     ckpt_path = out / "last.pt"
     try:
         # ---------------------------------------------------------------- config / resume
@@ -285,8 +289,13 @@ def run_training(opts: TrainOptions) -> TrainResult:
                 raise MgbtError(f"{ckpt_path}: cannot read the checkpoint ({type(exc).__name__})") from None
             if not isinstance(ckpt, dict) or ckpt.get("format") != CKPT_FORMAT:
                 raise MgbtError(f"{ckpt_path}: not an mgbt training checkpoint")
-            meta = json.loads(ckpt["meta"])
-            cfg = _config_from_json(meta["config"])
+            try:
+                meta = json.loads(ckpt["meta"])
+                cfg = _config_from_json(meta["config"])
+            except MgbtError:
+                raise
+            except (KeyError, TypeError, ValueError) as exc:
+                raise MgbtError(f"{ckpt_path}: damaged checkpoint metadata ({type(exc).__name__}: {exc!s:.120})") from None
             if opts.overrides:
                 log.warning("--resume: the run's own config is used; --set is ignored")
         else:
@@ -326,6 +335,13 @@ def run_training(opts: TrainOptions) -> TrainResult:
             if block.get("input", "gbd") != "gbd":
                 raise MgbtError(f"{ds.root}/data.yaml: images/ hold {block.get('input')!r}, not gbd")
             dr = block.get("depth_range_m")
+            if dr is not None:
+                try:
+                    dr = float(dr)
+                except (TypeError, ValueError):
+                    raise MgbtError(f"{ds.root}/data.yaml: mgbt: depth_range_m: expected a number, got {dr!r:.40}") from None
+                if not (math.isfinite(dr) and dr > 0):
+                    raise MgbtError(f"{ds.root}/data.yaml: mgbt: depth_range_m: expected a positive number of metres")
             if dr is not None and abs(float(dr) - dc.depth_range_m) > 1e-9:
                 raise MgbtError(
                     f"{ds.root}/data.yaml: the images encode heights up to {dr} m but detector.depth_range_m is "

@@ -121,11 +121,101 @@ def load_weights(path: str | Path) -> tuple[dict, dict]:
         meta = json.loads(meta_text)
     except (TypeError, ValueError):
         raise WeightsError(f"{p}: meta: missing or not JSON") from None
+    check_meta(p, meta)
+    sd = {k: (v.float() if v.is_floating_point() else v) for k, v in sd.items()}
+    return sd, meta
+
+
+INPUT_CHANNELS = {"gbd": 3, "rgb": 3, "rgbd": 4}
+
+
+def _is_int(x: Any) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _is_num(x: Any) -> bool:
+    import math
+
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def check_meta(path: str | Path, meta: Any) -> None:
+    """Everything the detector reads from a weights file's metadata, checked up front: the
+    network spec, the anchors, the classes, the input mode and size, and that they agree
+    (what :class:`~mgbt.perception.model.ModelSpec` and
+    :class:`~mgbt.perception.anchors.AnchorSet` would otherwise trip over).
+
+    Raises:
+        WeightsError: ``"<path>: meta: <key>: <problem>"``.
+    """
+    p = Path(path)
+
+    def bad(where: str, problem: str) -> WeightsError:
+        return WeightsError(f"{p}: meta: {where}: {problem}")
+
+    if not isinstance(meta, dict):
+        raise WeightsError(f"{p}: meta: not a JSON object")
     for key in ("spec", "anchors", "classes", "input", "image_size"):
         if key not in meta:
             raise WeightsError(f"{p}: meta: no {key!r}")
-    sd = {k: (v.float() if v.is_floating_point() else v) for k, v in sd.items()}
-    return sd, meta
+    spec = meta["spec"]
+    if not isinstance(spec, dict):
+        raise bad("spec", "not a JSON object")
+    for key in ("in_channels", "num_classes", "anchors_per_scale", "angle_output", "strides",
+                "width_multiple", "depth_multiple"):
+        if key not in spec:
+            raise bad("spec", f"no {key!r}")
+    strides = spec["strides"]
+    if (not isinstance(strides, list) or not 1 <= len(strides) <= 3 or not all(_is_int(s) for s in strides)
+            or any(s not in (8, 16, 32) for s in strides) or strides != sorted(set(strides))):
+        raise bad("spec: strides", "expected 1 to 3 of 8, 16, 32, increasing")
+    aps = spec["anchors_per_scale"]
+    if (not isinstance(aps, list) or len(aps) != len(strides)
+            or not all(_is_int(a) and 1 <= a <= 1024 for a in aps)):
+        raise bad("spec: anchors_per_scale", "expected one anchor count (1 to 1024) per stride")
+    if not (_is_int(spec["num_classes"]) and 1 <= spec["num_classes"] <= 10000):
+        raise bad("spec: num_classes", "expected an integer from 1 to 10000")
+    if not isinstance(spec["angle_output"], bool):
+        raise bad("spec: angle_output", "expected true or false")
+    for key in ("width_multiple", "depth_multiple"):
+        if not (_is_num(spec[key]) and 0 < spec[key] <= 2.0):
+            raise bad(f"spec: {key}", "expected a number in (0, 2]")
+    inp = meta["input"]
+    if inp not in INPUT_CHANNELS:
+        raise bad("input", f"expected one of {', '.join(INPUT_CHANNELS)}")
+    if spec["in_channels"] != INPUT_CHANNELS[inp]:
+        raise bad("spec: in_channels", f"{spec['in_channels']!r} does not fit input {inp!r} ({INPUT_CHANNELS[inp]} channels)")
+    classes = meta["classes"]
+    if not isinstance(classes, list) or not all(isinstance(c, str) for c in classes):
+        raise bad("classes", "expected a list of class names")
+    if len(classes) != spec["num_classes"]:
+        raise bad("classes", f"{len(classes)} names for a network of {spec['num_classes']} classes")
+    if not (_is_int(meta["image_size"]) and 32 <= meta["image_size"] <= 2048):
+        raise bad("image_size", "expected an integer from 32 to 2048")
+    if "depth_range_m" in meta and not (_is_num(meta["depth_range_m"]) and meta["depth_range_m"] > 0):
+        raise bad("depth_range_m", "expected a positive number of metres")
+    anchors = meta["anchors"]
+    if not isinstance(anchors, dict):
+        raise bad("anchors", "not a JSON object")
+    if anchors.get("strides") != strides:
+        raise bad("anchors: strides", f"{anchors.get('strides')!r} differ from the network's {strides}")
+    lists = anchors.get("anchors")
+    if not isinstance(lists, list) or len(lists) != len(strides):
+        raise bad("anchors: anchors", "expected one list of anchors per stride")
+    for k, (scale, n) in enumerate(zip(lists, aps)):
+        if not isinstance(scale, list) or len(scale) != n:
+            raise bad(f"anchors: anchors[{k}]", f"expected {n} anchors (spec: anchors_per_scale)")
+        for a in scale:
+            if (not isinstance(a, list) or len(a) != 3 or not all(_is_num(v) for v in a)
+                    or not (a[0] > 0 and a[1] > 0)):
+                raise bad(f"anchors: anchors[{k}]", "each anchor is [length > 0, width > 0, angle] in pixels and degrees")
+    mode = anchors.get("mode", "regress")
+    if mode not in ("regress", "paper"):
+        raise bad("anchors: mode", "expected regress or paper")
+    if spec["angle_output"] != (mode == "regress"):
+        raise bad("spec: angle_output", f"{spec['angle_output']} does not fit angle mode {mode!r}")
+    if "residual_deg" in anchors and not (_is_num(anchors["residual_deg"]) and 0 < anchors["residual_deg"] <= 90):
+        raise bad("anchors: residual_deg", "expected a number in (0, 90]")
 
 
 def write_model_card(weights_path: str | Path, card: dict) -> Path:

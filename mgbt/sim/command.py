@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from mgbt.atomic import check_out_dir, check_out_file
 from mgbt.errors import MgbtError
 from mgbt.sim.scene import KINDS, SceneParams
 
@@ -83,11 +84,14 @@ def run_synth(
         if needed not in names:
             raise MgbtError(f"config: classes: mgbt synth needs a class named {needed!r}")
     depth_range = float(cfg.detector.depth_range_m)
+    # where things go, checked before any frame is drawn
+    if preview is not None:
+        check_out_file(preview, "--preview")
 
     if fixtures:
         from mgbt.sim.fixtures import FIXTURES, make_fixture, write_fixtures
 
-        target = out if out is not None else default_fixture_dir()
+        target = check_out_dir(out if out is not None else default_fixture_dir())
         t0 = time.perf_counter()
         paths = write_fixtures(target, class_names=names, covered_visible_fraction=cfg.sim.covered_visible_fraction)
         total = sum(p.stat().st_size for p in paths.values())
@@ -130,6 +134,7 @@ def run_synth(
     )
 
     if not preview_only:
+        check_out_dir(target)
         _write_dataset(console, opts, n, workers if workers is not None else default_workers())
 
     if preview is not None:

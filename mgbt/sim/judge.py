@@ -92,14 +92,20 @@ towel itself was there to grasp.)
 A plan with an unknown action or a malformed grasp / push is ``bad_plan``.
 
 The search (:func:`feasible_rigid_grasps`) is the paper's grasp family on the true shapes:
-every uncovered object, closing across it (opening ``rigid.opening_factor`` × width, the
-grasp point at the centre and shifted by ``offsets`` × length along the main axis) or
-along it (opening ``rigid.rotated_opening_factor`` × length, shifted by ``offsets`` ×
-width across), approaching along the table normal, the fingertips ``depth_fraction`` of
-the height below the top (at most the finger depth, at least ``table_clearance_m`` above
-the table). An opening of the family beyond the gripper's limit is clamped to the limit
-(``GraspFamily.clamp_opening``): the search asks whether the object *can* be grasped, and a
-60 mm can fits an 85 mm gripper even though 1.5 × 60 mm does not.
+every uncovered object, closing across it (opening 1.5 × width, the grasp point at the
+centre and shifted by ``offsets`` (0, ±0.3) × length along the main axis) or along it
+(opening 1.2 × length, shifted by ``offsets`` × width across), approaching along the table
+normal, the fingertips half the height below the top (at most the finger depth, at least
+5 mm above the table). An opening of the family beyond the gripper's limit is clamped to
+the limit (``GraspFamily.clamp_opening``, always on): the search asks whether the object
+*can* be grasped, and a 60 mm can fits an 85 mm gripper even though 1.5 × 60 mm does not.
+
+The judge's parameters are its own and fixed (:class:`GraspFamily`, :class:`JudgeMargins`):
+none of them is read from the planner's configuration, so that changing the planner's
+tuning (``--set rigid.opening_factor=2``, ``rigid.clamp_opening=false``) changes the plans
+and never the referee. Only the gripper's physical size and opening limit
+(:class:`GripperModel`, from ``gripper.*``) come from the config: the hand the plans are
+for is the hand they are judged with.
 """
 
 from __future__ import annotations
@@ -124,6 +130,7 @@ __all__ = [
     "Solid",
     "TowelShape",
     "GroundTruth",
+    "SceneFormatError",
     "Outcome",
     "grasp_volumes",
     "judge_plan",
@@ -186,7 +193,12 @@ class GripperModel:
 
 @dataclass(frozen=True)
 class GraspFamily:
-    """The grasps the judge's own search tries (the paper's family, on true shapes)."""
+    """The grasps the judge's own search tries: the paper's family on true shapes, with the
+    paper's numbers fixed here (1.5 w, rotated 1.2 h, samples at 0 and +-0.3 h, half the
+    height deep, an 85 mm opening clamped to the limit). The referee never reads the
+    planner's tuning (``rigid.*``, ``towel.*``): ``--set rigid.opening_factor=...`` moves the
+    planner, not the bar it is judged against. Only the gripper's physical limits
+    (:class:`GripperModel`, from the config's ``gripper``) come from the config."""
 
     opening_factor: float = 1.5
     rotated_opening_factor: float = 1.2
@@ -195,19 +207,6 @@ class GraspFamily:
     table_clearance_m: float = 0.005
     towel_opening_m: float = 0.030
     clamp_opening: bool = True  # an opening over the limit becomes the limit (the gripper opens fully)
-
-    @classmethod
-    def from_config(cls, cfg: Any) -> "GraspFamily":
-        r = cfg.rigid
-        s = float(r.sample_offset)
-        return cls(
-            opening_factor=float(r.opening_factor),
-            rotated_opening_factor=float(r.rotated_opening_factor),
-            offsets=(0.0, -s, s),
-            depth_fraction=float(r.depth_fraction),
-            table_clearance_m=float(r.table_clearance_m),
-            towel_opening_m=float(cfg.towel.opening_m),
-        )
 
 
 # ----------------------------------------------------------------------------- 2D geometry
@@ -432,6 +431,57 @@ class TowelShape:
 # ----------------------------------------------------------------------------- the scene
 
 
+class SceneFormatError(ValueError):
+    """A scene JSON the judge cannot read; the message names the key and the object
+    (``objects[2]: center: missing``)."""
+
+
+def _req(d: Mapping[str, Any], key: str, where: str) -> Any:
+    if key not in d or d[key] is None:
+        raise SceneFormatError(f"{where}{key}: missing")
+    return d[key]
+
+
+def _opt(d: Mapping[str, Any], key: str, where: str, default: Any) -> Any:
+    v = d.get(key)
+    return default if v is None else v
+
+
+def _list(d: Mapping[str, Any], key: str, where: str = "") -> list:
+    v = d.get(key)
+    if v is None:
+        return []
+    if not isinstance(v, (list, tuple)):
+        raise SceneFormatError(f"{where}{key}: not a list")
+    return list(v)
+
+
+def _numbers(value: Any, shape: tuple[int, ...], where: str) -> np.ndarray:
+    """``value`` as finite float64 numbers of ``shape`` (``(-1,)``: any length)."""
+    if isinstance(value, (str, bytes, Mapping)) or isinstance(value, bool):
+        raise SceneFormatError(f"{where}: expected numbers")
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise SceneFormatError(f"{where}: expected numbers") from None
+    n = math.prod(shape)
+    if shape == (-1,):
+        a = a.reshape(-1)
+    elif a.size != n:
+        raise SceneFormatError(f"{where}: expected {n} number{'s' if n != 1 else ''}, got {a.size}")
+    else:
+        a = a.reshape(shape)
+    if not np.isfinite(a).all():
+        raise SceneFormatError(f"{where}: not finite")
+    return a
+
+
+def _int(value: Any, where: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value != int(value):
+        raise SceneFormatError(f"{where}: expected an integer, got {' '.join(repr(value).split())[:40]}")
+    return int(value)
+
+
 def _unit(v: Any) -> np.ndarray:
     v = np.asarray(v, dtype=np.float64).reshape(3)
     n = float(np.linalg.norm(v))
@@ -475,47 +525,72 @@ class GroundTruth:
         the camera), else a frame built on that plane; without ``table``, the base frame. A scene in the base frame (``frame="base"``) is used as it is, and
         the plan is moved there with ``T_base_camera``.
         """
+        if not isinstance(scene, Mapping):
+            raise SceneFormatError("not a JSON object")
         frame = frame or str(scene.get("frame", "camera"))
-        cam = scene.get("camera") or {}
-        T = np.asarray(cam.get("T_base_camera", np.eye(4)), dtype=np.float64).reshape(4, 4)
+        cam = _opt(scene, "camera", "", {})
+        if not isinstance(cam, Mapping):
+            raise SceneFormatError("camera: not a JSON object")
+        T = _numbers(cam.get("T_base_camera", np.eye(4)), (4, 4), "camera: T_base_camera")
         if frame == "base":
             R_tc, t_tc = T[:3, :3], T[:3, 3]  # camera -> base (= table)
             R_to, t_to = np.eye(3), np.zeros(3)  # scene (base) -> table
         else:
             table = scene.get("table")
             R_tc, t_tc = T[:3, :3], T[:3, 3]
+            if table is not None and not isinstance(table, Mapping):
+                raise SceneFormatError("table: not a JSON object")
             if table is not None and "normal" in table:
-                R_p, t_p = _table_frame_from_plane(table["normal"], float(table.get("offset", 0.0)), T)
+                normal = _numbers(table["normal"], (3,), "table: normal")
+                offset = float(_numbers(table.get("offset", 0.0), (), "table: offset"))
+                try:
+                    R_p, t_p = _table_frame_from_plane(normal, offset, T)
+                except ValueError as exc:
+                    raise SceneFormatError(f"table: normal: {exc}") from None
                 # keep the base frame when it is a table frame (z up, z = 0 on the table)
                 if not (float(R_p[2] @ R_tc[2]) > 1 - 1e-6 and abs(float(t_p[2] - t_tc[2])) < 1e-4):
                     R_tc, t_tc = R_p, t_p
             R_to, t_to = R_tc, t_tc
         towels = []
         covered_by: dict[int, int] = {}
-        for j, tw in enumerate(scene.get("towels") or []):
-            tid = int(tw.get("id", 1000 + j))
-            rot = np.asarray(tw.get("rotation", np.eye(3)), dtype=np.float64).reshape(3, 3)
-            c = R_to @ np.asarray(tw["center"], dtype=np.float64).reshape(3) + t_to
+        for j, tw in enumerate(_list(scene, "towels")):
+            w = f"towels[{j}]: "
+            if not isinstance(tw, Mapping):
+                raise SceneFormatError(f"towels[{j}]: not a JSON object")
+            tid = _int(tw.get("id", 1000 + j), w + "id")
+            rot = _numbers(tw.get("rotation", np.eye(3)), (3, 3), w + "rotation")
+            c = R_to @ _numbers(_req(tw, "center", w), (3,), w + "center") + t_to
             u = (R_to @ rot[:, 0])[:2]
-            size = [float(s) for s in tw["size"]][:2]
-            covers = tuple(int(k) for k in (tw.get("covers") or []))
+            size = _numbers(_req(tw, "size", w), (-1,), w + "size")
+            if len(size) < 2 or not (size[:2] > 0).all():
+                raise SceneFormatError(f"{w}size: expected two positive sides (metres)")
+            covers = tuple(_int(k, w + "covers") for k in (_list(tw, "covers", w)))
             for k in covers:
                 covered_by.setdefault(k, tid)
-            towels.append(TowelShape(tid, _rect(c, u, 0.5 * size[0], 0.5 * size[1]), covers))
+            towels.append(TowelShape(tid, _rect(c, u, 0.5 * float(size[0]), 0.5 * float(size[1])), covers))
         objects = []
-        for k, ob in enumerate(scene.get("objects") or []):
-            oid = int(ob.get("id", k))
-            rot = np.asarray(ob.get("rotation", np.eye(3)), dtype=np.float64).reshape(3, 3)
-            center = R_to @ np.asarray(ob["center"], dtype=np.float64).reshape(3) + t_to
+        for k, ob in enumerate(_list(scene, "objects")):
+            w = f"objects[{k}]: "
+            if not isinstance(ob, Mapping):
+                raise SceneFormatError(f"objects[{k}]: not a JSON object")
+            oid = _int(ob.get("id", k), w + "id")
+            rot = _numbers(ob.get("rotation", np.eye(3)), (3, 3), w + "rotation")
+            center = R_to @ _numbers(_req(ob, "center", w), (3,), w + "center") + t_to
+            size = _numbers(_req(ob, "size", w), (3,), w + "size")
+            if not (size > 0).all():
+                raise SceneFormatError(f"{w}size: each extent must be positive (metres)")
+            shape = str(ob.get("shape", "box"))
+            if shape not in ("box", "cylinder"):
+                raise SceneFormatError(f"{w}shape: {shape[:40]!r} is not box or cylinder")
             hidden = bool(ob.get("covered", False)) or ob.get("under_towel") is not None or oid in covered_by
             objects.append(
                 Solid(
                     id=oid,
                     cls=str(ob.get("class", "")),
-                    shape=str(ob.get("shape", "box")),
+                    shape=shape,
                     center=center,
                     axes=R_to @ rot,
-                    size=np.asarray(ob["size"], dtype=np.float64).reshape(3),
+                    size=size,
                     hidden=hidden,
                     in_view=bool(ob.get("in_view", True)),
                 )
@@ -855,7 +930,8 @@ def judge_plan(
 ) -> Outcome:
     """Judge one plan (DESIGN §5 dict, camera frame) on a scene (dict or :class:`GroundTruth`).
 
-    Config-derived models: ``GripperModel.from_config(cfg)``, ``GraspFamily.from_config(cfg)``.
+    The gripper comes from the config (``GripperModel.from_config(cfg)``); the family and
+    margins are the judge's own defaults, never the planner's tuning.
     """
     gt = scene if isinstance(scene, GroundTruth) else GroundTruth.from_scene(scene)
     action = str(plan.get("action"))

@@ -23,9 +23,8 @@ INTENDED = {
 }
 
 FOUND = sorted(FIXTURES.glob("*.npz"))
-PARAMS = [pytest.param(p, id=p.name) for p in FOUND] or [
-    pytest.param(None, marks=pytest.mark.skip(reason="fixtures/*.npz are not there yet (the synthetic-scenes issue makes them)"))
-]
+#: the fixtures are committed; none found is a broken checkout, which the test below reports
+PARAMS = [pytest.param(p, id=p.name) for p in FOUND]
 
 
 def _intended(path: Path, frame) -> tuple[str, str]:
@@ -65,7 +64,6 @@ def test_fixture_reaches_its_branch_and_agrees_with_the_reference(path: Path, pl
 
 
 def test_every_intended_branch_has_a_fixture() -> None:
-    if not FOUND:
-        pytest.skip("fixtures/*.npz are not there yet (the synthetic-scenes issue makes them)")
+    assert FOUND, f"{FIXTURES}: no fixtures/*.npz (committed; regenerate with 'mgbt synth --fixtures')"
     missing = [p for p in INTENDED if not any(f.name.startswith(p) for f in FOUND)]
     assert not missing, f"no fixture for {missing}"

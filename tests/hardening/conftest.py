@@ -1,4 +1,5 @@
-"""Shared set-up of the hardening tests (issue 8): helpers importable by name, one planner."""
+"""Shared set-up of the hardening tests (issues 8, 15): helpers importable by name, one
+planner per detector (ground-truth labels, and the default learned detector)."""
 
 from __future__ import annotations
 
@@ -26,3 +27,14 @@ def hplanner(hcfg):
     from mgbt.executive.runner import Planner
 
     return Planner(hcfg, resolve_tree_path(hcfg))
+
+
+@pytest.fixture(scope="session")
+def hplanner_yolo():
+    """The planner with the default detector (the shipped yolo weights)."""
+    from mgbt.config import load_config, resolve_tree_path
+    from mgbt.executive.runner import Planner
+
+    cfg = load_config(None, [])
+    assert cfg.detector.kind == "yolo"
+    return Planner(cfg, resolve_tree_path(cfg))

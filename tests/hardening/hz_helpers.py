@@ -70,3 +70,45 @@ def assert_one_line(code: int, out: str, err: str, *needles: str) -> str:
         assert n in lines[0], (n, lines[0])
     assert out == "", out
     return lines[0]
+
+
+def call_cli(*args: str, env: dict | None = None) -> tuple[int, str, str]:
+    """``mgbt ARGS`` in this process (``mgbt.cli.main``) without pytest fixtures (usable
+    inside hypothesis tests): exit code, stdout, stderr. ``env``: variables set meanwhile."""
+    import contextlib
+    import io
+    import os
+
+    from mgbt import cli
+
+    out, err = io.StringIO(), io.StringIO()
+    old_argv, old_env = sys.argv, {k: os.environ.get(k) for k in (env or {})}
+    sys.argv = ["mgbt", *map(str, args)]
+    os.environ.update(env or {})
+    code: Any = 0
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                cli.main()
+            except SystemExit as exc:
+                code = exc.code
+    finally:
+        sys.argv = old_argv
+        cli._DEBUG = False  # --debug is process-wide; a later call starts without it
+        for k, v in old_env.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    return (0 if code is None else int(code)), out.getvalue(), err.getvalue()
+
+
+def assert_no_traceback(code: int, out: str, err: str, what: str = "") -> None:
+    """Exit 0, or exit 2 with one ``mgbt: error:`` line on stderr: never a traceback, never
+    an internal error."""
+    assert "Traceback" not in err and "internal error" not in err, f"{what}: {err[-3000:]}"
+    if code == 0:
+        return
+    lines = [ln for ln in err.splitlines() if ln.strip() and ln.startswith("mgbt: ")]
+    assert code == 2, (what, code, err[-2000:])
+    assert len(lines) == 1 and lines[0].startswith("mgbt: error: "), (what, err[-2000:])

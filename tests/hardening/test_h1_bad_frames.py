@@ -7,10 +7,13 @@ that it lacked) is loaded by ``tests/test_frame.py`` and run through ``mgbt plan
 * no output file of any kind (``--out``, ``--viz``, ``--trace-out``) for a bad frame;
 * every odd-but-legal frame of the corpus (``GOOD_VARIANTS``) plans or says why not;
 * hypothesis: random files through ``load_frame``, and random scene-like frames (random
-  ground-truth boxes too) through the whole planner (``--detector labels``): every example
-  is a :class:`~mgbt.errors.MgbtError` or a plan valid against ``plan.schema.json``.
+  ground-truth boxes too) through the whole planner, with ``--detector labels`` and with the
+  default detector (the shipped yolo weights: its own table-plane fit, GBD composition and
+  letterboxing meet the same frames): every example is a :class:`~mgbt.errors.MgbtError`
+  or a plan valid against ``plan.schema.json``.
 
-Examples per hypothesis test: ``MGBT_FUZZ_EXAMPLES`` (default 60; CI may set 500).
+Examples per hypothesis test: ``MGBT_FUZZ_EXAMPLES`` (default 60; CI sets 500); the default
+detector's fuzz ``MGBT_FUZZ_EXAMPLES_YOLO`` (default a fifth of that, at least 12; CI 500).
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ from mgbt.frame import load_frame
 FUZZ_EXAMPLES = int(os.environ.get("MGBT_FUZZ_EXAMPLES", "60"))
 #: generous: ~0.15 s an example on a busy 2-core machine, plus start-up
 FUZZ_TIMEOUT_S = 120 + 2 * FUZZ_EXAMPLES
+FUZZ_EXAMPLES_YOLO = int(os.environ.get("MGBT_FUZZ_EXAMPLES_YOLO", str(max(12, FUZZ_EXAMPLES // 5))))
 FUZZ_SETTINGS = settings(
     max_examples=FUZZ_EXAMPLES,
     derandomize=True,
@@ -189,6 +193,16 @@ def scene_frames(draw) -> dict:
     if frac:
         mask = (np.sin(rows * 91.7 + cols * 37.3) * 0.5 + 0.5) < frac
         depth[mask] = draw(st.sampled_from([np.nan, 0.0, -0.5, np.inf]))
+    stripes = draw(st.sampled_from([None, None, None, "rows", "cols", "both"]))
+    if stripes:  # an interlaced sensor: readings on one row (column) in `period`, off the 0, 4, 8 ... grid
+        period = draw(st.integers(2, 9))
+        phase = draw(st.integers(1, period - 1))
+        keep = np.ones((h, w), bool)
+        if stripes in ("rows", "both"):
+            keep &= (rows % period) == phase
+        if stripes in ("cols", "both"):
+            keep &= (cols % period) == phase
+        depth[~keep] = draw(st.sampled_from([np.nan, 0.0]))
     for _ in range(draw(st.integers(0, 4))):
         depth[draw(st.integers(0, h - 1)), draw(st.integers(0, w - 1))] = draw(_WILD)
     arrays: dict = {}
@@ -225,6 +239,20 @@ def scene_frames(draw) -> dict:
 @FUZZ_SETTINGS
 @given(arrays=scene_frames())
 def test_fuzzed_frames_through_the_planner_give_an_error_or_a_valid_plan(arrays, scratch, hplanner) -> None:
+    _plan_or_one_error(arrays, scratch, hplanner)
+
+
+@pytest.mark.timeout(120 + 3 * FUZZ_EXAMPLES_YOLO)
+@settings(FUZZ_SETTINGS, max_examples=FUZZ_EXAMPLES_YOLO)
+@given(arrays=scene_frames())
+def test_fuzzed_frames_through_the_default_detector_give_an_error_or_a_valid_plan(arrays, scratch, hplanner_yolo) -> None:
+    """The same frames through the planner with the default (yolo) detector: a striped or
+    interlaced depth image, a frame of 8 x 8 pixels, depth in uint16 ... meet the detector's
+    own table-plane fit and letterboxing, which ``--detector labels`` never runs."""
+    _plan_or_one_error(arrays, scratch, hplanner_yolo)
+
+
+def _plan_or_one_error(arrays: dict, scratch: Path, hplanner) -> None:
     path = scratch / "scene.npz"
     np.savez(path, **arrays)
     t0 = time.perf_counter()

@@ -1,6 +1,7 @@
-"""The detector weights shipped in the package: each loads, matches its model card, and
-plans every fixture into the branch the fixture was made for (the learned detector in
-the loop, not ground-truth boxes)."""
+"""The detector weights shipped in the package: each loads, matches its model card, is
+re-measured here on held-out frames (the card's figures are not taken on trust), and plans
+every fixture into the branch the fixture was made for (the learned detector in the loop,
+not ground-truth boxes)."""
 
 from __future__ import annotations
 
@@ -63,3 +64,46 @@ def test_every_fixture_reaches_its_branch_with_these_weights(name: str) -> None:
         if (plan.branch, plan.action) != (want["expect_branch"], want["expect_action"]):
             wrong.append(f"{path.name}: {plan.branch}/{plan.action}, want {want['expect_branch']} ({plan.reason})")
     assert not wrong, "\n".join(wrong)
+
+
+# ----------------------------------------------------------------------------- re-measured
+
+#: held-out frames drawn in memory as ``mgbt synth`` draws them, from a seed no data set used
+#: (training 1, test 777, bench 9000, episodes 9100)
+REMEASURE_SEED, REMEASURE_FRAMES = 4321, 40
+#: mAP50 (ArIOU) bar per model, set below what was measured here on those 40 frames
+#: (regress 0.861, paper 0.868, rgb 0.866; 135 boxes, only 3 covered cylinders, so one
+#: box is ~0.07 of mAP: hence the margin); and each rigid class's AP50 (measured >= 0.885)
+REMEASURE_MAP = {"yolo_gbd_regress.pt": 0.78, "yolo_gbd_paper.pt": 0.75, "yolo_rgb_regress.pt": 0.75}
+REMEASURE_RIGID_AP = 0.80
+
+
+@pytest.fixture(scope="module")
+def held_out_frames():
+    from mgbt.bench import generate_scenes
+    from mgbt.config import load_config
+
+    return [s.frame for s in generate_scenes(REMEASURE_FRAMES, REMEASURE_SEED, load_config())]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", PRESENT)
+def test_each_shipped_model_is_remeasured_on_held_out_frames(name: str, held_out_frames) -> None:
+    """mAP50 by ArIOU of the model as planning runs it (``detect(frame)``: its own table
+    plane, GBD composition, letterboxing), scored against the frames' ground truth with
+    :func:`~mgbt.perception.evaluate.evaluate_detections`; detections kept from score 0.05
+    for the precision-recall curve."""
+    from mgbt.config import load_config
+    from mgbt.perception.detector import YoloDetector
+    from mgbt.perception.evaluate import evaluate_detections
+
+    config, overrides = SHIPPED[name]
+    cfg = load_config(config, ["detector.kind=yolo", *overrides])
+    det = YoloDetector.from_config(cfg, score_threshold=0.05)
+    assert Path(det.source).name == name
+    dets = [det.detect(f) for f in held_out_frames]
+    gts = [(f.gt_rboxes, f.gt_classes) for f in held_out_frames]
+    res = evaluate_detections(dets, gts, cfg.class_names, [c.covered for c in cfg.classes], cfg.detector.score_threshold)
+    assert res["map50_ariou"] >= REMEASURE_MAP[name], res
+    rigid = {c: res["ap50_ariou_per_class"][c] for c in ("toothpaste", "box", "can")}
+    assert min(rigid.values()) >= REMEASURE_RIGID_AP, rigid

@@ -138,3 +138,9 @@ sim:                           # synthetic scenes (mgbt synth, issue 3)
   depth_noise: true            # structured-light noise, dropouts, 1 mm quantisation (--no-noise: off)
   val_fraction: 0.1            # share of frames in the val split
   towel_cell_m: 0.0025         # towel height-field grid spacing
+
+serve:                         # mgbt serve: plans over HTTP (README "Serving plans to a robot")
+  host: 127.0.0.1              # listen on the loopback only, unless told otherwise (--host)
+  port: 8765                   # 0: any free port, printed at start (--port)
+  max_body_mb: 64.0            # a POST /plan body larger than this is refused with 413
+  max_planners: 8              # planners kept for distinct per-request configs (?detector=, ?set=)

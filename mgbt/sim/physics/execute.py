@@ -267,10 +267,8 @@ class _Run:
         return sorted(left & right)
 
     def fingers_touch_cloth(self, on: bool) -> None:
-        bits = 3 if on else 1
-        for g in self.w.finger_geoms:
-            self.m.geom_contype[g] = bits
-            self.m.geom_conaffinity[g] = bits
+        for g in self.w.finger_geoms:  # see World's collision bits
+            self.m.geom_conaffinity[g] = 3 if on else 1
 
     def touching_fingers(self) -> list[int]:
         """Object ids that touch either finger now."""

@@ -399,8 +399,11 @@ def _mjcf(state: WorldState, gripper: GripperSpec, p: PhysicsParams) -> str:
         "<mujoco model='mgbt'>",
         f"<option timestep='{p.timestep}' integrator='implicitfast' cone='elliptic' impratio='10' "
         f"solver='CG' iterations='{p.solver_iterations}'/>",
-        # collision bits: 1 solids (table, objects, fingers), 2 cloth; fingers drop bit 2 while pinching
-        "<default><geom solref='0.004 1' solimp='0.95 0.99 0.001' contype='3' conaffinity='3'/></default>",
+        # Collisions (MuJoCo: a pair collides when contype1 & conaffinity2 or contype2 & conaffinity1):
+        # solids (table, objects, fingers) contype 1, conaffinity 3; cloth contype 2, conaffinity 0,
+        # so cloth meets solids but not other cloth (towel-on-towel contacts cost 5x the time of a
+        # trial and change no outcome); a pinching finger's conaffinity drops to 1: no cloth.
+        "<default><geom solref='0.004 1' solimp='0.95 0.99 0.001' contype='1' conaffinity='3'/></default>",
         "<worldbody>",
         f"<geom name='table' type='plane' size='3 3 0.1' friction='{p.friction_table} 0.005 0.0001'/>",
     ]
@@ -419,7 +422,7 @@ def _mjcf(state: WorldState, gripper: GripperSpec, p: PhysicsParams) -> str:
             f"<flexcomp name='towel{c.id}' type='direct' dim='2' radius='{c.radius:.6g}' mass='{c.mass:.6g}' "
             f"point='{_f(c.vertices)}' element='{' '.join(str(int(i)) for i in c.triangles.reshape(-1))}'>"
             f"<edge equality='true' damping='{p.towel_damping}'/>"
-            f"<contact condim='3' selfcollide='none' contype='2' conaffinity='2' friction='{p.friction_cloth}' priority='1' solref='0.01 1'/></flexcomp>"
+            f"<contact condim='3' selfcollide='none' contype='2' conaffinity='0' friction='{p.friction_cloth}' priority='1' solref='0.01 1'/></flexcomp>"
         )
     # The hand: a free body welded to a mocap target. A mocap body itself would teleport, and
     # contacts would see fingers with no velocity (nothing could be lifted by friction).
