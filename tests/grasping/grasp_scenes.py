@@ -74,8 +74,8 @@ def can_6cm(tilt: float):
 
 @lru_cache(maxsize=None)
 def too_wide_to_clamp(tilt: float):
-    """1.5 w = 0.1125 m and 1.2 h = 0.096 m are over the limit, and so are w + 2 cm and h + 2 cm."""
-    return _scene(tilt, [BoxSpec(0.0, 0.0, 0.08, 0.075, 0.04, 20.0, cls=1, score=0.9)])
+    """1.5 w = 0.117 m and 1.2 h = 0.0984 m are over the limit, and so are w + 2 x 5 mm and h + 2 x 5 mm."""
+    return _scene(tilt, [BoxSpec(0.0, 0.0, 0.082, 0.078, 0.04, 20.0, cls=1, score=0.9)])
 
 
 def _grid(rows, cols, gap_across, gap_along, length=0.06, width=0.03, height=0.04, yaw=0.0):

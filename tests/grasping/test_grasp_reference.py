@@ -21,7 +21,7 @@ CASES = [
     ("ring", "rigid_rotated", "grasp_rigid"),
     ("tight_ring", "push", "push"),
     ("too_wide", "rigid", "grasp_rigid"),  # 1.5 w = 90 mm is over 85 mm; w + 2 x 10 mm fits: clamped
-    ("too_wide_to_clamp", "none", "none"),  # 75 mm + 2 x 10 mm does not fit 85 mm: pushing would not help
+    ("too_wide_to_clamp", "none", "none"),  # 78 mm + 2 x 5 mm does not fit 85 mm: pushing would not help
     ("can_6cm", "rigid", "grasp_rigid"),
     ("towel_one_ridge", "towel_only", "grasp_towel"),
     ("towel_over_box", "towel_covered", "grasp_towel"),

@@ -128,6 +128,8 @@ def test_opening_clamp_rule(cfg):
     cam, sc, objs, boxes = _setup(cfg, "can_6cm", 0.0)
     from dataclasses import replace
 
+    cfg = cfg.model_copy(update={"rigid": cfg.rigid.model_copy(update={"min_clearance_m": 0.01})})  # the rule at 1 cm a side
+
     o = objs[0]
     gc = cfg.gripper
     for width, want in ((0.050, (0.075, False)), (0.060, (gc.max_opening_m, True)), (0.065, (gc.max_opening_m, True)), (0.066, (0.099, False))):
