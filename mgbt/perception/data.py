@@ -1,21 +1,45 @@
-"""Data sets for the detector: readers for YOLO-OBB and DOTA layouts, a torch Dataset, augmentation.
+"""The one data-set reader of the detector: ``mgbt train``, ``mgbt eval``, ``mgbt data check``
+and the tests read every data set through it. A torch Dataset and augmentation follow.
 
-Layouts read (``mgbt synth`` writes the first two side by side)::
+Layouts read (``mgbt synth`` writes the first one)::
 
-    DIR/data.yaml                         optional: names (class list), train/val paths
-    DIR/images/{split}/NAME.png           the model input (GBD for mgbt synth)
+    DIR/data.yaml                         names (class list), and where the input comes from (below)
+    DIR/images/{split}/NAME.png|jpg       plain colour (the default), or Green-Blue-Depth when
+                                          data.yaml says ``mgbt: {input: gbd}``; may be absent
     DIR/labels/{split}/NAME.txt           YOLO-OBB: "class x1 y1 x2 y2 x3 y3 x4 y4", normalised
     DIR/labelTxt/{split}/NAME.txt         DOTA: "x1 y1 ... x4 y4 classname difficult", pixels
-    DIR/rgb/{split}/NAME.png              colour (for input modes rgb and rgbd)
-    DIR/frames/{split}/NAME.npz           the mgbt.frame/v1 frame (evaluation of full detectors)
+    DIR/depth/{split}/NAME.png|tif|npy    depth: uint16 with ``depth_scale`` (metres per unit) in
+                                          data.yaml, or float metres
+    DIR/rgb/{split}/NAME.png              colour (input mode rgb of a GBD set; colour when images/ is absent)
+    DIR/frames/{split}/NAME.npz           mgbt.frame/v1 frames (depth, K, rgb)
 
-PNG files hold RGB (as every image viewer reads them): for GBD images the first channel
-(red) is the depth encoding of :func:`mgbt.perception.inputs.compose_input`. When frames
-are present, :func:`check_channel_order` compares one image with the input composed from
-its frame, so a writer that stored BGR is caught (and corrected) rather than trained on.
+or a folder of ``mgbt.frame/v1`` frames that carry their labels (``gt_rboxes``,
+``gt_classes``): ``DIR/*.npz``, ``DIR/{split}/*.npz`` or ``DIR/frames/{split}/*.npz``, an
+optional data.yaml for ``names``.
 
-Input modes: ``gbd`` reads ``images/``; ``rgb`` reads ``rgb/`` (or ``images/`` when there
-is no ``rgb/``); ``rgbd`` stacks ``rgb/`` with the first channel of ``images/``.
+**The model input** of a sample is composed from depth exactly as planning composes it
+(:func:`mgbt.perception.inputs.frame_input`, which ``YoloDetector.compose`` is: RANSAC table
+plane, height above it in the first channel, G and B of the colour), from, in this order:
+
+* its frame in ``frames/`` (or the sample itself, in a folder of frames): depth, K, colour;
+* its depth in ``depth/`` with ``K: [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`` or ``intrinsics:
+  {fx, fy, cx, cy}`` from data.yaml (top level or the ``mgbt:`` block) and the colour of
+  ``images/`` (or ``rgb/``; neither: the colour channels are 0), checked as a frame file is
+  (:func:`mgbt.frame.validate_arrays`).
+
+A folder whose ``images/`` already hold Green-Blue-Depth says so: ``mgbt: {input: gbd}`` in
+data.yaml (``mgbt synth`` writes it); those images are read as they are. Their first channel
+must be the encoding of :func:`~mgbt.perception.inputs.compose_input` with the config's
+``detector.depth_range_m``; when frames are present :func:`check_channel_order` catches a
+writer that stored BGR. Without that line, ``images/`` hold colour, and a sample with no
+depth, depth of another size, or (for depth/) no K is an error: a colour photo is never
+taken for Green-Blue-Depth.
+
+Input modes: ``gbd`` and ``rgbd`` need depth (or stored GBD); ``rgb`` reads the colour
+(``rgb/`` of a GBD set, ``images/`` otherwise, a frame's own).
+
+Every problem is one :class:`~mgbt.errors.MgbtError` line naming the file (``mgbt data
+check`` lists them all: ``read_split(..., problems=[])``).
 
 Augmentation (training only) keeps boxes exact: flips, quarter turns, a small zoom and
 shift are one affine map applied to the image (``cv2.warpAffine``) and to the box corners;
@@ -28,6 +52,7 @@ the number of workers or processes, and a resumed run continues the same sequenc
 from __future__ import annotations
 
 import logging
+import math
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,20 +71,40 @@ __all__ = [
     "Sample",
     "DataSet",
     "open_dataset",
+    "read_split",
+    "label_files",
+    "parse_yolo_obb",
+    "parse_dota",
     "read_image",
+    "read_depth",
+    "sample_frame",
     "load_input",
     "check_channel_order",
+    "check_depth_range",
     "augment_affine",
     "ObbDataset",
     "collate",
 ]
 
 IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+DEPTH_EXTS = (".png", ".tif", ".tiff", ".npy")
+#: What ``mgbt.input`` in data.yaml may say ``images/`` hold.
+DATASET_INPUTS = ("gbd", "rgb")
+#: Label formats: files in labels/ (YOLO-OBB), labelTxt/ (DOTA), or frames that carry gt_rboxes.
+LABEL_FORMATS = ("yolo-obb", "dota", "frames")
 
 
 @dataclass
 class Sample:
-    """One labelled image. Boxes are in the original image's pixels (canonical)."""
+    """One labelled image. Boxes are in the original image's pixels (canonical).
+
+    Attributes:
+        source: where the model input comes from: ``gbd`` (images/ as stored), ``frame``
+            (composed from the frame), ``depth`` (composed from depth/ + K + colour),
+            ``colour`` (input mode rgb), ``none`` (read for its labels only).
+        depth: the depth/ file, when the data set has one for this sample.
+        K, depth_scale: data.yaml's intrinsics and metres per depth unit (for ``depth``).
+    """
 
     name: str
     image: Path | None
@@ -68,6 +113,11 @@ class Sample:
     boxes: np.ndarray
     classes: np.ndarray
     hw: tuple[int, int]
+    source: str = "gbd"
+    depth: Path | None = None
+    K: np.ndarray | None = None
+    depth_scale: float | None = None
+    label: Path | None = None
 
 
 @dataclass
@@ -75,24 +125,37 @@ class DataSet:
     root: Path
     names: list[str] | None
     splits: list[str]
-    label_format: str  # "yolo-obb" | "dota"
+    label_format: str  # "yolo-obb" | "dota" | "frames"
     meta: dict = field(default_factory=dict)  # data.yaml as read (JSON-able)
+    input: str = "rgb"  # what images/ hold: "gbd" (declared in data.yaml) | "rgb"
+    K: np.ndarray | None = None
+    depth_scale: float | None = None
+    depth_folder: str | None = None  # "depth" when there is one
+    depth_range_m: float | None = None  # data.yaml's mgbt.depth_range_m (the stored GBD's encoding)
+    yaml_path: Path | None = None
+    frames_base: Path | None = None  # a folder of labelled frames: where they lie
+
+    @property
+    def data_yaml(self) -> Path:
+        """The data.yaml file (named in messages even when it is absent)."""
+        return self.yaml_path or self.root / "data.yaml"
 
 
 # --------------------------------------------------------------------------- discovery
 
 
 def open_dataset(root: str | Path) -> DataSet:
-    """Find the splits and label format of a data set folder.
+    """Find the splits, label format and input source of a data set folder.
 
     Raises:
-        MgbtError: not a folder, or no labels found.
+        MgbtError: not a folder, a malformed data.yaml (file and key named), no labels.
     """
     root = Path(root)
     if not root.is_dir():
         raise MgbtError(f"{root}: no such data set folder")
     meta: dict = {}
     names: list[str] | None = None
+    yml = None
     for cand in ("data.yaml", "dataset.yaml"):
         p = root / cand
         if p.is_file():
@@ -109,7 +172,21 @@ def open_dataset(root: str | Path) -> DataSet:
             checked = _jsonable(meta, path=p)  # first: YAML aliases may expand it a billion-fold
             names = _names(p, meta.get("names"))
             meta = checked
+            yml = p
             break
+    ypath = yml or root / "data.yaml"
+    block = meta.get("mgbt", {})
+    if block is None:
+        block = {}
+    if not isinstance(block, dict):
+        raise MgbtError(f"{ypath}: mgbt: expected a mapping (input, depth_range_m, ...)")
+    merged = {**meta, **block}
+    ds = DataSet(root, names, [], "", meta, yaml_path=yml)
+    ds.input = _input_kind(ypath, merged.get("input"))
+    ds.depth_range_m = _positive(ypath, "mgbt: depth_range_m", block.get("depth_range_m"))
+    ds.depth_scale = _positive(ypath, "depth_scale", merged.get("depth_scale"))
+    ds.K = _intrinsics(ypath, merged)
+    ds.depth_folder = _depth_folder(root, ypath, merged.get("depth"))
     for fmt, folder in (("yolo-obb", "labels"), ("dota", "labelTxt")):
         d = root / folder
         if d.is_dir():
@@ -117,8 +194,87 @@ def open_dataset(root: str | Path) -> DataSet:
             if not splits and any(d.glob("*.txt")):
                 splits = [""]
             if splits:
-                return DataSet(root, names, splits, fmt, meta)
-    raise MgbtError(f"{root}: no labels/ (YOLO-OBB) or labelTxt/ (DOTA) folder with label files")
+                ds.splits, ds.label_format = splits, fmt
+                return ds
+    for base in (root / "frames", root):  # a folder of frames that carry their labels
+        if not base.is_dir():
+            continue
+        splits = sorted(p.name for p in base.iterdir() if p.is_dir() and p.name != "frames" and _npz_files(p))
+        if not splits and _npz_files(base):
+            splits = [""]
+        if splits:
+            ds.splits, ds.label_format, ds.frames_base = splits, "frames", base
+            return ds
+    raise MgbtError(
+        f"{root}: no labels/ (YOLO-OBB) or labelTxt/ (DOTA) folder with label files, and no .npz frames "
+        "(mgbt.frame/v1 with gt_rboxes, gt_classes)"
+    )
+
+
+def _npz_files(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.glob("*.npz") if not p.name.startswith(".") and p.is_file())
+
+
+def _input_kind(path: Path, raw) -> str:
+    if raw is None:
+        return "rgb"
+    if raw not in DATASET_INPUTS:
+        raise MgbtError(
+            f"{path}: mgbt: input: {_short(raw)} is not one of {', '.join(DATASET_INPUTS)} "
+            "(what images/ hold: gbd = Green-Blue-Depth as composed by mgbt, rgb = plain colour)"
+        )
+    return str(raw)
+
+
+def _positive(path: Path, key: str, raw) -> float | None:
+    if raw is None:
+        return None
+    if isinstance(raw, bool):
+        raise MgbtError(f"{path}: {key}: expected a number, got {_short(raw)}")
+    try:
+        v = float(raw)
+    except (TypeError, ValueError):
+        raise MgbtError(f"{path}: {key}: expected a number, got {_short(raw)}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise MgbtError(f"{path}: {key}: expected a positive number of metres, got {_short(raw)}")
+    return v
+
+
+def _intrinsics(path: Path, block: dict) -> np.ndarray | None:
+    """``K`` (3x3, or 9 numbers) or ``intrinsics: {fx, fy, cx, cy}``; None when neither."""
+    if block.get("K") is not None:
+        raw = block["K"]
+        try:
+            K = np.array(raw, dtype=np.float64)
+        except (TypeError, ValueError, OverflowError):
+            raise MgbtError(f"{path}: K: expected a 3x3 list of numbers") from None
+        if K.shape == (9,):
+            K = K.reshape(3, 3)
+        if K.shape != (3, 3) or not np.all(np.isfinite(K)) or K[0, 0] <= 0 or K[1, 1] <= 0:
+            raise MgbtError(f"{path}: K: expected a 3x3 intrinsics matrix [[fx, 0, cx], [0, fy, cy], [0, 0, 1]], fx, fy > 0")
+        return K
+    intr = block.get("intrinsics")
+    if intr is None:
+        return None
+    if not isinstance(intr, dict) or not all(k in intr for k in ("fx", "fy", "cx", "cy")):
+        raise MgbtError(f"{path}: intrinsics: expected {{fx, fy, cx, cy}} in pixels")
+    try:
+        fx, fy, cx, cy = (float(intr[k]) for k in ("fx", "fy", "cx", "cy"))
+    except (TypeError, ValueError):
+        raise MgbtError(f"{path}: intrinsics: fx, fy, cx, cy must be numbers") from None
+    if not all(math.isfinite(v) for v in (fx, fy, cx, cy)) or fx <= 0 or fy <= 0:
+        raise MgbtError(f"{path}: intrinsics: fx and fy must be positive, all four finite")
+    return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+
+
+def _depth_folder(root: Path, path: Path, raw) -> str | None:
+    if raw is None:
+        return "depth" if (root / "depth").is_dir() else None
+    if not isinstance(raw, str) or not raw or "/" in raw or "\\" in raw or raw in (".", ".."):
+        raise MgbtError(f"{path}: depth: expected the name of the depth folder beside images/, got {_short(raw)}")
+    if not (root / raw).is_dir():
+        raise MgbtError(f"{path}: depth: folder {root / raw} not found")
+    return raw
 
 
 def _names(path: Path, raw) -> list[str] | None:
@@ -175,8 +331,8 @@ def _jsonable(x, path: Path | None = None, budget: list[int] | None = None, dept
     return str(x)[:200]
 
 
-def _find(folder: Path, stem: str) -> Path | None:
-    for ext in IMAGE_EXTS:
+def _find(folder: Path, stem: str, exts: Sequence[str] = IMAGE_EXTS) -> Path | None:
+    for ext in exts:
         p = folder / f"{stem}{ext}"
         if p.is_file():
             return p
@@ -203,6 +359,13 @@ def _image_hw(path: Path) -> tuple[int, int]:
     return hw
 
 
+def _depth_hw(path: Path) -> tuple[int, int]:
+    hw = _png_size(path)
+    if hw is None:
+        hw = read_depth(path).shape[:2]
+    return int(hw[0]), int(hw[1])
+
+
 def _class_map(ds: DataSet, class_names: Sequence[str]) -> dict[int, int] | None:
     """Data set class index -> config class index (None: identity)."""
     if ds.names is None:
@@ -210,58 +373,241 @@ def _class_map(ds: DataSet, class_names: Sequence[str]) -> dict[int, int] | None
     out = {}
     for i, n in enumerate(ds.names):
         if n not in class_names:
-            raise MgbtError(f"{ds.root}/data.yaml: class {n!r} is not in the config's classes {list(class_names)}")
+            raise MgbtError(f"{ds.data_yaml}: names: class {n!r} is not in the config's classes {list(class_names)}")
         out[i] = list(class_names).index(n)
     return out
 
 
 def _label_dir(ds: DataSet, split: str) -> Path:
+    if ds.label_format == "frames":
+        return (ds.frames_base or ds.root) / split
     return ds.root / ("labels" if ds.label_format == "yolo-obb" else "labelTxt") / split
 
 
-def read_split(ds: DataSet, split: str, class_names: Sequence[str]) -> list[Sample]:
+def label_files(ds: DataSet, split: str) -> list[Path]:
+    """The label files of a split (``.txt``, or the ``.npz`` frames of a folder of frames)."""
+    d = _label_dir(ds, split)
+    if ds.label_format == "frames":
+        return _npz_files(d) if d.is_dir() else []
+    return sorted(p for p in d.glob("*.txt") if not p.name.startswith(".")) if d.is_dir() else []
+
+
+def _rel(ds: DataSet, p: Path) -> str:
+    try:
+        return str(p.relative_to(ds.root))
+    except ValueError:
+        return str(p)
+
+
+def read_split(
+    ds: DataSet,
+    split: str,
+    class_names: Sequence[str],
+    mode: str | None = "gbd",
+    problems: list[str] | None = None,
+) -> list[Sample]:
     """All samples of a split (``"all"``: every split), sorted by split and name.
 
+    Args:
+        mode: the detector's input mode (``gbd``, ``rgb``, ``rgbd``): decides each sample's
+            input source and what it needs; None: the labels only (no input needed).
+        problems: when given, each sample's problem is appended to it (one line) and the
+            sample left out, instead of raising the first.
+
     Raises:
-        MgbtError: unknown split, a malformed label line (file and line named), no images.
+        MgbtError: unknown split, names not the config's classes, a malformed label line
+        (file and line named), no image, no depth, depth of another size, no K.
     """
     if split == "all":
         out: list[Sample] = []
         for s in ds.splits:
-            if any(_label_dir(ds, s).glob("*.txt")):  # an empty split (few frames) is no error here
-                out += read_split(ds, s, class_names)
-        if not out:
+            if label_files(ds, s):  # an empty split (few frames) is no error here
+                out += read_split(ds, s, class_names, mode, problems)
+        if not out and problems is None:
             raise MgbtError(f"{ds.root}: no label files in any split")
         return out
     if split not in ds.splits:
-        raise MgbtError(f"{ds.root}: no split {split!r} (found: {', '.join(ds.splits) or 'none'})")
-    cmap = _class_map(ds, class_names)
-    label_dir = _label_dir(ds, split)
-    img_dir = ds.root / "images" / split
-    rgb_dirs = [ds.root / "rgb" / split, ds.root / "rgb"]
-    frame_dir = ds.root / "frames" / split
+        raise MgbtError(f"{ds.root}: no split {split!r} (found: {', '.join(repr(s) for s in ds.splits) or 'none'})")
+    try:
+        cmap = _class_map(ds, class_names)
+        _check_source(ds, mode)
+    except MgbtError as exc:
+        if problems is None:
+            raise
+        problems.append(str(exc))
+        return []
+    files = label_files(ds, split)
     samples = []
-    for lp in sorted(label_dir.glob("*.txt")):
-        stem = lp.stem
-        image = _find(img_dir, stem)
-        rgb = next((p for p in (_find(d, stem) for d in rgb_dirs if d.is_dir()) if p is not None), None)
-        frame = frame_dir / f"{stem}.npz"
-        frame = frame if frame.is_file() else None
-        ref = image or rgb
-        if ref is None:
-            raise MgbtError(f"{lp}: no image {stem}.png in {img_dir}")
-        hw = _image_hw(ref)
-        if ds.label_format == "yolo-obb":
-            boxes, classes = _read_yolo_obb(lp, hw, cmap, len(class_names))
-        else:
-            boxes, classes = _read_dota(lp, class_names)
-        samples.append(Sample(f"{split}/{stem}" if split else stem, image, rgb, frame, boxes, classes, hw))
-    if not samples:
-        raise MgbtError(f"{label_dir}: no label files")
+    for lp in files:
+        try:
+            samples.append(_read_sample(ds, split, lp, class_names, cmap, mode))
+        except MgbtError as exc:
+            if problems is None:
+                raise
+            problems.append(str(exc))
+    if not files and problems is None:
+        raise MgbtError(f"{_label_dir(ds, split)}: no label files")
     return samples
 
 
-def _read_yolo_obb(path: Path, hw: tuple[int, int], cmap, num_classes: int):
+def _needs_depth(ds: DataSet, mode: str | None) -> bool:
+    return mode in ("gbd", "rgbd") and ds.input != "gbd" and ds.label_format != "frames"
+
+
+def _check_source(ds: DataSet, mode: str | None) -> None:
+    """Problems of the whole data set's input source (raised once, not once a sample)."""
+    if mode is not None and mode not in ("gbd", "rgb", "rgbd"):
+        raise MgbtError(f"unknown input mode {mode!r}")
+    if not _needs_depth(ds, mode):
+        return
+    has_frames = (ds.root / "frames").is_dir()
+    if ds.depth_folder is None and not has_frames:
+        raise MgbtError(
+            f"{ds.data_yaml}: images/ hold colour (data.yaml says no 'mgbt: {{input: gbd}}') and there is no depth/ "
+            f"folder or frames/ to compose the {mode} input from: add depth/{{split}}/NAME.png (uint16, with depth_scale) "
+            "and K (or intrinsics), or say 'mgbt: {input: gbd}' if images/ already hold Green-Blue-Depth"
+        )
+    if ds.depth_folder is not None and ds.K is None and not has_frames:
+        raise MgbtError(
+            f"{ds.data_yaml}: K: missing; composing the {mode} input from depth/ needs the intrinsics "
+            "(K: [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] or intrinsics: {fx, fy, cx, cy}, pixels)"
+        )
+
+
+def _read_sample(ds: DataSet, split: str, lp: Path, class_names: Sequence[str], cmap, mode: str | None) -> Sample:
+    stem = lp.stem
+    name = f"{split}/{stem}" if split else stem
+    if ds.label_format == "frames":
+        return _frame_sample(ds, lp, name, class_names, cmap, mode)
+    img_dir = ds.root / "images" / split
+    image = _find(img_dir, stem)
+    rgb_dirs = [ds.root / "rgb" / split, ds.root / "rgb"]
+    rgb = next((p for p in (_find(d, stem) for d in rgb_dirs if d.is_dir()) if p is not None), None)
+    frame = ds.root / "frames" / split / f"{stem}.npz"
+    frame = frame if frame.is_file() else None
+    depth_dir = ds.root / ds.depth_folder / split if ds.depth_folder else None
+    depth = _find(depth_dir, stem, DEPTH_EXTS) if depth_dir is not None and depth_dir.is_dir() else None
+    source = _source(ds, split, lp, img_dir, image, rgb, frame, depth, depth_dir, mode)
+    colour = image or rgb
+    if colour is not None:
+        hw = _image_hw(colour)
+    elif depth is not None:
+        hw = _depth_hw(depth)
+    elif frame is not None:
+        hw = _frame_hw(frame)
+    else:
+        raise MgbtError(f"{lp}: no image {stem}.png in {img_dir}")
+    if source == "depth" and colour is not None:
+        dhw = _depth_hw(depth)  # type: ignore[arg-type]
+        if dhw != hw:
+            raise MgbtError(f"{depth}: depth is {dhw[0]}x{dhw[1]} (HxW), the image {colour.name} is {hw[0]}x{hw[1]}")
+    if ds.label_format == "yolo-obb":
+        boxes, classes = parse_yolo_obb(lp, hw, len(class_names), cmap)
+    else:
+        boxes, classes, _ = parse_dota(lp, class_names, cmap_names=ds.names)
+    return Sample(name, image, rgb, frame, boxes, classes, hw, source, depth, ds.K, ds.depth_scale, lp)
+
+
+def _source(ds, split, lp, img_dir, image, rgb, frame, depth, depth_dir, mode) -> str:
+    """Where a sample's model input comes from in ``mode`` (see the module docstring)."""
+    stem = lp.stem
+    if mode is None:
+        return "none"
+    if ds.input == "gbd":
+        if mode == "rgb":
+            if rgb is None:
+                raise MgbtError(
+                    f"{lp}: input mode rgb needs the colour image {stem}.png in {ds.root / 'rgb'} "
+                    "(images/ hold Green-Blue-Depth: data.yaml says mgbt: {input: gbd})"
+                )
+            return "colour"
+        if image is None:
+            raise MgbtError(f"{lp}: no image {stem}.png in {img_dir}")
+        if mode == "rgbd" and rgb is None:
+            raise MgbtError(f"{lp}: input mode rgbd needs the colour image {stem}.png in {ds.root / 'rgb'} beside images/ (GBD)")
+        return "gbd"
+    if frame is not None:
+        return "frame"
+    if mode == "rgb":
+        if image is None and rgb is None:
+            raise MgbtError(f"{lp}: no image {stem}.png in {img_dir}")
+        return "colour"
+    if depth is None:
+        if depth_dir is None:  # frames/ but not this one, and no depth/
+            where, what = ds.root / "frames" / split / f"{stem}.npz", "frame"
+        else:
+            where, what = depth_dir / f"{stem}.png", "depth image"
+        raise MgbtError(
+            f"{where}: no such {what} (the depth of {_rel(ds, lp)}; images/ hold colour, and the {mode} input "
+            "is composed from depth)"
+        )
+    if ds.K is None:
+        raise MgbtError(
+            f"{ds.data_yaml}: K: missing; composing the {mode} input from {_rel(ds, depth)} needs the intrinsics "
+            "(K: [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] or intrinsics: {fx, fy, cx, cy}, pixels)"
+        )
+    return "depth"
+
+
+def _frame_hw(path: Path) -> tuple[int, int]:
+    """The depth size of a frame file, from its header (the whole frame when that fails)."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as zf, zf.open("depth.npy") as fh:
+            version = np.lib.format.read_magic(fh)
+            if version == (1, 0):
+                shape = np.lib.format.read_array_header_1_0(fh)[0]
+            else:
+                shape = np.lib.format.read_array_header_2_0(fh)[0]
+        if len(shape) == 2:
+            return int(shape[0]), int(shape[1])
+    except Exception:  # noqa: BLE001 - any damage: the frame reader names it
+        pass
+    from mgbt.frame import load_frame
+
+    fr = load_frame(path)
+    return fr.height, fr.width
+
+
+def _frame_sample(ds: DataSet, p: Path, name: str, class_names: Sequence[str], cmap, mode: str | None) -> Sample:
+    """A sample of a folder of frames: the frame's own gt_rboxes / gt_classes are its labels."""
+    from mgbt.frame import load_frame
+
+    fr = load_frame(p)
+    if fr.gt_rboxes is None:
+        raise MgbtError(f"{p}: gt_rboxes: missing; a frame in a data set carries its labels (gt_rboxes, gt_classes)")
+    if fr.gt_classes is None:
+        raise MgbtError(f"{p}: gt_classes: missing; a frame in a data set carries its labels (gt_rboxes, gt_classes)")
+    classes = []
+    for c in fr.gt_classes.tolist():
+        if cmap is not None:
+            if c not in cmap:
+                raise MgbtError(f"{p}: gt_classes: class {c} is not in data.yaml's names")
+            c = cmap[c]
+        if not 0 <= c < len(class_names):
+            raise MgbtError(f"{p}: gt_classes: class {c} is not in the config's {len(class_names)} classes")
+        classes.append(c)
+    boxes = np.asarray(fr.gt_rboxes, np.float64).reshape(-1, 5)
+    for i, b in enumerate(boxes):
+        if not (b[2] > 1e-6 and b[3] > 1e-6):
+            raise MgbtError(f"{p}: gt_rboxes: box {i} is degenerate (length {b[2]:g}, width {b[3]:g})")
+    boxes, classes_a = _pack(list(boxes), classes)
+    return Sample(name, None, None, p, boxes, classes_a, (fr.height, fr.width), "none" if mode is None else "frame", label=p)
+
+
+# --------------------------------------------------------------------------- label files
+
+
+def parse_yolo_obb(path: Path, hw: tuple[int, int], num_classes: int, cmap: dict[int, int] | None = None):
+    """A YOLO-OBB label file: ``(boxes (N, 5) pixels, classes (N,) config indices)``.
+
+    ``class x1 y1 x2 y2 x3 y3 x4 y4`` with corners divided by the image width and height
+    (``hw``); ``cmap`` maps data.yaml's class indices to the config's.
+
+    Raises:
+        MgbtError: ``"<path>:<line>: <problem>"``.
+    """
     h, w = hw
     boxes, classes = [], []
     for k, line in enumerate(_label_lines(path), 1):
@@ -271,12 +617,20 @@ def _read_yolo_obb(path: Path, hw: tuple[int, int], cmap, num_classes: int):
         if len(parts) != 9:
             raise MgbtError(f"{path}:{k}: expected 'class x1 y1 x2 y2 x3 y3 x4 y4', got {len(parts)} fields")
         try:
-            c = int(float(parts[0]))
+            cf = float(parts[0])
             xy = np.array([float(v) for v in parts[1:]], np.float64).reshape(4, 2)
         except (ValueError, OverflowError):
             raise MgbtError(f"{path}:{k}: not numbers") from None
+        if not (math.isfinite(cf) and cf == int(cf)):
+            raise MgbtError(f"{path}:{k}: class {parts[0]} is not a class index (0, 1, ...)")
+        c = int(cf)
         if not np.isfinite(xy).all():
             raise MgbtError(f"{path}:{k}: coordinates must be finite numbers")
+        if xy.min() < -0.5 or xy.max() > 1.5:
+            raise MgbtError(
+                f"{path}:{k}: coordinates must be normalised to [0, 1] (divided by the image's width and height), "
+                f"got {xy.min():g}..{xy.max():g}"
+            )
         if cmap is not None:
             if c not in cmap:
                 raise MgbtError(f"{path}:{k}: class {c} is not in data.yaml's names")
@@ -285,33 +639,44 @@ def _read_yolo_obb(path: Path, hw: tuple[int, int], cmap, num_classes: int):
             raise MgbtError(f"{path}:{k}: class {c} is not in the config's {num_classes} classes")
         xy[:, 0] *= w
         xy[:, 1] *= h
-        if not np.isfinite(xy).all():
-            raise MgbtError(f"{path}:{k}: coordinates out of range")
         boxes.append(_box(path, k, xy))
         classes.append(c)
     return _pack(boxes, classes)
 
 
-def _read_dota(path: Path, class_names: Sequence[str]):
-    boxes, classes = [], []
+def parse_dota(path: Path, class_names: Sequence[str], cmap_names: Sequence[str] | None = None):
+    """A DOTA label file: ``(boxes (N, 5) pixels, classes (N,) config indices, difficult (N,) bool)``.
+
+    ``x1 y1 ... x4 y4 classname [difficult]``; ``imagesource:`` / ``gsd:`` header lines are
+    skipped. Class names are the config's (``cmap_names``, data.yaml's names, only says which
+    names the data set declares).
+
+    Raises:
+        MgbtError: ``"<path>:<line>: <problem>"``.
+    """
+    boxes, classes, difficult = [], [], []
     for k, line in enumerate(_label_lines(path), 1):
         parts = line.split()
         if not parts or parts[0].startswith(("imagesource", "gsd")):
             continue
-        if len(parts) < 9:
-            raise MgbtError(f"{path}:{k}: expected 'x1 y1 ... x4 y4 class [difficult]'")
+        if len(parts) not in (9, 10):
+            raise MgbtError(f"{path}:{k}: expected 'x1 y1 ... x4 y4 class [difficult]', got {len(parts)} fields")
         try:
             xy = np.array([float(v) for v in parts[:8]], np.float64).reshape(4, 2)
-        except ValueError:
+        except (ValueError, OverflowError):
             raise MgbtError(f"{path}:{k}: not numbers") from None
         if not np.isfinite(xy).all():
             raise MgbtError(f"{path}:{k}: coordinates must be finite numbers")
         name = parts[8]
         if name not in class_names:
             raise MgbtError(f"{path}:{k}: class {name!r} is not in the config's classes")
+        if cmap_names is not None and name not in cmap_names:
+            raise MgbtError(f"{path}:{k}: class {name!r} is not in data.yaml's names")
         boxes.append(_box(path, k, xy))
         classes.append(list(class_names).index(name))
-    return _pack(boxes, classes)
+        difficult.append(len(parts) == 10 and parts[9] not in ("0", "false", "False"))
+    b, c = _pack(boxes, classes)
+    return b, c, np.asarray(difficult, bool)
 
 
 def _box(path: Path, k: int, xy: np.ndarray) -> np.ndarray:
@@ -332,12 +697,12 @@ def _label_lines(path: Path) -> list[str]:
 
 
 def _pack(boxes, classes):
-    if not boxes:
+    if not len(boxes):
         return np.zeros((0, 5)), np.zeros((0,), np.int64)
     return normalize(np.stack(boxes)), np.asarray(classes, np.int64)
 
 
-# --------------------------------------------------------------------------- images
+# --------------------------------------------------------------------------- images and depth
 
 
 def read_image(path: Path) -> np.ndarray:
@@ -358,35 +723,126 @@ def read_image(path: Path) -> np.ndarray:
         img = img[..., ::-1]
     elif img.shape[2] == 4:
         img = img[..., [2, 1, 0, 3]]
+    elif img.shape[2] == 1:
+        img = np.repeat(img, 3, axis=2)
     return np.ascontiguousarray(img)
 
 
-def load_input(sample: Sample, mode: str, swap_rb: bool = False) -> np.ndarray:
-    """The model input of a sample in ``mode`` (gbd | rgb | rgbd): (H, W, 3|4) uint8."""
+def read_depth(path: Path) -> np.ndarray:
+    """A depth file as stored: (H, W) uint16 (PNG / TIFF / .npy) or float (TIFF / .npy)."""
+    if path.suffix.lower() == ".npy":
+        try:
+            d = np.load(path, allow_pickle=False)
+        except (ValueError, OSError, EOFError) as exc:
+            raise MgbtError(f"{path}: cannot read the depth array ({' '.join(str(exc).split())[:120]})") from None
+        if not isinstance(d, np.ndarray):
+            raise MgbtError(f"{path}: not a depth array")
+    else:
+        import cv2
+
+        d = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if d is None:
+            raise MgbtError(f"{path}: cannot read the depth image")
+    if d.ndim == 3 and d.shape[2] == 1:
+        d = d[..., 0]
+    if d.ndim != 2:
+        raise MgbtError(f"{path}: depth must be one channel (H, W), got shape {tuple(d.shape)}")
+    return d
+
+
+def sample_frame(sample: Sample):
+    """The frame a sample's input is composed from (``mgbt.frame.Frame``, validated).
+
+    ``frame`` samples: the frame file. ``depth`` samples: depth/ (integer depth times
+    ``depth_scale``; float depth in metres), K and the colour image, checked by
+    :func:`mgbt.frame.validate_arrays` as a frame file is (errors name the depth file).
+    """
+    from mgbt.frame import load_frame, validate_arrays
+
+    if sample.source != "depth":
+        if sample.frame is None:
+            raise MgbtError(f"{sample.name}: no frame or depth to compose the input from")
+        return load_frame(sample.frame)
+    assert sample.depth is not None
+    raw = read_depth(sample.depth)
+    arrays: dict = {"depth": raw, "K": sample.K}
+    if raw.dtype.kind in "ui":
+        if sample.depth_scale is None:
+            raise MgbtError(
+                f"{sample.depth}: depth_scale: missing; integer depth needs depth_scale in data.yaml "
+                "(metres per unit, e.g. 0.001 for millimetres)"
+            )
+        arrays["depth_scale"] = sample.depth_scale
+    colour = sample.image or sample.rgb
+    if colour is not None:
+        arrays["rgb"] = read_image(colour)[..., :3]
+    return validate_arrays(arrays, str(sample.depth))
+
+
+def load_input(sample: Sample, mode: str, swap_rb: bool = False, depth_range_m: float = 0.15) -> np.ndarray:
+    """The model input of a sample in ``mode`` (gbd | rgb | rgbd): (H, W, 3|4) uint8.
+
+    ``frame`` and ``depth`` samples: :func:`mgbt.perception.inputs.frame_input` of
+    :func:`sample_frame` (what ``YoloDetector.compose`` makes of the same frame);
+    ``gbd`` samples: images/ as stored (``swap_rb``: the file holds BGR).
+    """
+    if sample.source in ("frame", "depth"):
+        from .inputs import frame_input
+
+        img = frame_input(sample_frame(sample), mode, depth_range_m)  # type: ignore[arg-type]
+        if img.shape[:2] != tuple(sample.hw):
+            src = sample.frame if sample.source == "frame" else sample.depth
+            raise MgbtError(
+                f"{src}: depth is {img.shape[0]}x{img.shape[1]} (HxW), the image and its labels are {sample.hw[0]}x{sample.hw[1]}"
+            )
+        return img
+    if mode == "rgb":
+        p = sample.rgb if sample.source == "gbd" else (sample.image or sample.rgb)
+        if p is None:
+            raise MgbtError(f"{sample.name}: no colour image for input mode rgb")
+        return read_image(p)[..., :3]
+    if sample.source not in ("gbd",):
+        raise MgbtError(f"{sample.name}: no depth to compose input mode {mode} from")
     if mode == "gbd":
         if sample.image is None:
             raise MgbtError(f"{sample.name}: no image in images/ for input mode gbd")
         img = read_image(sample.image)[..., :3]
         return np.ascontiguousarray(img[..., ::-1]) if swap_rb else img
-    if mode == "rgb":
-        p = sample.rgb or sample.image
-        return read_image(p)[..., :3]
     if mode == "rgbd":
         if sample.rgb is None or sample.image is None:
             raise MgbtError(f"{sample.name}: input mode rgbd needs rgb/ and images/ (GBD) images")
         g = read_image(sample.image)
         d = g[..., 2] if swap_rb else g[..., 0]
-        return np.concatenate([read_image(sample.rgb)[..., :3], d[..., None]], axis=2)
+        c = read_image(sample.rgb)[..., :3]
+        if c.shape[:2] != d.shape:
+            raise MgbtError(f"{sample.rgb}: {c.shape[0]}x{c.shape[1]} (HxW), the GBD image {sample.image.name} is {d.shape[0]}x{d.shape[1]}")
+        return np.concatenate([c, d[..., None]], axis=2)
     raise MgbtError(f"unknown input mode {mode!r}")
+
+
+def check_depth_range(ds: DataSet, depth_range_m: float) -> None:
+    """A data set of stored GBD encodes heights up to its ``mgbt.depth_range_m``: it must be
+    the config's ``detector.depth_range_m`` (composed inputs use the config's).
+
+    Raises:
+        MgbtError: naming data.yaml and the ``--set`` that fixes it.
+    """
+    dr = ds.depth_range_m
+    if ds.input == "gbd" and dr is not None and abs(dr - depth_range_m) > 1e-9:
+        raise MgbtError(
+            f"{ds.data_yaml}: the images encode heights up to {dr} m but detector.depth_range_m is "
+            f"{depth_range_m}; pass --set detector.depth_range_m={dr}"
+        )
 
 
 def check_channel_order(sample: Sample, depth_range_m: float) -> bool | None:
     """Whether the GBD PNG of ``sample`` stores BGR (True), RGB (False), or unknown (None).
 
     Compares the PNG's first and last channels with the depth channel composed from the
-    sample's frame by :func:`~mgbt.perception.inputs.compose_input`.
+    sample's frame by :func:`~mgbt.perception.inputs.compose_input`. Only for images/ that
+    hold GBD (``source == "gbd"``).
     """
-    if sample.frame is None or sample.image is None:
+    if sample.frame is None or sample.image is None or sample.source != "gbd":
         return None
     from mgbt.frame import load_frame
     from mgbt.perception.inputs import compose_input
@@ -489,6 +945,7 @@ class ObbDataset:
         cache: bool = True,
         swap_rb: bool = False,
         progress=None,
+        depth_range_m: float = 0.15,
     ) -> None:
         self.samples = samples
         self.mode = mode
@@ -499,6 +956,7 @@ class ObbDataset:
         self.seed = int(seed)
         self.epoch = 0
         self.swap_rb = swap_rb
+        self.depth_range_m = float(depth_range_m)  # composed inputs: the config's detector.depth_range_m
         self._cache: list[tuple[np.ndarray, np.ndarray]] | None = None
         if cache:
             self._cache = []
@@ -520,7 +978,7 @@ class ObbDataset:
         import cv2
 
         s = self.samples[i]
-        img = load_input(s, self.mode, self.swap_rb)
+        img = load_input(s, self.mode, self.swap_rb, self.depth_range_m)
         h, w = img.shape[:2]
         lb = letterbox_params(h, w, self.size)
         if (lb.new_h, lb.new_w) != (h, w):

@@ -15,7 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
-from mgbt.errors import FrameError, WeightsError
+from mgbt.errors import WeightsError
 from mgbt.geometry.rbox import normalize
 
 from .detections import Detections
@@ -146,19 +146,14 @@ class YoloDetector:
         return cls.from_weights(path, cfg, **kw)
 
     # ------------------------------------------------------------------ inference
-    plane_stride = 8  # RANSAC table plane on every 8th pixel: ~5k points, a quarter of the cost at stride 4
+    plane_stride = 8  # RANSAC table plane on every 8th pixel (inputs.PLANE_STRIDE): ~5k points, a quarter of the cost at stride 4
 
     def compose(self, frame) -> np.ndarray:
-        """The model input of a frame (GBD / RGB / RGB-D), original size, (H, W, C) uint8."""
-        from .inputs import compose_input, table_plane_from_depth
+        """The model input of a frame (GBD / RGB / RGB-D), original size, (H, W, C) uint8:
+        :func:`~mgbt.perception.inputs.frame_input`, which the data-set reader uses too."""
+        from .inputs import frame_input
 
-        plane = None
-        if self.input_mode != "rgb":
-            try:
-                plane = table_plane_from_depth(frame.depth, frame.K, stride=self.plane_stride)
-            except ValueError as exc:  # too few readings, or all on one line: the frame's fault
-                raise FrameError(f"{frame.path}: depth: no table plane for the detector's depth channel ({exc})") from None
-        return compose_input(frame.rgb, frame.depth, frame.K, self.input_mode, self.depth_range_m, plane=plane)
+        return frame_input(frame, self.input_mode, self.depth_range_m, stride=self.plane_stride)
 
     def detect(self, frame) -> Detections:
         """Detections of one frame (``mgbt.frame.Frame``), original pixels, best first."""

@@ -6,7 +6,10 @@ clipped to ``[0, depth_range_m]`` and mapped to 0..255: the paper's depth "norma
 the table's depth range", read so that it does not change with camera tilt or distance
 (a tilted camera sees the table at depths spanning tens of centimetres; heights do not).
 No torch here: the data-set writer uses the same function, so the PNGs that other
-detectors train on are exactly what ours sees.
+detectors train on are exactly what ours sees. :func:`frame_input` is the detector's input
+of a frame as planning composes it (the table plane fitted by RANSAC); the data-set reader
+(:mod:`mgbt.perception.data`) composes every sample it builds from depth with it too, so the
+tensor the network trains on is the one it sees when planning the same frame.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from typing import Literal
 
 import numpy as np
 
+from mgbt.errors import FrameError
 from mgbt.geometry.plane import Plane, fit_plane
 
 InputMode = Literal["gbd", "rgb", "rgbd"]
@@ -111,6 +115,30 @@ def compose_input(
     if mode == "rgbd":
         return np.concatenate([colour, d8[..., None]], axis=2)
     raise ValueError(f"unknown input mode {mode!r}")
+
+
+#: The detector fits the table plane on every 8th pixel (~5k points, a quarter of the cost
+#: at stride 4).
+PLANE_STRIDE = 8
+
+
+def frame_input(frame, mode: InputMode = "gbd", depth_range_m: float = 0.15, stride: int = PLANE_STRIDE) -> np.ndarray:
+    """The detector's input of a frame (``mgbt.frame.Frame``), exactly as planning composes it.
+
+    The table plane is fitted by RANSAC on the frame's depth (every ``stride``-th pixel),
+    then :func:`compose_input`. :meth:`mgbt.perception.detector.YoloDetector.compose` is
+    this function; the data-set reader composes training and evaluation samples with it.
+
+    Raises:
+        FrameError: the depth holds no table plane (too few readings, or all on one line).
+    """
+    plane = None
+    if mode != "rgb":
+        try:
+            plane = table_plane_from_depth(frame.depth, frame.K, stride=stride)
+        except ValueError as exc:  # too few readings, or all on one line: the frame's fault
+            raise FrameError(f"{frame.path}: depth: no table plane for the detector's depth channel ({exc})") from None
+    return compose_input(frame.rgb, frame.depth, frame.K, mode, depth_range_m, plane=plane)
 
 
 def input_channels(mode: InputMode) -> int:

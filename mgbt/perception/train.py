@@ -264,7 +264,7 @@ def run_training(opts: TrainOptions) -> TrainResult:
     from mgbt.config import load_config
 
     from .anchors import AnchorSet, build_anchors, kmeans_sizes
-    from .data import ObbDataset, check_channel_order, collate, open_dataset, read_split
+    from .data import ObbDataset, check_channel_order, check_depth_range, collate, label_files, open_dataset, read_split
     from .loss import LossWeights, yolo_loss
     from .model import ModelSpec, RotatedYolo, count_parameters
     from .weights import atomic_torch_save, save_weights, write_model_card
@@ -322,34 +322,18 @@ def run_training(opts: TrainOptions) -> TrainResult:
             train_split = ""
         else:
             raise MgbtError(f"{ds.root}: no 'train' split (found: {', '.join(ds.splits)})")
-        train_samples = read_split(ds, train_split, cfg.class_names)
-        val_dir = ds.root / ("labels" if ds.label_format == "yolo-obb" else "labelTxt") / "val"
-        has_val = "val" in ds.splits and any(val_dir.glob("*.txt"))
-        val_samples = read_split(ds, "val", cfg.class_names) if has_val else []
+        train_samples = read_split(ds, train_split, cfg.class_names, dc.input)
+        has_val = "val" in ds.splits and bool(label_files(ds, "val"))
+        val_samples = read_split(ds, "val", cfg.class_names, dc.input) if has_val else []
         if tc.val_max_frames and len(val_samples) > tc.val_max_frames:
             val_samples = val_samples[: tc.val_max_frames]
         if not val_samples and dist_.main:
             log.warning("%s: no 'val' split: no held-out evaluation; best.pt is the last epoch", ds.root)
-        block = ds.meta.get("mgbt") if isinstance(ds.meta.get("mgbt"), dict) else {}
-        if dc.input in ("gbd", "rgbd") and block:
-            if block.get("input", "gbd") != "gbd":
-                raise MgbtError(f"{ds.root}/data.yaml: images/ hold {block.get('input')!r}, not gbd")
-            dr = block.get("depth_range_m")
-            if dr is not None:
-                try:
-                    dr = float(dr)
-                except (TypeError, ValueError):
-                    raise MgbtError(f"{ds.root}/data.yaml: mgbt: depth_range_m: expected a number, got {dr!r:.40}") from None
-                if not (math.isfinite(dr) and dr > 0):
-                    raise MgbtError(f"{ds.root}/data.yaml: mgbt: depth_range_m: expected a positive number of metres")
-            if dr is not None and abs(float(dr) - dc.depth_range_m) > 1e-9:
-                raise MgbtError(
-                    f"{ds.root}/data.yaml: the images encode heights up to {dr} m but detector.depth_range_m is "
-                    f"{dc.depth_range_m}; pass --set detector.depth_range_m={dr}"
-                )
+        if dc.input in ("gbd", "rgbd"):
+            check_depth_range(ds, dc.depth_range_m)  # stored GBD: encoded as the config's
         swap_rb = False
         if dc.input in ("gbd", "rgbd"):
-            swap_rb = bool(check_channel_order(train_samples[0], dc.depth_range_m))
+            swap_rb = bool(check_channel_order(train_samples[0], dc.depth_range_m))  # stored GBD only
         n_boxes = sum(len(s.boxes) for s in train_samples)
         if n_boxes == 0:
             raise MgbtError(f"{ds.root}: the training split has no boxes")
@@ -425,11 +409,13 @@ def run_training(opts: TrainOptions) -> TrainResult:
             cache=tc.cache,
             swap_rb=swap_rb,
             progress=cache_progress("train"),
+            depth_range_m=dc.depth_range_m,
         )
         val_ds = None
         if val_samples and dist_.main:
             val_ds = ObbDataset(
-                val_samples, dc.input, dc.image_size, anchors, tc, augment=False, cache=tc.cache, swap_rb=swap_rb
+                val_samples, dc.input, dc.image_size, anchors, tc, augment=False, cache=tc.cache, swap_rb=swap_rb,
+                depth_range_m=dc.depth_range_m,
             )
         from torch.utils.data import DataLoader, DistributedSampler
 
@@ -453,6 +439,8 @@ def run_training(opts: TrainOptions) -> TrainResult:
             "train_boxes": int(n_boxes),
             "data_yaml": ds.meta,
             "channel_order": "bgr" if swap_rb else "rgb",
+            "images_hold": ds.input,
+            "input_sources": {k: sum(s.source == k for s in train_samples) for k in sorted({s.source for s in train_samples})},
         }
         run_meta = {
             "config": cfg.model_dump(mode="json"),

@@ -1,0 +1,432 @@
+"""`mgbt serve` and `mgbt.client`: the plans of `mgbt plan`, every error class answered in
+one line with the right status while the server goes on, /health /config /tree, the
+client, concurrent requests each answered once, clean shutdown on SIGINT / SIGTERM.
+
+Servers run on loopback ports picked by the kernel (port 0) and are stopped by the test
+that started them.
+"""
+
+from __future__ import annotations
+
+import http.client
+import json
+import re
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from urllib.parse import urlparse
+
+import numpy as np
+import pytest
+
+pytest.importorskip("starlette")
+pytest.importorskip("uvicorn")
+
+from badframes import build_bad_frames, build_good_frame  # noqa: E402
+from mgbt import cli  # noqa: E402
+from mgbt.client import PlanClient, PlanError, encode_frame  # noqa: E402
+from mgbt.config import load_config  # noqa: E402
+from mgbt.frame import load_frame, load_frame_bytes  # noqa: E402
+from mgbt.serve import PlanService, start_in_thread  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+FIXTURES = sorted((ROOT / "fixtures").glob("*.npz"))
+TIMING = re.compile(r'\s*"timing_ms": \{[^}]*\}')
+
+pytestmark = pytest.mark.timeout(300)
+
+
+def _no_timing(text: str) -> str:
+    out, n = TIMING.subn("", text)
+    assert n == 1, text[-300:]
+    return out
+
+
+def _pretty(line: str) -> str:
+    """A JSON-lines plan as `mgbt plan` prints a single one (indent 2): the same bytes."""
+    return json.dumps(json.loads(line), ensure_ascii=False, allow_nan=False, indent=2) + "\n"
+
+
+@pytest.fixture(scope="module")
+def server():
+    """The default config (the learned detector); ?detector=labels per request."""
+    handle = start_in_thread(PlanService())
+    assert handle.service.failed is None, handle.service.failed
+    yield handle
+    handle.stop()
+    assert not handle.thread.is_alive()
+
+
+@pytest.fixture(scope="module")
+def client(server):
+    return PlanClient(server.url, timeout=120)
+
+
+def _post(url: str, path: str, body: bytes, headers: dict | None = None) -> tuple[int, dict | str]:
+    u = urlparse(url)
+    conn = http.client.HTTPConnection(u.hostname, u.port, timeout=120)
+    try:
+        conn.request("POST", path, body=body, headers=headers or {})
+        resp = conn.getresponse()
+        data = resp.read().decode()
+        try:
+            return resp.status, json.loads(data)
+        except ValueError:
+            return resp.status, data
+    finally:
+        conn.close()
+
+
+# ----------------------------------------------------------------------------- plans
+
+
+def test_served_plans_are_mgbt_plans_on_every_fixture_with_labels(client) -> None:
+    r = subprocess.run(
+        [sys.executable, "-m", "mgbt", "plan", str(ROOT / "fixtures"), "--detector", "labels"],
+        capture_output=True, text=True, cwd=ROOT, timeout=240,
+    )
+    assert r.returncode == 0, r.stderr
+    expected = {json.loads(line)["frame"]: _pretty(line) for line in r.stdout.splitlines()}
+    assert len(expected) == len(FIXTURES) >= 9
+    for path in FIXTURES:
+        text = client.plan_bytes(path.read_bytes(), name=path.name, detector="labels")
+        assert _no_timing(text) == _no_timing(expected[path.name]), path.name
+
+
+def test_served_plan_is_mgbt_plan_byte_for_byte_with_the_learned_detector(client) -> None:
+    path = ROOT / "fixtures" / "rigid_crowded_pair.npz"
+    r = subprocess.run([sys.executable, "-m", "mgbt", "plan", str(path)], capture_output=True, text=True, cwd=ROOT, timeout=240)
+    assert r.returncode == 0, r.stderr
+    served = client.plan_bytes(path.read_bytes(), name=path.name)
+    assert json.loads(served)["detector"] == "yolo"
+    assert _no_timing(served) == _no_timing(r.stdout)
+    # the same frame re-encoded by the client (uncompressed, from arrays): the same plan
+    f = load_frame(path)
+    again = client.plan(depth=f.depth, K=f.K, rgb=f.rgb, T_base_camera=f.T_base_camera, name=path.name)
+    assert json.dumps({k: v for k, v in again.items() if k != "timing_ms"}) == json.dumps(
+        {k: v for k, v in json.loads(served).items() if k != "timing_ms"}
+    )
+
+
+def test_load_frame_bytes_is_load_frame(tmp_path) -> None:
+    for path in FIXTURES[:3]:
+        a, b = load_frame(path), load_frame_bytes(path.read_bytes(), str(path))
+        assert a.name == b.name and str(a.path) == str(b.path)
+        for key in ("depth", "K", "rgb", "T_base_camera", "gt_rboxes", "gt_classes", "instance_ids"):
+            x, y = getattr(a, key), getattr(b, key)
+            assert (x is None and y is None) or np.array_equal(x, y, equal_nan=True), key
+        assert a.scene == b.scene
+
+
+def test_per_request_overrides_and_detector_are_cached_per_config(server, client) -> None:
+    path = ROOT / "fixtures" / "rigid_crowded_pair.npz"
+    body = path.read_bytes()
+    base = json.loads(client.plan_bytes(body, name=path.name, detector="labels"))
+    strict = json.loads(
+        client.plan_bytes(body, name=path.name, detector="labels", overrides=["rigid.collision_threshold=0"])
+    )
+    before = server.service.planners
+    again = json.loads(
+        client.plan_bytes(body, name=path.name, detector="labels", overrides=["rigid.collision_threshold=0"])
+    )
+    assert server.service.planners == before  # the same config: the cached planner
+    assert strict["attempts"] == again["attempts"]
+    assert base["attempts"] != strict["attempts"] or base["reason"] != strict["reason"]
+    assert client.config(overrides=["rigid.collision_threshold=0"])["rigid"]["collision_threshold"] == 0
+
+
+# ----------------------------------------------------------------------------- errors
+
+
+def _cli_error(monkeypatch, capsys, *args: str) -> str:
+    """The line `mgbt plan` prints for an error, after 'mgbt: error: '."""
+    monkeypatch.setattr(sys, "argv", ["mgbt", "plan", *args])
+    with pytest.raises(SystemExit) as exc:
+        cli.main()
+    _, err = capsys.readouterr()
+    assert exc.value.code == 2, err
+    lines = [ln for ln in err.splitlines() if ln.startswith("mgbt: error: ")]
+    assert len(lines) == 1, err
+    return lines[0][len("mgbt: error: "):]
+
+
+def test_every_bad_frame_is_a_400_with_the_cli_message_and_the_server_goes_on(
+    server, client, tmp_path, monkeypatch, capsys
+) -> None:
+    bad_frames = [b for b in build_bad_frames(tmp_path) if b.path.is_file()]
+    assert len(bad_frames) >= 40
+    names = {b.name for b in bad_frames}
+    assert {"depth_all_nan", "depth_int32", "random_bytes", "truncated", "empty_file", "pickled_depth"} <= names
+    good = build_good_frame(tmp_path / "good.npz")
+    for bad in bad_frames:
+        expected = _cli_error(monkeypatch, capsys, str(bad.path), "--detector", "labels")
+        with pytest.raises(PlanError) as exc:
+            client.plan_bytes(bad.path.read_bytes(), name=str(bad.path), detector="labels")
+        assert exc.value.status == 400, (bad.name, exc.value)
+        assert exc.value.message == expected, bad.name
+        assert "\n" not in exc.value.message
+    assert client.health()["status"] == "ready"
+    assert client.plan(frame=good, detector="labels")["schema"] == "mgbt.plan/v1"
+
+
+def test_bad_queries_and_overrides_are_400_with_the_cli_message(client, monkeypatch, capsys) -> None:
+    path = ROOT / "fixtures" / "rigid_crowded_pair.npz"
+    body = path.read_bytes()
+    cases = [
+        (["--set", "rigid.collision_threshold=-1"], dict(overrides=["rigid.collision_threshold=-1"])),
+        (["--set", "rigid.no_such_key=1"], dict(overrides=["rigid.no_such_key=1"])),
+        (["--set", "nonsense"], dict(overrides=["nonsense"])),
+        (["--detector", "nope"], dict(detector="nope")),
+    ]
+    for args, kw in cases:
+        expected = _cli_error(monkeypatch, capsys, str(path), *args)
+        with pytest.raises(PlanError) as exc:
+            client.plan_bytes(body, name=str(path), **kw)
+        assert (exc.value.status, exc.value.message) == (400, expected), args
+    for kw, fragment in [
+        (dict(overrides=["detector.weights=/etc/hostname"]), "detector.weights is the server's"),
+        (dict(overrides=["planner.tree=/etc/hostname"]), "planner.tree is the server's"),
+        (dict(overrides=["serve.max_body_mb=9999"]), "serve.max_body_mb is the server's"),
+    ]:
+        with pytest.raises(PlanError) as exc:
+            client.plan_bytes(body, **kw)
+        assert exc.value.status == 400 and fragment in exc.value.message
+    status, data = _post(client.url, "/plan?detectr=labels", body)
+    assert status == 400 and data == {"error": "unknown query parameter 'detectr' (known: detector, set, frame)"}
+    status, data = _post(client.url, "/plan?detector=labels&detector=yolo", body)
+    assert status == 400 and "more than once" in data["error"]
+    assert client.plan_bytes(body, name=path.name, detector="labels")  # still serving
+
+
+def test_a_body_over_the_limit_is_413_and_the_server_goes_on(tmp_path) -> None:
+    good = build_good_frame(tmp_path / "good.npz").read_bytes()
+    with start_in_thread(overrides=["detector.kind=labels", "serve.max_body_mb=0.05"]) as h:
+        big = encode_frame(depth=np.full((200, 200), 0.7, np.float32), K=np.eye(3))  # 160 kB
+        status, data = _post(h.url, "/plan?frame=big.npz", big)
+        assert status == 413
+        assert data == {"error": "big.npz: body of 0.2 MB is over the limit of 0.05 MB (serve.max_body_mb)"}
+        # chunked, no Content-Length: counted while it arrives
+        u = urlparse(h.url)
+        conn = http.client.HTTPConnection(u.hostname, u.port, timeout=60)
+        conn.request("POST", "/plan?frame=chunked.npz", body=iter([big[i : i + 16384] for i in range(0, len(big), 16384)]),
+                     encode_chunked=True)
+        resp = conn.getresponse()
+        err = json.loads(resp.read())["error"]
+        conn.close()
+        assert resp.status == 413 and err.startswith("chunked.npz: body of more than ") and "serve.max_body_mb" in err
+        # over the limit in its very last chunk
+        limit = int(0.05 * 2**20)
+        conn = http.client.HTTPConnection(u.hostname, u.port, timeout=60)
+        conn.request("POST", "/plan?frame=last.npz", body=iter([big[:limit], big[limit : limit + 1]]), encode_chunked=True)
+        resp = conn.getresponse()
+        assert resp.status == 413 and json.loads(resp.read())["error"].startswith("last.npz: body of more than ")
+        conn.close()
+        status, data = _post(h.url, "/plan?frame=good.npz", good)
+        assert status == 200 and data["frame"] == "good.npz"
+
+
+def test_an_internal_failure_is_a_500_in_one_line_and_the_next_request_is_planned(server, client, monkeypatch) -> None:
+    from mgbt.executive import runner
+
+    path = ROOT / "fixtures" / "rigid_crowded_pair.npz"
+    body = path.read_bytes()
+    real = runner.Planner.run
+
+    def run(self, frame, *a, **kw):
+        if frame.name == "boom.npz":
+            raise RuntimeError("kaboom\nsecond line")
+        return real(self, frame, *a, **kw)
+
+    monkeypatch.setattr(runner.Planner, "run", run)
+    with pytest.raises(PlanError) as exc:
+        client.plan_bytes(body, name="boom.npz", detector="labels")
+    assert exc.value.status == 500
+    assert exc.value.message == "internal error while planning boom.npz: RuntimeError: kaboom second line"
+    assert json.loads(client.plan_bytes(body, name=path.name, detector="labels"))["action"] == "grasp_rigid"
+    assert client.health()["server_errors"] >= 1
+
+
+def test_unknown_endpoints_and_methods_are_json_errors(client) -> None:
+    import urllib.request
+
+    for method, path, status in [("GET", "/nope", 404), ("GET", "/plan", 405), ("POST", "/health", 405)]:
+        req = urllib.request.Request(client.url + path, method=method, data=b"" if method == "POST" else None)
+        with pytest.raises(urllib.error.HTTPError) as exc:
+            urllib.request.urlopen(req, timeout=30)
+        assert exc.value.code == status
+        assert "POST /plan" in json.loads(exc.value.read())["error"]
+
+
+def test_a_client_that_leaves_mid_upload_does_not_hurt_the_next_request(client) -> None:
+    path = ROOT / "fixtures" / "rigid_crowded_pair.npz"
+    body = path.read_bytes()
+    u = urlparse(client.url)
+    for _ in range(3):
+        s = socket.create_connection((u.hostname, u.port), timeout=30)
+        s.sendall(f"POST /plan?detector=labels HTTP/1.1\r\nHost: x\r\nContent-Length: {len(body)}\r\n\r\n".encode())
+        s.sendall(body[: len(body) // 3])
+        s.close()
+    assert json.loads(client.plan_bytes(body, name=path.name, detector="labels"))["frame"] == path.name
+
+
+# ----------------------------------------------------------------------------- endpoints
+
+
+def test_health_config_tree(server, client) -> None:
+    h = client.health()
+    assert h["status"] == "ready" and h["detector"] == "yolo" and h["planners"] >= 1
+    assert client.config() == json.loads(json.dumps(load_config().model_dump(mode="json")))
+    assert client.config(detector="labels")["detector"]["kind"] == "labels"
+    assert client.tree() == Path(server.service.tree_path).read_text(encoding="utf-8")
+    with pytest.raises(PlanError) as exc:
+        client.config(overrides=["rigid.collision_threshold=-1"])
+    assert exc.value.status == 400 and exc.value.message.startswith("--set: rigid.collision_threshold")
+
+
+def test_health_is_503_until_the_model_is_loaded() -> None:
+    service = PlanService(overrides=["detector.kind=labels"])
+    gate = threading.Event()
+    real_load = service.load
+
+    def slow_load() -> None:
+        gate.wait(60)
+        real_load()
+
+    service.load = slow_load
+    with start_in_thread(service, wait_ready=False) as h:
+        c = PlanClient(h.url)
+        assert c.health()["status"] == "loading"
+        done: list = []
+        t = threading.Thread(target=lambda: done.append(c.plan(frame=FIXTURES[0], detector="labels")))
+        t.start()  # a plan sent now waits for the model, then is answered
+        time.sleep(0.2)
+        assert not done
+        gate.set()
+        assert c.wait_ready(30)["status"] == "ready"
+        t.join(60)
+        assert done and done[0]["frame"] == FIXTURES[0].name
+
+
+# ----------------------------------------------------------------------------- client, concurrency
+
+
+def test_client_imports_light_and_reports_an_unreachable_server() -> None:
+    code = (
+        "import sys, mgbt.client; bad = [m for m in ('torch', 'open3d', 'pydantic', 'py_trees', 'scipy', 'mgbt.serve',"
+        " 'starlette') if m in sys.modules]; print(bad)"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert r.stdout.strip() == "[]", r.stdout + r.stderr
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    with pytest.raises(PlanError) as exc:
+        PlanClient(f"http://127.0.0.1:{port}", timeout=5).health()
+    assert exc.value.status is None and "cannot reach the server" in exc.value.message
+
+
+def test_the_client_plans_from_arrays(client) -> None:
+    path = ROOT / "fixtures" / "rigid_apart_three.npz"
+    f = load_frame(path)
+    plan = client.plan(
+        depth=f.depth, K=f.K, rgb=f.rgb, T_base_camera=f.T_base_camera, gt_rboxes=f.gt_rboxes,
+        gt_classes=f.gt_classes, name=path.name, detector="labels",
+    )
+    served = json.loads(client.plan_bytes(path.read_bytes(), name=path.name, detector="labels"))
+    plan.pop("timing_ms"), served.pop("timing_ms")
+    assert plan == served and plan["action"] == "grasp_rigid"
+    u16 = client.plan(depth=np.round(np.nan_to_num(f.depth) * 1000).astype(np.uint16), K=f.K, depth_scale=0.001,
+                      gt_rboxes=f.gt_rboxes, gt_classes=f.gt_classes, detector="labels")
+    assert u16["frame"] == "frame.npz" and u16["action"] in ("grasp_rigid", "push", "none")
+
+
+def test_concurrent_requests_are_each_answered_once(server, client) -> None:
+    bodies = {p.name: p.read_bytes() for p in FIXTURES[:4]}
+    before = client.health()["plans"]
+    answers: list[tuple[str, str]] = []
+    errors: list[BaseException] = []
+    lock = threading.Lock()
+
+    def worker(i: int) -> None:
+        c = PlanClient(server.url, timeout=300)
+        for j in range(5):
+            src = list(bodies)[(i + j) % len(bodies)]
+            name = f"c{i}_{j}_{src}"
+            try:
+                plan = json.loads(c.plan_bytes(bodies[src], name=name, detector="labels"))
+            except BaseException as exc:  # noqa: BLE001
+                with lock:
+                    errors.append(exc)
+                continue
+            with lock:
+                answers.append((name, plan["frame"]))
+
+    threads = [threading.Thread(target=worker, args=(i,)) for i in range(6)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(300)
+    assert not errors
+    assert len(answers) == 30 and all(sent == got for sent, got in answers)
+    assert len({sent for sent, _ in answers}) == 30
+    assert client.health()["plans"] - before == 30
+
+
+# ----------------------------------------------------------------------------- the command
+
+
+def _start_command(*args: str) -> tuple[subprocess.Popen, str]:
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mgbt", "serve", "--port", "0", *args],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    line = proc.stderr.readline()
+    m = re.search(r"listening on (http://\S+)", line)
+    if not m:
+        proc.kill()
+        raise AssertionError(line + proc.stderr.read())
+    return proc, m.group(1)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_the_command_serves_and_stops_cleanly_on_a_signal(sig) -> None:
+    proc, url = _start_command("--set", "detector.kind=labels")
+    try:
+        assert url.startswith("http://127.0.0.1:")
+        c = PlanClient(url, timeout=60)
+        c.wait_ready(120)
+        assert c.plan(frame=FIXTURES[0])["frame"] == FIXTURES[0].name
+        with pytest.raises(PlanError):
+            c.plan(frame=b"nope", name="nope.npz")
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert out == ""
+    lines = err.splitlines()
+    assert any(re.match(r"POST /plan 200 \S+\.npz 640x480 [\d.]+ MB \w+ [\d.]+ ms$", ln) for ln in lines), err
+    assert any(ln.startswith("POST /plan 400 nope.npz ") for ln in lines), err
+    assert "stopping" in err and lines[-1].startswith("mgbt serve: stopped (1 plans, 1 client errors")
+    assert "Traceback" not in err
+
+
+def test_the_command_fails_in_one_line_on_a_bad_config_or_weights(tmp_path) -> None:
+    r = subprocess.run([sys.executable, "-m", "mgbt", "serve", "--port", "0", "--set", "rigid.collision_threshold=-1"],
+                       capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert r.returncode == 2 and r.stderr.strip().splitlines() == [
+        "mgbt: error: --set: rigid.collision_threshold: Input should be greater than or equal to 0 (got -1)"
+    ]
+    missing = tmp_path / "none.pt"
+    r = subprocess.run([sys.executable, "-m", "mgbt", "serve", "--port", "0", "--set", f"detector.weights={missing}"],
+                       capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert r.returncode == 2, r.stderr
+    errors = [ln for ln in r.stderr.splitlines() if ln.startswith("mgbt: error: ")]
+    assert len(errors) == 1 and str(missing) in errors[0] and "no such weights file" in errors[0], r.stderr
+    assert "Traceback" not in r.stderr
