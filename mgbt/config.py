@@ -62,7 +62,7 @@ def _default_classes() -> list[ClassSpec]:
 
 
 class TableConfig(_Section):
-    """Table plane by RANSAC (DESIGN §2: found in the data, never assumed)."""
+    """Table plane by RANSAC (docs/conventions.md#table-plane: found in the data, never assumed)."""
 
     ransac_distance_m: float = Field(0.004, gt=0, le=0.1)
     ransac_iterations: int = Field(200, ge=10, le=100000)
@@ -250,7 +250,7 @@ class SimConfig(_Section):
     focal_px: float = Field(600.0, gt=0)  # fx = fy about this, jittered by focal_jitter
     focal_jitter: float = Field(0.03, ge=0, le=0.3)  # relative
     camera_height_m: list[float] = Field(default_factory=lambda: [0.6, 0.8])  # camera above the table [min, max]
-    tilt_deg: list[float] = Field(default_factory=lambda: [0.0, 25.0])  # from straight down [min, max], DESIGN allows 0-40
+    tilt_deg: list[float] = Field(default_factory=lambda: [0.0, 25.0])  # from straight down [min, max], at most 40 (docs/conventions.md#table-plane)
     kind_weights: dict[str, float] = Field(
         default_factory=lambda: {
             "clear_rigid": 0.30,

@@ -1,7 +1,7 @@
 """Frame files (schema ``mgbt.frame/v1``): read, validate, write; depth to points.
 
 A frame is one RGB-D view of the table. On disk it is a compressed ``.npz`` with the
-keys of DESIGN.md §3; in memory it is a :class:`Frame` whose arrays have one
+keys of docs/formats.md#frame; in memory it is a :class:`Frame` whose arrays have one
 canonical dtype each and are read-only.
 
 Everything here is numpy only (no torch, no open3d), so importing it is cheap.
@@ -56,7 +56,7 @@ log = logging.getLogger(__name__)
 
 FRAME_SCHEMA = "mgbt.frame/v1"
 
-#: Keys of the frame table (DESIGN.md §3). Anything else is ignored with a warning.
+#: Keys of the frame table (docs/formats.md#frame). Anything else is ignored with a warning.
 KNOWN_KEYS: tuple[str, ...] = (
     "depth",
     "K",
@@ -547,7 +547,7 @@ def validate_arrays(arrays: Mapping[str, Any], source: str) -> Frame:
     """Check arrays against the frame table and build a :class:`Frame`.
 
     Args:
-        arrays: key -> array, keys as in DESIGN.md §3 (``depth``, ``K`` required). A value
+        arrays: key -> array, keys as in docs/formats.md#frame (``depth``, ``K`` required). A value
             of None counts as absent. ``scene`` may be a 0-d string or a dict.
         source: the name to put in error messages and in ``Frame.path``.
 

@@ -1,4 +1,4 @@
-"""The plan record (schema ``mgbt.plan/v1``, DESIGN §5) and its JSON.
+"""The plan record (schema ``mgbt.plan/v1``, docs/formats.md#plan) and its JSON.
 
 A :class:`Plan` is what ``mgbt plan`` prints: the action the tree chose, which branch chose
 it and why, the grasp or push in the camera frame (and in the robot base frame when the
@@ -32,7 +32,7 @@ from mgbt.grasping.records import rounded as _round
 SCHEMA = "mgbt.plan/v1"
 ACTIONS = ("grasp_towel", "grasp_rigid", "push", "none")
 
-#: Top-level keys, in the order they are written. The first ones are DESIGN §5's contract.
+#: Top-level keys, in the order they are written (docs/formats.md#plan); the schema requires all but tree and detector.
 KEY_ORDER = (
     "schema",
     "frame",

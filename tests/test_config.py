@@ -10,7 +10,7 @@ import yaml
 from mgbt.config import CONFIG_DIR, DEFAULT_CONFIG, dump_config, load_config, parse_override
 from mgbt.errors import ConfigError
 
-# DESIGN §6: the paper's values.
+# The paper's values (docs/paper.md#thresholds).
 PAPER_VALUES = {
     ("rigid", "collision_threshold"): 60,
     ("rigid", "opening_factor"): 1.5,

@@ -1,4 +1,4 @@
-"""Tests of mgbt.frame: the frame file contract (DESIGN.md §3), back-projection, clouds."""
+"""Tests of mgbt.frame: the frame file contract (docs/formats.md#frame), back-projection, clouds."""
 
 from __future__ import annotations
 

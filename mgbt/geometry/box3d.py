@@ -1,4 +1,4 @@
-"""3D rotated boxes (DESIGN §2): centre (3,), rotation (3, 3) whose columns are the
+"""3D rotated boxes (docs/conventions.md#3d-boxes): centre (3,), rotation (3, 3) whose columns are the
 length, width and height axes, full extents (3,); camera frame, metres.
 
 Used for lifted objects (the paper's 3D rotated bounding box), finger volumes

@@ -1,6 +1,6 @@
 """2D rotated boxes in pixels: canonical form, corners, fits, masks.
 
-Convention (DESIGN.md §2): a rotated box is ``(cx, cy, length, width, angle)``,
+Convention (docs/conventions.md#rotated-boxes): a rotated box is ``(cx, cy, length, width, angle)``,
 ``length >= width``, ``angle`` in degrees in ``[0, 180)``: the direction of the long side
 measured from the image +x axis toward the image +y axis (image y points down, so a
 positive angle turns clockwise *on screen*). The paper's ``h_r`` is ``length`` and its

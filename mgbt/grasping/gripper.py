@@ -14,7 +14,7 @@ finger is a box
 Left is the finger on the -closing side, right on the +closing side.
 
 ``gripper.clearance_m`` (not in the paper, whose boxes are the fingers themselves; default
-0) pads both boxes with a safety clearance c, as collision geometry usually is: ``2 c``
+3 mm, 0 in ``paper.yaml``) pads both boxes with a safety clearance c, as collision geometry usually is: ``2 c``
 more thickness (c toward the object, c outward) and width, and c more reach at the top.
 The fingertip side is not padded (what lies below the fingertips is the object's own
 body or the table, never in the fingers' way).

@@ -4,7 +4,7 @@ Every record has ``to_json()`` returning plain dicts / lists / floats / ints / s
 floats rounded to 6 decimals (micrometres, 1e-6 of a unit vector) and ``-0.0`` folded
 to ``0.0``, so that the same input and config give the same plan byte for byte.
 
-Conventions (DESIGN §2, §5): camera frame (OpenCV), metres, degrees.
+Conventions (docs/conventions.md, docs/formats.md#plan): camera frame (OpenCV), metres, degrees.
 
 * ``Grasp.approach_axis`` points from the gripper toward the table (= minus the table
   normal, which points toward the camera).
@@ -100,7 +100,7 @@ def quaternion_xyzw(rot: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class Grasp:
-    """A parallel-jaw grasp (DESIGN §5 ``grasp``).
+    """A parallel-jaw grasp (the plan's ``grasp``, docs/formats.md#grasp-and-grasp_base).
 
     Attributes:
         position: (3,) point between the fingertips at grasp depth.
@@ -568,7 +568,7 @@ class TowelResult:
         }
 
     def excluded_json(self) -> dict:
-        """DESIGN §5 ``excluded``: the regions and the number of points."""
+        """The plan's ``excluded`` (docs/formats.md#plan): the regions and the number of points."""
         return {"regions": [r.to_json() for r in self.excluded], "n_points": int(self.n_excluded_points)}
 
 

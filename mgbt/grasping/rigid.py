@@ -3,7 +3,7 @@
 * Candidates: the non-covered detections, highest score first (ties by index).
 * Grasp of a candidate: at its footprint centre P_c, closing across the main axis,
   opening ``1.5 w_r`` (or ``rigid.fixed_opening_m``), three samples P_c, P_c - 0.3 h_r,
-  P_c + 0.3 h_r along the main axis (DESIGN §6: the paper's all-coordinates offset
+  P_c + 0.3 h_r along the main axis (docs/paper.md#readings: the paper's all-coordinates offset
   means "along the primary direction"). The first sample whose fingers hold at most
   C_T points each wins; if all three collide, the next candidate.
 * An opening above ``gripper.max_opening_m`` is infeasible; the samples share the
@@ -13,12 +13,12 @@
   grasp): when the factor's opening is over the limit but the object's extent across
   the closing axis plus ``rigid.min_clearance_m`` on each side fits, the gripper opens
   to its limit instead (a 60 mm can in an 85 mm gripper: 1.5 x 60 = 90 mm is over,
-  60 + 2 x 10 = 80 mm fits). The attempt records ``clamped``. Off in ``paper.yaml``.
+  60 + 2 x 5 = 70 mm fits). The attempt records ``clamped``. Off in ``paper.yaml``.
 * Rotate-90 (the paper's first solution): closing axis along the main axis, opening
   ``1.2 h_r`` (clamped the same way, against ``h_r``); opening-limit and collision tests
   again. ``rigid.rotated_samples`` (default 1, the paper) adds samples offset by
   ``sample_offset * w_r`` across.
-* Grasp depth (DESIGN §5): the fingertips are ``min(depth_fraction * top,
+* Grasp depth (docs/formats.md#grasp-depth): the fingertips are ``min(depth_fraction * top,
   finger_depth)`` below the object's top, at least ``table_clearance_m`` above the
   table.
 

@@ -1,7 +1,7 @@
 """The planning scene: everything the grasp planner derives once per frame.
 
 ``build_planning_scene`` back-projects the depth image (float32), finds the table plane
-by RANSAC (DESIGN §2: found in the data, never assumed), measures every point's height
+by RANSAC (docs/conventions.md#table-plane: found in the data, never assumed), measures every point's height
 above it, expresses the points above the table in table coordinates ``(u, v, h)``
 (``plane.basis()``: u = camera x projected on the table, v = n x u, h = height along
 the table normal n, which points toward the camera) and buckets them in a uniform

@@ -3,7 +3,7 @@
 **Exclusion** (``exclude=True`` and ``towel.exclusion``; the reference policy excludes
 when covered shapes were detected): the paper's C(sob) are the points in the covered
 shapes' boxes, C'(rob) those in the rigid boxes grown 1.5x in w_r and h_r; the free
-region is C minus (C(sob) U C'(rob)) (DESIGN §6: the paper's ``C ∩ C(sob) ∩ C'(rob)``
+region is C minus (C(sob) U C'(rob)) (docs/paper.md#readings: the paper's ``C ∩ C(sob) ∩ C'(rob)``
 means the cloud minus those regions). A region here is the lifted 3D box's footprint
 on the table grown by ``covered_expand`` / ``rigid_expand`` in length and width; every
 above-table point over it is removed whatever its height (the gripper comes from

@@ -17,7 +17,7 @@ from mgbt.errors import FrameError
 
 @dataclass(frozen=True)
 class Detections:
-    """Rotated boxes in pixels (DESIGN §2), class indices into the config's classes, scores.
+    """Rotated boxes in pixels (docs/conventions.md#rotated-boxes), class indices into the config's classes, scores.
 
     Attributes:
         rboxes: (N, 5) float64 ``(cx, cy, length, width, angle_deg)``.

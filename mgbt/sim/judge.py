@@ -10,7 +10,7 @@ Frames
 Everything is judged in the **table frame**: z up along the table normal, the table top at
 z = 0, metres. The scene gives the table plane (``table.normal``, ``table.offset``, camera
 frame) or the camera pose ``camera.T_base_camera`` of a base frame whose z = 0 is the table;
-the plan's grasp (camera frame, DESIGN §5) and the objects are moved into the table frame.
+the plan's grasp (camera frame, docs/formats.md#plan) and the objects are moved into the table frame.
 
 Shapes (2.5D)
 -------------
@@ -928,7 +928,7 @@ def judge_plan(
     family: GraspFamily = GraspFamily(),
     margins: JudgeMargins = JudgeMargins(),
 ) -> Outcome:
-    """Judge one plan (DESIGN §5 dict, camera frame) on a scene (dict or :class:`GroundTruth`).
+    """Judge one plan (an ``mgbt.plan/v1`` dict, docs/formats.md#plan; camera frame) on a scene (dict or :class:`GroundTruth`).
 
     The gripper comes from the config (``GripperModel.from_config(cfg)``); the family and
     margins are the judge's own defaults, never the planner's tuning.

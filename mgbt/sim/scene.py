@@ -37,7 +37,7 @@ DEFAULT_KIND_WEIGHTS: dict[str, float] = {
     "towel_only": 0.10,
     "empty": 0.05,
 }
-#: Rigid classes and their shapes (DESIGN §4); class ids come from the config's class list.
+#: Rigid classes and their shapes (docs/conventions.md#classes); class ids come from the config's class list.
 RIGID_SHAPES: dict[str, str] = {"toothpaste": "box", "box": "box", "can": "cylinder"}
 #: Class an object of each shape gets when it is covered (visible share below the threshold).
 COVERED_CLASS: dict[str, str] = {"box": "covered_rectangle", "cylinder": "covered_cylinder"}

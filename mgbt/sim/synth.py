@@ -43,7 +43,7 @@ frame (OpenCV), metres, unless a key says ``_base``; the base frame is the table
       "fixture": {"name", "expect_branch", "expect_action"}   # committed fixtures only
     }
 
-``rbox`` is the object's ground-truth rotated box in pixels (DESIGN §2), null where it is
+``rbox`` is the object's ground-truth rotated box in pixels (docs/conventions.md#rotated-boxes), null where it is
 not labelled; ``visible_fraction`` and ``covered`` follow :mod:`mgbt.sim.labels`. A towel's
 ``id`` is its index j; its pixels carry instance id ``1000 + j``. Towel sizes are those of the
 flat cloth; ``max_height`` and the wrinkle crests describe the draped surface.

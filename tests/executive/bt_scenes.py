@@ -31,7 +31,7 @@ F = 600.0
 TABLE_Z = 0.7
 K = np.array([[F, 0.0, (W - 1) / 2], [0.0, F, (H - 1) / 2], [0.0, 0.0, 1.0]])
 
-# class ids (DESIGN §4)
+# class ids (docs/conventions.md#classes)
 TOOTHPASTE, BOX, CAN, COVERED_RECT, COVERED_CYL = range(5)
 
 LAYOUTS = ("apart", "crowded", "rotate90", "push", "boxed_in", "towel", "covered", "empty")

@@ -1,7 +1,7 @@
 """The grasp-outcome judge on hand-built scenes: every failure name, and successes.
 
 Scenes are written in a base (table) frame here and stored in the camera frame, as the
-simulator writes them (``mgbt.scene/v1``); plans are DESIGN §5 dicts in the camera frame.
+simulator writes them (``mgbt.scene/v1``); plans are ``mgbt.plan/v1`` dicts (docs/formats.md#plan) in the camera frame.
 Most tests use a camera straight above the table; one repeats a few cases with a tilted,
 turned camera to check the frame handling.
 """

@@ -3,9 +3,9 @@
 # Every key is validated (mgbt/config.py): an unknown key,
 # a wrong type or an out-of-range value fails with the file and the key path.
 # Override any key from the command line: mgbt plan f.npz --set rigid.collision_threshold=80
-# Section numbers refer to paper/mixed-soft-rigid-grasping.tex.
+# Section numbers refer to the paper (Wang et al., arXiv 1909.09536); docs/paper.md maps them to these keys.
 
-classes:                       # DESIGN §4; index = class id in labels and detector output
+classes:                       # docs/conventions.md#classes; index = class id in labels and detector output
   - {name: toothpaste, covered: false, shape: box}
   - {name: box, covered: false, shape: box}
   - {name: can, covered: false, shape: cylinder}
@@ -132,7 +132,7 @@ sim:                           # synthetic scenes (mgbt synth, issue 3)
   focal_px: 600.0              # fx = fy about this (pinhole), jittered by focal_jitter
   focal_jitter: 0.03           # relative
   camera_height_m: [0.6, 0.8]  # camera height above the table [min, max]
-  tilt_deg: [0.0, 25.0]        # camera tilt from straight down [min, max]; at most 40 (DESIGN §2)
+  tilt_deg: [0.0, 25.0]        # camera tilt from straight down [min, max]; at most 40 (docs/conventions.md#table-plane)
   kind_weights: {clear_rigid: 0.30, crowded_rigid: 0.25, covered: 0.30, towel_only: 0.10, empty: 0.05}
   hard_case_fraction: 0.15     # frames with white objects on a white table under a white towel
   depth_noise: true            # structured-light noise, dropouts, 1 mm quantisation (--no-noise: off)
