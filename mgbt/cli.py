@@ -35,9 +35,11 @@ app = typer.Typer(
 config_app = typer.Typer(help="Show and check configurations.", no_args_is_help=True)
 tree_app = typer.Typer(help="Show the behaviour tree.", no_args_is_help=True)
 trace_app = typer.Typer(help="Replay tick traces.", no_args_is_help=True)
+data_app = typer.Typer(help="Check data sets (what mgbt train and mgbt eval read).", no_args_is_help=True)
 app.add_typer(config_app, name="config")
 app.add_typer(tree_app, name="tree")
 app.add_typer(trace_app, name="trace")
+app.add_typer(data_app, name="data")
 
 log = logging.getLogger("mgbt")
 
@@ -206,7 +208,7 @@ def synth(
 
 @app.command()
 def train(
-    data: Path = typer.Option(..., "--data", help="Data set folder (mgbt synth output, or YOLO-OBB / DOTA layout)."),
+    data: Path = typer.Option(..., "--data", help="Data set folder: YOLO-OBB / DOTA labels with images + depth/ + K (or stored GBD, mgbt synth), or labelled .npz frames; mgbt data check DIR lists its problems."),
     out: Path = typer.Option(..., "--out", help="Run folder: checkpoints, best.pt, metrics.jsonl, model_card.json."),
     epochs: Optional[int] = typer.Option(None, "--epochs", help="Epochs (default: train.epochs of the config)."),
     minutes: Optional[float] = typer.Option(None, "--minutes", help="Time budget for the whole run (resumes included)."),
@@ -249,7 +251,7 @@ def train(
 
 @app.command("eval")
 def eval_(
-    data: Optional[Path] = typer.Option(None, "--data", help="Data set folder (YOLO-OBB / DOTA layout, frames/ used if present)."),
+    data: Optional[Path] = typer.Option(None, "--data", help="Data set folder (as for mgbt train; frames, or depth/ + K, run through detect(frame))."),
     split: str = typer.Option("val", "--split", help="Split to score (train | val | ... | all)."),
     detector: Optional[str] = typer.Option(None, "--detector", help="yolo | labels (default: yolo)."),
     weights: Optional[Path] = typer.Option(None, "--weights", help="Weights file (default: config / shipped)."),
@@ -299,6 +301,21 @@ def eval_(
         typer.echo(json.dumps(res, sort_keys=True))
         return
     _print_eval(res, cfg)
+
+
+@data_app.command("check")
+def data_check(
+    data: Path = typer.Argument(..., help="Data set folder (as for mgbt train --data)."),
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """List every problem of a data set (one line each on stderr), its class counts, image sizes and depth; exit 2 on problems."""
+    from mgbt.perception.datacheck import run_data_check
+
+    code = run_data_check(data, config, list(set_ or []), json_out)
+    if code:
+        raise typer.Exit(code)
 
 
 def _print_eval(res: dict, cfg) -> None:

@@ -127,7 +127,7 @@ class DataSet:
     splits: list[str]
     label_format: str  # "yolo-obb" | "dota" | "frames"
     meta: dict = field(default_factory=dict)  # data.yaml as read (JSON-able)
-    input: str = "rgb"  # what images/ hold: "gbd" (declared in data.yaml) | "rgb"
+    input: str = "rgb"  # what images/ hold: "gbd" (declared in data.yaml) | "rgb"; "frames": a folder of frames
     K: np.ndarray | None = None
     depth_scale: float | None = None
     depth_folder: str | None = None  # "depth" when there is one
@@ -203,7 +203,7 @@ def open_dataset(root: str | Path) -> DataSet:
         if not splits and _npz_files(base):
             splits = [""]
         if splits:
-            ds.splits, ds.label_format, ds.frames_base = splits, "frames", base
+            ds.splits, ds.label_format, ds.frames_base, ds.input = splits, "frames", base, "frames"
             return ds
     raise MgbtError(
         f"{root}: no labels/ (YOLO-OBB) or labelTxt/ (DOTA) folder with label files, and no .npz frames "

@@ -183,17 +183,19 @@ def evaluate_dataset(
 ) -> dict:
     """Run a detector over a data set split and score it (``mgbt eval``).
 
-    Frames (``frames/{split}/*.npz``) are used when the data set has them: the detector
-    then sees exactly what it sees in planning (``detect(frame)``); otherwise the YOLO
-    detector reads the images (``detect_images``). Ground truth comes from the label files.
+    Data sets are read by :mod:`mgbt.perception.data`, as for training. A sample with a
+    frame (``frames/{split}/*.npz``, or a folder of frames), or whose input is composed from
+    ``depth/`` + K, is run through ``detect(frame)``: the detector sees exactly what it sees
+    in planning. Images that hold Green-Blue-Depth (``mgbt: {input: gbd}``) without frames
+    go through ``detect_images``. Ground truth comes from the label files (or the frames).
     """
-    from mgbt.frame import load_frame
-
-    from .data import load_input, open_dataset, read_split
+    from .data import check_depth_range, load_input, open_dataset, read_split, sample_frame
     from .detections import LabelsDetector
 
     ds = open_dataset(data)
-    samples = read_split(ds, split, cfg.class_names)
+    samples = read_split(ds, split, cfg.class_names, None if detector == "labels" else cfg.detector.input)
+    if detector == "yolo" and any(s.source == "gbd" and s.frame is None for s in samples):
+        check_depth_range(ds, cfg.detector.depth_range_m)
     if max_frames:
         samples = samples[:max_frames]
     names = cfg.class_names
@@ -223,12 +225,17 @@ def evaluate_dataset(
     else:
         raise MgbtError(f"--detector {detector}: expected yolo or labels")
 
+    def as_frame(s):
+        """The frame planning would see for a sample (None: only stored images)."""
+        return sample_frame(s) if s.frame is not None or s.source == "depth" else None
+
     def run_one(d, s):
-        if s.frame is not None:
-            return d.detect(load_frame(s.frame))
-        if isinstance(d, LabelsDetector):
+        if isinstance(d, LabelsDetector) and s.frame is None:
             return Detections(s.boxes, s.classes, np.ones(len(s.classes)))
-        return d.detect_images([load_input(s, d.input_mode)])[0]
+        fr = as_frame(s)
+        if fr is not None:
+            return d.detect(fr)
+        return d.detect_images([load_input(s, d.input_mode, depth_range_m=d.depth_range_m)])[0]
 
     dets, gts = [], []
     for i, s in enumerate(samples):
@@ -243,12 +250,13 @@ def evaluate_dataset(
     if n_lat:
         inputs = []
         for s in samples[:n_lat]:
-            if s.frame is not None:
-                inputs.append(load_frame(s.frame))
+            fr = as_frame(s) if (s.frame is not None or not isinstance(det, LabelsDetector)) else None
+            if fr is not None:
+                inputs.append(fr)
             elif isinstance(det, LabelsDetector):
                 inputs.append(s)
             else:
-                inputs.append(load_input(s, det.input_mode))
+                inputs.append(load_input(s, det.input_mode, depth_range_m=det.depth_range_m))
         for _ in range(3):
             _timed(det, inputs[0])
         for x in inputs:
@@ -275,12 +283,14 @@ def evaluate_dataset(
 def _timed(det, x) -> float:
     """Milliseconds of one detector call on a frame, a composed image or (labels) a sample."""
     t = time.perf_counter()
+    from .data import Sample
+
     if isinstance(x, np.ndarray):
         det.detect_images([x])
-    elif hasattr(x, "depth"):
-        det.detect(x)
-    else:
+    elif isinstance(x, Sample):
         Detections(x.boxes, x.classes, np.ones(len(x.classes)))
+    else:
+        det.detect(x)
     return (time.perf_counter() - t) * 1e3
 
 

@@ -5,7 +5,7 @@ outline as the camera sees it: the eight corners of a box, or the cylinder of a 
 projected into the image (their convex hull is the object's silhouette), clipped to the
 image when the object is cut by its border. (For a can this is the cylinder, not its
 bounding box: under a tilted camera the box's corners stick out past what is seen.)
-Convention of DESIGN §2: ``(cx, cy, length, width, angle_deg)`` in pixels.
+Convention of docs/conventions.md#rotated-boxes: ``(cx, cy, length, width, angle_deg)`` in pixels.
 
 **Visibility.** ``visible_fraction`` = pixels of the object in the rendered instance map /
 pixels its silhouette would cover if it were alone in the scene (the projected convex hull
@@ -17,21 +17,19 @@ objects whose projected centre lies inside the image are labelled (``in_view``).
 
 **Files.** Ultralytics YOLO-OBB: one line per box ``class x1 y1 x2 y2 x3 y3 x4 y4`` with the
 corners normalised by the image width / height (clipped to [0, 1]). DOTA: one line per box
-``x1 y1 x2 y2 x3 y3 x4 y4 classname difficult`` in pixels (header lines ``imagesource:`` /
-``gsd:`` are skipped when reading). Corner order is that of
-:func:`mgbt.geometry.rbox.corners`.
+``x1 y1 x2 y2 x3 y3 x4 y4 classname difficult`` in pixels. Corner order is that of
+:func:`mgbt.geometry.rbox.corners`. They are read by the one data-set reader,
+:func:`mgbt.perception.data.parse_yolo_obb` / :func:`~mgbt.perception.data.parse_dota`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
-from mgbt.errors import MgbtError
-from mgbt.geometry.rbox import corners, from_corners, min_area_box
+from mgbt.geometry.rbox import corners, min_area_box
 from mgbt.sim.scene import COVERED_CLASS, Camera, RigidObject, Scene
 
 # ----------------------------------------------------------------------------- projection
@@ -230,83 +228,3 @@ def format_dota(
         for cls, q, dflag in zip(np.asarray(classes).ravel(), c, diff):
             lines.append(" ".join([_fmt(v, 2) for v in q.ravel()] + [names[int(cls)], "1" if dflag else "0"]))
     return "".join(line + "\n" for line in lines)
-
-
-def _read_lines(path: Path) -> list[str]:
-    try:
-        return Path(path).read_text(encoding="utf-8").splitlines()
-    except OSError as exc:
-        raise MgbtError(f"{path}: cannot read ({exc.strerror or type(exc).__name__})") from None
-    except UnicodeDecodeError:
-        raise MgbtError(f"{path}: not UTF-8 text") from None
-
-
-def parse_yolo_obb(path: str | Path, width: int, height: int, n_classes: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Read a YOLO-OBB label file.
-
-    Args:
-        path: the ``.txt`` file.
-        width, height: the image size the coordinates are normalised by.
-        n_classes: when given, class indices must be below it.
-
-    Returns:
-        ``(rboxes (N, 5) float64 pixels, classes (N,) int64)``.
-
-    Raises:
-        MgbtError: ``"<path>: line <i>: <problem>"``.
-    """
-    boxes, classes = [], []
-    for i, line in enumerate(_read_lines(Path(path)), 1):
-        parts = line.split()
-        if not parts:
-            continue
-        if len(parts) != 9:
-            raise MgbtError(f"{path}: line {i}: expected 'class x1 y1 x2 y2 x3 y3 x4 y4' (9 fields), got {len(parts)}")
-        try:
-            cls_f = float(parts[0])
-            vals = np.array([float(v) for v in parts[1:]])
-        except ValueError:
-            raise MgbtError(f"{path}: line {i}: not a number") from None
-        if cls_f != int(cls_f) or cls_f < 0:
-            raise MgbtError(f"{path}: line {i}: class {parts[0]} is not a class index")
-        if n_classes is not None and int(cls_f) >= n_classes:
-            raise MgbtError(f"{path}: line {i}: class {int(cls_f)} out of range (data set has {n_classes} names)")
-        if not np.all(np.isfinite(vals)) or vals.min() < -0.01 or vals.max() > 1.01:
-            raise MgbtError(f"{path}: line {i}: coordinates must be normalised to [0, 1]")
-        q = vals.reshape(4, 2) * np.array([width, height])
-        boxes.append(from_corners(q))
-        classes.append(int(cls_f))
-    return np.array(boxes, float).reshape(-1, 5), np.array(classes, np.int64)
-
-
-def parse_dota(path: str | Path, names: Sequence[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Read a DOTA label file.
-
-    Returns:
-        ``(rboxes (N, 5) pixels, classes (N,) int64 index into names, difficult (N,) bool)``.
-
-    Raises:
-        MgbtError: ``"<path>: line <i>: <problem>"`` (unknown class names included).
-    """
-    index = {n: i for i, n in enumerate(names)}
-    boxes, classes, diff = [], [], []
-    for i, line in enumerate(_read_lines(Path(path)), 1):
-        s = line.strip()
-        if not s or s.startswith("imagesource") or s.startswith("gsd"):
-            continue
-        parts = s.split()
-        if len(parts) not in (9, 10):
-            raise MgbtError(f"{path}: line {i}: expected 'x1 y1 ... x4 y4 classname [difficult]', got {len(parts)} fields")
-        try:
-            vals = np.array([float(v) for v in parts[:8]])
-        except ValueError:
-            raise MgbtError(f"{path}: line {i}: not a number") from None
-        if not np.all(np.isfinite(vals)):
-            raise MgbtError(f"{path}: line {i}: coordinates must be finite")
-        name = parts[8]
-        if name not in index:
-            raise MgbtError(f"{path}: line {i}: unknown class {name!r} (data set names: {', '.join(names)})")
-        boxes.append(from_corners(vals.reshape(4, 2)))
-        classes.append(index[name])
-        diff.append(len(parts) == 10 and parts[9] not in ("0", "false", "False"))
-    return np.array(boxes, float).reshape(-1, 5), np.array(classes, np.int64), np.array(diff, bool)

@@ -12,7 +12,8 @@ error:`` line: never a traceback, never ``internal error``.
   RGBA, 1 px, another size, deleted), frames and depth (corrupt, all-NaN, another size,
   a depth/ folder of garbage), the layout (a split or folder removed, DOTA labels); then
   ``mgbt train --epochs 1 --minutes 0.05`` on a 64 px network (one or two steps, or the
-  one-line refusal) and ``mgbt eval`` (labels or the shipped yolo detector).
+  one-line refusal), ``mgbt eval`` (labels or the shipped yolo detector) and ``mgbt data
+  check`` (exit 0, or exit 2 with every problem one ``mgbt: error:`` line).
   Examples: ``MGBT_FUZZ_DATASETS`` (default 24; CI 200).
 * Scenes: one generated bench frame whose ``scene`` JSON has keys dropped, values replaced
   by any JSON, numbers made huge, tiny, negative or NaN, lists cut; ``mgbt bench --data F
@@ -85,6 +86,11 @@ _YAML_VARIANTS = [
     "names: [[toothpaste], {box: 1}]",
     "mgbt: {input: 5}",
     "mgbt: {input: rgb}",
+    "mgbt: {input: rgb}\nintrinsics: {fx: 80, fy: 80, cx: 31.5, cy: 31.5}",  # with depth_dir: composed from depth/
+    "intrinsics: {fx: 80, fy: 0, cx: 1, cy: 1}",
+    "K: [[0.001, 0, 0], [0, 0.001, 0], [0, 0, 1]]",  # a focal length in metres
+    "depth_scale: -1",
+    "depth: nowhere",
     "mgbt: {depth_range_m: deep}",
     "mgbt: {depth_range_m: .nan}",
     "mgbt: {depth_range_m: -1}",
@@ -278,7 +284,7 @@ def ds_scratch():
 
 @pytest.fixture(scope="module")
 def ds_stats():
-    stats = {"examples": 0, "train_ok": 0, "eval_ok": 0}
+    stats = {"examples": 0, "train_ok": 0, "eval_ok": 0, "check_ok": 0}
     yield stats
     print(f"\n[data-set fuzz] {stats}")
 
@@ -308,6 +314,12 @@ def test_fuzzed_data_sets_train_and_eval_or_fail_in_one_line(spec, ds_scratch, d
             res = json.loads(out)
             assert res["frames"] >= 1 and (res["map50_ariou"] is None or 0.0 <= res["map50_ariou"] <= 1.0)
             ds_stats["eval_ok"] += 1
+        code, out, err = call_cli("data", "check", data, "--json")  # every problem, one line each
+        assert "Traceback" not in err and "internal error" not in err, f"data check {spec}: {err[-3000:]}"
+        assert code in (0, 2) and json.loads(out)["ok"] == (code == 0), (spec, code, err[-2000:])
+        lines = [ln for ln in err.splitlines() if ln.strip()]
+        assert all(ln.startswith("mgbt: error: ") for ln in lines) and (code == 0) == (not lines), (spec, err[-2000:])
+        ds_stats["check_ok"] += code == 0
     finally:
         shutil.rmtree(ex, ignore_errors=True)
 

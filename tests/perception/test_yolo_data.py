@@ -37,6 +37,7 @@ def test_dota_reader(tiny, tmp_path):
 
     root = tmp_path / "dota"
     shutil.copytree(tiny / "images", root / "images")
+    shutil.copy(tiny / "data.yaml", root / "data.yaml")  # images/ hold GBD (mgbt: {input: gbd})
     s0 = read_split(open_dataset(tiny), "train", CLASSES)
     (root / "labelTxt" / "train").mkdir(parents=True)
     for s in s0:

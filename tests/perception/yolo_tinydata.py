@@ -2,7 +2,8 @@
 
 A camera looks straight down at a table 0.6 m away; each object is a rotated rectangle
 standing ``height`` above the table (depth = 0.6 - height inside it) with its own colour.
-The GBD images are made by ``compose_input`` (as ``mgbt synth`` does); frames are written
+The GBD images are made by ``compose_input`` (as ``mgbt synth`` does; data.yaml says
+``mgbt: {input: gbd}``); frames are written
 with ``save_frame`` so that full detectors can run on them. Everything is drawn here, with
 cv2 and numpy, independently of the code under test (the readers).
 """
@@ -105,5 +106,8 @@ def write_dataset(root: Path, n_train: int = 4, n_val: int = 2, size: int = 96, 
                     gt_classes=cls,
                 )
     names = "\n".join(f"  {i}: {n}" for i, n in enumerate(CLASSES))
-    (root / "data.yaml").write_text(f"path: .\ntrain: images/train\nval: images/val\nseed: {seed}\nnames:\n{names}\n")
+    # images/ hold GBD, as mgbt synth writes them: data.yaml says so (else they are read as colour)
+    (root / "data.yaml").write_text(
+        f"path: .\ntrain: images/train\nval: images/val\nseed: {seed}\nnames:\n{names}\nmgbt:\n  input: gbd\n"
+    )
     return root

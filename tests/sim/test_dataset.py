@@ -1,4 +1,5 @@
-"""Data sets: deterministic, resumable, atomic; the reader takes ours and users' YOLO-OBB / DOTA sets."""
+"""Data sets: deterministic, resumable, atomic; the one reader (mgbt.perception.data) takes ours
+and users' YOLO-OBB / DOTA sets."""
 
 from __future__ import annotations
 
@@ -12,7 +13,9 @@ import yaml
 
 from mgbt.errors import MgbtError
 from mgbt.frame import load_frame
-from mgbt.sim.dataset import SynthOptions, generate_dataset, read_dataset
+from mgbt.perception.data import load_input, open_dataset, read_depth, read_split, sample_frame
+from mgbt.perception.inputs import frame_input
+from mgbt.sim.dataset import SynthOptions, generate_dataset
 from mgbt.sim.labels import format_dota, format_yolo_obb
 from mgbt.sim.scene import KINDS
 from mgbt.sim.synth import DEFAULT_CLASS_NAMES
@@ -90,32 +93,44 @@ def test_rerun_skips_complete_frames_and_ignores_temp_files(ds: Path, tmp_path: 
     for p in frames[1:]:
         assert p.stat().st_mtime_ns == stamp[p]
     assert victim.exists() and len(_frames(out)) == 4
-    samples = list(read_dataset(out, "train")) + list(read_dataset(out, "val"))
-    assert len(samples) == 4 and all(not s.image_path.name.startswith(".") for s in samples)
+    samples = read_split(open_dataset(out), "all", DEFAULT_CLASS_NAMES)
+    assert len(samples) == 4 and all(not s.image.name.startswith(".") for s in samples)
 
 
 def test_read_our_dataset(ds: Path) -> None:
-    n = 0
-    for split in ("train", "val"):
-        for s in read_dataset(ds, split):
-            n += 1
-            f = load_frame(s.frame_path)
-            assert s.image_gbd.shape == (240, 320, 3) and s.rgb.shape == (240, 320, 3)
-            assert np.array_equal(s.rgb, f.rgb)
-            assert np.allclose(s.K, f.K)
-            ok = np.isfinite(f.depth)
-            assert np.array_equal(np.isfinite(s.depth), ok)
-            assert np.allclose(s.depth[ok], f.depth[ok], atol=6e-4)
-            assert np.array_equal(s.classes, f.gt_classes) and len(s.rboxes) == len(f.gt_rboxes)
-            inside = (s.rboxes[:, 0] > 40) & (s.rboxes[:, 0] < 280) & (s.rboxes[:, 1] > 40) & (s.rboxes[:, 1] < 200)
-            assert np.allclose(s.rboxes[inside, :4], f.gt_rboxes[inside, :4], atol=0.5)
-    assert n == 6
+    """mgbt synth says images/ hold GBD (mgbt: {input: gbd}): they are read as stored; the
+    depth channel composed from each frame as planning composes it differs only by the plane
+    fit (the writer used the simulator's true table plane, planning fits it by RANSAC)."""
+    d = open_dataset(ds)
+    assert d.input == "gbd" and d.depth_folder == "depth" and d.depth_scale == 0.001
+    samples = read_split(d, "all", DEFAULT_CLASS_NAMES)
+    assert len(samples) == 6
+    for s in samples:
+        assert s.source == "gbd" and s.frame is not None and s.depth is not None
+        f = load_frame(s.frame)
+        gbd = load_input(s, "gbd")
+        png = cv2.imread(str(s.image), cv2.IMREAD_UNCHANGED)[..., ::-1]
+        assert np.array_equal(gbd, png)  # as stored
+        assert np.array_equal(gbd[..., 1:], f.rgb[..., 1:])
+        assert np.array_equal(load_input(s, "rgb"), f.rgb)  # rgb/
+        planned = frame_input(f, "gbd", 0.15)
+        assert np.abs(planned[..., 0].astype(int) - gbd[..., 0].astype(int)).mean() < 1.0  # levels of 255
+        depth = read_depth(s.depth).astype(np.float64) * 0.001
+        ok = np.isfinite(f.depth)
+        assert np.array_equal(depth > 0, ok)
+        assert np.allclose(depth[ok], f.depth[ok], atol=6e-4)
+        assert np.array_equal(s.classes, f.gt_classes) and len(s.boxes) == len(f.gt_rboxes)
+        inside = (f.gt_rboxes[:, 0] > 40) & (f.gt_rboxes[:, 0] < 280) & (f.gt_rboxes[:, 1] > 40) & (f.gt_rboxes[:, 1] < 200)
+        from mgbt.geometry.iou import ariou_pairs
+
+        if inside.any():
+            assert np.all(ariou_pairs(s.boxes[inside], f.gt_rboxes[inside].astype(float)) > 0.98)
 
 
 def _user_set(root: Path, fmt: str) -> list[tuple[np.ndarray, np.ndarray]]:
     """A user's data set: JPEG images, 16-bit depth PNGs, labels, intrinsics in data.yaml."""
     rng = np.random.default_rng(1)
-    names = ["mug", "box"]
+    names = ["can", "box"]
     truth = []
     for split in ("train", "val"):
         (root / "images" / split).mkdir(parents=True)
@@ -142,40 +157,49 @@ def _user_set(root: Path, fmt: str) -> list[tuple[np.ndarray, np.ndarray]]:
 @pytest.mark.parametrize("fmt", ["yolo", "dota"])
 def test_read_a_users_dataset(tmp_path: Path, fmt: str) -> None:
     truth = _user_set(tmp_path, fmt)
-    split = read_dataset(tmp_path, "train")
-    assert len(split) == 2 and split.label_format == ("yolo-obb" if fmt == "yolo" else "dota")
+    names = DEFAULT_CLASS_NAMES
+    d = open_dataset(tmp_path)
+    assert d.input == "rgb" and d.label_format == ("yolo-obb" if fmt == "yolo" else "dota")
+    split = read_split(d, "train", names)
+    assert len(split) == 2
     s = split[0]
-    assert s.rgb.shape == (120, 160, 3) and s.depth.dtype == np.float32
-    assert s.depth[0, 0] == pytest.approx(0.7) and s.depth[45, 60] == pytest.approx(0.65)
-    assert s.K[0, 0] == 150.0 and s.image_gbd is not None and s.image_gbd.shape == (120, 160, 3)
-    assert s.image_gbd[45, 60, 0] > s.image_gbd[0, 0, 0]  # the raised block is brighter in the depth channel
+    assert s.source == "depth" and s.hw == (120, 160)
+    f = sample_frame(s)
+    assert f.rgb.shape == (120, 160, 3) and f.depth.dtype == np.float32
+    assert f.depth[0, 0] == pytest.approx(0.7) and f.depth[45, 60] == pytest.approx(0.65)
+    assert f.K[0, 0] == 150.0
+    gbd = load_input(s, "gbd")
+    assert gbd.shape == (120, 160, 3)
+    assert gbd[45, 60, 0] > gbd[0, 0, 0]  # the raised block is brighter in the depth channel
+    assert np.array_equal(gbd[..., 1:], f.rgb[..., 1:])
     boxes, classes = truth[0]
-    assert np.array_equal(s.classes, classes)
-    assert np.allclose(s.rboxes[:, :4], boxes[:, :4], atol=0.5)
+    assert np.array_equal(s.classes, [names.index("can"), names.index("box")])
+    assert np.allclose(s.boxes[:, :4], boxes[:, :4], atol=0.5)
 
 
 def test_bad_datasets_name_the_file(tmp_path: Path) -> None:
-    with pytest.raises(MgbtError, match="data.yaml: no such file"):
-        read_dataset(tmp_path)
+    names = DEFAULT_CLASS_NAMES
+    with pytest.raises(MgbtError, match="no such data set folder"):
+        open_dataset(tmp_path / "nope")
     _user_set(tmp_path, "yolo")
     y = tmp_path / "data.yaml"
     doc = yaml.safe_load(y.read_text())
-    y.write_text(yaml.safe_dump({k: v for k, v in doc.items() if k != "names"}))
-    with pytest.raises(MgbtError, match="names: missing"):
-        read_dataset(tmp_path)
+    y.write_text(yaml.safe_dump({**doc, "names": ["mug", "box"]}))
+    with pytest.raises(MgbtError, match=r"data.yaml: names: class 'mug' is not in the config's classes"):
+        read_split(open_dataset(tmp_path), "train", names)
     y.write_text(yaml.safe_dump(doc))
-    with pytest.raises(MgbtError, match="test: no such split"):
-        read_dataset(tmp_path, "test")
+    with pytest.raises(MgbtError, match="no split 'test'"):
+        read_split(open_dataset(tmp_path), "test", names)
     (tmp_path / "labels" / "train" / "im0.txt").write_text("0 0.1 0.2\n")
-    with pytest.raises(MgbtError) as e:
-        read_dataset(tmp_path, "train")[0]
-    assert "im0.txt: line 1" in str(e.value)
+    with pytest.raises(MgbtError, match="im0.txt:1: expected 'class"):
+        read_split(open_dataset(tmp_path), "train", names)
+    (tmp_path / "labels" / "train" / "im0.txt").write_text("")
     os.remove(tmp_path / "depth" / "train" / "im1.png")
-    with pytest.raises(MgbtError, match="depth image missing"):
-        read_dataset(tmp_path, "train")[1]
+    with pytest.raises(MgbtError, match=r"depth/train/im1.png: no such depth image"):
+        read_split(open_dataset(tmp_path), "train", names)
     y.write_text(yaml.safe_dump({**doc, "intrinsics": {"fx": 1}}))
-    with pytest.raises(MgbtError, match="intrinsics"):
-        read_dataset(tmp_path)
+    with pytest.raises(MgbtError, match="data.yaml: intrinsics"):
+        open_dataset(tmp_path)
     y.write_text("names: [a\n")
     with pytest.raises(MgbtError, match="not valid YAML"):
-        read_dataset(tmp_path)
+        open_dataset(tmp_path)

@@ -10,7 +10,8 @@ import pytest
 from mgbt.errors import MgbtError
 from mgbt.geometry.iou import ariou
 from mgbt.geometry.rbox import corners, min_area_box
-from mgbt.sim.labels import format_dota, format_yolo_obb, parse_dota, parse_yolo_obb
+from mgbt.perception.data import parse_dota, parse_yolo_obb
+from mgbt.sim.labels import format_dota, format_yolo_obb
 from mgbt.sim.synth import DEFAULT_CLASS_NAMES
 
 NAMES = list(DEFAULT_CLASS_NAMES)
@@ -88,7 +89,7 @@ def test_yolo_obb_and_dota_round_trip(tmp_path: Path) -> None:
     classes = rng.integers(0, 5, 25)
     y = tmp_path / "a.txt"
     y.write_text(format_yolo_obb(boxes, classes, 640, 480))
-    rb, rc = parse_yolo_obb(y, 640, 480, n_classes=5)
+    rb, rc = parse_yolo_obb(y, (480, 640), 5)
     assert np.array_equal(rc, classes) and _close(rb, boxes)
     d = tmp_path / "b.txt"
     d.write_text("imagesource:mgbt\ngsd:null\n" + format_dota(boxes, classes, NAMES, [i % 2 == 0 for i in range(25)]))
@@ -97,14 +98,14 @@ def test_yolo_obb_and_dota_round_trip(tmp_path: Path) -> None:
     assert diff.tolist() == [i % 2 == 0 for i in range(25)]
     # empty files are fine
     (tmp_path / "e.txt").write_text("")
-    assert parse_yolo_obb(tmp_path / "e.txt", 640, 480)[0].shape == (0, 5)
+    assert parse_yolo_obb(tmp_path / "e.txt", (480, 640), 5)[0].shape == (0, 5)
 
 
 def test_frame_gt_round_trips_through_label_text(full_frames, tmp_path: Path) -> None:
     for i, f in enumerate(full_frames):
         p = tmp_path / f"{i}.txt"
         p.write_text(format_yolo_obb(f.gt_rboxes, f.gt_classes, 640, 480))
-        rb, rc = parse_yolo_obb(p, 640, 480)
+        rb, rc = parse_yolo_obb(p, (480, 640), 5)
         inside = np.all((corners(f.gt_rboxes) >= 0) & (corners(f.gt_rboxes) <= [639.5, 479.5]), axis=(1, 2))
         assert np.array_equal(rc, f.gt_classes)
         if inside.any():
@@ -114,11 +115,13 @@ def test_frame_gt_round_trips_through_label_text(full_frames, tmp_path: Path) ->
 @pytest.mark.parametrize(
     "text, fmt, problem",
     [
-        ("0 0.1 0.1 0.2 0.1 0.2 0.2\n", "yolo", "9 fields"),
-        ("0 0.1 0.1 0.2 0.1 0.2 0.2 0.1 x\n", "yolo", "not a number"),
-        ("7 0.1 0.1 0.2 0.1 0.2 0.2 0.1 0.2\n", "yolo", "out of range"),
+        ("0 0.1 0.1 0.2 0.1 0.2 0.2\n", "yolo", "got 7 fields"),
+        ("0 0.1 0.1 0.2 0.1 0.2 0.2 0.1 x\n", "yolo", "not numbers"),
+        ("7 0.1 0.1 0.2 0.1 0.2 0.2 0.1 0.2\n", "yolo", "class 7 is not in the config's 5 classes"),
+        ("1.5 0.1 0.1 0.2 0.1 0.2 0.2 0.1 0.2\n", "yolo", "not a class index"),
         ("0 10 10 20 10 20 20 10 20\n", "yolo", "normalised"),
-        ("10 10 20 10 20 20 10 20 teapot 0\n", "dota", "unknown class"),
+        ("0 0.1 0.1 0.1 0.1 0.1 0.1 0.1 0.1\n", "yolo", "degenerate box"),
+        ("10 10 20 10 20 20 10 20 teapot 0\n", "dota", "class 'teapot' is not in the config's classes"),
         ("10 10 20 10 20 20 10 20\n", "dota", "fields"),
     ],
 )
@@ -127,8 +130,8 @@ def test_bad_label_lines_name_the_file_and_line(tmp_path: Path, text: str, fmt: 
     p.write_text("\n" + text)
     with pytest.raises(MgbtError) as e:
         if fmt == "yolo":
-            parse_yolo_obb(p, 640, 480, n_classes=5)
+            parse_yolo_obb(p, (480, 640), 5)
         else:
             parse_dota(p, NAMES)
     msg = str(e.value)
-    assert str(p) in msg and "line 2" in msg and problem in msg
+    assert msg.startswith(f"{p}:2: ") and problem in msg
