@@ -3,28 +3,14 @@
 from __future__ import annotations
 
 import json
-import os
 import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from mgbt.atomic import check_out_dir
 from mgbt.errors import MgbtError
 
 __all__ = ["EpisodeOptions", "run_episodes", "render_episode_table", "check_out_dir"]
-
-
-def check_out_dir(out: Path) -> Path:
-    """``out`` made (if needed) and writable, before any work starts."""
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise MgbtError(f"{out}: --out: exists and is not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise MgbtError(f"{out}: --out: cannot be made ({exc.strerror or exc})") from None
-    if not os.access(out, os.W_OK | os.X_OK):
-        raise MgbtError(f"{out}: --out: not writable")
-    return out
 
 
 class EpisodeOptions:

@@ -33,6 +33,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from mgbt.errors import MgbtError
+from mgbt.sim.judge import GripperModel
 
 __all__ = [
     "PhysicsParams",
@@ -82,19 +83,9 @@ class PhysicsParams:
     solver_iterations: int = 30
 
 
-@dataclass(frozen=True)
-class GripperSpec:
-    """The physical gripper (from the config's ``gripper`` section)."""
-
-    max_opening_m: float = 0.085
-    finger_thickness_m: float = 0.010
-    finger_width_m: float = 0.022
-    finger_depth_m: float = 0.040
-
-    @classmethod
-    def from_config(cls, cfg: Any) -> "GripperSpec":
-        g = cfg.gripper
-        return cls(float(g.max_opening_m), float(g.finger_thickness_m), float(g.finger_width_m), float(g.finger_depth_m))
+#: The physical gripper (the config's ``gripper`` section): the geometric judge's model, one
+#: record for both referees.
+GripperSpec = GripperModel
 
 
 @dataclass
