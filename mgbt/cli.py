@@ -40,6 +40,8 @@ app.add_typer(config_app, name="config")
 app.add_typer(tree_app, name="tree")
 app.add_typer(trace_app, name="trace")
 app.add_typer(data_app, name="data")
+frame_app = typer.Typer(help="Make frame files (mgbt.frame/v1) from loose images.", no_args_is_help=True)
+app.add_typer(frame_app, name="frame")
 
 log = logging.getLogger("mgbt")
 
@@ -301,6 +303,21 @@ def eval_(
         typer.echo(json.dumps(res, sort_keys=True))
         return
     _print_eval(res, cfg)
+
+
+@frame_app.command("pack")
+def frame_pack(
+    depth: Path = typer.Option(..., "--depth", help="Depth image: 16-bit PNG/TIFF (with --depth-scale) or float TIFF/.npy in metres."),
+    K: str = typer.Option(..., "--K", help="Intrinsics of the depth image: fx,fy,cx,cy (pixels)."),
+    out: Path = typer.Option(..., "--out", "-o", help="The frame file to write (.npz)."),
+    rgb: Optional[Path] = typer.Option(None, "--rgb", help="Colour image aligned to depth (same size)."),
+    depth_scale: float = typer.Option(0.001, "--depth-scale", help="Metres per unit of an integer depth image."),
+) -> None:
+    """Pack loose images into one frame file that mgbt plan reads."""
+    from mgbt.pack import pack_frame
+
+    written = pack_frame(depth, K, out, rgb=rgb, depth_scale=depth_scale)
+    typer.echo(str(written))
 
 
 @data_app.command("check")

@@ -1,0 +1,111 @@
+"""``mgbt frame pack``: loose images (a depth PNG, a colour image, intrinsics) into one frame file.
+
+Depth: a single-channel 16-bit PNG/TIFF with ``depth_scale`` metres per unit (0.001 for the
+millimetre PNGs of RealSense, Azure Kinect and most ROS tools; 0 = no reading), or a 32-bit
+float TIFF / ``.npy`` in metres. Colour: any 8-bit image OpenCV reads (BGR on disk, stored
+RGB), the depth image's size (aligned to depth). ``K``: ``fx,fy,cx,cy`` in pixels of the
+depth image. The frame is validated like every frame (``mgbt.frame/v1``) and written
+atomically; it never overwrites an input.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from mgbt.errors import MgbtError
+
+__all__ = ["parse_intrinsics", "read_depth_image", "read_colour_image", "pack_frame"]
+
+
+def parse_intrinsics(text: str) -> np.ndarray:
+    """``"fx,fy,cx,cy"`` -> (3, 3) K; one-line error otherwise."""
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        raise MgbtError(f"--K: {text!r}: expected four numbers fx,fy,cx,cy") from None
+    if len(vals) != 4 or not all(math.isfinite(v) for v in vals):
+        raise MgbtError(f"--K: {text!r}: expected four finite numbers fx,fy,cx,cy")
+    fx, fy, cx, cy = vals
+    if fx <= 0 or fy <= 0:
+        raise MgbtError(f"--K: {text!r}: fx and fy must be positive (pixels)")
+    return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+
+
+def _imread(path: Path, flags: int) -> np.ndarray:
+    import cv2
+
+    try:  # OpenCV logs its own line on a broken file; ours is the one line the user gets
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+    except AttributeError:  # pragma: no cover - builds without the logging module
+        pass
+    if not path.is_file():
+        raise MgbtError(f"{path}: no such file")
+    img = cv2.imread(str(path), flags)
+    if img is None:
+        raise MgbtError(f"{path}: not an image OpenCV can read (truncated or another format)")
+    return img
+
+
+def read_depth_image(path: Path) -> np.ndarray:
+    """(H, W) uint16 units or float32 metres."""
+    import cv2
+
+    path = Path(path)
+    if path.suffix.lower() == ".npy":
+        if not path.is_file():
+            raise MgbtError(f"{path}: no such file")
+        try:
+            d = np.load(path, allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise MgbtError(f"{path}: not a readable .npy array ({exc})") from None
+    else:
+        d = _imread(path, cv2.IMREAD_UNCHANGED)
+    if d.ndim != 2:
+        raise MgbtError(f"{path}: depth must have one channel (got shape {tuple(d.shape)})")
+    if d.dtype == np.uint16:
+        return d
+    if d.dtype in (np.float32, np.float64):
+        return d.astype(np.float32)
+    raise MgbtError(f"{path}: depth must be 16-bit integers or 32-bit floats (got {d.dtype})")
+
+
+def read_colour_image(path: Path) -> np.ndarray:
+    """(H, W, 3) uint8 RGB."""
+    import cv2
+
+    img = _imread(Path(path), cv2.IMREAD_COLOR)
+    if img.dtype != np.uint8:
+        raise MgbtError(f"{path}: colour must be 8-bit (got {img.dtype})")
+    return np.ascontiguousarray(img[..., ::-1])
+
+
+def pack_frame(depth: Path, K: str, out: Path, rgb: Path | None = None, depth_scale: float = 0.001) -> Path:
+    """Read, check and write the frame; returns ``out``."""
+    from mgbt.frame import save_frame
+
+    depth, out = Path(depth), Path(out)
+    inputs: Sequence[Path] = [depth] + ([Path(rgb)] if rgb is not None else [])
+    for p in inputs:
+        if out.exists() and p.exists() and out.resolve() == p.resolve():
+            raise MgbtError(f"{out}: -o: is one of the inputs; it is never overwritten")
+    if not (math.isfinite(depth_scale) and depth_scale > 0):
+        raise MgbtError(f"--depth-scale: {depth_scale}: must be a positive number of metres per unit")
+    Km = parse_intrinsics(K)
+    d = read_depth_image(depth)
+    colour = None
+    if rgb is not None:
+        colour = read_colour_image(Path(rgb))
+        if colour.shape[:2] != d.shape:
+            raise MgbtError(
+                f"{rgb}: colour is {colour.shape[1]}x{colour.shape[0]} but depth {depth} is {d.shape[1]}x{d.shape[0]}; "
+                "align colour to depth first"
+            )
+    if out.parent and not out.parent.exists():
+        raise MgbtError(f"{out}: -o: folder {out.parent} does not exist")
+    scale = depth_scale if d.dtype == np.uint16 else None
+    return save_frame(out, depth=d, K=Km, rgb=colour, depth_scale=scale)

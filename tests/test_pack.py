@@ -1,0 +1,92 @@
+"""``mgbt frame pack``: loose images into a frame file, and every bad input as one line."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from mgbt.errors import MgbtError
+from mgbt.frame import load_frame
+from mgbt.pack import pack_frame, parse_intrinsics
+
+FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "rigid_crowded_pair.npz"
+
+
+@pytest.fixture(scope="module")
+def loose(tmp_path_factory):
+    d = tmp_path_factory.mktemp("loose")
+    f = load_frame(FIXTURE)
+    mm = np.nan_to_num(f.depth * 1000.0).round().astype(np.uint16)
+    cv2.imwrite(str(d / "depth.png"), mm)
+    cv2.imwrite(str(d / "colour.png"), f.rgb[..., ::-1])
+    np.save(d / "depth_m.npy", f.depth.astype(np.float32))
+    return d, f, mm
+
+
+def test_a_packed_frame_holds_the_images_and_plans_like_the_original(loose, tmp_path):
+    d, f, mm = loose
+    out = pack_frame(d / "depth.png", "600,600,319.5,239.5", tmp_path / "f.npz", rgb=d / "colour.png")
+    g = load_frame(out)
+    assert np.array_equal(g.rgb, f.rgb)
+    valid = mm > 0
+    assert np.allclose(g.depth[valid], mm[valid] / 1000.0, atol=1e-6) and np.isnan(g.depth[~valid]).all()
+    assert np.allclose(g.K, f.K)
+    from mgbt.config import load_config, resolve_tree_path
+    from mgbt.executive.runner import Planner
+
+    cfg = load_config(None, ["detector.kind=yolo"])
+    planner = Planner(cfg, resolve_tree_path(cfg))
+    a, b = planner.run(f).plan.to_dict(), planner.run(g).plan.to_dict()
+    assert a["action"] == b["action"] == "grasp_rigid"
+    assert np.allclose(a["grasp"]["position"], b["grasp"]["position"], atol=3e-3)  # depth rounded to 1 mm
+
+
+def test_float_depth_in_metres_needs_no_scale(loose, tmp_path):
+    d, f, _ = loose
+    g = load_frame(pack_frame(d / "depth_m.npy", "600,600,319.5,239.5", tmp_path / "m.npz"))
+    assert np.allclose(np.nan_to_num(g.depth), np.nan_to_num(f.depth)) and g.rgb is None
+
+
+@pytest.mark.parametrize(
+    "text, problem",
+    [("600,600,319.5", "four"), ("a,b,c,d", "four numbers"), ("0,600,1,1", "positive"), ("nan,600,1,1", "finite")],
+)
+def test_bad_intrinsics(text, problem):
+    with pytest.raises(MgbtError, match=problem):
+        parse_intrinsics(text)
+
+
+def test_bad_inputs_are_one_line_from_the_cli(loose, tmp_path):
+    d, _, mm = loose
+    cv2.imwrite(str(tmp_path / "small.png"), np.zeros((10, 10, 3), np.uint8))
+    (tmp_path / "broken.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"\0" * 20)
+    cv2.imwrite(str(tmp_path / "rgb_as_depth.png"), np.zeros((480, 640, 3), np.uint8))
+    K = "600,600,319.5,239.5"
+    cases = [
+        (["--depth", str(tmp_path / "missing.png")], "no such file"),
+        (["--depth", str(tmp_path / "broken.png")], "not an image"),
+        (["--depth", str(tmp_path / "rgb_as_depth.png")], "one channel"),
+        (["--depth", str(d / "depth.png"), "--rgb", str(tmp_path / "small.png")], "align colour to depth"),
+        (["--depth", str(d / "depth.png"), "--depth-scale", "-1"], "depth-scale"),
+    ]
+    for args, problem in cases:
+        r = subprocess.run(
+            [sys.executable, "-m", "mgbt", "frame", "pack", *args, "--K", K, "-o", str(tmp_path / "out.npz")],
+            capture_output=True, text=True, timeout=120,
+        )
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2 and len(lines) == 1 and problem in lines[0], (args, r.stderr)
+    assert not (tmp_path / "out.npz").exists()
+
+
+def test_the_output_never_overwrites_an_input(loose):
+    d, _, _ = loose
+    before = (d / "depth.png").read_bytes()
+    with pytest.raises(MgbtError, match="never overwritten"):
+        pack_frame(d / "depth.png", "600,600,319.5,239.5", d / "depth.png")
+    assert (d / "depth.png").read_bytes() == before
