@@ -77,7 +77,8 @@ def table_plane_from_depth(depth: np.ndarray, K: np.ndarray, seed: int = 0, stri
 def encode_height(height: np.ndarray, depth_range_m: float) -> np.ndarray:
     """(H, W) metres -> (H, W) uint8: 0 at the table (and for no reading), 255 at depth_range_m."""
     h = np.nan_to_num(height, nan=0.0, posinf=0.0, neginf=0.0)
-    return np.clip(np.rint(h / depth_range_m * 255.0), 0, 255).astype(np.uint8)
+    with np.errstate(over="ignore", invalid="ignore"):  # absurd heights saturate at 255, as clipped
+        return np.clip(np.rint(h / depth_range_m * 255.0), 0, 255).astype(np.uint8)
 
 
 def compose_input(

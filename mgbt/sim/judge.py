@@ -456,6 +456,11 @@ def _list(d: Mapping[str, Any], key: str, where: str = "") -> list:
     return list(v)
 
 
+#: Largest magnitude a scene number may have (sizes and positions in metres, boxes in pixels):
+#: beyond it products overflow and the geometry means nothing.
+MAX_SCENE_VALUE = 1e6
+
+
 def _numbers(value: Any, shape: tuple[int, ...], where: str) -> np.ndarray:
     """``value`` as finite float64 numbers of ``shape`` (``(-1,)``: any length)."""
     if isinstance(value, (str, bytes, Mapping)) or isinstance(value, bool):
@@ -473,6 +478,8 @@ def _numbers(value: Any, shape: tuple[int, ...], where: str) -> np.ndarray:
         a = a.reshape(shape)
     if not np.isfinite(a).all():
         raise SceneFormatError(f"{where}: not finite")
+    if a.size and float(np.abs(a).max()) > MAX_SCENE_VALUE:  # metres, pixels, unit vectors: nothing a table holds
+        raise SceneFormatError(f"{where}: a value beyond {MAX_SCENE_VALUE:g} (not a table-top scene)")
     return a
 
 
