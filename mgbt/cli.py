@@ -93,7 +93,7 @@ def config_check(config: Path = typer.Argument(..., help="Config YAML to validat
 # ---------------------------------------------------------------------------- plan
 @app.command()
 def plan(
-    frames: List[Path] = typer.Argument(..., help="Frame files (mgbt.frame/v1 .npz) or folders of them."),
+    frames: List[Path] = typer.Argument(..., help="Frame files (mgbt.frame/v1 .npz), folders of them, or ROS bags (.bag, .db3, .mcap, a ROS 2 bag folder)."),
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
     tree: Optional[str] = typer.Option(None, "--tree", help="Behaviour tree file (default: from the config)."),
@@ -102,14 +102,21 @@ def plan(
     trace: bool = typer.Option(False, "--trace", help="Print the tree after every tick to stderr."),
     trace_out: Optional[Path] = typer.Option(None, "--trace-out", help="Write one JSON record per tick."),
     viz: Optional[Path] = typer.Option(None, "--viz", help="Draw the plan over the colour image (PNG)."),
+    depth_topic: Optional[str] = typer.Option(None, "--depth-topic", help="ROS bags: the depth Image topic (default: found by encoding)."),
+    color_topic: Optional[str] = typer.Option(None, "--color-topic", help="ROS bags: the colour Image topic (default: rgb8/bgr8 of depth's size)."),
+    info_topic: Optional[str] = typer.Option(None, "--info-topic", help="ROS bags: the CameraInfo topic (default: the one matching depth)."),
+    every: int = typer.Option(1, "--every", min=1, help="ROS bags: plan every Nth depth frame."),
+    at: Optional[float] = typer.Option(None, "--at", min=0.0, help="ROS bags: plan only the depth frame nearest this many seconds from the start."),
 ) -> None:
     """Plan one grasp (or push) per frame and print the plan JSON (schema mgbt.plan/v1).
 
     One frame: the plan on stdout (or in --out). Several frames (or a folder): JSON lines
     on stdout, or one <stem>.plan.json per frame in the --out folder. A bad frame among
-    several is reported and skipped; the exit code is then 2.
+    several is reported and skipped; the exit code is then 2. A ROS bag gives one plan per
+    picked depth frame (frame "rec.bag@12.345s", and "stamp"), like a folder.
     """
     from mgbt.executive.commands import PlanOptions, run_plan
+    from mgbt.recordings import RecordingOptions
 
     opts = PlanOptions(
         frames=_expand_frames(frames),
@@ -121,6 +128,7 @@ def plan(
         trace=trace,
         trace_out=trace_out,
         viz=viz,
+        recording=RecordingOptions(depth_topic, color_topic, info_topic, every=every, at=at),
     )
     code = run_plan(opts)
     if code:
@@ -131,7 +139,7 @@ def _expand_frames(items: List[Path]) -> List[Path]:
     """Files as given; folders become their sorted ``*.npz``."""
     paths: List[Path] = []
     for item in items:
-        if item.is_dir() and item.suffix != ".npz":  # "x.npz/" is a broken frame, not a folder
+        if item.is_dir() and item.suffix != ".npz" and not (item / "metadata.yaml").is_file():  # "x.npz/" is a broken frame; a ROS 2 bag is a recording
             found = sorted(item.glob("*.npz"))
             if not found:
                 raise MgbtError(f"{item}: folder holds no .npz frames")

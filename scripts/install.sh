@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # Set up mgbt on a fresh Debian/Ubuntu machine: system libraries, a virtual
 # environment in .venv, the CPU build of torch, and the package itself.
-#   bash scripts/install.sh          # runtime (with mgbt serve's starlette + uvicorn)
+#   bash scripts/install.sh          # runtime (with mgbt serve's starlette + uvicorn, rosbags for ROS bags)
 #   bash scripts/install.sh --test   # runtime + test dependencies
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-extras="[serve]"
-[ "${1:-}" = "--test" ] && extras="[test,serve]"
+extras="[serve,bags]"
+[ "${1:-}" = "--test" ] && extras="[test,serve,bags]"
 
 # open3d links libusb-1.0; py_trees' image export needs graphviz.
 need=""
@@ -38,5 +38,5 @@ pipq -e ".${extras}"
 # Byte-compile the package once: where PYTHONDONTWRITEBYTECODE is set, every mgbt command
 # would otherwise compile its modules again (0.13 s of each start; README "Fast start").
 python -m compileall -q mgbt >/dev/null
-python -c "import mgbt, torch, open3d, py_trees, cv2, mujoco, starlette, uvicorn"
+python -c "import mgbt, torch, open3d, py_trees, cv2, mujoco, starlette, uvicorn, rosbags"
 echo "mgbt installed in .venv (torch $(python -c 'import torch; print(torch.__version__)'))"

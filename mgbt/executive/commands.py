@@ -31,6 +31,7 @@ class PlanOptions:
     trace: bool = False
     trace_out: Path | None = None
     viz: Path | None = None
+    recording: Any = None  # mgbt.recordings.RecordingOptions for ROS bags (topics, --every, --at)
 
 
 def _out_is_dir(out: Path, many: bool) -> bool:
@@ -44,8 +45,8 @@ def run_plan(opts: PlanOptions) -> int:
     from mgbt.config import load_config, resolve_tree_path
     from mgbt.executive.runner import Planner
     from mgbt.executive.trace import Tracer
-    from mgbt.frame import load_frame
     from mgbt.plan import InputFiles, check_output_path, write_text_atomic
+    from mgbt.recordings import is_recording
 
     overrides = list(opts.overrides)
     if opts.detector is not None:
@@ -53,7 +54,8 @@ def run_plan(opts: PlanOptions) -> int:
     cfg = load_config(opts.config, overrides)
     tree_path = resolve_tree_path(cfg, opts.config, opts.tree)
     paths = list(opts.frames)
-    many = len(paths) > 1
+    recordings = [p for p in paths if is_recording(p)]
+    many = len(paths) > 1 or bool(recordings)  # a recording is many frames: JSON lines, or an --out folder
     inputs = InputFiles(paths)
 
     # where things go (checked before any work, never over an input)
@@ -77,31 +79,34 @@ def run_plan(opts: PlanOptions) -> int:
             check_output_path(opts.viz, inputs, "picture")
     if opts.trace_out is not None:
         check_output_path(opts.trace_out, inputs, "trace")
-    _check_outputs_distinct(opts, paths, inputs, out_dir, viz_dir)
+    _check_outputs_distinct(opts, [p for p in paths if p not in recordings], inputs, out_dir, viz_dir)
 
     planner = Planner(cfg, tree_path)
     sink = _TraceSink(opts.trace_out) if opts.trace_out is not None else None
     tracer = Tracer(tree_name=planner.tree.name, echo=opts.trace, sink=sink) if (opts.trace or sink) else None
 
-    bad = 0
-    progress = _progress(many and out_dir is not None, len(paths))
+    bad = total = 0
+    progress = _progress(many and out_dir is not None, None if recordings else len(paths))  # a recording's count is not known yet
     try:
-        for path in paths:
+        for stem, load, stamp in _frame_items(paths, recordings, opts.recording):
+            total += 1
             try:
-                frame = load_frame(path)
+                frame = load()
                 if tracer is not None and tracer.echo and many:
                     logging.getLogger("mgbt.trace").info("== %s", frame.name)
                 run = planner.run(frame, tracer=tracer)
             except FrameError as exc:  # a bad file, or e.g. --detector labels on a frame without ground truth
-                if not many:
+                if len(paths) == 1 and not recordings:
                     raise
                 log.error("mgbt: error: %s", exc)
                 bad += 1
                 progress.advance()
                 continue
             plan = run.plan
+            if stamp is not None:
+                plan.body["stamp"] = stamp  # seconds from the recording's start
             if out_dir is not None:
-                target = out_dir / f"{Path(frame.name).stem}.plan.json"
+                target = out_dir / f"{stem}.plan.json"
                 check_output_path(target, inputs, "plan")
                 write_text_atomic(target, plan.to_json())
             elif opts.out is not None:
@@ -115,7 +120,7 @@ def run_plan(opts: PlanOptions) -> int:
             if opts.viz is not None:
                 from mgbt.viz import draw_plan, write_png
 
-                target = (viz_dir / f"{Path(frame.name).stem}.png") if viz_dir is not None else opts.viz
+                target = (viz_dir / f"{stem}.png") if viz_dir is not None else opts.viz
                 check_output_path(target, inputs, "picture")
                 write_png(target, draw_plan(frame, run, cfg))
             progress.advance()
@@ -124,11 +129,35 @@ def run_plan(opts: PlanOptions) -> int:
         if sink is not None:
             sink.finish()  # also after an error: the trace of what ran is what one wants then
     if out_dir is not None:
-        log.info("wrote %d plans to %s", len(paths) - bad, out_dir)
+        log.info("wrote %d plans to %s", total - bad, out_dir)
     if bad:
-        log.error("mgbt: error: %d of %d frames could not be planned", bad, len(paths))
+        log.error("mgbt: error: %d of %d frames could not be planned", bad, total)
         return 2
     return 0
+
+
+def _frame_items(paths: list[Path], recordings: list[Path], rec_opts: Any) -> Any:
+    """(output stem, loader, stamp) per frame: a frame file, or each picked frame of a recording
+    (stem ``rec.bag@12.345s``). A recording that cannot be read is raised at once when it is the
+    only input, else a loader that raises its error (reported, the others go on)."""
+    from mgbt.frame import load_frame
+    from mgbt.recordings import read_recording
+
+    for path in paths:
+        if path not in recordings:
+            yield Path(path).stem, (lambda p=path: load_frame(p)), None
+            continue
+        try:
+            for item in read_recording(path, rec_opts):
+                yield item.source, item.load, item.stamp
+        except FrameError as exc:
+            if len(paths) == 1:
+                raise
+
+            def fail(e: FrameError = exc) -> Any:
+                raise e
+
+            yield Path(path).name, fail, None
 
 
 def _check_outputs_distinct(
@@ -217,7 +246,7 @@ class _NoProgress:
 
 
 class _RichProgress:
-    def __init__(self, total: int) -> None:
+    def __init__(self, total: int | None) -> None:
         from rich.console import Console
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -241,7 +270,7 @@ class _RichProgress:
         self.progress.stop()
 
 
-def _progress(show: bool, total: int) -> Any:
+def _progress(show: bool, total: int | None) -> Any:
     return _RichProgress(total) if show else _NoProgress()
 
 
