@@ -102,6 +102,7 @@ def plan(
     trace: bool = typer.Option(False, "--trace", help="Print the tree after every tick to stderr."),
     trace_out: Optional[Path] = typer.Option(None, "--trace-out", help="Write one JSON record per tick."),
     viz: Optional[Path] = typer.Option(None, "--viz", help="Draw the plan over the colour image (PNG)."),
+    rerun: Optional[Path] = typer.Option(None, "--rerun", help="Write a 3D log (.rrd) for the Rerun viewer: cloud, boxes, finger boxes, the grasp."),
     depth_topic: Optional[str] = typer.Option(None, "--depth-topic", help="ROS bags: the depth Image topic (default: found by encoding)."),
     color_topic: Optional[str] = typer.Option(None, "--color-topic", help="ROS bags: the colour Image topic (default: rgb8/bgr8 of depth's size)."),
     info_topic: Optional[str] = typer.Option(None, "--info-topic", help="ROS bags: the CameraInfo topic (default: the one matching depth)."),
@@ -128,6 +129,7 @@ def plan(
         trace=trace,
         trace_out=trace_out,
         viz=viz,
+        rerun=rerun,
         recording=RecordingOptions(depth_topic, color_topic, info_topic, every=every, at=at),
     )
     code = run_plan(opts)
@@ -439,6 +441,7 @@ def episode(
     set_: Optional[List[str]] = SetOpt,
     tree: Optional[str] = typer.Option(None, "--tree", help="Behaviour tree file (default: from the config)."),
     no_noise: bool = typer.Option(False, "--no-noise", help="Render frames without depth noise."),
+    rerun: Optional[Path] = typer.Option(None, "--rerun", help="Write a 3D log (.rrd) of every attempt's plan for the Rerun viewer."),
 ) -> None:
     """Clear whole tables in closed loop in the MuJoCo simulator: render, plan, execute, take away, repeat."""
     import json as _json
@@ -461,6 +464,7 @@ def episode(
         out=out,
         viz=viz,
         noise=not no_noise,
+        rerun=rerun,
     )
     err = Console(stderr=True)
     columns = (TextColumn("episode"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), TextColumn("{task.description}"))

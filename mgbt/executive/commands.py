@@ -31,6 +31,7 @@ class PlanOptions:
     trace: bool = False
     trace_out: Path | None = None
     viz: Path | None = None
+    rerun: Path | None = None  # a .rrd 3D log of every frame's run (mgbt/rerun_log.py)
     recording: Any = None  # mgbt.recordings.RecordingOptions for ROS bags (topics, --every, --at)
 
 
@@ -82,6 +83,12 @@ def run_plan(opts: PlanOptions) -> int:
     _check_outputs_distinct(opts, [p for p in paths if p not in recordings], inputs, out_dir, viz_dir)
 
     planner = Planner(cfg, tree_path)
+    recording_3d = None
+    if opts.rerun is not None:
+        from mgbt.rerun_log import PlanRecording
+
+        check_output_path(opts.rerun, inputs, "3D log")
+        recording_3d = PlanRecording(opts.rerun)
     sink = _TraceSink(opts.trace_out) if opts.trace_out is not None else None
     tracer = Tracer(tree_name=planner.tree.name, echo=opts.trace, sink=sink) if (opts.trace or sink) else None
 
@@ -123,9 +130,13 @@ def run_plan(opts: PlanOptions) -> int:
                 target = (viz_dir / f"{stem}.png") if viz_dir is not None else opts.viz
                 check_output_path(target, inputs, "picture")
                 write_png(target, draw_plan(frame, run, cfg))
+            if recording_3d is not None:
+                recording_3d.log_run(stem, run, cfg)
             progress.advance()
     finally:
         progress.close()
+        if recording_3d is not None:
+            recording_3d.close()
         if sink is not None:
             sink.finish()  # also after an error: the trace of what ran is what one wants then
     if out_dir is not None:

@@ -26,9 +26,11 @@ class EpisodeOptions:
         out: Path | None = None,
         viz: bool = False,
         noise: bool = True,
+        rerun: Path | None = None,
     ) -> None:
         self.scenes, self.seed, self.detector, self.config = int(scenes), int(seed), detector, config
         self.overrides, self.tree, self.kinds, self.out, self.viz, self.noise = list(overrides), tree, kinds, out, viz, noise
+        self.rerun = rerun
 
 
 def run_episodes(opts: EpisodeOptions, progress: Callable[[int, int, str], None] | None = None) -> dict:
@@ -48,13 +50,22 @@ def run_episodes(opts: EpisodeOptions, progress: Callable[[int, int, str], None]
     cfg = load_config(opts.config, overrides)
     planner = Planner(cfg, opts.tree if opts.tree else resolve_tree_path(cfg))
     synth = synth_options(opts.seed, cfg, opts.kinds, opts.noise)
+    recording_3d = None
+    if opts.rerun is not None:
+        from mgbt.rerun_log import PlanRecording
+
+        recording_3d = PlanRecording(opts.rerun)
     t0 = time.perf_counter()
     episodes = []
-    for i in range(opts.scenes):
-        ep = run_episode(i, synth, planner, cfg, out=opts.out, viz=opts.viz)
-        episodes.append(ep)
-        if progress is not None:
-            progress(i + 1, opts.scenes, ep.name)
+    try:
+        for i in range(opts.scenes):
+            ep = run_episode(i, synth, planner, cfg, out=opts.out, viz=opts.viz, rerun=recording_3d)
+            episodes.append(ep)
+            if progress is not None:
+                progress(i + 1, opts.scenes, ep.name)
+    finally:
+        if recording_3d is not None:
+            recording_3d.close()
     report = {
         "schema": "mgbt.episodes/v1",
         "command": f"mgbt episode --scenes {opts.scenes} --seed {opts.seed}" + (f" --detector {opts.detector}" if opts.detector else ""),

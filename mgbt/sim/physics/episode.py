@@ -161,6 +161,7 @@ def run_episode(
     params: PhysicsParams = PhysicsParams(),
     out: Path | None = None,
     viz: bool = False,
+    rerun: Any = None,
 ) -> EpisodeResult:
     """Clear scene ``index`` of ``synth_opts.seed`` in closed loop (see the module docstring)."""
     from mgbt.frame import save_frame, validate_arrays
@@ -197,6 +198,8 @@ def run_episode(
         frame = validate_arrays(sf.frame_arrays(), source=f"{name} attempt {len(ep.attempts)}")
         run = planner.run(frame)
         plan = run.plan.to_dict()
+        if rerun is not None:  # a mgbt.rerun_log.PlanRecording: one frame step per attempt
+            rerun.log_run(f"{name}/{len(ep.attempts):02d}", run, cfg)
         if plan["action"] == "none":
             ep.end = "none"
             ep.end_reason = str(plan.get("reason", ""))

@@ -1,0 +1,161 @@
+"""``--rerun FILE.rrd``: a plan's 3D view for the Rerun viewer (``rerun FILE.rrd``).
+
+Entities (camera frame, metres; one recording per command, one ``frame`` step per planned frame
+and one ``tick`` step per candidate x sample the tree tried):
+
+``world/{frame}/cloud``        the valid points, grey; above-table points orange
+``world/{frame}/table``        the table plane as a flat box (0.6 m square) under the points
+``world/{frame}/objects``      every lifted detection's 3D box, coloured by class, labelled
+``world/{frame}/excluded``     the towel branch's removed regions (covered orange, rigid magenta)
+``world/{frame}/attempts/{k}`` the finger boxes V(L), V(R) of attempt k: blue free, red colliding
+``world/{frame}/grasp``        the chosen grasp's finger boxes (green) and its closing segment
+``world/{frame}/push``         the push, start to end, as an arrow
+
+``rerun-sdk`` is imported only when ``--rerun`` is given.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mgbt.errors import MgbtError
+
+__all__ = ["PlanRecording"]
+
+BLUE = (40, 110, 255)
+RED = (230, 40, 40)
+GREEN = (30, 200, 60)
+ORANGE = (255, 150, 0)
+MAGENTA = (220, 0, 200)
+CLASS_COLOURS = [(0, 180, 255), (255, 200, 0), (120, 220, 120), (255, 120, 60), (200, 120, 255)]
+
+
+def _quat_xyzw(R: np.ndarray) -> np.ndarray:
+    """(4,) x, y, z, w of a rotation matrix (3, 3) (the plan's own conversion)."""
+    from mgbt.grasping.records import quaternion_xyzw
+
+    return np.asarray(quaternion_xyzw(np.asarray(R, float)), dtype=np.float64)
+
+
+class PlanRecording:
+    """A Rerun recording written to ``path`` (checked writable first)."""
+
+    def __init__(self, path: Path, application: str = "mgbt") -> None:
+        from mgbt.atomic import check_out_dir
+
+        path = Path(path)
+        if path.suffix != ".rrd":
+            raise MgbtError(f"{path}: --rerun: the file must end in .rrd")
+        check_out_dir(path.parent if str(path.parent) else Path("."), "--rerun")
+        try:
+            import rerun as rr
+        except ImportError:
+            raise MgbtError("--rerun: rerun-sdk is not installed (pip install 'mgbt[viz3d]')") from None
+        self.rr = rr
+        self.path = path
+        self.rec = rr.RecordingStream(application, recording_id=path.stem)
+        self.rec.save(str(path))
+        self.frames = 0
+
+    def log_run(self, name: str, run: Any, cfg: Any) -> None:
+        """Log one frame's run (a :class:`~mgbt.executive.runner.RunResult`)."""
+        rr, rec = self.rr, self.rec
+        f = self.frames
+        self.frames += 1
+        base = f"world/{_entity(name)}"
+        rec.set_time("frame", sequence=f)
+        rec.set_time("tick", sequence=0)
+        scene = run.scene
+        outcome = run.outcome
+        if scene is not None and getattr(scene, "valid", False):
+            pts = np.asarray(scene.points, dtype=np.float32)
+            col = np.full((len(pts), 3), 150, np.uint8)
+            col[np.asarray(scene.above, bool)] = ORANGE
+            rec.log(f"{base}/cloud", rr.Points3D(pts, colors=col, radii=0.0015))
+            n = np.asarray(scene.basis, float)  # rows u, v, n
+            R = np.stack([n[0], n[1], n[2]], axis=1)
+            rec.log(
+                f"{base}/table",
+                rr.Boxes3D(centers=[scene.origin], half_sizes=[[0.3, 0.3, 0.0005]], quaternions=[_quat_xyzw(R)],
+                           colors=[(120, 120, 120, 60)], fill_mode="solid"),
+            )
+        objs = [o for o in outcome.objects if o.liftable and o.box is not None]
+        if objs:
+            names = cfg.class_names
+            rec.log(
+                f"{base}/objects",
+                rr.Boxes3D(
+                    centers=[o.box.center for o in objs],
+                    half_sizes=[0.5 * o.box.extents for o in objs],
+                    quaternions=[_quat_xyzw(o.box.rotation) for o in objs],
+                    colors=[CLASS_COLOURS[o.class_id % len(CLASS_COLOURS)] for o in objs],
+                    labels=[f"{o.index}:{names[o.class_id] if 0 <= o.class_id < len(names) else o.class_id}" for o in objs],
+                ),
+            )
+        towel = outcome.towel
+        if towel is not None and towel.excluded:
+            regs = list(towel.excluded)
+            rec.log(
+                f"{base}/excluded",
+                rr.Boxes3D(
+                    centers=[r.box.center for r in regs],
+                    half_sizes=[0.5 * r.box.extents for r in regs],
+                    quaternions=[_quat_xyzw(r.box.rotation) for r in regs],
+                    colors=[ORANGE if r.kind == "covered" else MAGENTA for r in regs],
+                ),
+            )
+        ct = cfg.rigid.collision_threshold
+        k = 0
+        for att in outcome.attempts:
+            if not att.finger_boxes:
+                continue
+            k += 1
+            rec.set_time("tick", sequence=k)
+            boxes = list(att.finger_boxes)
+            counts = (att.n_left, att.n_right)
+            rec.log(
+                f"{base}/attempts/{k}",
+                rr.Boxes3D(
+                    centers=[b.center for b in boxes],
+                    half_sizes=[0.5 * b.extents for b in boxes],
+                    quaternions=[_quat_xyzw(b.rotation) for b in boxes],
+                    colors=[RED if (not att.within_limit or c > ct) else BLUE for c in counts],
+                    labels=[f"{att.target}.{att.sample} N={c}" for c in counts],
+                ),
+            )
+        rec.set_time("tick", sequence=k + 1)
+        grasp = outcome.grasp
+        if grasp is not None:
+            from mgbt.grasping.gripper import finger_boxes
+
+            depth = float(cfg.towel.press_depth_m) if outcome.action == "grasp_towel" else float(cfg.gripper.finger_depth_m)
+            boxes = finger_boxes(grasp.position, grasp.closing_axis, grasp.approach_axis, grasp.opening, depth, cfg.gripper)
+            rec.log(
+                f"{base}/grasp",
+                rr.Boxes3D(
+                    centers=[b.center for b in boxes],
+                    half_sizes=[0.5 * b.extents for b in boxes],
+                    quaternions=[_quat_xyzw(b.rotation) for b in boxes],
+                    colors=[GREEN] * len(boxes),
+                ),
+            )
+            half = 0.5 * grasp.opening * np.asarray(grasp.closing_axis, float)
+            p = np.asarray(grasp.position, float)
+            rec.log(f"{base}/grasp/closing", rr.LineStrips3D([[p - half, p + half]], colors=[GREEN]))
+        push = outcome.push
+        if push is not None:
+            s, e = np.asarray(push.start, float), np.asarray(push.end, float)
+            rec.log(f"{base}/push", rr.Arrows3D(origins=[s], vectors=[e - s], colors=[GREEN]))
+
+    def close(self) -> None:
+        self.rec.flush()
+        self.rec.disconnect()
+
+
+def _entity(name: str) -> str:
+    """A frame's name as entity path parts (``/`` separates them; other odd characters become ``_``)."""
+    parts = ["".join(c if (c.isalnum() or c in "._-@") else "_" for c in part) for part in str(name).split("/")]
+    return "/".join(p for p in parts if p) or "frame"
