@@ -554,14 +554,12 @@ def run_bench(opts: BenchOptions, progress: Callable[[int, int, str], None] | No
         opts: what to run.
         progress: called after every scene with ``(done, total, scene name)``.
     """
-    from mgbt.config import load_config
+    from mgbt.config import load_config, with_detector
     from mgbt.sim.judge import GroundTruth, JudgeMargins, SceneFormatError
 
     if opts.out is not None:
         check_out_dir(opts.out)
-    overrides = list(opts.overrides)
-    if opts.detector is not None:
-        overrides.append(f"detector.kind={opts.detector}")
+    overrides = with_detector(opts.overrides, opts.detector)
     cfg = load_config(opts.config, overrides)
     if opts.judge not in JUDGES:
         raise MgbtError(f"--judge: {opts.judge!r}; expected one of {', '.join(JUDGES)}")

@@ -404,6 +404,15 @@ def apply_overrides(data: dict[str, Any], overrides: Iterable[str]) -> dict[str,
     return out
 
 
+def with_detector(overrides: Iterable[str], detector: str | None) -> list[str]:
+    """``overrides`` plus ``detector.kind=<detector>`` when a ``--detector`` was given (it wins:
+    it comes last)."""
+    out = list(overrides)
+    if detector is not None:
+        out.append(f"detector.kind={detector}")
+    return out
+
+
 def load_config(path: str | Path | None = None, overrides: Iterable[str] = ()) -> Config:
     """Load and validate a config file (default: the packaged ``default.yaml``).
 

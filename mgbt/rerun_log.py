@@ -40,6 +40,19 @@ def _quat_xyzw(R: np.ndarray) -> np.ndarray:
     return np.asarray(quaternion_xyzw(np.asarray(R, float)), dtype=np.float64)
 
 
+def _boxes(rr: Any, boxes: Any, colors: Any, labels: Any = None, **extra: Any) -> Any:
+    """``rr.Boxes3D`` of a list of :class:`~mgbt.geometry.box3d.Box3D`-like boxes (``center``,
+    ``rotation``, ``extents``)."""
+    return rr.Boxes3D(
+        centers=[b.center for b in boxes],
+        half_sizes=[0.5 * np.asarray(b.extents) for b in boxes],
+        quaternions=[_quat_xyzw(b.rotation) for b in boxes],
+        colors=colors,
+        labels=labels,
+        **extra,
+    )
+
+
 class PlanRecording:
     """A Rerun recording written to ``path`` (checked writable first)."""
 
@@ -75,8 +88,7 @@ class PlanRecording:
             col = np.full((len(pts), 3), 150, np.uint8)
             col[np.asarray(scene.above, bool)] = ORANGE
             rec.log(f"{base}/cloud", rr.Points3D(pts, colors=col, radii=0.0015))
-            n = np.asarray(scene.basis, float)  # rows u, v, n
-            R = np.stack([n[0], n[1], n[2]], axis=1)
+            R = np.asarray(scene.basis, float).T  # columns u, v, n (basis rows)
             rec.log(
                 f"{base}/table",
                 rr.Boxes3D(centers=[scene.origin], half_sizes=[[0.3, 0.3, 0.0005]], quaternions=[_quat_xyzw(R)],
@@ -85,28 +97,14 @@ class PlanRecording:
         objs = [o for o in outcome.objects if o.liftable and o.box is not None]
         if objs:
             names = cfg.class_names
-            rec.log(
-                f"{base}/objects",
-                rr.Boxes3D(
-                    centers=[o.box.center for o in objs],
-                    half_sizes=[0.5 * o.box.extents for o in objs],
-                    quaternions=[_quat_xyzw(o.box.rotation) for o in objs],
-                    colors=[CLASS_COLOURS[o.class_id % len(CLASS_COLOURS)] for o in objs],
-                    labels=[f"{o.index}:{names[o.class_id] if 0 <= o.class_id < len(names) else o.class_id}" for o in objs],
-                ),
-            )
+            labels = [f"{o.index}:{names[o.class_id] if 0 <= o.class_id < len(names) else o.class_id}" for o in objs]
+            colors = [CLASS_COLOURS[o.class_id % len(CLASS_COLOURS)] for o in objs]
+            rec.log(f"{base}/objects", _boxes(rr, [o.box for o in objs], colors, labels))
         towel = outcome.towel
         if towel is not None and towel.excluded:
             regs = list(towel.excluded)
-            rec.log(
-                f"{base}/excluded",
-                rr.Boxes3D(
-                    centers=[r.box.center for r in regs],
-                    half_sizes=[0.5 * r.box.extents for r in regs],
-                    quaternions=[_quat_xyzw(r.box.rotation) for r in regs],
-                    colors=[ORANGE if r.kind == "covered" else MAGENTA for r in regs],
-                ),
-            )
+            colors = [ORANGE if r.kind == "covered" else MAGENTA for r in regs]
+            rec.log(f"{base}/excluded", _boxes(rr, [r.box for r in regs], colors))
         ct = cfg.rigid.collision_threshold
         k = 0
         for att in outcome.attempts:
@@ -114,18 +112,10 @@ class PlanRecording:
                 continue
             k += 1
             rec.set_time("tick", sequence=k)
-            boxes = list(att.finger_boxes)
             counts = (att.n_left, att.n_right)
-            rec.log(
-                f"{base}/attempts/{k}",
-                rr.Boxes3D(
-                    centers=[b.center for b in boxes],
-                    half_sizes=[0.5 * b.extents for b in boxes],
-                    quaternions=[_quat_xyzw(b.rotation) for b in boxes],
-                    colors=[RED if (not att.within_limit or c > ct) else BLUE for c in counts],
-                    labels=[f"{att.target}.{att.sample} N={c}" for c in counts],
-                ),
-            )
+            colors = [RED if (not att.within_limit or c > ct) else BLUE for c in counts]
+            labels = [f"{att.target}.{att.sample} N={c}" for c in counts]
+            rec.log(f"{base}/attempts/{k}", _boxes(rr, list(att.finger_boxes), colors, labels))
         rec.set_time("tick", sequence=k + 1)
         grasp = outcome.grasp
         if grasp is not None:
@@ -133,15 +123,7 @@ class PlanRecording:
 
             depth = float(cfg.towel.press_depth_m) if outcome.action == "grasp_towel" else float(cfg.gripper.finger_depth_m)
             boxes = finger_boxes(grasp.position, grasp.closing_axis, grasp.approach_axis, grasp.opening, depth, cfg.gripper)
-            rec.log(
-                f"{base}/grasp",
-                rr.Boxes3D(
-                    centers=[b.center for b in boxes],
-                    half_sizes=[0.5 * b.extents for b in boxes],
-                    quaternions=[_quat_xyzw(b.rotation) for b in boxes],
-                    colors=[GREEN] * len(boxes),
-                ),
-            )
+            rec.log(f"{base}/grasp", _boxes(rr, boxes, [GREEN] * len(boxes)))
             half = 0.5 * grasp.opening * np.asarray(grasp.closing_axis, float)
             p = np.asarray(grasp.position, float)
             rec.log(f"{base}/grasp/closing", rr.LineStrips3D([[p - half, p + half]], colors=[GREEN]))

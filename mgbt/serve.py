@@ -144,7 +144,7 @@ class PlanService:
 
     # -- configs and planners -------------------------------------------------------
     def _request_overrides(self, detector: str | None, sets: Sequence[str]) -> list[str]:
-        from mgbt.config import parse_override
+        from mgbt.config import parse_override, with_detector
 
         out = list(self.overrides)
         for text in sets:
@@ -157,9 +157,7 @@ class PlanService:
                         "give it to mgbt serve --set instead"
                     )
             out.append(text)
-        if detector is not None:
-            out.append(f"detector.kind={detector}")
-        return out
+        return with_detector(out, detector)
 
     def config_for(self, detector: str | None = None, sets: Sequence[str] = ()) -> Any:
         """The resolved config of a request (the server's plus the request's overrides)."""

@@ -43,16 +43,13 @@ def _out_is_dir(out: Path, many: bool) -> bool:
 
 def run_plan(opts: PlanOptions) -> int:
     """Plan every frame; returns the exit code (0, or 2 when a frame was bad)."""
-    from mgbt.config import load_config, resolve_tree_path
+    from mgbt.config import load_config, resolve_tree_path, with_detector
     from mgbt.executive.runner import Planner
     from mgbt.executive.trace import Tracer
     from mgbt.plan import InputFiles, check_output_path, write_text_atomic
     from mgbt.recordings import is_recording
 
-    overrides = list(opts.overrides)
-    if opts.detector is not None:
-        overrides.append(f"detector.kind={opts.detector}")
-    cfg = load_config(opts.config, overrides)
+    cfg = load_config(opts.config, with_detector(opts.overrides, opts.detector))
     tree_path = resolve_tree_path(cfg, opts.config, opts.tree)
     paths = list(opts.frames)
     recordings = [p for p in paths if is_recording(p)]

@@ -10,6 +10,18 @@ from pathlib import Path
 from typing import Any
 
 REPO = Path(__file__).resolve().parents[2]
+#: A detector small and quick enough to train for a few steps in a test.
+TINY_DETECTOR = [
+    "detector.image_size=64",
+    "detector.strides=[16,32]",
+    "detector.width_multiple=0.125",
+    "detector.depth_multiple=0.1",
+    "detector.num_threads=1",
+    "train.batch_size=2",
+    "train.warmup_steps=0",
+    "train.num_threads=1",
+    "train.workers=0",
+]
 FIXTURES = REPO / "fixtures"
 FIXTURE_FILES = sorted(FIXTURES.glob("*.npz"))
 TIMING_RE = re.compile(r'"timing_ms": \{[^}]*\}')
@@ -112,3 +124,17 @@ def assert_no_traceback(code: int, out: str, err: str, what: str = "") -> None:
     lines = [ln for ln in err.splitlines() if ln.strip() and ln.startswith("mgbt: ")]
     assert code == 2, (what, code, err[-2000:])
     assert len(lines) == 1 and lines[0].startswith("mgbt: error: "), (what, err[-2000:])
+
+
+def fuzz_settings(max_examples: int):
+    """The hardening fuzz's hypothesis settings: derandomized (seeded), no deadline, no database."""
+    from hypothesis import HealthCheck, settings
+
+    return settings(
+        max_examples=max_examples,
+        derandomize=True,
+        deadline=None,
+        database=None,
+        print_blob=True,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much],
+    )

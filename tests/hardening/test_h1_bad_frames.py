@@ -27,10 +27,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from badframes import GOOD_VARIANTS, build_bad_frames, build_good_frame
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import event, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
-from hz_helpers import assert_one_line, assert_valid_plan, run_main
+from hz_helpers import assert_one_line, assert_valid_plan, fuzz_settings, run_main
 
 from mgbt.errors import FrameError, MgbtError
 from mgbt.frame import load_frame
@@ -39,14 +39,7 @@ FUZZ_EXAMPLES = int(os.environ.get("MGBT_FUZZ_EXAMPLES", "60"))
 #: generous: ~0.15 s an example on a busy 2-core machine, plus start-up
 FUZZ_TIMEOUT_S = 120 + 2 * FUZZ_EXAMPLES
 FUZZ_EXAMPLES_YOLO = int(os.environ.get("MGBT_FUZZ_EXAMPLES_YOLO", str(max(12, FUZZ_EXAMPLES // 5))))
-FUZZ_SETTINGS = settings(
-    max_examples=FUZZ_EXAMPLES,
-    derandomize=True,
-    deadline=None,
-    database=None,
-    print_blob=True,
-    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much],
-)
+FUZZ_SETTINGS = fuzz_settings(FUZZ_EXAMPLES)
 
 
 @pytest.fixture(scope="module")

@@ -33,9 +33,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import event, given
 from hypothesis import strategies as st
-from hz_helpers import assert_no_traceback, call_cli
+from hz_helpers import TINY_DETECTOR, assert_no_traceback, call_cli, fuzz_settings
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "perception"))
 from yolo_tinydata import CLASSES, write_dataset  # noqa: E402
@@ -44,28 +44,6 @@ FUZZ_DATASETS = int(os.environ.get("MGBT_FUZZ_DATASETS", "24"))
 FUZZ_SCENES = int(os.environ.get("MGBT_FUZZ_SCENES", "40"))
 
 
-def _settings(n: int):
-    return settings(
-        max_examples=n,
-        derandomize=True,
-        deadline=None,
-        database=None,
-        print_blob=True,
-        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much],
-    )
-
-
-TINY = [
-    "detector.image_size=64",
-    "detector.strides=[16,32]",
-    "detector.width_multiple=0.125",
-    "detector.depth_multiple=0.1",
-    "detector.num_threads=1",
-    "train.batch_size=2",
-    "train.warmup_steps=0",
-    "train.num_threads=1",
-    "train.workers=0",
-]
 
 
 # ----------------------------------------------------------------------------- data sets
@@ -290,7 +268,7 @@ def ds_stats():
 
 
 @pytest.mark.timeout(180 + 6 * FUZZ_DATASETS)
-@_settings(FUZZ_DATASETS)
+@fuzz_settings(FUZZ_DATASETS)
 @given(spec=datasets())
 def test_fuzzed_data_sets_train_and_eval_or_fail_in_one_line(spec, ds_scratch, ds_stats) -> None:
     ex = ds_scratch / f"ex{ds_stats['examples']}"
@@ -301,7 +279,7 @@ def test_fuzzed_data_sets_train_and_eval_or_fail_in_one_line(spec, ds_scratch, d
         for i, (kind, arg) in enumerate(spec["mutations"]):
             _mutate(data, kind, arg, spec["which"] + i)
         args = ["train", "--data", data, "--out", ex / "run", "--epochs", "1", "--minutes", "0.05", "--json"]
-        for o in TINY:
+        for o in TINY_DETECTOR:
             args += ["--set", o]
         code, out, err = call_cli(*args)
         assert_no_traceback(code, out, err, f"train {spec}")
@@ -410,7 +388,7 @@ def scene_stats():
 
 
 @pytest.mark.timeout(180 + 3 * FUZZ_SCENES)
-@_settings(FUZZ_SCENES)
+@fuzz_settings(FUZZ_SCENES)
 @given(edits=scene_edits())
 def test_fuzzed_scene_json_is_judged_or_one_line(edits, bench_frame, ds_scratch, scene_stats) -> None:
     arrays, scene = bench_frame

@@ -27,20 +27,9 @@ from mgbt.frame import load_frame, save_frame
 from mgbt.perception.data import ObbDataset, load_input, open_dataset, read_split
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "hardening"))
-from hz_helpers import assert_one_line, call_cli  # noqa: E402
+from hz_helpers import TINY_DETECTOR, assert_one_line, call_cli  # noqa: E402
 
-TINY = [
-    "detector.image_size=64",
-    "detector.strides=[16,32]",
-    "detector.width_multiple=0.125",
-    "detector.depth_multiple=0.1",
-    "detector.num_threads=1",
-    "train.batch_size=2",
-    "train.warmup_steps=0",
-    "train.num_threads=1",
-    "train.workers=0",
-]
-SETS = sum((["--set", o] for o in TINY), [])
+SETS = sum((["--set", o] for o in TINY_DETECTOR), [])
 
 
 def _yolo_lines(boxes: np.ndarray, classes: np.ndarray, h: int, w: int) -> str:

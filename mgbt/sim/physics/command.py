@@ -36,7 +36,7 @@ class EpisodeOptions:
 def run_episodes(opts: EpisodeOptions, progress: Callable[[int, int, str], None] | None = None) -> dict:
     """Run ``opts.scenes`` episodes; the report dict (what ``--json`` prints)."""
     from mgbt.bench import synth_options
-    from mgbt.config import load_config, resolve_tree_path
+    from mgbt.config import load_config, resolve_tree_path, with_detector
     from mgbt.executive.runner import Planner
     from mgbt.sim.physics.episode import run_episode, summarise_episodes
 
@@ -44,11 +44,9 @@ def run_episodes(opts: EpisodeOptions, progress: Callable[[int, int, str], None]
         raise MgbtError("--viz: needs --out (the strips are written there)")
     if opts.out is not None:
         check_out_dir(opts.out)
-    overrides = list(opts.overrides)
-    if opts.detector is not None:
-        overrides.append(f"detector.kind={opts.detector}")
-    cfg = load_config(opts.config, overrides)
-    planner = Planner(cfg, opts.tree if opts.tree else resolve_tree_path(cfg))
+    cfg = load_config(opts.config, with_detector(opts.overrides, opts.detector))
+    # the tree as plan and bench find it: as given, beside the config, or in the package
+    planner = Planner(cfg, resolve_tree_path(cfg, opts.config, opts.tree))
     synth = synth_options(opts.seed, cfg, opts.kinds, opts.noise)
     recording_3d = None
     if opts.rerun is not None:

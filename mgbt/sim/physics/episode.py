@@ -28,7 +28,7 @@ import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -164,7 +164,7 @@ def run_episode(
     rerun: Any = None,
 ) -> EpisodeResult:
     """Clear scene ``index`` of ``synth_opts.seed`` in closed loop (see the module docstring)."""
-    from mgbt.frame import save_frame, validate_arrays
+    from mgbt.frame import validate_arrays
     from mgbt.sim.dataset import frame_rng, make_frame
 
     first = make_frame(index, synth_opts)
@@ -204,7 +204,7 @@ def run_episode(
             ep.end = "none"
             ep.end_reason = str(plan.get("reason", ""))
             if ep_dir is not None:
-                _write_step(ep_dir, len(ep.attempts), sf, plan, None, save_frame)
+                _write_step(ep_dir, len(ep.attempts), sf, plan, None)
             break
         world = World(state, gripper, params)
         outcome = execute_plan(world, plan)
@@ -232,7 +232,7 @@ def run_episode(
             )
         )
         if ep_dir is not None:
-            _write_step(ep_dir, len(ep.attempts) - 1, sf, plan, outcome, save_frame)
+            _write_step(ep_dir, len(ep.attempts) - 1, sf, plan, outcome)
         if viz:
             from mgbt.viz import draw_plan
 
@@ -252,8 +252,9 @@ def run_episode(
     return ep
 
 
-def _write_step(ep_dir: Path, k: int, sf: Any, plan: dict, outcome: PhysicsOutcome | None, save_frame: Callable) -> None:
+def _write_step(ep_dir: Path, k: int, sf: Any, plan: dict, outcome: PhysicsOutcome | None) -> None:
     from mgbt.atomic import atomic_write
+    from mgbt.frame import save_frame
 
     save_frame(ep_dir / f"{k:02d}_frame.npz", **sf.frame_arrays())
     rec = {"plan": plan, "outcome": outcome.to_dict() if outcome is not None else None}

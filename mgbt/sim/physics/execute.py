@@ -203,15 +203,25 @@ class _Run:
                 self.d.qvel[dadr] = 0.0
         mujoco.mj_step(self.m, self.d)
         self.steps += 1
-        if watch is not None and self.d.ncon:
-            g = self.d.contact.geom[: self.d.ncon]
-            hand = np.isin(g, self.w.hand_geoms)
-            both = hand[:, 0] ^ hand[:, 1]
-            for a, b in g[both]:
-                other = b if a in self.w.hand_geoms else a
-                oid = self.w.geom_object.get(int(other))
-                if oid is not None:
-                    watch.add(oid)
+        if watch is not None:
+            watch |= self.objects_touching(self.w.hand_geoms)
+
+    def contacts_of(self, geoms: tuple[int, ...]) -> np.ndarray:
+        """(k, 2) ``(one of geoms, the other geom)`` of every contact now in which exactly one
+        side is one of ``geoms``; the other is -1 for cloth (a flex)."""
+        n = self.d.ncon
+        if not n:
+            return np.zeros((0, 2), np.int64)
+        g = np.asarray(self.d.contact.geom[:n])
+        mine = np.isin(g, geoms)
+        one = mine[:, 0] ^ mine[:, 1]
+        g, first = g[one], mine[one, 0]
+        return np.stack([np.where(first, g[:, 0], g[:, 1]), np.where(first, g[:, 1], g[:, 0])], axis=1)
+
+    def objects_touching(self, geoms: tuple[int, ...]) -> set[int]:
+        """Object ids in contact with any of ``geoms`` now."""
+        get = self.w.geom_object.get
+        return {oid for oid in (get(int(o)) for o in self.contacts_of(geoms)[:, 1]) if oid is not None}
 
     def move(self, to: np.ndarray, speed: float, watch: set[int] | None = None) -> None:
         start = self.hand_pos()
@@ -224,13 +234,8 @@ class _Run:
 
     def fingers_touch_solid(self) -> bool:
         """A finger touches the table or an object now (cloth does not count)."""
-        n = self.d.ncon
-        if not n:
-            return False
-        g = self.d.contact.geom[:n]
-        fing = np.isin(g, self.w.finger_geoms)
-        other = np.where(fing[:, 0], g[:, 1], g[:, 0])
-        return bool(np.any(fing.any(axis=1) & (other >= 0) & ~np.isin(other, self.w.hand_geoms)))
+        other = self.contacts_of(self.w.finger_geoms)[:, 1]
+        return bool(np.any((other >= 0) & ~np.isin(other, self.w.hand_geoms)))
 
     def guarded_move(self, to: np.ndarray, speed: float, opening: float) -> bool:
         """Move toward ``to`` until cloth lies between the fingers (True) or a finger meets the
@@ -253,18 +258,8 @@ class _Run:
 
     def between_fingers(self) -> list[int]:
         """Object ids that touch both fingers now."""
-        if not self.d.ncon:
-            return []
-        g = self.d.contact.geom[: self.d.ncon]
         fl, fr = self.w.finger_geoms
-        left, right = set(), set()
-        for a, b in g:
-            for f, side in ((fl, left), (fr, right)):
-                if a == f or b == f:
-                    oid = self.w.geom_object.get(int(b if a == f else a))
-                    if oid is not None:
-                        side.add(oid)
-        return sorted(left & right)
+        return sorted(self.objects_touching((fl,)) & self.objects_touching((fr,)))
 
     def fingers_touch_cloth(self, on: bool) -> None:
         for g in self.w.finger_geoms:  # see World's collision bits
@@ -272,17 +267,7 @@ class _Run:
 
     def touching_fingers(self) -> list[int]:
         """Object ids that touch either finger now."""
-        n = self.d.ncon
-        if not n:
-            return []
-        g = self.d.contact.geom[:n]
-        out = set()
-        for a, b in g:
-            if a in self.w.finger_geoms or b in self.w.finger_geoms:
-                oid = self.w.geom_object.get(int(b if a in self.w.finger_geoms else a))
-                if oid is not None:
-                    out.add(oid)
-        return sorted(out)
+        return sorted(self.objects_touching(self.w.finger_geoms))
 
     def pinch_masks(self, opening: float) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         """Per towel: ((V,) bool: vertices between the fingers, (V, 3) their hand coordinates)."""
@@ -492,7 +477,7 @@ def _push(run: _Run, R: np.ndarray, t: np.ndarray, push: Mapping[str, Any]) -> P
     run.move(end + APPROACH_HEIGHT_M * up, DESCENT_SPEED)
     run.wait(0.1)
     now = w.object_positions()
-    rise = {oid: float(now[oid][2] - before[oid][2]) for oid in before}
+    rise = _rise(w, before)
     moved_along = float((now[target] - before[target]) @ direction) if target is not None else 0.0
     fails = []
     if landed:

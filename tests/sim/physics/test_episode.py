@@ -92,3 +92,11 @@ def test_a_scene_json_missing_keys_is_one_line_from_the_cli(tmp_path):
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "bad.npz" in lines[0] and "size" in lines[0], r.stderr
+
+
+def test_episode_finds_a_tree_by_name_as_plan_does():
+    from mgbt.sim.physics.command import EpisodeOptions, run_episodes
+
+    opts = EpisodeOptions(scenes=1, seed=9100, detector="labels", tree="mixed_grasp.xml", kinds=["clear_rigid"])
+    rep = run_episodes(opts)  # a name in the package's trees/, not a path from here
+    assert rep["episodes"] == 1 and rep["attempts"] >= 1
