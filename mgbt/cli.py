@@ -42,6 +42,8 @@ app.add_typer(trace_app, name="trace")
 app.add_typer(data_app, name="data")
 frame_app = typer.Typer(help="Make frame files (mgbt.frame/v1) from loose images.", no_args_is_help=True)
 app.add_typer(frame_app, name="frame")
+weights_app = typer.Typer(help="Detector weights: export to ONNX.", no_args_is_help=True)
+app.add_typer(weights_app, name="weights")
 
 log = logging.getLogger("mgbt")
 
@@ -328,6 +330,20 @@ def frame_pack(
 
     written = pack_frame(depth, K, out, rgb=rgb, depth_scale=depth_scale)
     typer.echo(str(written))
+
+
+@weights_app.command("export")
+def weights_export(
+    weights: Path = typer.Argument(..., help="A detector weights file (.pt) from mgbt train."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="The .onnx to write (default: beside the weights, same stem, where detector.runtime auto finds it)."),
+) -> None:
+    """Export weights to ONNX, for ONNX Runtime (faster on a CPU than torch; needs the onnx package)."""
+    from mgbt.atomic import check_out_file
+    from mgbt.perception.runtime import export_onnx, onnx_path_for
+
+    dst = check_out_file(out if out is not None else onnx_path_for(weights), "--out")
+    written = export_onnx(weights, dst)
+    typer.echo(f"{written} ({written.stat().st_size / 1e6:.1f} MB)")
 
 
 @data_app.command("check")

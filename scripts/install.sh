@@ -2,7 +2,7 @@
 # Set up mgbt on a fresh Debian/Ubuntu machine: system libraries, a virtual
 # environment in .venv, the CPU build of torch, and the package itself.
 #   bash scripts/install.sh          # runtime (with mgbt serve's starlette + uvicorn, rosbags for ROS bags)
-#   bash scripts/install.sh --test   # runtime + test dependencies
+#   bash scripts/install.sh --test   # runtime + test dependencies (onnx for the export tests, rerun-sdk)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -38,5 +38,5 @@ pipq -e ".${extras}"
 # Byte-compile the package once: where PYTHONDONTWRITEBYTECODE is set, every mgbt command
 # would otherwise compile its modules again (0.13 s of each start; README "Fast start").
 python -m compileall -q mgbt >/dev/null
-python -c "import mgbt, torch, open3d, py_trees, cv2, mujoco, starlette, uvicorn, rosbags"
+python -c "import mgbt, torch, open3d, py_trees, cv2, mujoco, starlette, uvicorn, rosbags, onnxruntime"
 echo "mgbt installed in .venv (torch $(python -c 'import torch; print(torch.__version__)'))"

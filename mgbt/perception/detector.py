@@ -1,9 +1,11 @@
 """The learned detector: compose input, letterbox, network, decode, threshold, rotated NMS.
 
 ``YoloDetector.from_config(cfg)`` loads ``cfg.detector.weights`` (or the weights shipped in
-the package for the configured input and angle mode) with ``weights_only=True`` and
-returns a detector whose ``detect(frame)`` gives :class:`~mgbt.perception.detections.Detections`
-in the frame's original pixels, exactly like the ``labels`` detector.
+the package for the configured input and angle mode) on ``cfg.detector.runtime`` (ONNX
+Runtime where an export matches the weights, else torch with ``weights_only=True``:
+:mod:`~mgbt.perception.runtime`) and returns a detector whose ``detect(frame)`` gives
+:class:`~mgbt.perception.detections.Detections` in the frame's original pixels, exactly
+like the ``labels`` detector.
 """
 
 from __future__ import annotations
@@ -46,6 +48,8 @@ class YoloDetector:
     Attributes:
         name: ``"yolo"``.
         meta: the weights file's metadata (spec, anchors, classes, training summary).
+        network: where the network runs (:mod:`~mgbt.perception.runtime`: ONNX Runtime or torch).
+        runtime: ``"onnx"`` or ``"torch"``.
         last_timing_ms: ``{"prepare", "network", "post"}`` of the last call.
     """
 
@@ -53,7 +57,7 @@ class YoloDetector:
 
     def __init__(
         self,
-        model,
+        network,
         meta: dict,
         *,
         image_size: int | None = None,
@@ -65,11 +69,16 @@ class YoloDetector:
         rect: bool = True,
         source: str = "",
     ) -> None:
-        import torch
-
+        """``network``: a :class:`~mgbt.perception.runtime.Network`, or a torch
+        :class:`~mgbt.perception.model.RotatedYolo` (run by torch, its Conv+BN fused)."""
         from .anchors import AnchorSet
-        from .model import fuse_conv_bn
 
+        if not isinstance(getattr(network, "runtime", None), str):  # a torch module
+            from .runtime import TorchNetwork
+
+            network = TorchNetwork(network)
+        self.network = network
+        self.runtime = network.runtime
         self.meta = meta
         self.source = source
         self.anchors = AnchorSet.from_json(meta["anchors"])
@@ -83,26 +92,43 @@ class YoloDetector:
         self.depth_range_m = float(depth_range_m if depth_range_m is not None else meta.get("depth_range_m", 0.15))
         self.rect = bool(rect)
         self.angle_output = bool(meta["spec"]["angle_output"])
-        model.eval()
-        self.model = fuse_conv_bn(model)
-        self._torch = torch
+        self.network_file = source
         self.last_timing_ms: dict[str, float] = {}
+
+    def with_thresholds(self, **kw) -> "YoloDetector":
+        """The same network with other settings (``score_threshold=...``, ...): evaluation
+        scores at a lower threshold than planning without loading the weights again."""
+        args = {
+            "image_size": self.image_size,
+            "score_threshold": self.score_threshold,
+            "nms_threshold": self.nms_threshold,
+            "nms_metric": self.nms_metric,
+            "max_detections": self.max_detections,
+            "depth_range_m": self.depth_range_m,
+            "rect": self.rect,
+            "source": self.source,
+            **kw,
+        }
+        det = YoloDetector(self.network, self.meta, **args)
+        det.network_file = self.network_file
+        return det
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_weights(cls, path: str | Path, cfg=None, **kw) -> "YoloDetector":
-        """Load a weights file; ``cfg`` (a :class:`mgbt.config.Config`) supplies thresholds."""
-        from .weights import load_weights
+    def from_weights(cls, path: str | Path, cfg=None, *, runtime: str | None = None, **kw) -> "YoloDetector":
+        """Load a weights file (``.pt``, or its ``.onnx`` export); ``cfg`` (a
+        :class:`mgbt.config.Config`) supplies thresholds, threads and the runtime.
 
-        sd, meta = load_weights(path)
-        model = build_model(meta, device="meta")
-        try:
-            model.load_state_dict(sd, strict=True, assign=True)  # every tensor is the file's (strict)
-        except RuntimeError as exc:
-            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            raise WeightsError(f"{path}: the tensors do not fit the network in its metadata ({first})") from None
-        if cfg is not None:
-            d = cfg.detector
+        ``runtime`` (default ``cfg.detector.runtime``, else ``"auto"``): see
+        :func:`~mgbt.perception.runtime.load_network`.
+        """
+        from .runtime import load_network
+
+        d = cfg.detector if cfg is not None else None
+        rt = runtime or (d.runtime if d is not None else "auto")
+        threads = d.num_threads if d is not None else 1
+        network, meta, source = load_network(path, rt, threads)
+        if d is not None:
             if d.input != meta["input"]:
                 raise WeightsError(f"{path}: trained on input {meta['input']!r}, the config asks for {d.input!r}")
             if list(meta["classes"]) != cfg.class_names:
@@ -124,24 +150,15 @@ class YoloDetector:
                 "rect": d.rect,
                 **kw,
             }
-        return cls(model, meta, source=str(path), **kw)
+        det = cls(network, meta, source=str(path), **kw)
+        det.network_file = source  # the .onnx export when ONNX Runtime runs the .pt's network
+        return det
 
     @classmethod
     def from_config(cls, cfg, **kw) -> "YoloDetector":
-        """The detector the config describes; ``torch.set_num_threads(cfg.detector.num_threads)``."""
-        import os
-        import sys
-
-        if "torch" not in sys.modules:
-            # Idle OpenMP threads sleep instead of spinning (read once, when torch loads; a
-            # user's setting wins): on a CPU shared with other work, spinning threads made
-            # the network 1.3 s a frame instead of 20 ms (2 threads, 2 cores, one busy).
-            os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-        import torch
-
+        """The detector the config describes (weights, runtime, ``num_threads``)."""
         from .weights import shipped_weights_path
 
-        torch.set_num_threads(cfg.detector.num_threads)
         path = cfg.detector.weights or shipped_weights_path(cfg.detector.input, cfg.detector.angle_mode)
         return cls.from_weights(path, cfg, **kw)
 
@@ -171,7 +188,6 @@ class YoloDetector:
         """Detections of already-composed input images ((H, W, C) uint8 each)."""
         from .encode import decode_candidates, letterbox_image, letterbox_params, postprocess
 
-        torch = self._torch
         if len(images) == 0:
             return []
         t0 = time.perf_counter()
@@ -181,16 +197,14 @@ class YoloDetector:
         cw = max(lb.canvas_w for lb in lbs)
         batch = np.zeros((len(images), ch, cw, images[0].shape[2]), np.uint8)
         for i, (im, lb) in enumerate(zip(images, lbs)):
-            if im.ndim != 3 or im.shape[2] != self.model.spec.in_channels:
-                raise ValueError(
-                    f"detector input: expected (H, W, {self.model.spec.in_channels}) images, got {im.shape}"
-                )
+            if im.ndim != 3 or im.shape[2] != self.network.in_channels:
+                raise ValueError(f"detector input: expected (H, W, {self.network.in_channels}) images, got {im.shape}")
             batch[i, : lb.canvas_h, : lb.canvas_w] = letterbox_image(im, lb)
-        x = torch.from_numpy(batch).permute(0, 3, 1, 2).float().div_(255.0).contiguous()
+        x = np.ascontiguousarray(batch.transpose(0, 3, 1, 2), dtype=np.float32)
+        np.divide(x, np.float32(255.0), out=x)
         t1 = time.perf_counter()
-        with torch.inference_mode():
-            raw = self.model(x)
-            cands = decode_candidates(raw, self.anchors, self.angle_output, self.score_threshold)
+        raw = self.network(x)
+        cands = decode_candidates(raw, self.anchors, self.angle_output, self.score_threshold)
         t2 = time.perf_counter()
         res = postprocess(
             cands, None, None, self.score_threshold, self.nms_threshold, self.nms_metric, self.max_detections

@@ -244,17 +244,34 @@ def decode_outputs(outputs, anchors: AnchorSet, angle_output: bool):
     return torch.cat(all_boxes, 1), torch.cat(all_obj, 1), torch.cat(all_cls, 1)
 
 
+def _numpy(x) -> np.ndarray:
+    """A CPU float array of a numpy array or a torch tensor (training passes tensors)."""
+    if hasattr(x, "detach"):
+        x = x.detach().cpu()
+        if x.is_floating_point():
+            x = x.float()
+        return x.numpy()
+    return np.asarray(x)
+
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    with np.errstate(over="ignore"):  # exp(-x) of a very negative logit: inf -> 0, which is right
+        return 1.0 / (1.0 + np.exp(-x))
+
+
 def decode_candidates(outputs, anchors: AnchorSet, angle_output: bool, score_threshold: float):
     """Decode only the anchors whose objectness can reach ``score_threshold`` (inference).
 
     Score = sigmoid(obj) x sigmoid(cls) <= sigmoid(obj), so anchors with
     ``sigmoid(obj) < score_threshold`` can never pass and are skipped before decoding.
 
-    Returns:
-        Per image ``(boxes (K, 5), obj (K,), cls (K, C))`` torch tensors (model pixels, logits).
-    """
-    import torch
+    Args:
+        outputs: per scale ``(B, A, gh, gw, K)`` raw head outputs (numpy, or torch tensors).
 
+    Returns:
+        Per image ``(boxes (k, 5), obj (k,), cls (k, C))`` float32 numpy (model pixels, logits).
+    """
+    outputs = [_numpy(o) for o in outputs]
     io = 4 + int(angle_output)
     thr = float(np.clip(score_threshold, 1e-12, 1 - 1e-12))
     min_logit = math.log(thr / (1.0 - thr))
@@ -263,26 +280,26 @@ def decode_candidates(outputs, anchors: AnchorSet, angle_output: bool, score_thr
         bs, os_, cs = [], [], []
         for s, raw in enumerate(outputs):
             r = raw[i]  # (A, gh, gw, K)
-            a, gy, gx = torch.nonzero(r[..., io] >= min_logit, as_tuple=True)
-            if a.numel() == 0:
+            a, gy, gx = np.nonzero(r[..., io] >= min_logit)
+            if a.size == 0:
                 continue
             p = r[a, gy, gx]  # (k, K)
-            an = torch.as_tensor(anchors.array(s), dtype=p.dtype)[a]
-            st = float(anchors.strides[s])
-            cx = (torch.sigmoid(p[:, 0]) + gx.to(p.dtype)) * st
-            cy = (torch.sigmoid(p[:, 1]) + gy.to(p.dtype)) * st
-            ln = an[:, 0] * torch.exp(p[:, 2].clamp(-MAX_LOG_SIZE, MAX_LOG_SIZE))
-            wd = an[:, 1] * torch.exp(p[:, 3].clamp(-MAX_LOG_SIZE, MAX_LOG_SIZE))
-            th = an[:, 2] + (anchors.residual_deg * torch.tanh(p[:, 4]) if angle_output else 0.0)
-            bs.append(torch.stack([cx, cy, ln, wd, th], dim=1))
+            an = anchors.array(s).astype(p.dtype)[a]
+            st = np.float32(anchors.strides[s])
+            cx = (_sigmoid(p[:, 0]) + gx.astype(p.dtype)) * st
+            cy = (_sigmoid(p[:, 1]) + gy.astype(p.dtype)) * st
+            ln = an[:, 0] * np.exp(np.clip(p[:, 2], -MAX_LOG_SIZE, MAX_LOG_SIZE))
+            wd = an[:, 1] * np.exp(np.clip(p[:, 3], -MAX_LOG_SIZE, MAX_LOG_SIZE))
+            th = an[:, 2] + (np.float32(anchors.residual_deg) * np.tanh(p[:, 4]) if angle_output else np.float32(0.0))
+            bs.append(np.stack([cx, cy, ln, wd, th], axis=1))
             os_.append(p[:, io])
             cs.append(p[:, io + 1 :])
         if bs:
-            out.append((torch.cat(bs), torch.cat(os_), torch.cat(cs)))
+            out.append((np.concatenate(bs), np.concatenate(os_), np.concatenate(cs)))
         else:
             k = outputs[0].shape[-1]
-            z = outputs[0].new_zeros
-            out.append((z((0, 5)), z((0,)), z((0, k - io - 1))))
+            dt = outputs[0].dtype
+            out.append((np.zeros((0, 5), dt), np.zeros((0,), dt), np.zeros((0, k - io - 1), dt)))
     return out
 
 
@@ -304,44 +321,47 @@ def postprocess(
 
     Args:
         boxes, obj, cls: batched outputs of :func:`decode_outputs` ((B, T, 5), (B, T), (B, T, C)),
-            or a list of per-image ``(boxes, obj, cls)`` from :func:`decode_candidates`.
+            or a list of per-image ``(boxes, obj, cls)`` from :func:`decode_candidates`
+            (numpy, or torch tensors).
 
     Returns:
         One ``(rboxes (N, 5) model pixels normalised, classes (N,), scores (N,))`` per image,
         best score first.
     """
-    import torch
-
     from mgbt.geometry.iou import rotated_nms
 
-    per_image = boxes if isinstance(boxes, list) else [(boxes[i], obj[i], cls[i]) for i in range(boxes.shape[0])]
+    if isinstance(boxes, list):
+        per_image = [(_numpy(b), _numpy(o), _numpy(c)) for b, o, c in boxes]
+    else:
+        bb, oo, cc = _numpy(boxes), _numpy(obj), _numpy(cls)
+        per_image = [(bb[i], oo[i], cc[i]) for i in range(bb.shape[0])]
     empty = (np.zeros((0, 5)), np.zeros((0,), np.int64), np.zeros((0,)))
     out = []
-    with torch.no_grad():
-        for bx, ob, cl in per_image:
-            pobj = torch.sigmoid(ob)
-            cand = torch.nonzero(pobj >= score_threshold).flatten()
-            if cand.numel() == 0:
-                out.append(empty)
-                continue
-            pc = torch.sigmoid(cl[cand])
-            best_p, best_c = pc.max(dim=1)
-            sc = pobj[cand] * best_p
-            ok = sc >= score_threshold
-            cand, sc, best_c = cand[ok], sc[ok], best_c[ok]
-            if cand.numel() > pre_nms:
-                top = torch.topk(sc, pre_nms).indices
-                cand, sc, best_c = cand[top], sc[top], best_c[top]
-            if cand.numel() == 0:
-                out.append(empty)
-                continue
-            b = bx[cand].double().cpu().numpy()
-            s = sc.double().cpu().numpy()
-            c = best_c.cpu().numpy().astype(np.int64)
-            b = normalize(np.maximum(b, [-np.inf, -np.inf, 1e-3, 1e-3, -np.inf]))
-            shifted = b.copy()
-            span = float(np.abs(b[:, :2]).max() + b[:, 2].max()) * 2.0 + 1.0
-            shifted[:, 0] += c * span  # different classes never overlap
-            keep = rotated_nms(shifted, s, nms_threshold, metric=nms_metric)[:max_detections]
-            out.append((b[keep], c[keep], s[keep]))
+    for bx, ob, cl in per_image:
+        pobj = _sigmoid(ob)
+        cand = np.flatnonzero(pobj >= score_threshold)
+        if cand.size == 0:
+            out.append(empty)
+            continue
+        pc = _sigmoid(cl[cand])
+        best_c = np.argmax(pc, axis=1)
+        best_p = pc[np.arange(len(cand)), best_c]
+        sc = pobj[cand] * best_p
+        ok = sc >= score_threshold
+        cand, sc, best_c = cand[ok], sc[ok], best_c[ok]
+        if cand.size > pre_nms:
+            top = np.argsort(-sc, kind="stable")[:pre_nms]
+            cand, sc, best_c = cand[top], sc[top], best_c[top]
+        if cand.size == 0:
+            out.append(empty)
+            continue
+        b = bx[cand].astype(np.float64)
+        s = sc.astype(np.float64)
+        c = best_c.astype(np.int64)
+        b = normalize(np.maximum(b, [-np.inf, -np.inf, 1e-3, 1e-3, -np.inf]))
+        shifted = b.copy()
+        span = float(np.abs(b[:, :2]).max() + b[:, 2].max()) * 2.0 + 1.0
+        shifted[:, 0] += c * span  # different classes never overlap
+        keep = rotated_nms(shifted, s, nms_threshold, metric=nms_metric)[:max_detections]
+        out.append((b[keep], c[keep], s[keep]))
     return out

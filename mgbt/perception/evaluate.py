@@ -210,18 +210,7 @@ def evaluate_dataset(
             cfg = cfg.model_copy(update={"detector": cfg.detector.model_copy(update={"weights": str(weights)})})
         det = YoloDetector.from_config(cfg)
         low = min(cfg.detector.score_threshold, cfg.train.eval_score_threshold)
-        eval_det = YoloDetector(
-            det.model,
-            det.meta,
-            image_size=det.image_size,
-            score_threshold=low,
-            nms_threshold=det.nms_threshold,
-            nms_metric=det.nms_metric,
-            max_detections=det.max_detections,
-            depth_range_m=det.depth_range_m,
-            rect=det.rect,
-            source=det.source,
-        )
+        eval_det = det.with_thresholds(score_threshold=low)
     else:
         raise MgbtError(f"--detector {detector}: expected yolo or labels")
 
@@ -315,7 +304,7 @@ def speed_report(cfg, weights: str | Path | None = None, frames: int = 60, train
     from .detector import YoloDetector
     from .encode import build_targets
     from .loss import LossWeights, yolo_loss
-    from .model import ModelSpec, RotatedYolo, count_parameters
+    from .model import ModelSpec, RotatedYolo
 
     dc, tc = cfg.detector, cfg.train
     torch.set_num_threads(dc.num_threads)
@@ -341,7 +330,7 @@ def speed_report(cfg, weights: str | Path | None = None, frames: int = 60, train
     # The network of the config (or of the weights).
     if weights is not None:
         det = YoloDetector.from_weights(weights, cfg)
-        spec = det.model.spec
+        spec = ModelSpec.from_json(det.meta["spec"])
         anchors = det.anchors
     else:
         ns = len(dc.strides)
@@ -369,7 +358,7 @@ def speed_report(cfg, weights: str | Path | None = None, frames: int = 60, train
             depth_range_m=dc.depth_range_m,
             rect=dc.rect,
         )
-    res: dict = {"params": count_parameters(det.model), "num_threads": dc.num_threads, "image_size": dc.image_size}
+    res: dict = {"params": det.network.num_parameters, "runtime": det.runtime, "num_threads": dc.num_threads, "image_size": dc.image_size}
     lat, parts = [], {"compose": [], "prepare": [], "network": [], "post": []}
     for _ in range(5):
         det.detect(frame)

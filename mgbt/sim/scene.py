@@ -28,6 +28,7 @@ from typing import Sequence
 import numpy as np
 
 from mgbt.geometry.rbox import min_area_box
+from mgbt.geometry.polygon import sat_penetration
 
 KINDS: tuple[str, ...] = ("clear_rigid", "crowded_rigid", "covered", "towel_only", "empty")
 DEFAULT_KIND_WEIGHTS: dict[str, float] = {
@@ -470,18 +471,6 @@ def _random_object(rng: np.random.Generator, xy: Sequence[float], yaw: float, ha
 # ----------------------------------------------------------------------------- 2D geometry
 
 
-def _sat_overlap(a: np.ndarray, b: np.ndarray) -> bool:
-    """Do two convex polygons (k, 2) overlap (separating-axis test)?"""
-    for poly in (a, b):
-        edges = np.roll(poly, -1, axis=0) - poly
-        normals = np.stack([-edges[:, 1], edges[:, 0]], axis=1)
-        pa = a @ normals.T
-        pb = b @ normals.T
-        if np.any((pa.max(0) < pb.min(0)) | (pb.max(0) < pa.min(0))):
-            return False
-    return True
-
-
 def _seg_point_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distances of points p (n, 2) to the segments a[i]-b[i] (m, 2). -> (n, m)."""
     ab = b - a
@@ -493,7 +482,7 @@ def _seg_point_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def polygon_gap(a: np.ndarray, b: np.ndarray) -> float:
     """Distance between two convex polygons; negative (-1) when they overlap."""
-    if _sat_overlap(a, b):
+    if sat_penetration(a, b) >= 0:  # overlapping or touching
         return -1.0
     da = _seg_point_dist(a, b, np.roll(b, -1, axis=0)).min()
     db = _seg_point_dist(b, a, np.roll(a, -1, axis=0)).min()

@@ -240,7 +240,7 @@ def test_paper_mode_trains(tmp_path):
     assert res.summary["steps"] == 2
     det = YoloDetector.from_weights(tmp_path / "run" / "best.pt", score_threshold=0.0)
     assert det.anchors.mode == "paper" and sum(det.anchors.per_scale) == 9
-    assert not det.model.spec.angle_output
+    assert not det.meta["spec"]["angle_output"] and det.runtime == "torch"  # no export beside a fresh run
     d = det.detect(load_frame(sorted((data / "frames" / "train").glob("*.npz"))[0]))
     # b_theta = p_theta: every detected angle is one of the nine priors
     assert set(np.round(d.rboxes[:, 4], 4)) <= {10.0 + 20 * i for i in range(9)} | {100.0, 120.0, 140.0, 160.0, 0.0, 20.0, 40.0, 60.0, 80.0}

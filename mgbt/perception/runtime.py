@@ -1,0 +1,307 @@
+"""Where the detector's network runs: ONNX Runtime (planning's default) or torch.
+
+The network maps a batch of input images ``(B, C, H, W)`` float32 in ``[0, 1]`` to one raw
+head output per detection scale, ``(B, A, gh, gw, 5 + angle + classes)`` float32. Both
+runtimes give the same outputs to ~1e-5 (different convolution kernels); decoding,
+thresholds and NMS (:mod:`~mgbt.perception.encode`) are numpy and shared.
+
+Why two: ONNX Runtime runs this network 1.5-2x faster than torch on a laptop CPU and
+imports in 0.1 s instead of 1 s (most of a cold ``mgbt plan``); torch stays for training,
+for weights without an export, and as ``detector.runtime: torch``.
+
+An ONNX export (``mgbt weights export``, and ``mgbt train --export``) sits beside its
+``.pt`` with the same stem. It holds the network unfused (BatchNormalization kept) with
+float16 initializers cast to float32 in the graph, so it is exactly the ``.pt``'s float16
+weights and half the size of a float32 export; ONNX Runtime folds the casts and the
+batch norms into the convolutions when the session is made. Its metadata carries the
+``.pt``'s metadata JSON (so loading it needs no torch) and the sha256 of the ``.pt``
+it was exported from: an export that no longer matches its ``.pt`` is never used in its place.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from mgbt.errors import WeightsError
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "ONNX_FORMAT",
+    "Network",
+    "TorchNetwork",
+    "OnnxNetwork",
+    "onnx_path_for",
+    "onnxruntime_available",
+    "export_onnx",
+    "load_network",
+]
+
+ONNX_FORMAT = "mgbt.detector.onnx/v1"
+OPSET = 17
+
+
+class Network(Protocol):
+    """A detector network: ``(B, C, H, W)`` float32 -> per scale ``(B, A, gh, gw, K)`` float32."""
+
+    runtime: str
+    in_channels: int
+    num_parameters: int
+
+    def __call__(self, x: np.ndarray) -> list[np.ndarray]: ...
+
+
+class TorchNetwork:
+    """A :class:`~mgbt.perception.model.RotatedYolo` (its Conv+BN pairs fused) run by torch."""
+
+    runtime = "torch"
+
+    def __init__(self, model: Any) -> None:
+        import torch
+
+        from .model import count_parameters, fuse_conv_bn
+
+        self.num_parameters = int(count_parameters(model))
+        model.eval()
+        self.model = fuse_conv_bn(model)
+        self.in_channels = int(model.spec.in_channels)
+        self._torch = torch
+
+    def __call__(self, x: np.ndarray) -> list[np.ndarray]:
+        torch = self._torch
+        with torch.inference_mode():
+            return [o.numpy() for o in self.model(torch.from_numpy(x))]
+
+
+def onnxruntime_available() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("onnxruntime") is not None
+
+
+class OnnxNetwork:
+    """An ONNX export of the network, run by ONNX Runtime on the CPU."""
+
+    runtime = "onnx"
+
+    def __init__(self, session: Any, meta: dict, num_parameters: int) -> None:
+        self.session = session
+        self.meta = meta
+        self.in_channels = int(meta["spec"]["in_channels"])
+        self.num_parameters = int(num_parameters)
+        self._input = session.get_inputs()[0].name
+
+    @classmethod
+    def from_file(cls, path: str | Path, num_threads: int = 1, spin: bool = False) -> "OnnxNetwork":
+        """Open an export. ``spin=False``: idle threads sleep rather than busy-wait, as torch's
+        OMP_WAIT_POLICY=PASSIVE (a robot's CPU runs other work; spinning threads starve it).
+
+        Raises:
+            WeightsError: missing, unreadable, not an mgbt export, or bad metadata.
+        """
+        import onnxruntime as ort
+
+        from .weights import check_meta
+
+        p = Path(path)
+        if not p.is_file():
+            raise WeightsError(f"{p}: no such ONNX file")
+        so = ort.SessionOptions()
+        so.intra_op_num_threads = int(num_threads)
+        so.inter_op_num_threads = 1
+        so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+        so.log_severity_level = 3  # errors only: ORT's warnings are not the user's business
+        so.add_session_config_entry("session.intra_op.allow_spinning", "1" if spin else "0")
+        try:
+            sess = ort.InferenceSession(str(p), so, providers=["CPUExecutionProvider"])
+        except Exception as exc:  # ORT raises its own Fail/InvalidGraph/... types
+            first = " ".join(str(exc).split())[:160]
+            raise WeightsError(f"{p}: not a readable ONNX model ({type(exc).__name__}: {first})") from None
+        props = sess.get_modelmeta().custom_metadata_map
+        if props.get("mgbt.format") != ONNX_FORMAT:
+            raise WeightsError(f"{p}: not an mgbt detector export (expected metadata mgbt.format = {ONNX_FORMAT})")
+        try:
+            meta = json.loads(props.get("mgbt.meta", ""))
+        except ValueError:
+            raise WeightsError(f"{p}: metadata mgbt.meta: missing or not JSON") from None
+        check_meta(p, meta)
+        n_out = len(sess.get_outputs())
+        if n_out != len(meta["spec"]["strides"]):
+            raise WeightsError(f"{p}: {n_out} outputs for a network of {len(meta['spec']['strides'])} scales")
+        net = cls(sess, meta, int(props.get("mgbt.num_parameters", "0") or 0))
+        net.source_sha256 = props.get("mgbt.source_sha256", "")
+        return net
+
+    def __call__(self, x: np.ndarray) -> list[np.ndarray]:
+        return self.session.run(None, {self._input: x})
+
+
+def onnx_path_for(weights: str | Path) -> Path:
+    """Where the ONNX export of a ``.pt`` weights file lives: beside it, same stem."""
+    return Path(weights).with_suffix(".onnx")
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def export_onnx(weights: str | Path, out: str | Path | None = None) -> Path:
+    """Export a ``.pt`` weights file to ONNX (needs torch and the ``onnx`` package).
+
+    Args:
+        weights: an mgbt detector weights file (or a run's ``last.pt``).
+        out: the ``.onnx`` to write (default: :func:`onnx_path_for`); written atomically.
+
+    Returns:
+        The path written.
+    """
+    import io
+
+    import torch
+
+    try:
+        import onnx
+        from onnx import TensorProto, helper, numpy_helper
+    except ImportError:
+        raise WeightsError("exporting to ONNX needs the onnx package: pip install 'mgbt[export]'") from None
+
+    from mgbt.atomic import atomic_write
+
+    from .detector import build_model
+    from .model import count_parameters
+    from .weights import load_weights
+
+    src = Path(weights)
+    dst = Path(out) if out is not None else onnx_path_for(src)
+    sd, meta = load_weights(src)
+    model = build_model(meta)
+    model.load_state_dict(sd, strict=True)
+    model.eval()
+    c = int(meta["spec"]["in_channels"])
+    stride = max(meta["spec"]["strides"])
+    x = torch.zeros(1, c, 4 * stride, 5 * stride)
+    buf = io.BytesIO()
+    # The TorchScript exporter without constant folding keeps BatchNormalization nodes, so
+    # every initializer is one of the .pt's float16 values (folded ones would not be).
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(
+            model,
+            (x,),
+            buf,
+            dynamo=False,
+            opset_version=OPSET,
+            do_constant_folding=False,
+            input_names=["image"],
+            output_names=[f"stride{s}" for s in meta["spec"]["strides"]],
+            dynamic_axes={"image": {0: "batch", 2: "height", 3: "width"}},
+        )
+    mo = onnx.load_from_string(buf.getvalue())
+    graph = mo.graph
+    casts, kept = [], []
+    for init in graph.initializer:
+        a = numpy_helper.to_array(init)
+        if a.dtype == np.float32 and np.array_equal(a.astype(np.float16).astype(np.float32), a):
+            half_name = init.name + "__fp16"
+            kept.append(numpy_helper.from_array(a.astype(np.float16), half_name))
+            casts.append(helper.make_node("Cast", [half_name], [init.name], to=TensorProto.FLOAT))
+        else:
+            kept.append(init)
+    del graph.initializer[:]
+    graph.initializer.extend(kept)
+    nodes = casts + list(graph.node)
+    del graph.node[:]
+    graph.node.extend(nodes)
+    for key, value in {
+        "mgbt.format": ONNX_FORMAT,
+        "mgbt.meta": json.dumps(meta, sort_keys=True),
+        "mgbt.source": src.name,
+        "mgbt.source_sha256": _sha256(src),
+        "mgbt.num_parameters": str(count_parameters(model)),
+    }.items():
+        mo.metadata_props.append(onnx.StringStringEntryProto(key=key, value=value))
+    onnx.checker.check_model(mo)
+    atomic_write(dst, mo.SerializeToString(), make_parents=True)
+    return dst
+
+
+def load_network(
+    weights: str | Path, runtime: str = "auto", num_threads: int = 1, spin: bool = False
+) -> tuple[Network, dict, str]:
+    """The network of a weights file, on the runtime asked for.
+
+    Args:
+        weights: a ``.pt`` weights file, or an ``.onnx`` export.
+        runtime: ``"onnx"``, ``"torch"``, or ``"auto"``: ONNX Runtime when the export
+            beside a ``.pt`` exists, matches it, and onnxruntime is installed; else torch.
+        num_threads: intra-op threads.
+
+    Returns:
+        ``(network, meta, source)``: ``source`` is the file the network was read from.
+
+    Raises:
+        WeightsError: the runtime cannot run these weights (one line naming the file).
+    """
+    p = Path(weights)
+    if runtime not in ("auto", "onnx", "torch"):
+        raise WeightsError(f"detector.runtime: {runtime!r}: expected auto, onnx or torch")
+    if p.suffix == ".onnx":
+        if runtime == "torch":
+            raise WeightsError(f"{p}: an ONNX export cannot run on detector.runtime torch (give its .pt)")
+        if not onnxruntime_available():
+            raise WeightsError(f"{p}: running an ONNX export needs onnxruntime (pip install onnxruntime)")
+        net = OnnxNetwork.from_file(p, num_threads, spin)
+        return net, net.meta, str(p)
+    if runtime != "torch":
+        op = onnx_path_for(p)
+        why = None
+        if not onnxruntime_available():
+            why = "onnxruntime is not installed"
+        elif not op.is_file():
+            why = f"no export {op.name} beside it (mgbt weights export {p})"
+        else:
+            net = OnnxNetwork.from_file(op, num_threads, spin)
+            if p.is_file() and net.source_sha256 == _sha256(p):
+                return net, net.meta, str(op)
+            why = f"{op.name} was exported from other weights (re-export: mgbt weights export {p})"
+        if runtime == "onnx":
+            raise WeightsError(f"{p}: detector.runtime onnx: {why}")
+        log.debug("%s: running on torch: %s", p, why)
+    return _torch_network(p, num_threads)
+
+
+def _torch_network(p: Path, num_threads: int) -> tuple[Network, dict, str]:
+    import os
+    import sys
+
+    if "torch" not in sys.modules:
+        # Idle OpenMP threads sleep instead of spinning (read once, when torch loads; a
+        # user's setting wins): on a CPU shared with other work, spinning threads made
+        # the network 1.3 s a frame instead of 20 ms (2 threads, 2 cores, one busy).
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    import torch
+
+    from .detector import build_model
+    from .weights import load_weights
+
+    torch.set_num_threads(int(num_threads))
+    sd, meta = load_weights(p)
+    model = build_model(meta, device="meta")
+    try:
+        model.load_state_dict(sd, strict=True, assign=True)  # every tensor is the file's (strict)
+    except RuntimeError as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise WeightsError(f"{p}: the tensors do not fit the network in its metadata ({first})") from None
+    return TorchNetwork(model), meta, str(p)
