@@ -72,7 +72,7 @@ def grasp_to_base(grasp: dict, T_base_camera: np.ndarray) -> dict:
     (x closing, z approach) in the base frame; ``yaw_deg`` = the closing axis' angle about
     the base z axis, from +x toward +y, in [0, 180); ``opening`` unchanged.
     """
-    from mgbt.grasping.records import quaternion_xyzw
+    from mgbt.geometry.gripper_frame import gripper_axes, quaternion_xyzw
 
     R, t = _rigid(T_base_camera)
     p = R @ np.asarray(grasp["position"], dtype=np.float64) + t
@@ -81,7 +81,7 @@ def grasp_to_base(grasp: dict, T_base_camera: np.ndarray) -> dict:
     yaw = math.degrees(math.atan2(x[1], x[0])) % 180.0
     if yaw >= 180.0 - 1e-9:
         yaw = 0.0
-    rot = np.stack([x, np.cross(z, x), z], axis=1)
+    rot = gripper_axes(x, z)
     return {
         "position": _round(p),
         "closing_axis": _round(x),

@@ -22,20 +22,15 @@ from typing import Any
 import numpy as np
 
 from mgbt.errors import MgbtError
+from mgbt.palette import BLUE, CLASS_COLOURS, GREEN, MAGENTA, ORANGE, RED  # Rerun takes RGB: the table as it is
 
 __all__ = ["PlanRecording"]
 
-BLUE = (40, 110, 255)
-RED = (230, 40, 40)
-GREEN = (30, 200, 60)
-ORANGE = (255, 150, 0)
-MAGENTA = (220, 0, 200)
-CLASS_COLOURS = [(0, 180, 255), (255, 200, 0), (120, 220, 120), (255, 120, 60), (200, 120, 255)]
 
 
 def _quat_xyzw(R: np.ndarray) -> np.ndarray:
     """(4,) x, y, z, w of a rotation matrix (3, 3) (the plan's own conversion)."""
-    from mgbt.grasping.records import quaternion_xyzw
+    from mgbt.geometry.gripper_frame import quaternion_xyzw
 
     return np.asarray(quaternion_xyzw(np.asarray(R, float)), dtype=np.float64)
 

@@ -24,16 +24,18 @@ from typing import Any
 
 import numpy as np
 
-# BGR
-BLUE = (235, 120, 20)
-RED = (40, 40, 230)
-GREEN = (60, 200, 40)
-ORANGE = (0, 140, 255)
-MAGENTA = (200, 40, 200)
-WHITE = (255, 255, 255)
-BLACK = (0, 0, 0)
-YELLOW = (0, 220, 255)
-CLASS_COLOURS = [(255, 200, 0), (0, 200, 255), (180, 255, 80), (0, 140, 255), (60, 160, 255)]
+from mgbt import palette
+
+# OpenCV draws in BGR: the shared palette (mgbt.palette, RGB) turned around once here.
+BLUE = palette.bgr(palette.BLUE)
+RED = palette.bgr(palette.RED)
+GREEN = palette.bgr(palette.GREEN)
+ORANGE = palette.bgr(palette.ORANGE)
+MAGENTA = palette.bgr(palette.MAGENTA)
+WHITE = palette.bgr(palette.WHITE)
+BLACK = palette.bgr(palette.BLACK)
+YELLOW = palette.bgr(palette.YELLOW)
+CLASS_COLOURS = [palette.bgr(c) for c in palette.CLASS_COLOURS]
 
 
 def _background(frame: Any) -> np.ndarray:

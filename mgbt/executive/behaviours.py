@@ -39,6 +39,7 @@ from py_trees.common import Status
 from py_trees.ports import NoDataAvailable, PortInformation, PortsMixin
 
 from mgbt.errors import TreeError
+from mgbt.grasping import reasons
 from mgbt.grasping.lift import lift_detections
 from mgbt.grasping.push import push_search
 from mgbt.grasping.records import Attempt, Outcome
@@ -234,7 +235,7 @@ class BuildScene(MgbtLeaf):
         scene = build_planning_scene(self.read("frame"), self.read("config"))
         self.write("scene", scene)
         if not scene.valid:
-            return self.give_up(f"no planning scene: {scene.reason}")
+            return self.give_up(reasons.no_scene(scene.reason))
         self.feedback_message = f"{scene.n_points} points, {scene.n_above} above the table"
         return Status.SUCCESS
 
@@ -354,12 +355,7 @@ class TowelGrasp(MgbtLeaf):
         towel = towel_grasp(scene, objects, cfg, exclude=exclude, regions=exclusion)
         self.write("towel", towel)
         n_covered = sum(1 for o in objects if o.covered)
-        if exclude and n_covered:
-            reason = f"{n_covered} covered shapes detected; {towel.reason}"
-        elif not objects and (towel.grasp is not None or towel.reason != "nothing above the table"):
-            reason = f"nothing detected; {towel.reason}"
-        else:
-            reason = towel.reason
+        reason = reasons.towel_reason(towel.reason, n_covered, exclude, len(objects), towel.grasp is not None)
         if towel.grasp is None:
             return self.give_up(reason)
         self.write("outcome", Outcome(action="grasp_towel", branch=self.branch, reason=reason, grasp=towel.grasp))
@@ -408,7 +404,7 @@ class _RigidSearch(MgbtLeaf, register=False):
                 Outcome(
                     action="grasp_rigid",
                     branch=self.branch,
-                    reason=self.before() + result.reason,
+                    reason=self.reason(result.reason),
                     grasp=att.grasp,
                     target=st.target,
                 ),
@@ -424,11 +420,11 @@ class _RigidSearch(MgbtLeaf, register=False):
             return Status.RUNNING
         return self._exhausted(last=f"{label}: {att.reason}")
 
-    def before(self) -> str:
-        """What failed before this search, as the reference words it."""
-        if self.ROTATED and self.read_optional("rigid") is not None:
-            return "every plain grasp failed; "
-        return ""
+    def reason(self, search_reason: str) -> str:
+        """The grasp's reason, with what failed before this search."""
+        if not self.ROTATED:
+            return search_reason
+        return reasons.rotated_reason(search_reason, self.read_optional("rigid") is not None)
 
     def _exhausted(self, last: str = "") -> Status:
         result = rigid_result(self._attempts, self.ROTATED, self._n_cands)
@@ -486,13 +482,9 @@ class Push(MgbtLeaf):
         push = pushed.push
         if push is None:
             return self.give_up(pushed.reason)
-        reason = pushed.reason
-        ran_rigid = self.read_optional("rigid") is not None
-        ran_rotated = self.read_optional("rotated") is not None
-        if ran_rigid and ran_rotated:
-            reason = f"every grasp and rotated grasp failed; {reason}"
-        elif ran_rigid:
-            reason = f"every grasp failed; {reason}"
+        reason = reasons.push_reason(
+            pushed.reason, self.read_optional("rigid") is not None, self.read_optional("rotated") is not None
+        )
         self.write("outcome", Outcome(action="push", branch=self.branch, reason=reason, push=push, target=push.target))
         self.feedback_message = reason
         return Status.SUCCESS

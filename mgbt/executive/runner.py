@@ -41,14 +41,12 @@ class RunResult:
     timing_ms: dict[str, float]
 
 
-#: Samples the plain rigid grasp tries per candidate (P_c and P_c -+ 0.3 h_r, paper §IV-C).
-RIGID_SAMPLES = 3
-
-
 def ticks_per_detection(cfg: Any) -> int:
     """One tick per rigid sample and one per rotate-90 sample (the tree tries one
     candidate x sample a tick)."""
-    return RIGID_SAMPLES + int(cfg.rigid.rotated_samples)
+    from mgbt.grasping.rigid import sample_count
+
+    return sample_count(False, cfg) + sample_count(True, cfg)
 
 
 def tick_bound(cfg: Any, n_detections: int) -> int:

@@ -31,29 +31,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from mgbt.geometry.box3d import Box3D
+from mgbt.geometry.gripper_frame import gripper_frame
 
 if TYPE_CHECKING:  # pragma: no cover
     from mgbt.config import GripperConfig
 
 __all__ = ["finger_boxes", "gripper_footprint", "pusher_box"]
-
-
-def _unit(v: np.ndarray) -> np.ndarray:
-    v = np.asarray(v, dtype=np.float64).reshape(3)
-    n = float(np.linalg.norm(v))
-    if n == 0.0:
-        raise ValueError("zero-length axis")
-    return v / n
-
-
-def gripper_frame(closing_axis: np.ndarray, approach_axis: np.ndarray) -> np.ndarray:
-    """(3, 3) rotation whose columns are the closing axis (made orthogonal to the
-    approach), the axis across the fingers, and up (= -approach)."""
-    z = _unit(approach_axis)
-    x = np.asarray(closing_axis, dtype=np.float64).reshape(3)
-    x = _unit(x - (x @ z) * z)
-    up = -z
-    return np.stack([x, np.cross(up, x), up], axis=1)
 
 
 def finger_boxes(
@@ -77,12 +60,13 @@ def finger_boxes(
         gripper: ``cfg.gripper``.
 
     Returns:
-        ``(left, right)`` boxes; columns of their rotation: closing axis, across axis,
-        up (= -approach); extents (thickness, width, reach), each padded by
-        ``gripper.clearance_m`` (see the module docstring).
+        ``(left, right)`` boxes; their rotation is the gripper frame (columns closing
+        axis, approach × closing, approach: :func:`mgbt.geometry.gripper_frame.gripper_frame`);
+        extents (thickness, width, reach), each padded by ``gripper.clearance_m`` (see the
+        module docstring). The boxes reach from the fingertips against the approach.
     """
     rot = gripper_frame(closing_axis, approach_axis)
-    x, up = rot[:, 0], rot[:, 2]
+    x, up = rot[:, 0], -rot[:, 2]
     th = float(gripper.finger_thickness_m)
     pad = float(gripper.clearance_m)
     reach = max(float(gripper.finger_depth_m), float(top_height) + float(gripper.finger_box_above_top_m))
@@ -116,7 +100,7 @@ def pusher_box(
         travel: metres, >= 0.
 
     Returns:
-        A box whose rotation's columns are the push direction, the axis across, up;
+        A box in the gripper frame (columns the push direction, across, the approach);
         extents ``(2 t + 2 c + travel, finger_width + 2 c, reach + c)``
         (t = ``finger_thickness_m``, c = ``clearance_m``).
     """
@@ -140,7 +124,7 @@ def gripper_footprint(
     across, ``finger_depth_m`` up from the fingertips.
     """
     rot = gripper_frame(closing_axis, approach_axis)
-    up = rot[:, 2]
+    up = -rot[:, 2]
     reach = float(gripper.finger_depth_m)
     ext = np.array([float(opening) + 2 * float(gripper.finger_thickness_m), float(gripper.finger_width_m), reach])
     return Box3D(np.asarray(grasp_center, dtype=np.float64).reshape(3) + up * (0.5 * reach), rot, ext)

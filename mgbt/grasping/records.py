@@ -12,7 +12,8 @@ Conventions (docs/conventions.md, docs/formats.md#plan): camera frame (OpenCV), 
   ``yaw_deg`` from the table basis' u axis, turning toward v (counter-clockwise seen
   from above the table), is in [0, 180).
 * ``Grasp.quaternion_xyzw`` is the gripper frame in the camera frame: x = closing
-  axis, z = approach axis, y = z x x; scalar part >= 0.
+  axis, z = approach axis, y = z x x; scalar part >= 0 (the one convention of
+  :mod:`mgbt.geometry.gripper_frame`, docs/conventions.md#gripper-frame).
 * Finger boxes: ``(left, right)`` = the finger on the -closing side, then on the
   +closing side.
 """
@@ -26,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from mgbt.geometry.box3d import Box3D
+from mgbt.geometry.gripper_frame import gripper_axes, quaternion_xyzw
 
 __all__ = [
     "rounded",
@@ -76,28 +78,6 @@ def rounded(x: Any, ndigits: int = NDIGITS) -> Any:
     raise TypeError(f"rounded: cannot convert {type(x).__name__}")
 
 
-def quaternion_xyzw(rot: np.ndarray) -> np.ndarray:
-    """(3, 3) rotation matrix -> (4,) unit quaternion (x, y, z, w) with w >= 0."""
-    m = np.asarray(rot, dtype=np.float64)
-    t = m[0, 0] + m[1, 1] + m[2, 2]
-    if t > 0:
-        s = math.sqrt(t + 1.0) * 2
-        q = np.array([(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s])
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2
-        q = np.array([0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s])
-    elif m[1, 1] > m[2, 2]:
-        s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2
-        q = np.array([(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s])
-    else:
-        s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2
-        q = np.array([(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s])
-    q /= np.linalg.norm(q)
-    if q[3] < 0:
-        q = -q
-    return q
-
-
 @dataclass(frozen=True, eq=False)
 class Grasp:
     """A parallel-jaw grasp (the plan's ``grasp``, docs/formats.md#grasp-and-grasp_base).
@@ -123,8 +103,7 @@ class Grasp:
     @property
     def rotation(self) -> np.ndarray:
         """(3, 3) gripper frame, columns x (closing), y, z (approach)."""
-        x, z = self.closing_axis, self.approach_axis
-        return np.stack([x, np.cross(z, x), z], axis=1)
+        return gripper_axes(self.closing_axis, self.approach_axis)
 
     def to_json(self) -> dict:
         return {
@@ -162,7 +141,7 @@ def make_grasp(
     x = math.cos(r) * basis[0] + math.sin(r) * basis[1]
     x /= np.linalg.norm(x)
     z = -basis[2] / np.linalg.norm(basis[2])
-    rot = np.stack([x, np.cross(z, x), z], axis=1)
+    rot = gripper_axes(x, z)
     return Grasp(
         position=np.asarray(position, dtype=np.float64).reshape(3),
         closing_axis=x,

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from mgbt.grasping import reasons
 from mgbt.grasping.lift import lift_detections
 from mgbt.grasping.push import push_search
 from mgbt.grasping.records import Outcome
@@ -43,21 +44,22 @@ def plan_reference(scene: PlanningScene, detections: "Detections", cfg: "Config"
         An :class:`~mgbt.grasping.records.Outcome` with every search result it ran.
     """
     if not scene.valid:
-        return Outcome("none", "none", f"no planning scene: {scene.reason}")
+        return Outcome("none", "none", reasons.no_scene(scene.reason))
     objects = tuple(lift_detections(scene, detections, cfg))
     covered = [o for o in objects if o.covered]
     if covered:
         towel = towel_grasp(scene, objects, cfg, exclude=True)
+        reason = reasons.towel_reason(towel.reason, len(covered), True, len(objects), towel.grasp is not None)
         if towel.grasp is not None:
             return Outcome(
                 "grasp_towel",
                 "towel_covered",
-                f"{len(covered)} covered shapes detected; {towel.reason}",
+                reason,
                 grasp=towel.grasp,
                 objects=objects,
                 towel=towel,
             )
-        return Outcome("none", "towel_covered", f"{len(covered)} covered shapes detected; {towel.reason}", objects=objects, towel=towel)
+        return Outcome("none", "towel_covered", reason, objects=objects, towel=towel)
     if objects:
         rigid = rigid_search(scene, objects, cfg, rotated=False)
         if rigid.grasp is not None:
@@ -67,7 +69,7 @@ def plan_reference(scene: PlanningScene, detections: "Detections", cfg: "Config"
             return Outcome(
                 "grasp_rigid",
                 "rigid_rotated",
-                f"every plain grasp failed; {rot.reason}",
+                reasons.rotated_reason(rot.reason, plain_ran=True),
                 grasp=rot.grasp,
                 target=rot.target,
                 objects=objects,
@@ -79,7 +81,7 @@ def plan_reference(scene: PlanningScene, detections: "Detections", cfg: "Config"
             return Outcome(
                 "push",
                 "push",
-                f"every grasp and rotated grasp failed; {pushed.reason}",
+                reasons.push_reason(pushed.reason, plain_ran=True, rotated_ran=True),
                 push=pushed.push,
                 target=pushed.push.target,
                 objects=objects,
@@ -89,7 +91,7 @@ def plan_reference(scene: PlanningScene, detections: "Detections", cfg: "Config"
         # nothing liftable to push, or (executable placement) no free push direction
         return Outcome("none", "none", pushed.reason, objects=objects, rigid=rigid, rotated=rot)
     towel = towel_grasp(scene, objects, cfg, exclude=False)
+    reason = reasons.towel_reason(towel.reason, 0, False, 0, towel.grasp is not None)
     if towel.grasp is not None:
-        return Outcome("grasp_towel", "towel_only", f"nothing detected; {towel.reason}", grasp=towel.grasp, objects=objects, towel=towel)
-    reason = "nothing above the table" if towel.reason == "nothing above the table" else f"nothing detected; {towel.reason}"
+        return Outcome("grasp_towel", "towel_only", reason, grasp=towel.grasp, objects=objects, towel=towel)
     return Outcome("none", "none", reason, objects=objects, towel=towel)

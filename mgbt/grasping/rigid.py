@@ -46,6 +46,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = [
     "SAMPLE_SIGNS",
+    "RIGID_SAMPLES",
     "RigidStep",
     "grasp_tip_height",
     "rigid_candidates",
@@ -61,6 +62,9 @@ __all__ = [
 
 #: sample index -> sign of the offset (0 = P_c, 1 = minus, 2 = plus).
 SAMPLE_SIGNS = (0.0, -1.0, 1.0)
+#: Samples the plain rigid grasp tries per candidate (P_c and P_c -+ 0.3 h_r, paper §III-C):
+#: the one count, which the runner's tick bound reads too.
+RIGID_SAMPLES = len(SAMPLE_SIGNS)
 _EPS = 1e-9
 
 
@@ -77,8 +81,9 @@ def rigid_candidates(objects: Sequence[LiftedObject]) -> list[LiftedObject]:
 
 
 def sample_count(rotated: bool, cfg: "Config") -> int:
-    """How many samples a candidate gets: 3, or ``rigid.rotated_samples`` when rotated."""
-    return int(cfg.rigid.rotated_samples) if rotated else 3
+    """How many samples a candidate gets: :data:`RIGID_SAMPLES` (3), or
+    ``rigid.rotated_samples`` when rotated."""
+    return int(cfg.rigid.rotated_samples) if rotated else RIGID_SAMPLES
 
 
 def rigid_opening(obj: LiftedObject, rotated: bool, cfg: "Config") -> tuple[float, bool]:

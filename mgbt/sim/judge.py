@@ -27,14 +27,15 @@ Finger volumes (:func:`grasp_volumes`)
 --------------------------------------
 From the plan's ``position`` p (the point between the fingertips), ``closing_axis``,
 ``approach_axis`` a and ``opening`` o, and the gripper of the config (thickness t, width w,
-depth d). Let x be the closing axis made orthogonal to a, z = -a (up, out of the gripper),
-y = z × x. Then, as 3D boxes made into prisms (hull of the corners in the table plane, the
-corners' height range):
+depth d). The gripper frame is the plan's (:func:`mgbt.geometry.gripper_frame.gripper_frame`,
+docs/conventions.md#gripper-frame): x the closing axis made orthogonal to a, z = a (toward
+the table), y = z × x. Then, as 3D boxes made into prisms (hull of the corners in the table
+plane, the corners' height range):
 
-* **left / right finger**: centre p ∓ (o/2 + t/2) x + (d/2) z, extents (t, w, d) along
+* **left / right finger**: centre p ∓ (o/2 + t/2) x - (d/2) z, extents (t, w, d) along
   (x, y, z): the fingers, from the fingertips up to the palm;
-* **closing region**: centre p + (d/2) z, extents (o, w, d): what the closing fingers sweep;
-* **palm**: centre p + (d + H/2) z, extents (o + 2t, w, H), H = ``palm_height_m``: the
+* **closing region**: centre p - (d/2) z, extents (o, w, d): what the closing fingers sweep;
+* **palm**: centre p - (d + H/2) z, extents (o + 2t, w, H), H = ``palm_height_m``: the
   gripper body above the fingers.
 
 Rules (first failing rule in this order names the outcome; every failing rule is recorded)
@@ -116,6 +117,8 @@ from functools import cached_property
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
+
+from mgbt.geometry.gripper_frame import gripper_frame
 
 __all__ = [
     "RIGID_FAILURES",
@@ -645,22 +648,18 @@ def grasp_volumes(
     Returns:
         ``{"left", "right", "between", "palm"}`` -> :class:`Prism`.
     """
-    a = _unit(approach_axis)
-    x = np.asarray(closing_axis, dtype=np.float64).reshape(3)
-    x = _unit(x - (x @ a) * a)
-    z = -a
-    y = np.cross(z, x)
-    axes = np.stack([x, y, z], axis=1)
+    axes = gripper_frame(closing_axis, approach_axis)  # x closing, y = z x x, z approach (toward the table)
+    x, up = axes[:, 0], -axes[:, 2]
     p = np.asarray(position, dtype=np.float64).reshape(3)
     t, w, d = gripper.finger_thickness_m, gripper.finger_width_m, gripper.finger_depth_m
     o = float(opening)
     off = 0.5 * o + 0.5 * t
-    mid = p + 0.5 * d * z
+    mid = p + 0.5 * d * up  # the fingers reach from the fingertips back against the approach
     return {
         "left": _box_prism(mid - off * x, axes, (t, w, d)),
         "right": _box_prism(mid + off * x, axes, (t, w, d)),
         "between": _box_prism(mid, axes, (max(o, 0.0), w, d)),
-        "palm": _box_prism(p + (d + 0.5 * palm_height) * z, axes, (max(o, 0.0) + 2 * t, w, palm_height)),
+        "palm": _box_prism(p + (d + 0.5 * palm_height) * up, axes, (max(o, 0.0) + 2 * t, w, palm_height)),
     }
 
 

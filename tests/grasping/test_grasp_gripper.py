@@ -19,7 +19,9 @@ def test_finger_boxes_geometry(cfg):
     for b, sign in ((left, -1), (right, 1)):
         r = b.rotation
         assert np.allclose(r.T @ r, np.eye(3)) and np.linalg.det(r) == pytest.approx(1.0)
-        assert np.allclose(r[:, 0], x) and np.allclose(r[:, 2], -approach)
+        # the gripper frame of the plan (docs/conventions.md): x closing, z approach, y = z x x
+        assert np.allclose(r[:, 0], x) and np.allclose(r[:, 2], approach)
+        assert np.allclose(r[:, 1], np.cross(approach, x))
         assert np.allclose(b.extents, [g.finger_thickness_m, g.finger_width_m, g.finger_depth_m])
         # inner face at opening / 2 from the centre, outer face a thickness further
         inner = (b.center - c) @ x - sign * 0.5 * g.finger_thickness_m

@@ -48,6 +48,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from mgbt.geometry.gripper_frame import gripper_frame
 from mgbt.sim.physics.world import World, points_in_polygon
 
 __all__ = [
@@ -131,14 +132,14 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 
 def hand_rotation(closing_axis: np.ndarray, approach_axis: np.ndarray) -> np.ndarray:
-    """(3, 3) hand axes as columns: x = closing axis made orthogonal to z, z = approach, y = z × x."""
+    """(3, 3) hand axes as columns: the plan's gripper frame (:func:`mgbt.geometry.gripper_frame.gripper_frame`:
+    x = closing axis made orthogonal to z, z = approach, y = z × x); a closing axis along the
+    approach gets any x across it."""
     z = _unit(approach_axis)
     x = np.asarray(closing_axis, float).reshape(3)
-    x = x - (x @ z) * z
-    if np.linalg.norm(x) < 1e-9:
+    if np.linalg.norm(x - (x @ z) * z) < 1e-9:  # closing along the approach: any x across it
         x = np.array([1.0, 0.0, 0.0]) - z[0] * z
-    x = _unit(x)
-    return np.stack([x, np.cross(z, x), z], axis=1)
+    return gripper_frame(x, approach_axis)
 
 
 class _Run:

@@ -1,0 +1,133 @@
+"""Convex polygons in a plane: hull, the separating-axis test, distances.
+
+Pure numpy, float64, metres (or any unit: nothing here assumes one). A polygon is a
+``(k, 2)`` array of vertices; a segment (k = 2) or a point (k = 1) is a degenerate polygon
+and is allowed wherever a polygon is.
+
+The one separating-axis test of the package (:func:`sat_penetration`) serves the scene
+sampler (:mod:`mgbt.sim.scene`: do two footprints overlap?) and the judge
+(:mod:`mgbt.sim.judge`: how deep does a finger reach into an object?).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "convex_hull",
+    "sat_penetration",
+    "polygon_distance",
+    "points_polygon_distance",
+    "point_segment_distances",
+    "rectangle",
+]
+
+_EPS = 1e-12
+
+
+def convex_hull(points: np.ndarray) -> np.ndarray:
+    """(n, 2) -> (k, 2) convex hull, counter-clockwise (monotone chain).
+
+    Points are rounded to 1e-12 first, so that corners computed two ways are one vertex;
+    fewer than three distinct points are returned as they are (sorted).
+    """
+    pts = np.unique(np.round(np.asarray(points, dtype=np.float64).reshape(-1, 2), 12), axis=0)
+    if len(pts) <= 2:
+        return pts
+
+    def cross(o, a, b) -> float:
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower: list[np.ndarray] = []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    upper: list[np.ndarray] = []
+    for p in pts[::-1]:
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def _edge_normals(poly: np.ndarray) -> np.ndarray:
+    """(k, 2) polygon -> (m, 2) unit normals of its edges (zero-length edges dropped)."""
+    e = np.roll(poly, -1, axis=0) - poly
+    n = np.stack([-e[:, 1], e[:, 0]], axis=1)
+    ln = np.linalg.norm(n, axis=1)
+    keep = ln > _EPS
+    return n[keep] / ln[keep, None]
+
+
+def sat_penetration(a: np.ndarray, b: np.ndarray) -> float:
+    """Penetration depth of two convex polygons by the separating-axis test.
+
+    Args:
+        a, b: (k, 2) convex polygons (any vertex order; a segment or a point is allowed).
+
+    Returns:
+        The least overlap of the two projections over the edge normals of both polygons:
+        > 0 when they overlap (by at least that much in every direction tested), 0 when
+        they touch, < 0 when an axis separates them (the negative value is the widest gap
+        seen along an axis). ``sat_penetration(a, b) >= 0`` is "they overlap or touch".
+    """
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    axes = [n for n in (_edge_normals(a), _edge_normals(b)) if len(n)]
+    if not axes:  # two points: the only axis that can separate them is the line through both
+        d = a.mean(0) - b.mean(0)
+        axes = [np.array([[1.0, 0.0], [0.0, 1.0]]) if np.linalg.norm(d) < _EPS else (np.array([d]) / np.linalg.norm(d))]
+    n = np.concatenate(axes)
+    pa = a @ n.T
+    pb = b @ n.T
+    overlap = np.minimum(pa.max(0), pb.max(0)) - np.maximum(pa.min(0), pb.min(0))
+    return float(overlap.min())
+
+
+def point_segment_distances(p: np.ndarray, s0: np.ndarray, s1: np.ndarray) -> np.ndarray:
+    """Distances (n, m) of points p (n, 2) to the segments s0[j]-s1[j] (m, 2)."""
+    d = s1 - s0
+    dd = np.maximum((d * d).sum(-1), _EPS)
+    t = np.clip(((p[:, None, :] - s0[None]) * d[None]).sum(-1) / dd[None], 0.0, 1.0)
+    q = s0[None] + t[..., None] * d[None]
+    return np.linalg.norm(p[:, None, :] - q, axis=-1)
+
+
+def polygon_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Euclidean distance between two convex polygons (k, 2); minus the SAT penetration
+    (< 0) when they overlap."""
+    pen = sat_penetration(a, b)
+    if pen > 0:
+        return -pen
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    da = point_segment_distances(a, b, np.roll(b, -1, axis=0)).min()
+    db = point_segment_distances(b, a, np.roll(a, -1, axis=0)).min()
+    return float(min(da, db))
+
+
+def points_polygon_distance(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Signed distance (n,) of points (n, 2) to a convex polygon (k, 2): negative inside."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    poly = convex_hull(poly)
+    d = point_segment_distances(p, poly, np.roll(poly, -1, axis=0)).min(1)
+    if len(poly) < 3:
+        return d
+    e = np.roll(poly, -1, axis=0) - poly
+    r = p[:, None, :] - poly[None]
+    cross = e[None, :, 0] * r[..., 1] - e[None, :, 1] * r[..., 0]
+    inside = np.all(cross >= 0, axis=1)  # the hull is counter-clockwise
+    return np.where(inside, -d, d)
+
+
+def rectangle(center: np.ndarray, u: np.ndarray, half_u: float, half_v: float) -> np.ndarray:
+    """(4, 2) rectangle centred at ``center`` (its first two coordinates) with axis ``u``
+    (2,) (normalised here) and half extents along u and its left normal v."""
+    u = np.asarray(u, dtype=np.float64)
+    u = u / max(float(np.linalg.norm(u)), _EPS)
+    v = np.array([-u[1], u[0]])
+    c = np.asarray(center, dtype=np.float64)[:2]
+    return np.array(
+        [c - half_u * u - half_v * v, c + half_u * u - half_v * v, c + half_u * u + half_v * v, c - half_u * u + half_v * v]
+    )
