@@ -441,23 +441,30 @@ def align_depth_to_color(
         (Hc, Wc) float32 metres, NaN where no depth pixel lands.
     """
     hc, wc = int(color_hw[0]), int(color_hw[1])
-    d = np.asarray(depth, dtype=np.float64)
+    d = np.asarray(depth)
     v, u = np.nonzero(np.isfinite(d) & (d > 0))
-    z = d[v, u]
+    z = d[v, u].astype(np.float64)
     Kd, Kc = np.asarray(K_depth, float), np.asarray(K_color, float)
     T = np.asarray(T_color_depth, float)
     R, t = T[:3, :3], T[:3, 3]
     fx, fy, cx, cy = Kd[0, 0], Kd[1, 1], Kd[0, 2], Kd[1, 2]
     gx, gy, ex, ey = Kc[0, 0], Kc[1, 1], Kc[0, 2], Kc[1, 2]
+    # the pixel centre in the colour camera, component by component (an (N, 3) @ (3, 3) product is
+    # several times slower here); a corner (u + du, v + dv) is the centre moved along R's first two
+    # columns by du z / fx and dv z / fy, the same lift
+    X, Y = (u - cx) * (z / fx), (v - cy) * (z / fy)
+    P = [R[i, 0] * X + R[i, 1] * Y + R[i, 2] * z + t[i] for i in range(3)]
+    hx, hy = 0.5 * z / fx, 0.5 * z / fy
+    dP = [R[i, 0] * hx + R[i, 1] * hy for i in range(3)]  # centre -> corner (+0.5, +0.5)
 
-    def to_color(du: float, dv: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        p = np.stack([(u + du - cx) / fx * z, (v + dv - cy) / fy * z, z], axis=1) @ R.T + t  # (N, 3) colour camera
+    def project(sign: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        q = [P[i] + sign * dP[i] for i in range(3)]
         with np.errstate(divide="ignore", invalid="ignore"):
-            return gx * p[:, 0] / p[:, 2] + ex, gy * p[:, 1] / p[:, 2] + ey, p[:, 2]
+            return gx * q[0] / q[2] + ex, gy * q[1] / q[2] + ey, q[2]
 
-    _, _, zc = to_color(0.0, 0.0)
-    x0, y0, z0 = to_color(-0.5, -0.5)
-    x1, y1, z1 = to_color(0.5, 0.5)
+    zc = P[2]
+    x0, y0, z0 = project(-1.0)
+    x1, y1, z1 = project(1.0)
     ok = (zc > 0) & (z0 > 0) & (z1 > 0) & np.isfinite(x0 + y0 + x1 + y1)
     # the pixel-rounding of librealsense: a corner at p covers pixel floor(p + 0.5)
     xa, xb = np.floor(np.minimum(x0[ok], x1[ok]) + 0.5), np.floor(np.maximum(x0[ok], x1[ok]) + 0.5)
@@ -469,11 +476,12 @@ def align_depth_to_color(
     zc = zc[inside]
     sx = np.minimum(xb - xa + 1, max_span)
     sy = np.minimum(yb - ya + 1, max_span)
+    base = ya * wc + xa
     out = np.full(hc * wc, np.inf)
     for dy in range(int(sy.max(initial=0))):
         for dx in range(int(sx.max(initial=0))):
             m = (dx < sx) & (dy < sy)
-            np.minimum.at(out, (ya[m] + dy) * wc + xa[m] + dx, zc[m])
+            np.minimum.at(out, base[m] + (dy * wc + dx), zc[m])
     out[~np.isfinite(out)] = np.nan
     return out.reshape(hc, wc).astype(np.float32)
 
