@@ -161,6 +161,7 @@ def serve(
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
     tree: Optional[str] = typer.Option(None, "--tree", help="Behaviour tree file (default: from the config)."),
+    rerun: Optional[Path] = typer.Option(None, "--rerun", help="Write a 3D log (.rrd) for the Rerun viewer: one step per answered plan."),
 ) -> None:
     """Serve plans over HTTP: POST /plan (an mgbt.frame/v1 npz body) -> the plan JSON of mgbt plan.
 
@@ -168,7 +169,7 @@ def serve(
     """
     from mgbt.serve import run_server
 
-    code = run_server(host=host, port=port, config=config, overrides=list(set_ or []), tree=tree)
+    code = run_server(host=host, port=port, config=config, overrides=list(set_ or []), tree=tree, rerun=rerun)
     if code:
         raise typer.Exit(code)
 

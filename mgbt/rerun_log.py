@@ -1,7 +1,8 @@
 """``--rerun FILE.rrd``: a plan's 3D view for the Rerun viewer (``rerun FILE.rrd``).
 
 Entities (camera frame, metres; one recording per command, one ``frame`` step per planned frame
-and one ``tick`` step per candidate x sample the tree tried):
+-- under ``mgbt serve``, one ``request`` step per answered ``POST /plan`` -- and one ``tick``
+step per candidate x sample the tree tried):
 
 ``world/{frame}/cloud``        the valid points, grey; above-table points orange
 ``world/{frame}/table``        the table plane as a flat box (0.6 m square) under the points
@@ -49,9 +50,14 @@ def _boxes(rr: Any, boxes: Any, colors: Any, labels: Any = None, **extra: Any) -
 
 
 class PlanRecording:
-    """A Rerun recording written to ``path`` (checked writable first)."""
+    """A Rerun recording written to ``path`` (checked writable first).
 
-    def __init__(self, path: Path, application: str = "mgbt") -> None:
+    ``timeline`` names the sequence timeline of one step per run: ``frame`` for ``mgbt plan`` and
+    ``mgbt episode``, ``request`` for ``mgbt serve``. Logging is from one thread at a time (Rerun's
+    time cursor is per thread): the command's, or the server's one planning thread.
+    """
+
+    def __init__(self, path: Path, application: str = "mgbt", timeline: str = "frame") -> None:
         from mgbt.atomic import check_out_dir
 
         path = Path(path)
@@ -66,16 +72,22 @@ class PlanRecording:
         self.path = path
         self.rec = rr.RecordingStream(application, recording_id=path.stem)
         self.rec.save(str(path))
+        self.timeline = timeline
         self.frames = 0
 
-    def log_run(self, name: str, run: Any, cfg: Any) -> None:
-        """Log one frame's run (a :class:`~mgbt.executive.runner.RunResult`)."""
+    def log_run(self, name: str, run: Any, cfg: Any, step: int | None = None, clear: bool = False) -> None:
+        """Log one frame's run (a :class:`~mgbt.executive.runner.RunResult`) as one step of the
+        timeline: ``step`` (default: the runs logged so far). ``clear`` first clears what earlier
+        steps logged under this frame's name (a server planning many frames of one name: a grasp
+        of the last request must not show under this one's push)."""
         rr, rec = self.rr, self.rec
-        f = self.frames
+        f = self.frames if step is None else int(step)
         self.frames += 1
         base = f"world/{_entity(name)}"
-        rec.set_time("frame", sequence=f)
+        rec.set_time(self.timeline, sequence=f)
         rec.set_time("tick", sequence=0)
+        if clear:
+            rec.log(base, rr.Clear(recursive=True))
         scene = run.scene
         outcome = run.outcome
         if scene is not None and getattr(scene, "valid", False):

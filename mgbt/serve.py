@@ -19,6 +19,10 @@ apart from ``timing_ms``. Built on Starlette (routing, requests, responses) and 
 * :func:`run_server` is the command (SIGINT / SIGTERM: stop accepting, finish what is in
   flight, exit 0); :func:`start_in_thread` runs the same server in a thread (tests,
   benchmarks).
+* ``--rerun FILE.rrd``: every answered ``POST /plan`` is one step of a ``request`` timeline
+  (the request's number) in one Rerun file, with the entities ``mgbt plan --rerun`` logs
+  (:mod:`mgbt.rerun_log`), logged on the planning thread; the file is flushed and closed when
+  the server stops (SIGINT / SIGTERM), complete.
 
 One log line per request on stderr: method, path, status, frame name, size, action, ms.
 """
@@ -88,12 +92,20 @@ class PlanService:
         config: config YAML (default: the packaged default.yaml).
         overrides: ``key=value`` for every request (``mgbt serve --set``).
         tree: behaviour tree file (default: from the config).
+        rerun: a ``.rrd`` file for the 3D log of every answered plan (``mgbt serve --rerun``).
 
-    The config is read here (a bad one raises :class:`~mgbt.errors.ConfigError` at once);
+    The config is read here (a bad one raises :class:`~mgbt.errors.ConfigError` at once), and
+    the ``--rerun`` file checked and opened (a bad path raises :class:`~mgbt.errors.MgbtError`);
     the tree and the weights are loaded by :meth:`load`, on the worker thread.
     """
 
-    def __init__(self, config: str | Path | None = None, overrides: Sequence[str] = (), tree: str | None = None) -> None:
+    def __init__(
+        self,
+        config: str | Path | None = None,
+        overrides: Sequence[str] = (),
+        tree: str | None = None,
+        rerun: str | Path | None = None,
+    ) -> None:
         from mgbt.config import load_config, resolve_tree_path
 
         self.config_path = Path(config) if config is not None else None
@@ -114,6 +126,14 @@ class PlanService:
         self._aliases: OrderedDict[tuple, str] = OrderedDict()  # (detector, sets) -> canonical
         self._detectors: dict[str, Any] = {}  # canonical detector config -> detector
         self._lock = threading.Lock()  # planners and the blackboard: one plan at a time
+        self.requests = 0  # POST /plan bodies taken by the planning thread: the 3D log's step
+        self.recording: Any = None  # mgbt.rerun_log.PlanRecording with --rerun
+        self.rerun_path = Path(rerun) if rerun is not None else None
+        self.rerun_steps = 0
+        if self.rerun_path is not None:
+            from mgbt.rerun_log import PlanRecording
+
+            self.recording = PlanRecording(self.rerun_path, application="mgbt", timeline="request")
 
     # -- loading ---------------------------------------------------------------------
     def load(self) -> None:
@@ -139,8 +159,30 @@ class PlanService:
         return self.executor.submit(self.load)
 
     def close(self) -> None:
-        """Finish what the worker has started; drop what is still queued."""
+        """Finish what the worker has started; drop what is still queued; then flush and close
+        the 3D log (after the last plan it holds)."""
         self.executor.shutdown(wait=True, cancel_futures=True)
+        recording, self.recording = self.recording, None
+        if recording is not None:
+            try:
+                recording.close()
+                log.info("mgbt serve: 3D log %s: %d steps", self.rerun_path, self.rerun_steps)
+            except Exception as exc:  # noqa: BLE001 - the plans were answered; say so and exit cleanly
+                log.error("mgbt serve: --rerun %s: could not be completed: %s", self.rerun_path, one_line(exc, 300))
+
+    def _log_3d(self, name: str, run: Any, cfg: Any, step: int) -> None:
+        """One step of the 3D log (on the planning thread, under the lock). A failure to log
+        (a full disk) does not fail the plan: it is said once and logging stops."""
+        try:
+            self.recording.log_run(name, run, cfg, step=step, clear=True)
+            self.rerun_steps += 1
+        except Exception as exc:  # noqa: BLE001
+            log.error("mgbt serve: --rerun %s: logging stopped: %s: %s", self.rerun_path, type(exc).__name__, one_line(exc, 300))
+            recording, self.recording = self.recording, None
+            try:
+                recording.close()
+            except Exception:  # noqa: BLE001
+                pass
 
     # -- configs and planners -------------------------------------------------------
     def _request_overrides(self, detector: str | None, sets: Sequence[str]) -> list[str]:
@@ -239,6 +281,8 @@ class PlanService:
         if self.failed is not None:
             raise ServeError(503, f"the server could not load its model: {self.failed}")
         with self._lock:
+            self.requests += 1
+            number = self.requests
             try:
                 planner = self._planner(detector, sets)  # config first, as mgbt plan
                 frame = load_frame_bytes(body, name)
@@ -254,6 +298,8 @@ class PlanService:
                 self._forget(detector, sets)  # a planner left in a bad state is made anew
                 raise ServeError(500, f"internal error while planning {name}: {type(exc).__name__}: {one_line(exc, 300)}") from None
             self.counts["plans"] += 1
+            if self.recording is not None:
+                self._log_3d(name, run, planner.cfg, number)
         return text, {"size": f"{frame.width}x{frame.height}", "action": run.plan.action}
 
     def health(self) -> tuple[int, dict]:
@@ -548,17 +594,23 @@ def run_server(
     config: str | Path | None = None,
     overrides: Sequence[str] = (),
     tree: str | None = None,
+    rerun: str | Path | None = None,
 ) -> int:
     """``mgbt serve``: listen, load, answer until SIGINT / SIGTERM; returns the exit code.
 
     Raises:
-        MgbtError: a bad config or tree, weights that cannot be loaded, a port in use.
+        MgbtError: a bad config or tree, weights that cannot be loaded, a port in use, a
+            ``--rerun`` file that is not a writable ``.rrd``.
     """
     _require_server_libraries()
-    service = PlanService(config, overrides, tree)
+    service = PlanService(config, overrides, tree, rerun=rerun)
     host = host if host is not None else service.cfg.serve.host
     port = port if port is not None else service.cfg.serve.port
-    sock = bind_socket(host, port)
+    try:
+        sock = bind_socket(host, port)
+    except MgbtError:
+        service.close()  # the --rerun file, already open
+        raise
     server: Any = None
 
     def stop() -> None:
@@ -566,10 +618,13 @@ def run_server(
 
     server = _make_server(create_app(service, on_load_failed=stop))
     log.info("mgbt serve: listening on %s (loading %s)", _url(sock), service.cfg.detector.kind)
+    if service.rerun_path is not None:
+        log.info("mgbt serve: 3D log to %s (one request step per answered plan)", service.rerun_path)
     try:
         server.run(sockets=[sock])
     finally:
         sock.close()
+        service.close()  # done by the lifespan's end already, unless the server failed before it
     if service.failed is not None:
         raise MgbtError(service.failed)
     c = service.counts

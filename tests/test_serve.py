@@ -430,3 +430,68 @@ def test_the_command_fails_in_one_line_on_a_bad_config_or_weights(tmp_path) -> N
     errors = [ln for ln in r.stderr.splitlines() if ln.startswith("mgbt: error: ")]
     assert len(errors) == 1 and str(missing) in errors[0] and "no such weights file" in errors[0], r.stderr
     assert "Traceback" not in r.stderr
+
+
+def _rrd_steps(path: Path) -> dict[str, dict[str, set[int]]]:
+    """entity path -> component column -> the ``request`` steps it was logged at."""
+    rr_chunk = pytest.importorskip("rerun.chunk")
+    out: dict[str, dict[str, set[int]]] = {}
+    for ch in rr_chunk.RrdReader(str(path)).store().stream():
+        rb = ch.to_record_batch()
+        if "request" not in rb.schema.names:
+            continue
+        steps = {int(v) for v in rb.column("request").to_pylist()}
+        cols = out.setdefault(str(ch.entity_path), {})
+        for name in rb.schema.names:
+            if ":" in name:
+                cols.setdefault(name, set()).update(steps)
+    return out
+
+
+def test_serve_rerun_logs_one_request_step_per_answered_plan_and_completes_on_sigterm(tmp_path) -> None:
+    """``mgbt serve --rerun``: two frames of one name (a robot's camera), a bad request between
+    them, and a frame of its own name; SIGTERM; the file read back holds each answered request
+    as one step of the ``request`` timeline, with the entities ``mgbt plan --rerun`` logs."""
+    pytest.importorskip("rerun")
+    rrd = tmp_path / "served.rrd"
+    proc, url = _start_command("--set", "detector.kind=labels", "--rerun", str(rrd))
+    crowded, push, covered = (ROOT / "fixtures" / n for n in ("rigid_crowded_pair.npz", "push_packed.npz", "covered_box_can.npz"))
+    try:
+        c = PlanClient(url, timeout=60)
+        c.wait_ready(120)
+        first = c.plan(frame=crowded, name="cam.npz")  # request 1
+        with pytest.raises(PlanError):
+            c.plan(frame=b"nope", name="cam.npz")  # request 2: a 400, nothing logged
+        second = c.plan(frame=push, name="cam.npz")  # request 3
+        c.plan(frame=covered)  # request 4
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert f"3D log {rrd}: 3 steps" in err and "Traceback" not in err
+    assert first["action"] == "grasp_rigid" and second["action"] == "push", (first["action"], second["action"])
+    steps = _rrd_steps(rrd)
+    cam = "/world/cam.npz"
+    assert steps[f"{cam}/cloud"]["Points3D:positions"] == {1, 3}
+    assert steps[f"{cam}/table"]["Boxes3D:centers"] == {1, 3}
+    assert steps[f"{cam}/objects"]["Boxes3D:centers"] == {1, 3}
+    assert steps[f"{cam}/grasp"]["Boxes3D:centers"] == {1}  # request 1's grasp
+    assert steps[f"{cam}/push"]["Arrows3D:vectors"] == {3}  # request 3's push
+    assert 3 in steps[cam]["Clear:is_recursive"]  # request 1's grasp is cleared at request 3
+    n1, n3 = len(first["attempts"]), len(second["attempts"])
+    assert 1 in steps[f"{cam}/attempts/{n1}"]["Boxes3D:centers"]
+    assert 3 in steps[f"{cam}/attempts/1"]["Boxes3D:centers"] and n3 >= 1
+    own = "/world/covered_box_can.npz"
+    assert steps[f"{own}/excluded"]["Boxes3D:centers"] == {4} and steps[f"{own}/grasp"]["Boxes3D:centers"] == {4}
+
+
+def test_serve_rerun_must_be_a_writable_rrd(tmp_path) -> None:
+    pytest.importorskip("rerun")
+    for bad, problem in ((tmp_path / "x.txt", "must end in .rrd"), (tmp_path / "file" / "x.rrd", "--rerun")):
+        (tmp_path / "file").write_text("")
+        r = subprocess.run([sys.executable, "-m", "mgbt", "serve", "--port", "0", "--set", "detector.kind=labels",
+                            "--rerun", str(bad)], capture_output=True, text=True, cwd=ROOT, timeout=60)
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2 and len(lines) == 1 and problem in lines[0], r.stderr
