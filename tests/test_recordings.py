@@ -288,10 +288,11 @@ def _rs_truth():
 
 
 def write_realsense(path: Path, *, depth: bool = True, colour: bool = True, info_hw=None, frames: int = RS_N,
-                    short_frame: int | None = None) -> Path:
+                    short_frame: int | None = None, lz4: bool = False) -> Path:
     """A RealSense-layout bag (librealsense file version 3): /file_version, device and sensor
     info, stream info and camera info, the Depth Units option, the tf of each stream (from the
-    group's reference, depth, to the stream), and the frames with their metadata."""
+    group's reference, depth, to the stream), and the frames with their metadata; ``lz4``:
+    LZ4-compressed chunks, as librealsense records with compression on."""
     ts = get_typestore(Stores.ROS1_NOETIC)
     from rosbags.typesys import get_types_from_msg
 
@@ -302,7 +303,10 @@ def write_realsense(path: Path, *, depth: bool = True, colour: bool = True, info
     Tf, V3, Q = T["geometry_msgs/msg/Transform"], T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
     z16, _, _, rgb = _rs_truth()
     static = 1  # librealsense writes the file's static information at ros::TIME_MIN
-    with Writer1(path) as w:
+    w = Writer1(path)
+    if lz4:
+        w.set_compression(Writer1.CompressionFormat.LZ4)
+    with w:
         conns: dict = {}
 
         def put(topic, typ, t, msg):
@@ -401,6 +405,10 @@ def test_a_realsense_bag_is_found_by_its_topics_and_aligned_to_colour(rs_bag):
     # depth only: the depth camera's own frame
     f = next(iter(read_recording(write_realsense(rs_bag.parent / "depth_only.bag", colour=False)))).load()
     assert f.depth.shape == RS_DEPTH_HW and np.allclose(f.K, RS_KD) and f.rgb is None
+    # LZ4-compressed chunks: the same frames
+    packed = list(read_recording(write_realsense(rs_bag.parent / "lz4.bag", lz4=True), RecordingOptions(at=2.1)))
+    assert [i.stamp for i in packed] == pytest.approx([2.1])
+    assert np.array_equal(packed[0].load().depth, items[3].load().depth, equal_nan=True)
 
 
 def test_librealsense_reads_the_same_bag_and_aligns_it_alike(rs_bag):
