@@ -33,7 +33,9 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from mgbt.errors import MgbtError
+from mgbt.geometry.polygon import convex_hull
 from mgbt.sim.judge import GripperModel
+from mgbt.sim.scene_format import SceneFormatError, SceneRecord, missing, read_scene
 
 __all__ = [
     "PhysicsParams",
@@ -129,7 +131,7 @@ class BodyState:
 
     def footprint(self) -> np.ndarray:
         """(k, 2) convex hull of the corners in the table plane (base xy)."""
-        return _hull2d(_box_corners(self.pos, self.rotation, self.size)[:, :2])
+        return convex_hull(_box_corners(self.pos, self.rotation, self.size)[:, :2])
 
 
 @dataclass
@@ -174,24 +176,6 @@ def _box_corners(pos: np.ndarray, R: np.ndarray, size: np.ndarray) -> np.ndarray
     return np.asarray(pos, float) + (_SIGNS * (0.5 * np.asarray(size, float))) @ np.asarray(R, float).T
 
 
-def _hull2d(points: np.ndarray) -> np.ndarray:
-    """(k, 2) counter-clockwise convex hull of (n, 2) points (monotone chain)."""
-    pts = sorted(set(map(tuple, np.round(np.asarray(points, float), 12))))
-    if len(pts) <= 2:
-        return np.array(pts, float).reshape(-1, 2)
-
-    def half(seq):
-        h: list = []
-        for p in seq:
-            while len(h) >= 2 and (h[-1][0] - h[-2][0]) * (p[1] - h[-2][1]) - (h[-1][1] - h[-2][1]) * (p[0] - h[-2][0]) <= 0:
-                h.pop()
-            h.append(p)
-        return h
-
-    lower, upper = half(pts), half(reversed(pts))
-    return np.array(lower[:-1] + upper[:-1], float)
-
-
 def points_in_polygon(points: np.ndarray, poly: np.ndarray, grow: float = 0.0) -> np.ndarray:
     """(n,) bool: (n, 2) points inside the convex counter-clockwise polygon (k, 2) grown by ``grow``."""
     pts = np.asarray(points, float).reshape(-1, 2)
@@ -224,22 +208,6 @@ def _orthonormal(R: np.ndarray) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- from a scene
-
-
-def _need(d: Mapping[str, Any], key: str, where: str, source: str) -> Any:
-    if not isinstance(d, Mapping) or key not in d or d[key] is None:
-        raise MgbtError(f"{source}: scene: {where}{key}: missing")
-    return d[key]
-
-
-def _vec(x: Any, n: int, where: str, source: str) -> np.ndarray:
-    try:
-        a = np.asarray(x, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        raise MgbtError(f"{source}: scene: {where}: not a list of {n} numbers") from None
-    if a.size != n or not np.all(np.isfinite(a)):
-        raise MgbtError(f"{source}: scene: {where}: not {n} finite numbers")
-    return a
 
 
 def flat_cloth(
@@ -286,13 +254,13 @@ def wrinkle_heights(xy: np.ndarray, wrinkles: Sequence[Any], R_bc: np.ndarray, t
     out = np.zeros(len(xy))
     for k, wr in enumerate(wrinkles):
         if not isinstance(wr, Mapping):
-            raise MgbtError(f"{where}[{k}]: not a JSON object")
+            raise SceneFormatError(f"{where}[{k}]: not a JSON object")
         crest = wr.get("crest") or []
         try:
             pts = np.asarray(crest, dtype=np.float64).reshape(-1, 3)
             h, width = float(wr.get("height", 0.0)), float(wr.get("width", 0.0))
         except (TypeError, ValueError):
-            raise MgbtError(f"{where}[{k}]: crest, height and width must be numbers") from None
+            raise SceneFormatError(f"{where}[{k}]: crest, height and width must be numbers") from None
         if len(pts) == 0 or not (np.all(np.isfinite(pts)) and math.isfinite(h) and math.isfinite(width)) or h <= 0 or width <= 0:
             continue
         base = (pts @ R_bc.T + t_bc)[:, :2]
@@ -310,57 +278,56 @@ def state_from_scene(scene: Mapping[str, Any], params: PhysicsParams = PhysicsPa
     Raises:
         MgbtError: a missing or malformed key, named with ``source``.
     """
-    if not isinstance(scene, Mapping):
-        raise MgbtError(f"{source}: scene: not a JSON object")
-    cam = _need(scene, "camera", "", source)
-    T = np.asarray(_vec(_need(cam, "T_base_camera", "camera.", source), 16, "camera.T_base_camera", source)).reshape(4, 4)
-    R_bc, t_bc = T[:3, :3], T[:3, 3]
+    try:
+        return _state_from_record(read_scene(scene), params)
+    except SceneFormatError as exc:  # names the key and the object
+        raise MgbtError(f"{source}: scene: {exc}") from None
+
+
+def _state_from_record(rec: SceneRecord, params: PhysicsParams) -> WorldState:
+    """The world of a read scene, in the base frame (raises SceneFormatError)."""
+    if rec.T_base_camera is None:  # the world is built in the base frame: the camera's pose is needed
+        raise missing("", "camera") if rec.camera is None else missing("camera: ", "T_base_camera")
+    R_bc, t_bc = rec.T_base_camera[:3, :3], rec.T_base_camera[:3, 3]
     objects: list[BodyState] = []
-    raw_objects = scene.get("objects") or []
-    if not isinstance(raw_objects, list):
-        raise MgbtError(f"{source}: scene: objects: not a list")
-    for k, ob in enumerate(raw_objects):
-        w = f"objects[{k}]."
-        if not isinstance(ob, Mapping):
-            raise MgbtError(f"{source}: scene: objects[{k}]: not a JSON object")
-        size = _vec(_need(ob, "size", w, source), 3, w + "size", source)
-        if np.any(size <= 0) or np.any(size > 2.0):
-            raise MgbtError(f"{source}: scene: {w}size: each extent must be in (0, 2] m")
-        if "center_base" in ob:
-            pos = _vec(ob["center_base"], 3, w + "center_base", source)
-            Rb = _vec(_need(ob, "rotation_base", w, source), 9, w + "rotation_base", source).reshape(3, 3)
+    for ob in rec.objects:
+        w = f"objects[{ob.index}]: "
+        if np.any(ob.size > 2.0):
+            raise SceneFormatError(f"{w}size: each extent must be in (0, 2] m")
+        if ob.center_base is not None:
+            if ob.rotation_base is None:
+                raise missing(w, "rotation_base")
+            pos, Rb = ob.center_base, ob.rotation_base
         else:
-            pos = R_bc @ _vec(_need(ob, "center", w, source), 3, w + "center", source) + t_bc
-            Rb = R_bc @ _vec(_need(ob, "rotation", w, source), 9, w + "rotation", source).reshape(3, 3)
-        shape = str(ob.get("shape", "box"))
-        if shape not in ("box", "cylinder"):
-            raise MgbtError(f"{source}: scene: {w}shape: {shape!r} is not box or cylinder")
-        color = tuple(float(c) for c in (ob.get("color") or (0.6, 0.6, 0.6)))[:3]
-        objects.append(
-            BodyState(int(ob.get("id", k)), str(ob.get("class", "")), shape, size, pos, _quat_from_matrix(_orthonormal(Rb)), color)  # type: ignore[arg-type]
-        )
+            if ob.center is None:
+                raise missing(w, "center")
+            if ob.rotation is None:
+                raise missing(w, "rotation")
+            pos, Rb = R_bc @ ob.center + t_bc, R_bc @ ob.rotation
+        color = ob.color or (0.6, 0.6, 0.6)
+        objects.append(BodyState(ob.id, ob.cls, ob.shape, ob.size, pos, _quat_from_matrix(_orthonormal(Rb)), color))  # type: ignore[arg-type]
     towels: list[ClothState] = []
-    raw_towels = scene.get("towels") or []
-    if not isinstance(raw_towels, list):
-        raise MgbtError(f"{source}: scene: towels: not a list")
-    for j, tw in enumerate(raw_towels):
-        w = f"towels[{j}]."
-        if not isinstance(tw, Mapping):
-            raise MgbtError(f"{source}: scene: towels[{j}]: not a JSON object")
-        size = _vec(_need(tw, "size", w, source), 2, w + "size", source)
+    for tw in rec.towels:
+        w = f"towels[{tw.index}]: "
+        size = tw.size
         if np.any(size <= 0.01) or np.any(size > 3.0):
-            raise MgbtError(f"{source}: scene: {w}size: each side must be in (0.01, 3] m")
-        if "center_base" in tw:
-            c = _vec(tw["center_base"], 3, w + "center_base", source)
-            yaw = math.radians(float(_vec(_need(tw, "yaw_base_deg", w, source), 1, w + "yaw_base_deg", source)[0]))
+            raise SceneFormatError(f"{w}size: each side must be in (0.01, 3] m")
+        if tw.center_base is not None:
+            if tw.yaw_base_deg is None:
+                raise missing(w, "yaw_base_deg")
+            c, yaw = tw.center_base, math.radians(tw.yaw_base_deg)
         else:
-            c = R_bc @ _vec(_need(tw, "center", w, source), 3, w + "center", source) + t_bc
-            rot = R_bc @ _vec(_need(tw, "rotation", w, source), 9, w + "rotation", source).reshape(3, 3)
+            if tw.center is None:
+                raise missing(w, "center")
+            if tw.rotation is None:
+                raise missing(w, "rotation")
+            c = R_bc @ tw.center + t_bc
+            rot = R_bc @ tw.rotation
             yaw = math.atan2(rot[1, 0], rot[0, 0])
-        thick = float(tw.get("thickness", 0.004) or 0.004)
+        thick = tw.thickness or 0.004
         # drop height: just above the highest thing under the rectangle (objects, earlier towels)
         rect_v, _ = flat_cloth(c, yaw, (float(size[0]), float(size[1])), 0.0, params)
-        rect = _hull2d(rect_v[:, :2])
+        rect = convex_hull(rect_v[:, :2])
         z = 0.0
         for o in objects:
             if points_in_polygon(o.footprint(), rect, grow=0.01).any() or points_in_polygon(rect, o.footprint()).any():
@@ -369,11 +336,11 @@ def state_from_scene(scene: Mapping[str, Any], params: PhysicsParams = PhysicsPa
             if points_in_polygon(t.vertices[:, :2], rect).any():
                 z = max(z, float(t.vertices[:, 2].max()))
         v, tri = flat_cloth(c, yaw, (float(size[0]), float(size[1])), z + params.towel_radius_m + 0.01, params)
-        v[:, 2] += wrinkle_heights(v[:, :2], tw.get("wrinkles") or [], R_bc, t_bc, f"{source}: scene: {w}wrinkles")
+        v[:, 2] += wrinkle_heights(v[:, :2], tw.wrinkles, R_bc, t_bc, f"{w}wrinkles")
         mass = params.towel_density * float(size[0] * size[1])
-        color = tuple(float(x) for x in (tw.get("color") or (0.9, 0.9, 0.9)))[:3]
-        towels.append(ClothState(int(tw.get("id", j)), v, tri, mass, params.towel_radius_m, color, thick))  # type: ignore[arg-type]
-    return WorldState(objects, towels, dict(cam), str(scene.get("kind", "")))
+        color = tw.color or (0.9, 0.9, 0.9)
+        towels.append(ClothState(tw.id, v, tri, mass, params.towel_radius_m, color, thick))  # type: ignore[arg-type]
+    return WorldState(objects, towels, dict(rec.camera or {}), rec.kind)
 
 
 # ----------------------------------------------------------------------------- the MuJoCo model

@@ -61,13 +61,13 @@ def test_flat_cloth_is_a_grid_of_triangles():
     "edit, message",
     [
         (lambda s: s.pop("camera"), "scene: camera: missing"),
-        (lambda s: s["objects"][0].pop("size"), "objects[0].size: missing"),
-        (lambda s: s["objects"][0].update(size=[0.1, "x", 0.1]), "objects[0].size"),
-        (lambda s: s["objects"][0].update(size=[0.1, -1, 0.1]), "objects[0].size"),
-        (lambda s: s["objects"][1].update(shape="cone"), "objects[1].shape"),
-        (lambda s: s["towels"][0].pop("size"), "towels[0].size: missing"),
+        (lambda s: s["objects"][0].pop("size"), "objects[0]: size: missing"),
+        (lambda s: s["objects"][0].update(size=[0.1, "x", 0.1]), "objects[0]: size"),
+        (lambda s: s["objects"][0].update(size=[0.1, -1, 0.1]), "objects[0]: size"),
+        (lambda s: s["objects"][1].update(shape="cone"), "objects[1]: shape"),
+        (lambda s: s["towels"][0].pop("size"), "towels[0]: size: missing"),
         (lambda s: s.update(objects={"a": 1}), "objects: not a list"),
-        (lambda s: s["objects"][0].update(center_base=[0, float("nan"), 0]), "objects[0].center_base"),
+        (lambda s: s["objects"][0].update(center_base=[0, float("nan"), 0]), "objects[0]: center_base"),
     ],
 )
 def test_a_bad_scene_is_one_line_naming_the_file(edit, message):
@@ -98,7 +98,7 @@ def test_a_wrinkle_of_the_scene_is_a_ridge_of_the_cloth_and_it_stays():
 def test_bad_wrinkles_are_one_line():
     s = _scene()
     s["towels"][0]["wrinkles"] = [{"crest": [["a", 1, 2]], "height": 0.01, "width": 0.01}]
-    with pytest.raises(MgbtError, match=r"^f.npz: scene: towels\[0\].wrinkles\[0\]"):
+    with pytest.raises(MgbtError, match=r"^f.npz: scene: towels\[0\]: wrinkles\[0\]"):
         state_from_scene(s, source="f.npz")
 
 
