@@ -53,11 +53,12 @@ def test_learned_detector_path_loads_no_open3d_and_torch_with_passive_threads() 
 
 
 def test_depth_validation_shortcuts_give_the_same_values() -> None:
-    """frame.py converts float depth straight to float32 and takes the median of the float32
+    """Frame validation converts float depth straight to float32 and takes the median of the float32
     readings (averaged in float64): the same as through a float64 copy, which it replaced."""
     import numpy as np
 
-    from mgbt.frame import _median_f64, validate_arrays
+    from mgbt.frame import validate_arrays
+    from mgbt.frame.validate import median_f64 as _median_f64
 
     rng = np.random.default_rng(5)
     for n in (1, 2, 3, 10, 11, 1000, 1001):

@@ -29,6 +29,7 @@ from badframes import (  # noqa: E402
 )
 
 from mgbt import frame as fr  # noqa: E402
+from mgbt.frame import npz as frame_npz  # noqa: E402
 from mgbt.errors import FrameError, MgbtError  # noqa: E402
 from mgbt.frame import (  # noqa: E402
     FRAME_SCHEMA,
@@ -247,7 +248,7 @@ def test_save_is_atomic(tmp_path, monkeypatch):
         fh.write(b"PK\x03\x04 half a file")
         raise KeyboardInterrupt("power cut")
 
-    monkeypatch.setattr(fr, "_write_npz", crash)
+    monkeypatch.setattr(frame_npz, "_write_npz", crash)  # save_frame writes through it
     with pytest.raises(KeyboardInterrupt):
         save_frame(path, **good_arrays())
     assert path.read_bytes() == before

@@ -1,8 +1,9 @@
 """Tick a loaded tree over a frame until it finishes, and turn the result into a plan.
 
 :class:`Planner` loads the tree once and plans any number of frames with it: for each
-frame it clears the ``/mgbt`` blackboard namespace, seeds ``frame``, ``config`` and
-``detector``, resets the tree, and ticks the root until it is SUCCESS or FAILURE, at most
+frame it clears the ``/mgbt`` blackboard namespace and what the frame carries from an
+earlier run (``Frame.derived``: its table plane, fitted once per run for the scene and the
+detector's input alike), seeds ``frame``, ``config`` and ``detector``, resets the tree, and ticks the root until it is SUCCESS or FAILURE, at most
 :func:`tick_bound` times: ``cfg.planner.max_ticks`` plus one tick per candidate x sample
 the rigid branches may try for the frame's detections (more is a runaway tree: an
 :class:`~mgbt.errors.MgbtError` naming the tree and the bound). The leaf ``EmitPlan``
@@ -90,6 +91,12 @@ class Planner:
         root = self.tree.root
         bound = tick_bound(self.cfg, 0)  # grows once the detections are on the blackboard
         bb.clear_namespace()
+        # The frame's table plane is fitted once per run and shared by BuildScene and Detect
+        # (mgbt.frame.derived); a frame planned again (bench variants, warm-ups) pays for its
+        # fit again, so every run's timing is a whole frame's.
+        derived = getattr(frame, "derived", None)
+        if isinstance(derived, dict):
+            derived.clear()
         root.stop(Status.INVALID)
         for leaf in self.leaves:
             leaf.reset_timing()

@@ -3,6 +3,13 @@
 The table is found in the data, never assumed: a camera on a robot cell is often tilted
 0-40 degrees from straight down, so "above the table" means along the plane normal, not
 along the optical axis.
+
+One fit, one height: :func:`table_plane` (:func:`fit_table_plane` on the points of
+:func:`mgbt.geometry.cloud.valid_points`) is the table of a depth image for the planning
+scene and the detector's input alike (``mgbt.frame.derived.frame_table_plane`` fits it once
+per frame), and :func:`pixel_heights` / :func:`height_map` are the height of a depth
+image's pixels above a plane for both. :meth:`Plane.height` is the same quantity for
+points already in hand.
 """
 
 from __future__ import annotations
@@ -10,6 +17,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from mgbt.geometry.cloud import valid_points
 
 
 @dataclass(frozen=True)
@@ -115,3 +124,111 @@ def fit_plane(
     n, d = _plane_from_normal(n, -d * n)
     frac = float((np.abs(pts @ n + d) < distance).mean())
     return Plane(normal=n, offset=float(d), inlier_fraction=frac)
+
+
+@dataclass(frozen=True)
+class TableFit:
+    """How the table plane is fitted: config ``table`` (:meth:`of`); the defaults are its defaults.
+
+    Attributes:
+        distance: RANSAC inlier distance, metres (``ransac_distance_m``).
+        iterations: random triplets (``ransac_iterations``).
+        sample_points: the fit uses about this many points of the cloud (``sample_points``).
+        seed: random seed (``seed``).
+    """
+
+    distance: float = 0.004
+    iterations: int = 200
+    sample_points: int = 5000
+    seed: int = 0
+
+    @classmethod
+    def of(cls, table) -> "TableFit":
+        """The fit of a config's ``table`` section (:class:`mgbt.config.TableConfig`)."""
+        return cls(float(table.ransac_distance_m), int(table.ransac_iterations), int(table.sample_points), int(table.seed))
+
+
+def fit_table_plane(points: np.ndarray, fit: TableFit = TableFit()) -> Plane:
+    """The table plane of a depth image's points.
+
+    RANSAC scores on at most ``fit.sample_points`` points anyway; fitting on a strided
+    subset of about that many (deterministic, every k-th point in raster order) also keeps
+    the least-squares refinement and the random subsampling off the full cloud (70 -> 10
+    ms at 640x480) for the same plane to ~1e-7, and spreads the points over the whole
+    image however its readings are laid out (an interlaced or striped depth too).
+
+    Args:
+        points: (M, 3) float32 points of the valid pixels in raster order
+            (:func:`mgbt.geometry.cloud.valid_points`).
+        fit: the RANSAC settings.
+
+    Raises:
+        ValueError: fewer than 3 points, or all of them on one line.
+    """
+    stride = max(1, -(-len(points) // max(int(fit.sample_points), 3)))
+    return fit_plane(points[::stride], fit.distance, fit.iterations, fit.sample_points, fit.seed)
+
+
+def table_plane(depth: np.ndarray, K: np.ndarray, fit: TableFit = TableFit()) -> Plane:
+    """The table plane of a depth image: :func:`fit_table_plane` of its valid points.
+
+    Args:
+        depth: (H, W) metres; 0, negative, NaN or inf = no reading.
+        K: (3, 3) intrinsics.
+
+    Raises:
+        ValueError: fewer than 3 valid readings, or all of them on one line.
+    """
+    points = valid_points(depth, K)[0]
+    if len(points) < 3:
+        raise ValueError("no valid depth to fit the table plane")
+    return fit_table_plane(points, fit)
+
+
+def pixel_heights(
+    z: np.ndarray, K: np.ndarray, shape: tuple[int, int], plane: Plane, pixels: np.ndarray | None = None
+) -> np.ndarray:
+    """Height above ``plane`` of depth pixels: (H * W,) float32, or (M,) of ``pixels``.
+
+    ``n . (z * ray) + offset`` is formed as ``z * (n . ray) + offset`` over the flat
+    depth, with ``n . ray`` affine in (row, col) and so one broadcast sum of a row and a
+    column term: contiguous passes instead of three strided passes over (M, 3) points
+    (0.9 -> 0.4 ms at 640x480), no (H, W, 3) cloud, and no BLAS call.
+
+    Args:
+        z: (H * W,) float32 flat depth, metres (NaN in, NaN out).
+        K: (3, 3) intrinsics.
+        shape: (H, W).
+        plane: the plane.
+        pixels: (M,) flat pixel indices to return, or None for every pixel.
+    """
+    h, w = shape
+    ki = np.linalg.inv(np.asarray(K, dtype=np.float64))
+    n0, n1, n2 = (float(x) for x in plane.normal)
+    f = np.float32
+    cx = n0 * ki[0, 0] if ki[1, 0] == 0.0 else n0 * ki[0, 0] + n1 * ki[1, 0]  # ki[1, 0] is 0 for every real K
+    col = (np.arange(w, dtype=np.float64) * cx).astype(f)
+    row = (np.arange(h, dtype=np.float64) * (n0 * ki[0, 1] + n1 * ki[1, 1]) + (n0 * ki[0, 2] + n1 * ki[1, 2] + n2)).astype(f)
+    g = (row[:, None] + col[None, :]).reshape(-1)
+    with np.errstate(invalid="ignore", over="ignore"):
+        g *= z
+    g += f(plane.offset)
+    return g if pixels is None or len(pixels) == len(g) else g[pixels]
+
+
+def height_map(depth: np.ndarray, K: np.ndarray, plane: Plane) -> np.ndarray:
+    """Height above ``plane`` of every pixel (:func:`pixel_heights` laid out as the image).
+
+    Args:
+        depth: (H, W) metres; 0, negative, NaN or inf = no reading (as for
+            :func:`~mgbt.geometry.cloud.valid_points`).
+        K: (3, 3) intrinsics.
+
+    Returns:
+        (H, W) float32 metres, NaN where there is no reading.
+    """
+    H, W = depth.shape
+    z = np.asarray(depth, dtype=np.float32)
+    with np.errstate(invalid="ignore"):
+        z = np.where(np.isfinite(z) & (z > 0), z, np.float32(np.nan)).reshape(-1)
+    return pixel_heights(z, K, (H, W), plane).reshape(H, W)

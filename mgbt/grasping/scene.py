@@ -1,15 +1,17 @@
 """The planning scene: everything the grasp planner derives once per frame.
 
-``build_planning_scene`` back-projects the depth image (float32), finds the table plane
-by RANSAC (docs/conventions.md#table-plane: found in the data, never assumed), measures every point's height
-above it, expresses the points above the table in table coordinates ``(u, v, h)``
+``build_planning_scene`` back-projects the depth image (float32,
+:func:`mgbt.geometry.cloud.valid_points`), finds the table plane by RANSAC
+(docs/conventions.md#table-plane: found in the data, never assumed), measures every point's
+height above it (:func:`mgbt.geometry.plane.pixel_heights`), expresses the points above the table in table coordinates ``(u, v, h)``
 (``plane.basis()``: u = camera x projected on the table, v = n x u, h = height along
 the table normal n, which points toward the camera) and buckets them in a uniform
 ``(u, v)`` grid (CSR layout), so that counting points in a finger box touches only the
 cells under that box.
 
-The plane is fitted on a deterministic strided subset of about ``table.sample_points``
-points (RANSAC scores that many anyway). Per-point products are written column by
+The plane is :func:`mgbt.geometry.plane.fit_table_plane` with ``cfg.table``'s settings, and
+for a frame it is the frame's one fit (:func:`mgbt.frame.derived.frame_table_plane`), which
+the detector's input composes its height channel with too. Per-point products are written column by
 column instead of ``(N, 3) @ (3,)``: with a multi-threaded BLAS on a few busy cores the
 latter is 10-30x slower.
 
@@ -24,12 +26,14 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
+from mgbt.frame import Frame
+from mgbt.frame.derived import frame_table_plane
 from mgbt.geometry.box3d import Box3D
-from mgbt.geometry.plane import Plane, fit_plane
+from mgbt.geometry.cloud import valid_points
+from mgbt.geometry.plane import Plane, TableFit, fit_table_plane, pixel_heights
 
 if TYPE_CHECKING:  # pragma: no cover
     from mgbt.config import Config
-    from mgbt.frame import Frame
 
 __all__ = ["GridIndex", "PlanningScene", "build_planning_scene", "count_points_in_boxes", "points_in_box"]
 
@@ -38,9 +42,6 @@ __all__ = ["GridIndex", "PlanningScene", "build_planning_scene", "count_points_i
 GRID_CELL_M = 0.01
 #: The grid never has more cells than this (the cell grows instead).
 MAX_GRID_CELLS = 1 << 22
-#: A point with a coordinate beyond this (metres) is no reading (no camera sees that far;
-#: bounded coordinates keep every grid over them finite).
-MAX_RANGE_M = 1e6
 
 _SIGNS = np.array(
     [[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64
@@ -233,77 +234,6 @@ def _table_coords(p: np.ndarray, origin: np.ndarray, basis: np.ndarray) -> np.nd
     return out
 
 
-def cloud_points(depth: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Camera-frame points of the valid pixels, float32 (``mgbt.frame.depth_to_cloud``'s
-    points and pixels, to float32 rounding, in a third of its time).
-
-    Args:
-        depth: (H, W) metres; 0, negative, NaN or inf = no reading.
-        K: (3, 3) intrinsics with last row (0, 0, 1).
-
-    Returns:
-        ``points (M, 3) float32, pixels (M,) int64`` (flat ``row * W + col``, ascending).
-    """
-    points, pixels, _ = _backproject(depth, K)
-    return points, pixels
-
-
-def _backproject(depth: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`cloud_points`, plus the flat (H * W,) float32 depth (for per-pixel products
-    without the points)."""
-    h, w = depth.shape
-    z_img = np.asarray(depth, dtype=np.float32).reshape(-1)
-    with np.errstate(invalid="ignore"):
-        pixels = np.flatnonzero(np.isfinite(z_img) & (z_img > 0))
-    ki = np.linalg.inv(K).astype(np.float32)
-    cols = np.arange(w, dtype=np.float32)
-    rows = np.arange(h, dtype=np.float32)
-    # Per-pixel ray factors on the image grid; the products are formed over the whole
-    # image and the valid rows taken after (one gather of (M, 3) rows instead of three
-    # gathers and three strided column writes: 2.3 -> 1.6 ms at 640x480).
-    ax = ((cols * ki[0, 0] + ki[0, 2])[None, :] + (rows * ki[0, 1])[:, None]).reshape(-1)
-    ay = np.repeat(rows * ki[1, 1] + ki[1, 2], w)
-    full = np.empty((h * w, 3), np.float32)
-    with np.errstate(invalid="ignore", over="ignore"):
-        np.multiply(ax, z_img, out=full[:, 0])
-        np.multiply(ay, z_img, out=full[:, 1])
-    full[:, 2] = z_img
-    pts = full if len(pixels) == h * w else np.take(full, pixels, axis=0)
-    # The ray factors are affine in (row, col): their largest magnitude is at a corner.
-    reach = max([abs(float(a[i])) for a in (ax, ay) for i in (0, w - 1, -w, -1)] + [1.0]) if h * w else 1.0
-    with np.errstate(invalid="ignore"):  # a contiguous test, not a strided max over pts[:, 2]
-        far = len(pixels) > 0 and bool(np.any((z_img > np.float32(MAX_RANGE_M / reach)) & (z_img < np.inf)))
-    if far:
-        # absurd depth x intrinsics (float32 overflow, points light-seconds away): no reading
-        with np.errstate(invalid="ignore"):
-            ok = np.all(np.abs(pts) <= MAX_RANGE_M, axis=1)
-        pts, pixels = pts[ok], pixels[ok]
-    return pts, pixels.astype(np.int64, copy=False), z_img
-
-
-def _heights(
-    z: np.ndarray, K: np.ndarray, shape: tuple[int, int], pixels: np.ndarray, normal: np.ndarray, offset: float
-) -> np.ndarray:
-    """(M,) float32 height above the plane of the points of ``pixels``.
-
-    ``n . (z * ray) + offset`` is formed as ``z * (n . ray) + offset`` over the flat
-    (H * W,) depth ``z``, with ``n . ray`` affine in (row, col) and so one broadcast sum of
-    a row and a column term: contiguous passes instead of three strided passes over the
-    (M, 3) points (0.9 -> 0.4 ms at 640x480), and no BLAS call.
-    """
-    h, w = shape
-    ki = np.linalg.inv(K)
-    n0, n1, n2 = (float(x) for x in normal)
-    f = np.float32
-    col = (np.arange(w, dtype=np.float64) * (n0 * ki[0, 0])).astype(f)
-    row = (np.arange(h, dtype=np.float64) * (n0 * ki[0, 1] + n1 * ki[1, 1]) + (n0 * ki[0, 2] + n1 * ki[1, 2] + n2)).astype(f)
-    g = (row[:, None] + col[None, :]).reshape(-1)
-    with np.errstate(invalid="ignore", over="ignore"):
-        g *= z
-    g += f(offset)
-    return g if len(pixels) == len(g) else g[pixels]
-
-
 def _index_map(pixels: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     """(H, W) int32 point index of each pixel, -1 where no reading (``pixels`` ascending)."""
     if len(pixels) == shape[0] * shape[1]:  # every pixel has a reading
@@ -326,7 +256,7 @@ def _invalid(reason: str, shape: tuple[int, int], K: np.ndarray, points: np.ndar
 
 
 def build_planning_scene(
-    source: "Frame | tuple[np.ndarray, np.ndarray]",
+    source: Frame | tuple[np.ndarray, np.ndarray],
     cfg: "Config",
     plane: Plane | None = None,
     grid_cell_m: float = GRID_CELL_M,
@@ -353,25 +283,22 @@ def build_planning_scene(
     if depth.ndim != 2 or K.shape != (3, 3):
         raise ValueError(f"depth must be (H, W) and K (3, 3), got {depth.shape} and {K.shape}")
     shape = (int(depth.shape[0]), int(depth.shape[1]))
-    points, pixels, z_flat = _backproject(depth, K)
+    points, pixels, z_flat = valid_points(depth, K)
     if len(points) < 3:
         return _invalid("the depth image has no valid readings", shape, K, points, pixels)
     t = cfg.table
     if plane is None:
-        # RANSAC scores on at most sample_points points anyway; fitting on a strided
-        # subset of about that many (deterministic) also keeps the least-squares
-        # refinement and the random subsampling off the full cloud (70 -> 10 ms at 640x480),
-        # for the same plane to ~1e-7.
-        stride = max(1, -(-len(points) // max(int(t.sample_points), 3)))
+        # A frame's plane is fitted once and shared with the detector's input (GBD height).
+        fit = TableFit.of(t)
         try:
-            plane = fit_plane(points[::stride], t.ransac_distance_m, t.ransac_iterations, t.sample_points, t.seed)
+            plane = frame_table_plane(source, fit, points) if isinstance(source, Frame) else fit_table_plane(points, fit)
         except ValueError:
             return _invalid("no table plane could be fitted to the depth", shape, K, points, pixels)
     basis = plane.basis()
     n = basis[2]
     origin = -float(plane.offset) * n
     # Heights of all points; table coordinates only of those above the table.
-    height = _heights(z_flat, K, shape, pixels, n, float(plane.offset))
+    height = pixel_heights(z_flat, K, shape, plane, pixels)
     above = height > np.float32(t.above_table_m)
     above_index = np.flatnonzero(above).astype(np.int64, copy=False)
     uvh_above = _table_coords(points[above_index], origin, basis)

@@ -163,14 +163,13 @@ class YoloDetector:
         return cls.from_weights(path, cfg, **kw)
 
     # ------------------------------------------------------------------ inference
-    plane_stride = 8  # RANSAC table plane on every 8th pixel (inputs.PLANE_STRIDE): ~5k points, a quarter of the cost at stride 4
-
     def compose(self, frame) -> np.ndarray:
         """The model input of a frame (GBD / RGB / RGB-D), original size, (H, W, C) uint8:
-        :func:`~mgbt.perception.inputs.frame_input`, which the data-set reader uses too."""
+        :func:`~mgbt.perception.inputs.frame_input`, which the data-set reader uses too. Its
+        height channel is measured from the frame's one table plane, the planning scene's."""
         from .inputs import frame_input
 
-        return frame_input(frame, self.input_mode, self.depth_range_m, stride=self.plane_stride)
+        return frame_input(frame, self.input_mode, self.depth_range_m)
 
     def detect(self, frame) -> Detections:
         """Detections of one frame (``mgbt.frame.Frame``), original pixels, best first."""

@@ -103,7 +103,7 @@ def preview_row(sf, names: Sequence[str], depth_range_m: float = 0.15, title: st
     rgb = sf.render.rgb
     H, W = rgb.shape[:2]
     s = TILE_W / W
-    from mgbt.perception.inputs import height_map
+    from mgbt.geometry.plane import height_map
 
     hmap = height_map(sf.render.depth, sf.K, sf.plane)
     cols = [_tile(rgb), _tile(height_colormap(hmap)), _tile(sf.gbd(depth_range_m))]

@@ -182,7 +182,7 @@ def bump_heights(scene: Scene, render: RenderResult, truth: list[ObjectTruth], p
     """Per object under a towel: the 95th-percentile height above the table of the (clean)
     surface inside its projected footprint, i.e. how high its bump stands; None otherwise."""
     from mgbt.geometry.rbox import rbox_pixel_mask
-    from mgbt.perception.inputs import height_map
+    from mgbt.geometry.plane import height_map
     from mgbt.sim.labels import object_rbox
 
     out: list[float | None] = []

@@ -32,20 +32,32 @@ def test_plane_and_heights(cfg, tilt):
     assert np.array_equal(sc.index_map.ravel()[sc.pixels], np.arange(sc.n_points))
 
 
-def test_cloud_points_equal_frame_depth_to_cloud():
-    from mgbt.frame import depth_to_cloud
-    from mgbt.grasping.scene import cloud_points
+def test_scene_of_a_frame_shares_the_frames_table_plane(cfg):
+    """The planning scene of a frame measures from the frame's one table plane, the plane the
+    detector's GBD height channel is composed with (fitted once, whichever asks first)."""
+    from mgbt.frame import frame_table_plane, validate_arrays
+    from mgbt.geometry.plane import TableFit, fit_table_plane, height_map, table_plane
+    from mgbt.geometry.cloud import valid_points
+    from mgbt.perception.inputs import encode_height, frame_input
 
-    cam, depth, det, boxes = gs.isolated(35.0)
-    d = depth.copy()
-    d[::7, ::5] = np.nan
-    d[3, :10] = 0.0
-    K = cam.K.copy()
-    K[0, 1] = 0.7  # skew
-    pts, pix = cloud_points(d, K)
-    ref = depth_to_cloud(d, K)
-    assert np.array_equal(pix, ref.pixels)
-    assert np.allclose(pts, ref.points, atol=2e-6, rtol=0)
+    cam, depth, det, boxes = gs.isolated(20.0)
+    frame = validate_arrays({"depth": depth, "K": cam.K}, "f.npz")
+    sc = build_planning_scene(frame, cfg)
+    assert sc.plane is frame_table_plane(frame, TableFit.of(cfg.table))
+    gbd = frame_input(frame, "gbd", 0.15)
+    assert np.array_equal(gbd[..., 0], encode_height(height_map(frame.depth, frame.K, sc.plane), 0.15))
+    # the same plane as a scene of the bare arrays, and as the detector fitting first
+    bare = build_planning_scene((depth, cam.K), cfg)
+    assert np.array_equal(bare.plane.normal, sc.plane.normal) and bare.plane.offset == sc.plane.offset
+    first = validate_arrays({"depth": depth, "K": cam.K}, "g.npz")
+    frame_input(first, "gbd", 0.15)
+    assert build_planning_scene(first, cfg).plane is frame_table_plane(first)
+    again = table_plane(frame.depth, frame.K)
+    assert np.array_equal(again.normal, sc.plane.normal) and again.offset == sc.plane.offset
+    pts = valid_points(frame.depth, frame.K)[0]
+    assert fit_table_plane(pts).offset == sc.plane.offset
+    # scene heights are the height map's at the scene's pixels
+    assert np.array_equal(sc.height, height_map(frame.depth, frame.K, sc.plane).reshape(-1)[sc.pixels])
 
 
 def test_invalid_scenes(cfg):

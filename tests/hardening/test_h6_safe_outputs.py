@@ -154,7 +154,7 @@ def test_write_text_atomic_crashing_mid_write_keeps_the_old_file(crash, tmp_path
 
 
 def test_save_frame_crashing_mid_write_leaves_nothing(tmp_path, monkeypatch) -> None:
-    from mgbt import frame as frame_mod
+    from mgbt.frame import npz as frame_mod  # save_frame and the _write_npz it writes through
 
     src = frame_mod.load_frame(FIXTURE_FILES[0])
     real = frame_mod._write_npz

@@ -123,15 +123,14 @@ def test_a_striped_depth_image_plans_with_the_default_detector(tmp_path) -> None
 
 
 def test_the_detector_plane_of_a_striped_image_is_the_table(tmp_path) -> None:
-    from mgbt.frame import load_frame
-    from mgbt.perception.inputs import table_plane_from_depth
+    from mgbt.frame import frame_table_plane, load_frame
+    from mgbt.geometry.plane import table_plane
 
     fr = load_frame(_striped_frame(tmp_path / "s.npz"))
-    for stride in (4, 8):
-        plane = table_plane_from_depth(fr.depth, fr.K, stride=stride)
-        assert abs(plane.normal[2]) > 0.999 and plane.offset == pytest.approx(0.7, abs=1e-3)
+    plane = frame_table_plane(fr)  # what the detector's input and the planning scene measure from
+    assert abs(plane.normal[2]) > 0.999 and plane.offset == pytest.approx(0.7, abs=1e-3)
     with pytest.raises(ValueError, match="no valid depth"):
-        table_plane_from_depth(np.full((16, 16), np.nan, np.float32), fr.K)
+        table_plane(np.full((16, 16), np.nan, np.float32), fr.K)
 
 
 def test_a_frame_too_thin_for_the_detector_plane_is_one_frame_error(tmp_path) -> None:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from mgbt.geometry.plane import Plane
-from mgbt.perception.inputs import compose_input, height_map, input_channels
+from mgbt.geometry.plane import Plane, height_map
+from mgbt.perception.inputs import compose_input, input_channels
 
 
 def _scene(tilt_free: bool = True):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from mgbt.geometry.rbox import rbox_pixel_mask
-from mgbt.perception.inputs import height_map
+from mgbt.geometry.plane import height_map
 from mgbt.sim.scene import Towel, Wrinkle
 from mgbt.sim.towel import build_towel
 
