@@ -190,7 +190,9 @@ def synth(
     no_frames: bool = typer.Option(False, "--no-frames", help="Skip frames/*.npz (labels and PNGs only; smaller, faster)."),
     width: Optional[int] = typer.Option(None, "--width", help="Image width (default: sim.image_width)."),
     height: Optional[int] = typer.Option(None, "--height", help="Image height (default: sim.image_height)."),
-    tilt_max: Optional[float] = typer.Option(None, "--tilt-max", min=0.0, max=40.0, help="Largest camera tilt from straight down, degrees (default: sim.tilt_deg)."),
+    tilt_max: Optional[float] = typer.Option(None, "--tilt-max", min=0.0, max=40.0, help="Largest camera tilt from straight down, degrees (default: sim.tilt_deg, or the preset's)."),
+    camera: Optional[str] = typer.Option(None, "--camera", help="Camera preset: d415_640 | d435_848 | hd_1280 | wide_640_far | random (default: sim.camera; none: the sim.* camera)."),
+    sensor: Optional[str] = typer.Option(None, "--sensor", help="Depth sensor: structured | stereo | ideal (default: sim.sensor, else the camera's own: stereo for presets)."),
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
 ) -> None:
@@ -199,6 +201,8 @@ def synth(
     from mgbt.sim.command import run_synth
 
     overrides = list(set_ or [])
+    if camera is not None and (width is not None or height is not None):
+        raise MgbtError("--width/--height: a --camera preset fixes the image size")
     if width is not None:
         overrides.append(f"sim.image_width={width}")
     if height is not None:
@@ -218,6 +222,8 @@ def synth(
         noise=not no_noise,
         write_frames=not no_frames,
         tilt_max=tilt_max,
+        camera=camera,
+        sensor=sensor,
     )
 
 

@@ -267,6 +267,29 @@ class SimConfig(_Section):
     depth_noise: bool = True  # structured-light noise, dropouts, 1 mm quantisation
     val_fraction: float = Field(0.1, ge=0, le=1)  # share of frames in the val split
     towel_cell_m: float = Field(0.0025, ge=0.001, le=0.01)  # towel height-field grid
+    # A camera preset (mgbt/sim/cameras.py: d415_640, d435_848, hd_1280, wide_640_far, random)
+    # in place of image_width .. tilt_deg; null: the camera those keys describe.
+    camera: str | None = None
+    # Depth-sensor model: structured | stereo | ideal; null: the camera's own (structured for
+    # the keys above, stereo for a preset).
+    sensor: str | None = None
+
+    @field_validator("camera")
+    @classmethod
+    def _camera(cls, v: str | None) -> str | None:
+        if v is not None:
+            from mgbt.sim.cameras import CAMERA_PRESETS  # numpy; only when a preset is named
+
+            if v not in CAMERA_PRESETS:
+                raise ValueError(f"unknown camera preset {v!r}; expected one of {', '.join(CAMERA_PRESETS)}")
+        return v
+
+    @field_validator("sensor")
+    @classmethod
+    def _sensor(cls, v: str | None) -> str | None:
+        if v is not None and v not in ("structured", "stereo", "ideal"):
+            raise ValueError(f"unknown sensor {v!r}; expected one of structured, stereo, ideal")
+        return v
 
     @field_validator("camera_height_m", "tilt_deg")
     @classmethod

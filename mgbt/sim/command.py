@@ -15,13 +15,17 @@ if TYPE_CHECKING:  # pragma: no cover
     from mgbt.config import Config
 
 
-def scene_params(cfg: "Config", tilt_max: float | None = None) -> SceneParams:
-    """:class:`SceneParams` from the config's ``sim`` section."""
+def scene_params(cfg: "Config", tilt_max: float | None = None, camera: str | None = None) -> SceneParams:
+    """:class:`SceneParams` from the config's ``sim`` section.
+
+    ``camera`` (``--camera``; else ``sim.camera``) names a preset of :mod:`mgbt.sim.cameras`,
+    which then replaces the camera keys (image size, focal length, height, tilt).
+    """
     s = cfg.sim
     tilt = (float(s.tilt_deg[0]), float(s.tilt_deg[1]))
     if tilt_max is not None:
         tilt = (min(tilt[0], float(tilt_max)), float(tilt_max))
-    return SceneParams(
+    base = SceneParams(
         width=int(s.image_width),
         height=int(s.image_height),
         focal_px=float(s.focal_px),
@@ -31,6 +35,25 @@ def scene_params(cfg: "Config", tilt_max: float | None = None) -> SceneParams:
         kind_weights=tuple((k, float(w)) for k, w in s.kind_weights.items()),
         hard_case_fraction=float(s.hard_case_fraction),
     )
+    name = camera if camera is not None else s.camera
+    if name is None:
+        return base
+    from mgbt.sim.cameras import preset_params
+
+    return preset_params(name, base, tilt_max)
+
+
+def sensor_of(cfg: "Config", camera: str | None = None, sensor: str | None = None) -> str:
+    """The depth-sensor model: ``sensor`` (``--sensor``), else ``sim.sensor``, else the
+    camera's own (a preset's, ``structured`` for the ``sim.*`` camera)."""
+    from mgbt.sim.cameras import camera_preset, check_sensor
+
+    if sensor is not None:
+        return check_sensor(sensor)
+    if cfg.sim.sensor is not None:
+        return check_sensor(cfg.sim.sensor, "sim.sensor")
+    name = camera if camera is not None else cfg.sim.camera
+    return camera_preset(name).sensor if name is not None else "structured"
 
 
 def _parse_kinds(kinds: str | None) -> tuple[str, ...] | None:
@@ -72,6 +95,8 @@ def run_synth(
     noise: bool = True,
     write_frames: bool = True,
     tilt_max: float | None = None,
+    camera: str | None = None,
+    sensor: str | None = None,
 ) -> None:
     """What ``mgbt synth`` does (see its ``--help``)."""
     from rich.console import Console
@@ -88,7 +113,14 @@ def run_synth(
     if preview is not None:
         check_out_file(preview, "--preview")
 
+    if camera is not None:  # an unknown name is one line before anything is written
+        from mgbt.sim.cameras import camera_preset
+
+        camera_preset(camera)
+    sensor_name = sensor_of(cfg, camera, sensor)
     if fixtures:
+        if camera is not None or sensor is not None:
+            raise MgbtError("--fixtures: the fixtures have their own cameras; drop --camera / --sensor")
         from mgbt.sim.fixtures import FIXTURES, make_fixture, write_fixtures
 
         target = check_out_dir(out if out is not None else default_fixture_dir())
@@ -110,7 +142,8 @@ def run_synth(
             console.print(f"preview: {preview}")
         return
 
-    params = scene_params(cfg, tilt_max)
+    params = scene_params(cfg, tilt_max, camera)
+    preset_name = camera if camera is not None else cfg.sim.camera
     kind_list = _parse_kinds(kinds)
     if kind_list is not None:
         params = restricted_params(params, kind_list)
@@ -125,12 +158,14 @@ def run_synth(
         params=params,
         kinds=kind_list,
         val_fraction=vf,
-        noise=bool(noise and cfg.sim.depth_noise),
+        noise=bool(noise and cfg.sim.depth_noise and sensor_name != "ideal"),
         class_names=names,
         covered_visible_fraction=float(cfg.sim.covered_visible_fraction),
         depth_range_m=depth_range,
         towel_cell_m=float(cfg.sim.towel_cell_m),
         write_frames=write_frames,
+        sensor=sensor_name,
+        camera=preset_name,
     )
 
     if not preview_only:

@@ -34,6 +34,9 @@ run resumes). Temporary files (``.NAME.*.tmp``) are never read.
       K: [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]   # nominal; each frame's exact K is in frames/
       width: 640
       height: 480
+      camera: d435_848           # only when drawn with a camera preset (mgbt.sim.cameras);
+                                 # the random one has K: null and resolutions: [[w, h], ...]
+      sensor: stereo             # only when not the default structured-light model
 
 Every data set ``mgbt synth`` has written carries ``input: gbd`` (since the first version of
 this writer), so sets made before the reader changed are read exactly as before.
@@ -98,6 +101,8 @@ class SynthOptions:
     depth_range_m: float
     towel_cell_m: float = 0.0025
     write_frames: bool = True
+    sensor: str = "structured"  # depth-sensor model (mgbt.sim.render.SENSORS)
+    camera: str | None = None  # the camera preset params were made from (recorded, not applied)
 
 
 def frame_name(index: int) -> str:
@@ -140,6 +145,8 @@ def make_frame(index: int, opts: SynthOptions):
         class_names=opts.class_names,
         covered_visible_fraction=opts.covered_visible_fraction,
         towel_cell_m=opts.towel_cell_m,
+        sensor=opts.sensor,
+        camera_preset=opts.camera,
     )
 
 
@@ -232,6 +239,14 @@ def data_yaml(out: Path, opts: SynthOptions, extra: dict | None = None) -> dict:
             "val_fraction": float(opts.val_fraction),
         },
     }
+    # written only when not the defaults, so that a default set's data.yaml reads as before
+    if opts.camera is not None:
+        doc["mgbt"]["camera"] = opts.camera
+    if p.resolutions:  # a camera drawn per frame: no one K, several sizes
+        doc["mgbt"]["K"] = None
+        doc["mgbt"]["resolutions"] = [[int(w), int(h)] for w, h in p.resolutions]
+    if opts.sensor != "structured":
+        doc["mgbt"]["sensor"] = opts.sensor
     if extra:
         doc["mgbt"].update(extra)
     return doc

@@ -296,6 +296,14 @@ class SceneParams:
     kind_weights: tuple[tuple[str, float], ...] = tuple(DEFAULT_KIND_WEIGHTS.items())
     hard_case_fraction: float = 0.15
     max_objects: int = 7
+    # A camera drawn anew per frame (mgbt.sim.cameras' ``random`` preset): (width, height)
+    # choices and a uniform fx range. Empty / None: the fixed camera above, drawn exactly as
+    # it always was (same generator calls, so the same seed gives the same frames).
+    resolutions: tuple[tuple[int, int], ...] = ()
+    focal_range_px: tuple[float, float] | None = None
+    #: a random camera's image corners stay this far below the horizon (degrees): a wide lens
+    #: tilted 40 degrees would otherwise see the table run out to the horizon
+    min_corner_depression_deg: float = 20.0
 
 
 def camera_from_pose(
@@ -331,6 +339,10 @@ def camera_from_pose(
 
 
 def sample_camera(rng: np.random.Generator, p: SceneParams) -> Camera:
+    """The frame's camera: the fixed one of ``p`` (jittered), or with ``p.resolutions`` /
+    ``p.focal_range_px`` a random one (:func:`_sample_random_camera`)."""
+    if p.resolutions or p.focal_range_px is not None:
+        return _sample_random_camera(rng, p)
     fx = p.focal_px * (1.0 + rng.uniform(-p.focal_jitter, p.focal_jitter))
     fy = fx * (1.0 + rng.uniform(-0.004, 0.004))
     cx = (p.width - 1) / 2.0 + rng.uniform(-4.0, 4.0)
@@ -347,6 +359,50 @@ def sample_camera(rng: np.random.Generator, p: SceneParams) -> Camera:
         azimuth_rad=rng.uniform(0.0, 2.0 * math.pi),
         look_at=rng.uniform(-0.02, 0.02, size=2),
     )
+
+
+def _corner_depression_deg(cam: Camera) -> float:
+    """How far below the horizon the image's most level corner ray points, degrees."""
+    u = np.array([0.0, cam.width - 1.0, cam.width - 1.0, 0.0])
+    v = np.array([0.0, 0.0, cam.height - 1.0, cam.height - 1.0])
+    K = cam.K
+    y = (v - K[1, 2]) / K[1, 1]
+    x = (u - K[0, 2]) / K[0, 0]
+    d = np.stack([x, y, np.ones_like(x)], axis=-1) @ cam.R_bc.T
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    return float(np.degrees(np.arcsin(np.clip(-d[:, 2], -1.0, 1.0))).min())
+
+
+def _sample_random_camera(rng: np.random.Generator, p: SceneParams) -> Camera:
+    """A camera drawn from ranges: resolution from ``p.resolutions`` (or ``p.width`` x
+    ``p.height``), fx uniform in ``p.focal_range_px`` (or the jittered ``p.focal_px``), height
+    and tilt from their ranges; a tilt that would bring an image corner within
+    ``p.min_corner_depression_deg`` of the horizon is drawn again, up to 20 times, then halved
+    until it is not (a wide lens tilted far sees the table run out to infinity)."""
+    res = p.resolutions or ((p.width, p.height),)
+    w, h = res[int(rng.integers(len(res)))]
+    if p.focal_range_px is not None:
+        fx = float(rng.uniform(*p.focal_range_px))
+    else:
+        fx = p.focal_px * (1.0 + rng.uniform(-p.focal_jitter, p.focal_jitter))
+    fy = fx * (1.0 + rng.uniform(-0.004, 0.004))
+    cx = (w - 1) / 2.0 + rng.uniform(-4.0, 4.0)
+    cy = (h - 1) / 2.0 + rng.uniform(-4.0, 4.0)
+    height_m = float(rng.uniform(*p.camera_height_m))
+    azimuth = float(rng.uniform(0.0, 2.0 * math.pi))
+    look_at = rng.uniform(-0.02, 0.02, size=2)
+
+    def make(tilt: float) -> Camera:
+        return camera_from_pose(w, h, fx, fy, cx, cy, height_m=height_m, tilt_deg=tilt, azimuth_rad=azimuth, look_at=look_at)
+
+    tilt = float(rng.uniform(*p.tilt_deg))
+    for _ in range(20):
+        if _corner_depression_deg(make(tilt)) >= p.min_corner_depression_deg:
+            break
+        tilt = float(rng.uniform(*p.tilt_deg))
+    while tilt > 0.5 and _corner_depression_deg(make(tilt)) < p.min_corner_depression_deg:
+        tilt *= 0.5
+    return make(tilt)
 
 
 # ----------------------------------------------------------------------------- colours

@@ -10,6 +10,8 @@ frame (OpenCV), metres, unless a key says ``_base``; the base frame is the table
       "seed": [seed, index],             # what the frame was drawn from
       "hard_case": bool,                 # white objects, white table, white towel
       "noise": bool,                     # depth noise applied
+      "sensor": "stereo" | "ideal",      # the depth-sensor model (mgbt.sim.render); absent: structured
+      "camera_preset": name,             # mgbt.sim.cameras preset the camera was drawn from; absent: sim.* camera
       "camera": {"K": [[3x3]], "T_base_camera": [[4x4]], "width": W, "height": H},
       "table": {"normal": [3], "offset": d,   # plane n.x + d = 0, n toward the camera, d = camera height
                 "color": [3], "pattern": "wood" | "speckle" | "plain"},
@@ -153,9 +155,16 @@ def synthesize(
     class_names: Sequence[str] = DEFAULT_CLASS_NAMES,
     covered_visible_fraction: float = 1.0,
     towel_cell_m: float = 0.0025,
+    sensor: str = "structured",
+    camera_preset: str | None = None,
 ) -> SynthFrame:
-    """Render ``scene`` and build its ground truth and scene JSON."""
-    render = render_scene(scene, rng, noise=noise, cell=towel_cell_m)
+    """Render ``scene`` and build its ground truth and scene JSON.
+
+    ``sensor`` is the depth-sensor model (:data:`mgbt.sim.render.SENSORS`); ``camera_preset``
+    the :mod:`mgbt.sim.cameras` preset the scene's camera was drawn from, recorded in the
+    scene JSON. Neither key is written for the defaults, so those frames stay as they were.
+    """
+    render = render_scene(scene, rng, noise=noise, cell=towel_cell_m, sensor=sensor)
     covers = [s.covers for s in render.geometry.towels]
     truth = annotate(scene, render.instance_ids, covers, covered_visible_fraction)
     names = list(class_names)
@@ -175,6 +184,15 @@ def synthesize(
     plane = table_plane(scene)
     bumps = bump_heights(scene, render, truth, plane)
     js = scene_json(scene, render, truth, names, objs, plane, noise, bumps)
+    extra = {}
+    if sensor != "structured":
+        extra["sensor"] = sensor
+    if camera_preset is not None:
+        extra["camera_preset"] = camera_preset
+    if extra:  # after "noise", where a reader looks for how the depth was made
+        keys = list(js)
+        at = keys.index("noise") + 1
+        js = {**{k: js[k] for k in keys[:at]}, **extra, **{k: js[k] for k in keys[at:]}}
     return SynthFrame(scene, render, truth, gt_rboxes, gt_classes, gt_objects, plane, js)
 
 

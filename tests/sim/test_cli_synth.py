@@ -41,3 +41,32 @@ def test_bad_options_exit_2_with_one_line(tmp_path: Path) -> None:
     assert r.returncode == 2 and "unknown scene kind 'picnic'" in r.stderr
     r = run("synth", "--n", "1", "--set", "sim.tilt_deg=[0,50]", "--out", str(tmp_path / "x"), cwd=tmp_path)
     assert r.returncode == 2 and "sim.tilt_deg" in r.stderr
+
+
+def test_synth_with_a_camera_preset(tmp_path: Path) -> None:
+    out = tmp_path / "d435"
+    r = run("synth", "--camera", "d435_848", "--n", "1", "--seed", "2", "--out", str(out), "--workers", "1", "--kinds", "crowded_rigid", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    doc = yaml.safe_load((out / "data.yaml").read_text())
+    m = doc["mgbt"]
+    assert (m["width"], m["height"], m["camera"], m["sensor"]) == (848, 480, "d435_848", "stereo")
+    assert m["K"][0][0] == 430.0
+    import numpy as np
+
+    from mgbt.frame import load_frame
+
+    f = load_frame(next((out / "frames").rglob("0*.npz")))
+    assert f.depth.shape == (480, 848) and f.scene["camera_preset"] == "d435_848" and f.scene["sensor"] == "stereo"
+    assert np.isnan(f.depth).any()
+
+
+def test_bad_camera_or_sensor_is_one_line(tmp_path: Path) -> None:
+    for args, msg in (
+        (["--camera", "kinect"], "--camera: unknown camera preset 'kinect'; expected one of d415_640, d435_848, hd_1280, wide_640_far, random"),
+        (["--sensor", "tof"], "--sensor: unknown sensor 'tof'; expected one of structured, stereo, ideal"),
+        (["--camera", "hd_1280", "--width", "320"], "--width/--height: a --camera preset fixes the image size"),
+        (["--set", "sim.camera=kinect"], "sim.camera"),
+    ):
+        r = run("synth", "--n", "1", "--out", str(tmp_path / "x"), *args, cwd=tmp_path)
+        assert r.returncode == 2 and msg in r.stderr and r.stderr.strip().count("\n") == 0, (args, r.stderr)
+        assert not (tmp_path / "x").exists()

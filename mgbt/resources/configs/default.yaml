@@ -140,6 +140,10 @@ sim:                           # synthetic scenes (mgbt synth, issue 3)
   depth_noise: true            # structured-light noise, dropouts, 1 mm quantisation (--no-noise: off)
   val_fraction: 0.1            # share of frames in the val split
   towel_cell_m: 0.0025         # towel height-field grid spacing
+  camera: null                 # a camera preset in place of image_width .. tilt_deg (mgbt synth --camera:
+                               # d415_640, d435_848, hd_1280, wide_640_far, random); null: the keys above
+  sensor: null                 # depth sensor: structured | stereo | ideal; null: the camera's own
+                               # (structured for the keys above, stereo for a preset)
 
 serve:                         # mgbt serve: plans over HTTP (README "Serving plans to a robot")
   host: 127.0.0.1              # listen on the loopback only, unless told otherwise (--host)
