@@ -158,7 +158,7 @@ def build_plan(
         frame: the :class:`~mgbt.frame.Frame` (its name and ``T_base_camera`` are used).
         outcome: the Outcome (action, branch, reason, grasp, push, target, objects,
             rigid / rotated / towel results).
-        detections: the :class:`~mgbt.perception.detections.Detections`, or None.
+        detections: the :class:`~mgbt.detections.Detections`, or None.
         class_names: the config's class names (index -> name).
         ticks: how many ticks the tree took.
         timing_ms: ``{detect, scene, lift, plan, total}``.

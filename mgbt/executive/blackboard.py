@@ -17,7 +17,7 @@ Written by the leaves (see each behaviour's ports for who writes what):
 
 ============== ================================================================
 ``scene``       the planning scene (points, table plane, spatial index)  BuildScene
-``detections``  :class:`mgbt.perception.detections.Detections`            Detect
+``detections``  :class:`mgbt.detections.Detections`                       Detect
 ``objects``     the lifted objects (3D boxes, ``h_r``, ``w_r``, liftable) Lift
 ``exclusion``   C(sob) and C'(rob): the regions removed, with point counts ExcludeCovered
 ``towel``       the towel search (wrinkles, grasp or why not)            TowelGrasp

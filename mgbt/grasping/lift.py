@@ -39,7 +39,7 @@ from mgbt.grasping.scene import PlanningScene
 
 if TYPE_CHECKING:  # pragma: no cover
     from mgbt.config import Config
-    from mgbt.perception.detections import Detections
+    from mgbt.detections import Detections
 
 __all__ = ["box_point_indices", "lift_detection", "lift_detections", "SQUARE_ELONGATION"]
 

@@ -158,7 +158,7 @@ class LiftedObject:
     """A detection mapped to its 3D points and 3D rotated box (paper §III-C).
 
     Attributes:
-        index: the detection's index in :class:`~mgbt.perception.detections.Detections`.
+        index: the detection's index in :class:`~mgbt.detections.Detections`.
         class_id, score, covered: from the detection and the config's class list.
         rbox: (5,) the 2D box (px).
         n_points: points kept after trimming (0 when nothing was found).

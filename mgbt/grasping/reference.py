@@ -24,7 +24,7 @@ from mgbt.grasping.towel import towel_grasp
 
 if TYPE_CHECKING:  # pragma: no cover
     from mgbt.config import Config
-    from mgbt.perception.detections import Detections
+    from mgbt.detections import Detections
 
 __all__ = ["BRANCHES", "plan_reference"]
 

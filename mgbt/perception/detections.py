@@ -1,5 +1,7 @@
-"""The detector interface: what every detector returns, and the ground-truth detector.
+"""The detector interface, and the ground-truth detector.
 
+Every detector returns a :class:`~mgbt.detections.Detections` (the record lives in
+:mod:`mgbt.detections`, where grasping reads it too; it is importable from here as well).
 ``labels`` reads a synthetic frame's ``gt_rboxes`` / ``gt_classes`` (score 1.0): the
 planner can be tested and benchmarked apart from the learned detector, which returns
 the same :class:`Detections`.
@@ -7,47 +9,14 @@ the same :class:`Detections`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 
+from mgbt.detections import Detections
 from mgbt.errors import FrameError
 
-
-@dataclass(frozen=True)
-class Detections:
-    """Rotated boxes in pixels (docs/conventions.md#rotated-boxes), class indices into the config's classes, scores.
-
-    Attributes:
-        rboxes: (N, 5) float64 ``(cx, cy, length, width, angle_deg)``.
-        classes: (N,) int64.
-        scores: (N,) float64 in [0, 1].
-    """
-
-    rboxes: np.ndarray = field(default_factory=lambda: np.zeros((0, 5)))
-    classes: np.ndarray = field(default_factory=lambda: np.zeros((0,), np.int64))
-    scores: np.ndarray = field(default_factory=lambda: np.zeros((0,)))
-
-    def __post_init__(self) -> None:
-        r = np.asarray(self.rboxes, dtype=np.float64).reshape(-1, 5)
-        c = np.asarray(self.classes, dtype=np.int64).reshape(-1)
-        s = np.asarray(self.scores, dtype=np.float64).reshape(-1)
-        if not (len(r) == len(c) == len(s)):
-            raise ValueError(f"Detections: {len(r)} boxes, {len(c)} classes, {len(s)} scores")
-        object.__setattr__(self, "rboxes", r)
-        object.__setattr__(self, "classes", c)
-        object.__setattr__(self, "scores", s)
-
-    def __len__(self) -> int:
-        return len(self.rboxes)
-
-    def subset(self, index: np.ndarray) -> "Detections":
-        return Detections(self.rboxes[index], self.classes[index], self.scores[index])
-
-    def by_score(self) -> np.ndarray:
-        """Indices, highest score first; ties by index (deterministic)."""
-        return np.lexsort((np.arange(len(self)), -self.scores))
+__all__ = ["Detections", "Detector", "LabelsDetector"]
 
 
 class Detector(Protocol):

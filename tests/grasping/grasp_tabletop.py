@@ -17,7 +17,7 @@ from typing import Callable
 import numpy as np
 
 from mgbt.geometry.rbox import min_area_box
-from mgbt.perception.detections import Detections
+from mgbt.detections import Detections
 
 W, H, F = 640, 480, 600.0
 

@@ -12,7 +12,7 @@ import pytest
 
 from mgbt.grasping.reference import plan_reference
 from mgbt.grasping.scene import build_planning_scene
-from mgbt.perception.detections import Detections
+from mgbt.detections import Detections
 
 fixtures = pytest.importorskip("mgbt.sim.fixtures")
 

@@ -10,7 +10,7 @@ from grasp_tabletop import BoxSpec, Camera, detections_for, render
 from mgbt.geometry.rbox import scale
 from mgbt.grasping.lift import lift_detections, robust_range
 from mgbt.grasping.scene import build_planning_scene
-from mgbt.perception.detections import Detections
+from mgbt.detections import Detections
 
 
 def _lift(cfg, depth, cam, det):

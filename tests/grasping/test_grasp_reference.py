@@ -12,7 +12,7 @@ from grasp_tabletop import Camera, render
 from mgbt.grasping.records import make_grasp, quaternion_xyzw, rounded
 from mgbt.grasping.reference import BRANCHES, plan_reference
 from mgbt.grasping.scene import build_planning_scene
-from mgbt.perception.detections import Detections
+from mgbt.detections import Detections
 
 CASES = [
     ("isolated", "rigid", "grasp_rigid"),
