@@ -10,7 +10,7 @@ import pytest
 from mgbt.bench import (
     ABLATIONS,
     Record,
-    _tree_without,
+    tree_without,
     parse_list,
     render_markdown,
     summarise,
@@ -67,13 +67,13 @@ def test_tree_without_branch(tmp_path: Path):
 
     cfg = load_config()
     tree = Path(resolve_tree_path(cfg))
-    cut = _tree_without(tree, ("push",), tmp_path)
+    cut = tree_without(tree, ("push",), tmp_path)
     text = cut.read_text()
     assert 'name="push"' not in text and "<Push" not in text.split("<TreeNodesModel>")[0]
     assert 'name="rigid_rotated"' in text
     load_tree(cut)  # still a valid tree
     with pytest.raises(MgbtError, match="no branch named 'nope'"):
-        _tree_without(tree, ("nope",), tmp_path)
+        tree_without(tree, ("nope",), tmp_path)
 
 
 def test_bench_smoke_cli(tmp_path: Path):
@@ -175,7 +175,7 @@ def test_the_judge_ignores_the_planners_tuning():
     The tuned planner opens 3 x w with no clamp, so it cannot grasp and pushes everything;
     a referee that read ``rigid.*`` searched with the same family, found no grasp either
     and called each of those pushes a success (measured before the fix: 8 of 8)."""
-    from mgbt.bench import _judge_models, generate_scenes
+    from mgbt.bench import generate_scenes, judge_models
     from mgbt.config import load_config, resolve_tree_path
     from mgbt.executive.runner import Planner
     from mgbt.sim.judge import GroundTruth, judge_plan
@@ -191,9 +191,9 @@ def test_the_judge_ignores_the_planners_tuning():
         "rigid.table_clearance_m=0.02",
         "towel.opening_m=0.05",
     ])
-    ma, mb = _judge_models(base), _judge_models(tuned)
+    ma, mb = judge_models(base), judge_models(tuned)
     assert ma == mb  # the same gripper, family and margins
-    assert _judge_models(load_config(None, ["gripper.max_opening_m=0.1"]))[0].max_opening_m == 0.1  # physical: followed
+    assert judge_models(load_config(None, ["gripper.max_opening_m=0.1"]))[0].max_opening_m == 0.1  # physical: followed
     planners = [Planner(c, resolve_tree_path(c)) for c in (base, tuned)]
     verdicts = []
     for scene in generate_scenes(6, 9000, base, ["crowded_rigid", "clear_rigid"]):

@@ -265,15 +265,15 @@ def test_scene_json_problems_name_the_key(edit, needle, scene_frame) -> None:
 
 def _forbid_work(monkeypatch) -> None:
     """Any scene generated, data set read or frame rendered means the output check came late."""
-    import mgbt.bench
+    import mgbt.bench.scenes
     import mgbt.perception.data
     import mgbt.sim.command
 
     def work(*a, **k):
         raise AssertionError("work started before the output path was checked")
 
-    monkeypatch.setattr(mgbt.bench, "generate_scenes", work)
-    monkeypatch.setattr(mgbt.bench, "read_scenes", work)
+    monkeypatch.setattr(mgbt.bench.scenes, "generate_scenes", work)  # where run_bench looks them up
+    monkeypatch.setattr(mgbt.bench.scenes, "read_scenes", work)
     monkeypatch.setattr(mgbt.perception.data, "open_dataset", work)
     monkeypatch.setattr(mgbt.sim.command, "_write_dataset", work)
 

@@ -1,0 +1,92 @@
+"""The bench's scenes: held-out synthetic scenes drawn in memory, or frames read from a folder.
+
+Frame ``i`` of seed ``S`` is drawn from ``numpy.random.default_rng([S, i])``, as ``mgbt synth``
+draws its data sets; scenes are generated one at a time, so memory stays flat for any N.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterator, Sequence
+
+from mgbt.errors import MgbtError
+
+__all__ = ["Scene", "synth_options", "generate_scenes", "read_scenes"]
+
+
+@dataclass
+class Scene:
+    """One benchmark scene: a frame with its ground truth."""
+
+    name: str
+    kind: str
+    hard_case: bool
+    frame: Any
+
+
+def _class_names(cfg: Any) -> tuple[str, ...]:
+    return tuple(cfg.class_names)
+
+
+def synth_options(seed: int, cfg: Any, kinds: Sequence[str] | None = None, noise: bool = True) -> Any:
+    """What ``mgbt synth`` would draw scenes of ``seed`` with (no files written)."""
+    from mgbt.sim.dataset import SynthOptions, restricted_params
+    from mgbt.sim.scene import KINDS, SceneParams
+
+    params = SceneParams()
+    if kinds:
+        params = restricted_params(params, kinds)
+    return SynthOptions(
+        out="",
+        seed=int(seed),
+        params=params,
+        kinds=tuple(kinds) if kinds else KINDS,
+        val_fraction=0.0,
+        noise=noise,
+        class_names=_class_names(cfg),
+        covered_visible_fraction=float(cfg.sim.covered_visible_fraction),
+        depth_range_m=float(cfg.detector.depth_range_m),
+        write_frames=False,
+    )
+
+
+def generate_scenes(n: int, seed: int, cfg: Any, kinds: Sequence[str] | None = None, noise: bool = True) -> Iterator[Scene]:
+    """Scenes ``0 .. n-1`` of ``seed``, drawn and rendered in memory as ``mgbt synth`` would."""
+    from mgbt.frame import validate_arrays
+    from mgbt.sim.dataset import make_frame
+
+    opts = synth_options(seed, cfg, kinds, noise)
+    for i in range(int(n)):
+        sf = make_frame(i, opts)
+        name = f"seed{seed}_{i:06d}.npz"
+        frame = validate_arrays(sf.frame_arrays(), source=name)
+        yield Scene(name, str(sf.scene.kind), bool(sf.scene.hard_case), frame)
+
+
+def read_scenes(data: Path, n: int | None = None, kinds: Sequence[str] | None = None) -> Iterator[Scene]:
+    """Frames (``*.npz``, searched recursively, sorted) that carry a ``scene`` JSON."""
+    from mgbt.frame import load_frame
+
+    data = Path(data)
+    if data.is_file():
+        paths = [data]
+    elif data.is_dir():
+        paths = sorted(p for p in data.rglob("*.npz") if not p.name.startswith("."))
+    else:
+        raise MgbtError(f"{data}: no such file or folder")
+    if not paths:
+        raise MgbtError(f"{data}: holds no .npz frames")
+    count = 0
+    for p in paths:
+        if n is not None and count >= n:
+            return
+        frame = load_frame(p)
+        if frame.scene is None:
+            raise MgbtError(f"{p}: scene: missing; the benchmark judges plans on a frame's ground truth")
+        kind = str(frame.scene.get("kind", "unknown"))
+        if kinds and kind not in kinds:
+            continue
+        count += 1
+        yield Scene(p.name, kind, bool(frame.scene.get("hard_case", False)), frame)
+
