@@ -273,24 +273,40 @@ def train(
 @app.command("eval")
 def eval_(
     data: Optional[Path] = typer.Option(None, "--data", help="Data set folder (as for mgbt train; frames, or depth/ + K, run through detect(frame))."),
-    split: str = typer.Option("val", "--split", help="Split to score (train | val | ... | all)."),
+    split: Optional[str] = typer.Option(None, "--split", help="Split to score (train | val | ... | all; default val, with --cameras all)."),
     detector: Optional[str] = typer.Option(None, "--detector", help="yolo | labels (default: yolo)."),
     weights: Optional[Path] = typer.Option(None, "--weights", help="Weights file (default: config / shipped)."),
     max_frames: Optional[int] = typer.Option(None, "--max-frames", help="Score only the first N frames."),
-    latency_frames: int = typer.Option(50, "--latency-frames", help="Frames timed for the latency figure."),
+    latency_frames: Optional[int] = typer.Option(None, "--latency-frames", min=0, help="Frames timed for the latency figure (default 50; with --cameras 20 per preset)."),
     card: bool = typer.Option(False, "--card", help="Store the metrics in the weights' model card (test_metrics)."),
     speed: bool = typer.Option(False, "--speed", help="No data: time the detector and a training step (sizes a run)."),
+    cameras: bool = typer.Option(False, "--cameras", help="Per camera preset: render --scenes held-out scenes of --seed (or read --data DIR/PRESET) and score each."),
+    camera: Optional[str] = typer.Option(None, "--camera", help="With --cameras: only these presets, comma-separated (default: all)."),
+    scenes: int = typer.Option(100, "--scenes", help="With --cameras: scenes per preset."),
+    seed: int = typer.Option(777, "--seed", help="With --cameras: seed of the held-out scenes."),
+    sensor: Optional[str] = typer.Option(None, "--sensor", help="With --cameras: depth sensor for every preset (default: the preset's, stereo)."),
+    scale: float = typer.Option(1.0, "--camera-scale", min=0.05, max=1.0, help="With --cameras: shrink every preset's resolution and focal length (quick checks)."),
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
-    """Evaluate a detector on a data set: mAP50 by ArIOU and by rotated IoU, errors, latency."""
+    """Evaluate a detector on a data set (or per camera preset): mAP50 by ArIOU and by rotated IoU, errors, latency."""
     import json
 
     from mgbt.config import load_config
     from mgbt.perception.evaluate import evaluate_dataset, speed_report
 
     cfg = load_config(config, set_ or [])
+    if cameras or camera is not None:
+        from mgbt.perception.evaluate import evaluate_cameras, format_cameras
+
+        rep = evaluate_cameras(
+            cfg, camera or "all", scenes, seed, detector or "yolo", weights,
+            latency_frames=20 if latency_frames is None else latency_frames, scale=scale, sensor=sensor, data=data,
+            split=split or "all", progress=lambda name, i, n: typer.echo(f"{name}: {i} frames", err=True) if i == n else None,
+        )
+        typer.echo(json.dumps(rep, sort_keys=True) if json_out else format_cameras(rep, cfg))
+        return
     if speed:
         rep = speed_report(cfg, weights)
         if json_out:
@@ -310,7 +326,7 @@ def eval_(
             raise MgbtError("--card: only for --detector yolo")
         wp = Path(weights or cfg.detector.weights or shipped_weights_path(cfg.detector.input, cfg.detector.angle_mode))
         check_out_file(wp.parent / CARD_NAME, "--card")
-    res = evaluate_dataset(cfg, data, split, kind, weights, max_frames, latency_frames)
+    res = evaluate_dataset(cfg, data, split or "val", kind, weights, max_frames, 50 if latency_frames is None else latency_frames)
     if card:
         from mgbt.perception.weights import read_model_card, write_model_card
 

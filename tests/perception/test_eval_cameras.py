@@ -1,0 +1,73 @@
+"""``mgbt eval --cameras``: every camera preset rendered, labelled and scored (tiny sizes)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mgbt.config import load_config
+from mgbt.errors import MgbtError
+from mgbt.perception.evaluate import camera_synth_options, evaluate_cameras, format_cameras
+from mgbt.sim.cameras import CAMERA_PRESETS
+
+ROOT = Path(__file__).resolve().parents[2]
+TINY = 0.25  # every preset at a quarter of its resolution and focal length
+
+
+def _mgbt(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "mgbt", *args], capture_output=True, text=True, timeout=300, cwd=cwd)
+
+
+def test_every_preset_renders_labels_and_scores() -> None:
+    cfg = load_config(None, [])
+    rep = evaluate_cameras(cfg, "all", scenes=2, seed=5, detector="labels", scale=TINY)
+    rows = {r["camera"]: r for r in rep["cameras"]}
+    assert list(rows) == list(CAMERA_PRESETS)
+    for name, r in rows.items():
+        assert r["frames"] == 2 and r["gt_boxes"] > 0 and r["sensor"] == "stereo", name
+        assert r["map50_ariou"] == pytest.approx(1.0) and r["map50_iou"] == pytest.approx(1.0), name  # labels score themselves
+    assert rows["d435_848"]["resolutions"] == ["212x120"] and rows["hd_1280"]["resolutions"] == ["320x180"]
+    assert set(rep["latency_ms_by_resolution"]) >= {"160x120", "212x120", "320x180"}
+    assert rows["hd_1280"]["map50_ariou_vs_d415_640"] == pytest.approx(0.0)
+    table = format_cameras(rep, cfg)
+    assert "| `wide_640_far` | 2 |" in table and "mAP50 ArIOU" in table
+
+
+def test_the_shipped_detector_on_two_presets() -> None:
+    cfg = load_config(None, [])
+    rep = evaluate_cameras(cfg, "d415_640,hd_1280", scenes=2, seed=5, latency_frames=1, scale=TINY)
+    assert [r["camera"] for r in rep["cameras"]] == ["d415_640", "hd_1280"] and rep["weights"]
+    for r in rep["cameras"]:
+        assert r["map50_ariou"] is None or 0.0 <= r["map50_ariou"] <= 1.0
+        assert r["latency_ms_median"] > 0 and r["latency_frames"] == 1
+    assert set(rep["latency_ms_by_resolution"]) == {"160x120", "320x180"}
+
+
+def test_data_sets_per_preset(tmp_path: Path) -> None:
+    from mgbt.sim.dataset import generate_dataset
+
+    cfg = load_config(None, [])
+    for name in ("d435_848", "wide_640_far"):
+        opts = camera_synth_options(cfg, name, seed=3, scale=TINY)
+        generate_dataset(opts.__class__(**{**opts.__dict__, "out": str(tmp_path / name)}), 2)
+    rep = evaluate_cameras(cfg, "d435_848,wide_640_far", detector="labels", data=tmp_path)
+    assert [r["frames"] for r in rep["cameras"]] == [2, 2]
+    assert all(r["map50_ariou"] == pytest.approx(1.0) for r in rep["cameras"])
+    with pytest.raises(MgbtError, match=r"no data set .*hd_1280 \(make it with mgbt synth --camera hd_1280"):
+        evaluate_cameras(cfg, "hd_1280", detector="labels", data=tmp_path)
+
+
+def test_eval_cameras_command_and_its_errors(tmp_path: Path) -> None:
+    r = _mgbt("eval", "--camera", "d415_640,random", "--scenes", "1", "--camera-scale", "0.25", "--detector", "labels", "--json", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout)
+    assert [c["camera"] for c in rep["cameras"]] == ["d415_640", "random"] and rep["seed"] == 777
+    r = _mgbt("eval", "--cameras", "--camera", "kinect", "--scenes", "1", cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0
+    assert "unknown camera preset 'kinect'; expected one of d415_640" in r.stderr
+    r = _mgbt("eval", "--cameras", "--scenes", "0", "--detector", "labels", cwd=tmp_path)
+    assert r.returncode == 2 and "--scenes: expected at least 1" in r.stderr
