@@ -35,7 +35,7 @@ run resumes). Temporary files (``.NAME.*.tmp``) are never read.
       width: 640
       height: 480
       camera: d435_848           # only when drawn with a camera preset (mgbt.sim.cameras);
-                                 # the random one has K: null and resolutions: [[w, h], ...]
+                                 # the random one has K, width, height null and resolutions: [[w, h], ...]
       sensor: stereo             # only when not the default structured-light model
 
 Every data set ``mgbt synth`` has written carries ``input: gbd`` (since the first version of
@@ -244,6 +244,7 @@ def data_yaml(out: Path, opts: SynthOptions, extra: dict | None = None) -> dict:
         doc["mgbt"]["camera"] = opts.camera
     if p.resolutions:  # a camera drawn per frame: no one K, several sizes
         doc["mgbt"]["K"] = None
+        doc["mgbt"]["width"] = doc["mgbt"]["height"] = None
         doc["mgbt"]["resolutions"] = [[int(w), int(h)] for w, h in p.resolutions]
     if opts.sensor != "structured":
         doc["mgbt"]["sensor"] = opts.sensor

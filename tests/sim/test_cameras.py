@@ -123,3 +123,20 @@ def test_every_preset_renders_and_its_labels_are_the_projected_truth(name: str) 
             mask = cv2.dilate(mask, np.ones((3, 3), np.uint8)).astype(bool)
             assert px.sum() > 0 and (px & mask).sum() >= 0.98 * px.sum(), (name, i, int(k))
     assert checked >= 5
+
+
+def test_data_yaml_names_the_preset_and_a_random_camera_has_no_one_k(tmp_path) -> None:
+    from mgbt.sim.dataset import SynthOptions, data_yaml
+
+    def doc(name: str | None, sensor: str = "stereo") -> dict:
+        params = preset_params(name) if name else SceneParams()
+        opts = SynthOptions(out=str(tmp_path), seed=1, params=params, kinds=("empty",), val_fraction=0.1, noise=True,
+                            class_names=("toothpaste",), covered_visible_fraction=1.0, depth_range_m=0.15, sensor=sensor, camera=name)
+        return data_yaml(tmp_path, opts)["mgbt"]
+
+    m = doc("hd_1280")
+    assert (m["camera"], m["sensor"], m["width"], m["height"], m["K"][0][0]) == ("hd_1280", "stereo", 1280, 720, 900.0)
+    m = doc("random")
+    assert m["K"] is None and m["width"] is None and m["resolutions"] == [[640, 480], [848, 480], [1280, 720]]
+    m = doc(None, "structured")
+    assert "camera" not in m and "sensor" not in m and "resolutions" not in m and m["width"] == 640  # as before
