@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MAX_RANGE_M", "Cloud", "backproject", "depth_to_cloud", "project", "ray_factors", "valid_points"]
+__all__ = ["MAX_RANGE_M", "Cloud", "backproject", "depth_to_cloud", "project", "ray_factors", "sampled_valid_points", "valid_points"]
 
 #: A point with a coordinate beyond this (metres) is no reading (no camera sees that far;
 #: bounded coordinates keep every grid over them finite).
@@ -93,6 +93,54 @@ def valid_points(depth: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarr
             ok = np.all(np.abs(pts) <= MAX_RANGE_M, axis=1)
         pts, pixels = pts[ok], pixels[ok]
     return pts, pixels.astype(np.int64, copy=False), z_img
+
+
+def sampled_valid_points(depth: np.ndarray, K: np.ndarray, max_points: int) -> np.ndarray:
+    """Every k-th point of :func:`valid_points`, the fewest k that leaves at most ``max_points``.
+
+    The same bits as ``valid_points(depth, K)[0][::k]`` (the same float32 operations, on the
+    sampled pixels only): a table-plane fit that has no cloud yet (the detector's input
+    composed before the planning scene, the data-set reader) skips the whole-image products.
+
+    Returns:
+        (<= max_points, 3) float32, raster order.
+    """
+    depth = np.asarray(depth)
+    if depth.ndim != 2:
+        raise ValueError(f"depth must be (H, W), got {depth.shape}")
+    K = _check_K(K)
+    h, w = depth.shape
+    z_img = np.asarray(depth, dtype=np.float32).reshape(-1)
+    with np.errstate(invalid="ignore"):
+        pixels = np.flatnonzero(np.isfinite(z_img) & (z_img > 0))
+    ki = np.linalg.inv(K).astype(np.float32)
+    reach = max(abs(float(v)) for v in _corner_factors(ki, h, w)) if h * w else 1.0
+    with np.errstate(invalid="ignore"):
+        far = len(pixels) > 0 and bool(np.any((z_img > np.float32(MAX_RANGE_M / max(reach, 1.0))) & (z_img < np.inf)))
+    if far:  # points dropped as no reading shift the sampling: take the whole cloud
+        pts = valid_points(depth, K)[0]
+        return pts[:: max(1, -(-len(pts) // max(int(max_points), 1)))]
+    pix = pixels[:: max(1, -(-len(pixels) // max(int(max_points), 1)))]
+    rows, cols = np.divmod(pix, w)
+    r, c = rows.astype(np.float32), cols.astype(np.float32)
+    ax = (c * ki[0, 0] + ki[0, 2]) + r * ki[0, 1]  # ray_factors' operations, pixel by pixel
+    ay = r * ki[1, 1] + ki[1, 2] if ki[1, 0] == 0.0 else (r * ki[1, 1] + ki[1, 2]) + c * ki[1, 0]
+    z = z_img[pix]
+    out = np.empty((len(pix), 3), np.float32)
+    np.multiply(ax, z, out=out[:, 0])
+    np.multiply(ay, z, out=out[:, 1])
+    out[:, 2] = z
+    return out
+
+
+def _corner_factors(ki: np.ndarray, h: int, w: int) -> list[float]:
+    """The ray factors ax, ay of the four corner pixels (their largest magnitudes)."""
+    out = []
+    for r, c in ((0, 0), (0, w - 1), (h - 1, 0), (h - 1, w - 1)):
+        r32, c32 = np.float32(r), np.float32(c)
+        out.append((c32 * ki[0, 0] + ki[0, 2]) + r32 * ki[0, 1])
+        out.append(r32 * ki[1, 1] + ki[1, 2] if ki[1, 0] == 0.0 else (r32 * ki[1, 1] + ki[1, 2]) + c32 * ki[1, 0])
+    return out
 
 
 @dataclass(frozen=True, eq=False)

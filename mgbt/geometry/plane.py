@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mgbt.geometry.cloud import valid_points
+from mgbt.geometry.cloud import sampled_valid_points
 
 
 @dataclass(frozen=True)
@@ -170,7 +170,8 @@ def fit_table_plane(points: np.ndarray, fit: TableFit = TableFit()) -> Plane:
 
 
 def table_plane(depth: np.ndarray, K: np.ndarray, fit: TableFit = TableFit()) -> Plane:
-    """The table plane of a depth image: :func:`fit_table_plane` of its valid points.
+    """The table plane of a depth image: :func:`fit_table_plane` of its valid points (the
+    plane of the planning scene of the same depth, to the bit).
 
     Args:
         depth: (H, W) metres; 0, negative, NaN or inf = no reading.
@@ -179,7 +180,7 @@ def table_plane(depth: np.ndarray, K: np.ndarray, fit: TableFit = TableFit()) ->
     Raises:
         ValueError: fewer than 3 valid readings, or all of them on one line.
     """
-    points = valid_points(depth, K)[0]
+    points = sampled_valid_points(depth, K, max(int(fit.sample_points), 3))  # fit_table_plane's own sample
     if len(points) < 3:
         raise ValueError("no valid depth to fit the table plane")
     return fit_table_plane(points, fit)

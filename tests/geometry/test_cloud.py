@@ -82,3 +82,42 @@ def test_table_fit_defaults_are_the_configs():
     from mgbt.config import TableConfig
 
     assert TableFit.of(TableConfig()) == TableFit()
+
+
+@pytest.mark.parametrize("max_points", [3, 7, 100, 5000])
+@pytest.mark.parametrize(
+    "K",
+    [
+        np.array([[50.0, 0.7, 19.5], [0, 52.0, 14.5], [0, 0, 1]]),
+        np.array([[50.0, 0.0, 19.5], [0.9, 52.0, 14.5], [0, 0, 1]]),
+    ],
+    ids=["skew", "lower"],
+)
+def test_sampled_valid_points_are_valid_points_strided_to_the_bit(K, max_points):
+    from mgbt.geometry.cloud import sampled_valid_points
+
+    for far in (False, True):
+        d = _depth(seed=max_points)
+        if far:
+            d[10, 10] = 1e30  # dropped as no reading: the sampling shifts with it
+        pts = valid_points(d, K)[0]
+        step = max(1, -(-len(pts) // max_points))
+        got = sampled_valid_points(d, K, max_points)
+        assert len(got) <= max_points and got.dtype == np.float32
+        assert np.array_equal(got, pts[::step])
+
+
+def test_table_plane_of_a_depth_is_the_scenes_fit_to_the_bit():
+    from mgbt.geometry.plane import fit_table_plane, table_plane
+
+    rng = np.random.default_rng(3)
+    H, W = 120, 160
+    K = np.array([[150.0, 0, 79.5], [0, 150.0, 59.5], [0, 0, 1]])
+    v, u = np.mgrid[0:H, 0:W]
+    d = (0.7 + 0.0005 * (v - 60) + 0.0003 * rng.standard_normal((H, W))).astype(np.float32)
+    d[40:60, 50:90] -= 0.05  # a box
+    d[rng.random((H, W)) < 0.1] = np.nan
+    for fit in (TableFit(), TableFit(sample_points=500, seed=2)):
+        a = table_plane(d, K, fit)
+        b = fit_table_plane(valid_points(d, K)[0], fit)
+        assert np.array_equal(a.normal, b.normal) and a.offset == b.offset
