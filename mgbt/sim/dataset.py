@@ -146,7 +146,6 @@ def make_frame(index: int, opts: SynthOptions):
         covered_visible_fraction=opts.covered_visible_fraction,
         towel_cell_m=opts.towel_cell_m,
         sensor=opts.sensor,
-        camera_preset=opts.camera,
     )
 
 

@@ -11,7 +11,6 @@ frame (OpenCV), metres, unless a key says ``_base``; the base frame is the table
       "hard_case": bool,                 # white objects, white table, white towel
       "noise": bool,                     # depth noise applied
       "sensor": "stereo" | "ideal",      # the depth-sensor model (mgbt.sim.render); absent: structured
-      "camera_preset": name,             # mgbt.sim.cameras preset the camera was drawn from; absent: sim.* camera
       "camera": {"K": [[3x3]], "T_base_camera": [[4x4]], "width": W, "height": H},
       "table": {"normal": [3], "offset": d,   # plane n.x + d = 0, n toward the camera, d = camera height
                 "color": [3], "pattern": "wood" | "speckle" | "plain"},
@@ -156,13 +155,13 @@ def synthesize(
     covered_visible_fraction: float = 1.0,
     towel_cell_m: float = 0.0025,
     sensor: str = "structured",
-    camera_preset: str | None = None,
 ) -> SynthFrame:
     """Render ``scene`` and build its ground truth and scene JSON.
 
-    ``sensor`` is the depth-sensor model (:data:`mgbt.sim.render.SENSORS`); ``camera_preset``
-    the :mod:`mgbt.sim.cameras` preset the scene's camera was drawn from, recorded in the
-    scene JSON. Neither key is written for the defaults, so those frames stay as they were.
+    ``sensor`` is the depth-sensor model (:data:`mgbt.sim.render.SENSORS`), recorded in the
+    scene JSON unless it is the default, so that default frames stay byte for byte as they
+    were. (The camera preset is the data set's, in data.yaml: a frame's camera is its K and
+    pose, and ``--camera d415_640`` with the default's tilt and sensor is the default's frame.)
     """
     render = render_scene(scene, rng, noise=noise, cell=towel_cell_m, sensor=sensor)
     covers = [s.covers for s in render.geometry.towels]
@@ -184,15 +183,10 @@ def synthesize(
     plane = table_plane(scene)
     bumps = bump_heights(scene, render, truth, plane)
     js = scene_json(scene, render, truth, names, objs, plane, noise, bumps)
-    extra = {}
-    if sensor != "structured":
-        extra["sensor"] = sensor
-    if camera_preset is not None:
-        extra["camera_preset"] = camera_preset
-    if extra:  # after "noise", where a reader looks for how the depth was made
+    if sensor != "structured":  # after "noise", where a reader looks for how the depth was made
         keys = list(js)
         at = keys.index("noise") + 1
-        js = {**{k: js[k] for k in keys[:at]}, **extra, **{k: js[k] for k in keys[at:]}}
+        js = {**{k: js[k] for k in keys[:at]}, "sensor": sensor, **{k: js[k] for k in keys[at:]}}
     return SynthFrame(scene, render, truth, gt_rboxes, gt_classes, gt_objects, plane, js)
 
 

@@ -22,7 +22,7 @@ SCALE = 0.5
 def _frame(name: str, index: int, kind: str | None = None, scale: float = SCALE, sensor: str = "stereo"):
     rng = np.random.default_rng([31, index])
     scene = sample_scene(rng, preset_params(name, scale=scale), kind=kind, seed=(31, index))
-    return synthesize(scene, rng, sensor=sensor, camera_preset=name)
+    return synthesize(scene, rng, sensor=sensor)
 
 
 def test_the_table_holds_the_issues_cameras() -> None:
@@ -57,7 +57,7 @@ def test_d415_640_is_the_default_camera_byte_for_byte() -> None:
         x, y = getattr(a.render, key), getattr(b.render, key)
         assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), key
     assert a.gt_rboxes.tobytes() == b.gt_rboxes.tobytes() and a.scene_json == b.scene_json
-    assert "sensor" not in a.scene_json and "camera_preset" not in a.scene_json  # default frames unchanged
+    assert "sensor" not in a.scene_json  # default frames unchanged
 
 
 @pytest.mark.parametrize("name", list(CAMERA_PRESETS))
@@ -105,7 +105,7 @@ def test_every_preset_renders_and_its_labels_are_the_projected_truth(name: str) 
         H, W = sf.render.depth.shape
         assert (W, H) == (cam.width, cam.height) and sf.render.rgb.shape == (H, W, 3)
         assert 0.0005 < np.isnan(sf.render.depth).mean() < 0.2  # the stereo sensor's holes, not a blank frame
-        assert sf.scene_json["sensor"] == "stereo" and sf.scene_json["camera_preset"] == name
+        assert sf.scene_json["sensor"] == "stereo"
         for row, k in enumerate(sf.gt_objects):
             obj, box = sf.scene.objects[int(k)], sf.gt_rboxes[row].astype(np.float64)
             c = corners(box[None])[0]

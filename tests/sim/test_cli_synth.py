@@ -56,8 +56,20 @@ def test_synth_with_a_camera_preset(tmp_path: Path) -> None:
     from mgbt.frame import load_frame
 
     f = load_frame(next((out / "frames").rglob("0*.npz")))
-    assert f.depth.shape == (480, 848) and f.scene["camera_preset"] == "d435_848" and f.scene["sensor"] == "stereo"
+    assert f.depth.shape == (480, 848) and f.scene["sensor"] == "stereo"
     assert np.isnan(f.depth).any()
+
+
+def test_d415_640_with_the_defaults_tilt_and_sensor_writes_the_default_set(tmp_path: Path) -> None:
+    a, b = tmp_path / "a", tmp_path / "b"
+    common = ["synth", "--n", "2", "--seed", "1", "--workers", "1", "--kinds", "crowded_rigid"]
+    assert run(*common, "--out", str(a), cwd=tmp_path).returncode == 0
+    r = run(*common, "--out", str(b), "--camera", "d415_640", "--tilt-max", "25", "--sensor", "structured", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    files = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file() and p.name != "data.yaml")
+    assert len(files) == 2 * 6
+    for rel in files:  # every frame, image and label file byte for byte
+        assert (a / rel).read_bytes() == (b / rel).read_bytes(), rel
 
 
 def test_bad_camera_or_sensor_is_one_line(tmp_path: Path) -> None:
