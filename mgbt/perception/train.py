@@ -21,6 +21,12 @@ the budget, not the epoch count, ends the run).
 The learning rate warms up linearly, then follows a cosine over the run's progress, which
 is the larger of the share of steps done and the share of the --minutes budget spent, so
 a run cut by its budget still ends annealed.
+
+:func:`run_training` reads as its steps, each a function below it in order: config (or
+the checkpoint), data, network, loaders, the loop (epoch, end of epoch, checkpoint), card
+and export. The processes of a torchrun are :mod:`mgbt.perception.distributed`; the
+progress bar, model card and export are :mod:`mgbt.perception.train_report`. (About 800
+lines: the steps of one run stay in one file, to be read top to bottom.)
 """
 
 from __future__ import annotations
@@ -29,9 +35,7 @@ import copy
 import json
 import logging
 import math
-import os
 import random
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,6 +43,8 @@ from pathlib import Path
 import numpy as np
 
 from mgbt.errors import MgbtError
+from mgbt.perception.distributed import Dist
+from mgbt.perception.train_report import Progress, command_line, export_weights, model_card
 
 log = logging.getLogger(__name__)
 
@@ -70,71 +76,6 @@ class TrainResult:
     world_size: int
     summary: dict
     seen_indices: list[int]
-
-
-# --------------------------------------------------------------------------- distributed
-
-
-class _Dist:
-    def __init__(self) -> None:
-        import torch
-        import torch.distributed as dist
-
-        self.world = int(os.environ.get("WORLD_SIZE", "1"))
-        self.rank = int(os.environ.get("RANK", "0"))
-        self.local_rank = int(os.environ.get("LOCAL_RANK", "0"))
-        self.enabled = self.world > 1
-        self.device = torch.device("cpu")
-        self.backend = None
-        self._own = False
-        if self.enabled:
-            if torch.cuda.is_available():
-                self.backend = "nccl"
-                self.device = torch.device("cuda", self.local_rank)
-                torch.cuda.set_device(self.device)
-            else:
-                self.backend = "gloo"
-            if not dist.is_initialized():
-                dist.init_process_group(backend=self.backend)
-                self._own = True
-        elif torch.cuda.is_available() and os.environ.get("MGBT_TRAIN_DEVICE", "") != "cpu":
-            self.device = torch.device("cuda", 0)
-
-    @property
-    def main(self) -> bool:
-        return self.rank == 0
-
-    def barrier(self) -> None:
-        if self.enabled:
-            import torch.distributed as dist
-
-            dist.barrier()
-
-    def any_flag(self, flag: bool) -> bool:
-        """True on every rank when rank 0 says so (rank 0 owns the clock)."""
-        if not self.enabled:
-            return flag
-        import torch
-        import torch.distributed as dist
-
-        t = torch.tensor([1.0 if (flag and self.main) else 0.0], device=self.device)
-        dist.broadcast(t, 0)
-        return bool(t.item() > 0)
-
-    def sync_module(self, module) -> None:
-        """Copy rank 0's parameters and buffers (BatchNorm statistics) to every rank."""
-        if not self.enabled:
-            return
-        import torch.distributed as dist
-
-        for t in list(module.parameters()) + list(module.buffers()):
-            dist.broadcast(t.data, 0)
-
-    def close(self) -> None:
-        if self._own:
-            import torch.distributed as dist
-
-            dist.destroy_process_group()
 
 
 # --------------------------------------------------------------------------- helpers
@@ -186,13 +127,6 @@ def _lr_at(step: int, progress: float, tc) -> float:
     p = min(max(progress, 0.0), 1.0)
     lo = tc.lr * tc.final_lr_fraction
     return lo + 0.5 * (tc.lr - lo) * (1.0 + math.cos(math.pi * p))
-
-
-def _fmt_min(seconds: float) -> str:
-    seconds = max(0, int(seconds))
-    h, rem = divmod(seconds, 3600)
-    m, s = divmod(rem, 60)
-    return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
 
 
 def _model_px_sizes(samples, image_size: int) -> np.ndarray:
@@ -255,19 +189,87 @@ def validate(model, dataset, anchors, cfg, batch_size: int = 16, device=None) ->
 
 
 # --------------------------------------------------------------------------- the run
+#
+# run_training reads as its steps. Each step is a function; what a step hands to the next is
+# a small record. The order of the steps is the order of every draw from the seeded
+# generators (the network's initial weights after the data, the sampler's order after the
+# network), so it must not change: the same seed gives the same weights.
+
+
+@dataclass
+class _Run:
+    """The run's config and, when resuming, its checkpoint (step 1)."""
+
+    cfg: object
+    ckpt: dict | None  # the checkpoint of --resume, or None
+    meta: dict  # the checkpoint's metadata ({} on a new run)
+    minutes: float | None  # the --minutes budget (the checkpoint's, when resuming without one)
+    budget_s: float | None
+    threads: int
+
+
+@dataclass
+class _Data:
+    """The data set read (step 2)."""
+
+    ds: object
+    train_samples: list
+    val_samples: list
+    swap_rb: bool  # stored GBD images in BGR order
+    n_boxes: int
+
+
+@dataclass
+class _Net:
+    """The network, its EMA and optimiser, and their anchors (step 3)."""
+
+    anchors: object
+    spec: object
+    model: object  # the network (nn.Module)
+    ema: _Ema
+    opt: object
+    train_model: object  # the network, or its DDP wrapper
+    n_params: int
+
+
+@dataclass
+class _State:
+    """Where the run is: what the checkpoint stores and the loop moves on."""
+
+    epoch: int = 0
+    step: int = 0  # the next step of ``epoch``
+    g: int = 0  # steps done in all
+    best: float = -1.0  # the best epoch's score (held-out mAP50 ArIOU, or the step count without val)
+    best_epoch: int = -1
+    history: list = field(default_factory=list)  # one metrics record per epoch
+    done: bool = False  # a finished run resumed: nothing left but the export
+    elapsed_prev: float = 0.0  # seconds trained in earlier sessions
+    session0: float = field(default_factory=time.time)
+
+    def elapsed(self) -> float:
+        """Seconds trained, this session and the earlier ones."""
+        return self.elapsed_prev + (time.time() - self.session0)
+
+
+@dataclass
+class _Loaders:
+    """The augmented training set with its sampler, and the held-out set (step 4)."""
+
+    train_ds: object
+    val_ds: object | None
+    sampler: object
+    steps_per_epoch: int
+    total_steps: int
 
 
 def run_training(opts: TrainOptions) -> TrainResult:
-    """Train (or resume, or only export a finished run). See the module docstring."""
+    """Train (or resume, or only export a finished run). See the module docstring.
+
+    The steps: 1. config (or the checkpoint of ``--resume``), 2. data, 3. anchors, network,
+    EMA, optimiser (and the checkpoint's state), 4. the data loaders, 5. the loop, epoch by
+    epoch, with a checkpoint after each, 6. the model card and the export.
+    """
     import torch
-
-    from mgbt.config import load_config
-
-    from .anchors import AnchorSet, build_anchors, kmeans_sizes
-    from .data import ObbDataset, check_channel_order, check_depth_range, collate, label_files, open_dataset, read_split
-    from .loss import LossWeights, yolo_loss
-    from .model import ModelSpec, RotatedYolo, count_parameters
-    from .weights import atomic_torch_save, save_weights, write_model_card
 
     from mgbt.atomic import check_out_dir, check_out_file
 
@@ -275,561 +277,516 @@ def run_training(opts: TrainOptions) -> TrainResult:
     if opts.export is not None:  # before any work (and before --out is made)
         check_out_file(opts.export, "--export")
     out = check_out_dir(opts.out)  # a run folder that cannot be written fails now, not after the run
-    dist_ = _Dist()
+    dist_ = Dist()
     ckpt_path = out / "last.pt"
     try:
-        # ---------------------------------------------------------------- config / resume
-        ckpt = None
-        if ckpt_path.exists():
-            if not opts.resume:
-                raise MgbtError(f"{out}: already holds a run (last.pt); pass --resume to continue it, or another --out")
-            try:
-                ckpt = torch.load(ckpt_path, map_location="cpu", weights_only=True)
-            except Exception as exc:
-                raise MgbtError(f"{ckpt_path}: cannot read the checkpoint ({type(exc).__name__})") from None
-            if not isinstance(ckpt, dict) or ckpt.get("format") != CKPT_FORMAT:
-                raise MgbtError(f"{ckpt_path}: not an mgbt training checkpoint")
-            try:
-                meta = json.loads(ckpt["meta"])
-                cfg = _config_from_json(meta["config"])
-            except MgbtError:
-                raise
-            except (KeyError, TypeError, ValueError) as exc:
-                raise MgbtError(f"{ckpt_path}: damaged checkpoint metadata ({type(exc).__name__}: {exc!s:.120})") from None
-            if opts.overrides:
-                log.warning("--resume: the run's own config is used; --set is ignored")
-        else:
-            cfg = load_config(opts.config, opts.overrides)
-            meta = {}
-        upd = {}
-        if opts.epochs is not None:
-            upd["epochs"] = int(opts.epochs)
-        if upd:
-            cfg = _with_train(cfg, **upd)
-        tc, dc = cfg.train, cfg.detector
-        minutes = opts.minutes if opts.minutes is not None else meta.get("minutes")
-        budget_s = float(minutes) * 60.0 if minutes else None
-
-        threads = tc.num_threads or dc.num_threads
-        torch.set_num_threads(threads)
-        _seed_all(tc.seed)
-
-        # ---------------------------------------------------------------- data
-        ds = open_dataset(opts.data)
-        if "train" in ds.splits:
-            train_split = "train"
-        elif ds.splits == [""]:
-            train_split = ""
-        else:
-            raise MgbtError(f"{ds.root}: no 'train' split (found: {', '.join(ds.splits)})")
-        train_samples = read_split(ds, train_split, cfg.class_names, dc.input)
-        has_val = "val" in ds.splits and bool(label_files(ds, "val"))
-        val_samples = read_split(ds, "val", cfg.class_names, dc.input) if has_val else []
-        if tc.val_max_frames and len(val_samples) > tc.val_max_frames:
-            val_samples = val_samples[: tc.val_max_frames]
-        if not val_samples and dist_.main:
-            log.warning("%s: no 'val' split: no held-out evaluation; best.pt is the last epoch", ds.root)
-        if dc.input in ("gbd", "rgbd"):
-            check_depth_range(ds, dc.depth_range_m)  # stored GBD: encoded as the config's
-        swap_rb = False
-        if dc.input in ("gbd", "rgbd"):
-            swap_rb = bool(check_channel_order(train_samples[0], dc.depth_range_m))  # stored GBD only
-        n_boxes = sum(len(s.boxes) for s in train_samples)
-        if n_boxes == 0:
-            raise MgbtError(f"{ds.root}: the training split has no boxes")
-
-        # ---------------------------------------------------------------- anchors / model
-        if ckpt is not None:
-            anchors = AnchorSet.from_json(meta["anchors"])
-            spec = ModelSpec.from_json(meta["spec"])
-        else:
-            ns = len(dc.strides)
-            k = dc.anchors_per_scale * ns
-            if dc.angle_mode == "paper":
-                k = len(dc.anchor_angles_deg)
-                if k % ns:
-                    raise MgbtError(
-                        f"detector.angle_mode=paper: {k} angles (one per anchor) do not divide into {ns} scales"
-                    )
-            sizes = kmeans_sizes(_model_px_sizes(train_samples, dc.image_size), k, seed=tc.seed)
-            anchors = build_anchors(sizes, dc.anchor_angles_deg, dc.strides, dc.angle_mode, dc.angle_residual_deg)
-            spec = ModelSpec.from_config(dc, len(cfg.class_names), anchors.per_scale)
-        model = RotatedYolo(spec)
-        for m in model.modules():
-            if isinstance(m, torch.nn.BatchNorm2d):
-                m.momentum = tc.bn_momentum
-        if ckpt is None:
-            model.init_biases(objects_per_image=max(1.0, n_boxes / len(train_samples)), image_size=dc.image_size)
-        model.to(dist_.device)
-        ema = _Ema(model, tc.ema_decay)
-        opt = torch.optim.AdamW(_param_groups(model, tc.weight_decay), lr=tc.lr, betas=(0.9, 0.999))
-        start_epoch, start_step, global_step, elapsed_prev = 0, 0, 0, 0.0
-        best, best_epoch, history, done = -1.0, -1, [], False
-        if ckpt is not None:
-            model.load_state_dict(ckpt["model"])
-            ema.module.load_state_dict(ckpt["ema"])
-            ema.updates = int(ckpt.get("ema_updates", 0))
-            opt.load_state_dict(ckpt["optimizer"])
-            start_epoch = int(ckpt["epoch"])
-            start_step = int(ckpt["step_in_epoch"])
-            global_step = int(ckpt["global_step"])
-            elapsed_prev = float(ckpt["elapsed_s"])
-            best, best_epoch = float(ckpt["best"]), int(ckpt["best_epoch"])
-            history = meta.get("history", [])
-            done = bool(meta.get("done", False)) and opts.epochs is None and opts.minutes is None
-        n_params = count_parameters(model)
-        train_model = model
-        if dist_.enabled:
-            from torch.nn.parallel import DistributedDataParallel as DDP
-
-            train_model = DDP(model, device_ids=[dist_.device] if dist_.device.type == "cuda" else None)
-
-        # ---------------------------------------------------------------- datasets
-        def cache_progress(what):
-            if not dist_.main:
-                return None
-            last = [0.0]
-
-            def cb(i, n):
-                now = time.time()
-                if i == n or now - last[0] > 10:
-                    last[0] = now
-                    log.info("caching %s images: %d/%d", what, i, n)
-
-            return cb
-
-        train_ds = ObbDataset(
-            train_samples,
-            dc.input,
-            dc.image_size,
-            anchors,
-            tc,
-            augment=True,
-            seed=tc.seed,
-            cache=tc.cache,
-            swap_rb=swap_rb,
-            progress=cache_progress("train"),
-            depth_range_m=dc.depth_range_m,
-        )
-        val_ds = None
-        if val_samples and dist_.main:
-            val_ds = ObbDataset(
-                val_samples, dc.input, dc.image_size, anchors, tc, augment=False, cache=tc.cache, swap_rb=swap_rb,
-                depth_range_m=dc.depth_range_m,
-            )
-        from torch.utils.data import DataLoader, DistributedSampler
-
-        sampler = DistributedSampler(
-            train_ds, num_replicas=dist_.world, rank=dist_.rank, shuffle=True, seed=tc.seed, drop_last=True
-        )
-        steps_per_epoch = len(sampler) // tc.batch_size
-        if steps_per_epoch == 0:
-            raise MgbtError(
-                f"{ds.root}: {len(train_samples)} training frames are fewer than batch_size {tc.batch_size}"
-                f" x {dist_.world} process(es)"
-            )
-        total_steps = tc.epochs * steps_per_epoch
-        weights_ = LossWeights(tc.box_weight, tc.angle_weight, tc.obj_weight, tc.noobj_weight, tc.cls_weight)
-
-        data_summary = {
-            "root": str(ds.root),
-            "format": ds.label_format,
-            "train_frames": len(train_samples),
-            "val_frames": len(val_samples),
-            "train_boxes": int(n_boxes),
-            "data_yaml": ds.meta,
-            "channel_order": "bgr" if swap_rb else "rgb",
-            "images_hold": ds.input,
-            "input_sources": {k: sum(s.source == k for s in train_samples) for k in sorted({s.source for s in train_samples})},
-        }
-        run_meta = {
-            "config": cfg.model_dump(mode="json"),
-            "anchors": anchors.to_json(),
-            "spec": spec.to_json(),
-            "classes": cfg.class_names,
-            "covered": [c.covered for c in cfg.classes],
-            "input": dc.input,
-            "image_size": dc.image_size,
-            "depth_range_m": dc.depth_range_m,
-            "params": n_params,
-            "data": data_summary,
-            "minutes": minutes,
-            "started": meta.get("started", time.strftime("%Y-%m-%dT%H:%M:%S")),
-            "commands": list(meta.get("commands", [])) + [_command_line()],
-        }
-
+        run = _load_run(opts, out, ckpt_path)
+        cfg = run.cfg
+        torch.set_num_threads(run.threads)
+        _seed_all(cfg.train.seed)
+        data = _read_data(opts.data, cfg, dist_)
+        net = _build_network(cfg, data, run.ckpt, run.meta, dist_)
+        state = _resume_state(run, net, opts)
+        loaders = _make_loaders(cfg, data, net.anchors, dist_)
+        run_meta = _run_meta(cfg, run, data, net)
         if dist_.main:
             out.mkdir(parents=True, exist_ok=True)
-            log.info(
-                "mgbt train: %s params, %d anchors (%s), input %s %dpx, %d train / %d val frames, "
-                "%d steps/epoch x %d epochs, batch %d x %d process(es), %d threads%s",
-                f"{n_params / 1e6:.2f}M",
-                sum(anchors.per_scale),
-                anchors.mode,
-                dc.input,
-                dc.image_size,
-                len(train_samples),
-                len(val_samples),
-                steps_per_epoch,
-                tc.epochs,
-                tc.batch_size,
-                dist_.world,
-                threads,
-                f", budget {minutes} min" if minutes else "",
-            )
-
-        # ---------------------------------------------------------------- checkpointing
-        state = {"epoch": start_epoch, "step": start_step, "g": global_step}
-        session0 = time.time()
-
-        def elapsed() -> float:
-            return elapsed_prev + (time.time() - session0)
-
-        def save_ckpt(finished: bool) -> None:
-            if not dist_.main:
-                return
-            m = dict(run_meta)
-            m["history"] = history
-            m["done"] = finished
-            atomic_torch_save(
-                {
-                    "format": CKPT_FORMAT,
-                    "model": {k: v.detach().cpu() for k, v in model.state_dict().items()},
-                    "ema": {k: v.detach().cpu() for k, v in ema.module.state_dict().items()},
-                    "ema_updates": ema.updates,
-                    "optimizer": opt.state_dict(),
-                    "epoch": state["epoch"],
-                    "step_in_epoch": state["step"],
-                    "global_step": state["g"],
-                    "elapsed_s": elapsed(),
-                    "best": best,
-                    "best_epoch": best_epoch,
-                    "meta": json.dumps(m),
-                },
-                ckpt_path,
-            )
-
-        def weights_meta(val_metrics) -> dict:
-            m = {k: run_meta[k] for k in ("spec", "anchors", "classes", "covered", "input", "image_size")}
-            m.update(
-                depth_range_m=dc.depth_range_m,
-                config=run_meta["config"],
-                params=n_params,
-                data=data_summary,
-                val_metrics=val_metrics,
-                epoch=state["epoch"],
-                global_step=state["g"],
-                elapsed_min=round(elapsed() / 60.0, 2),
-            )
-            return m
-
-        # ---------------------------------------------------------------- progress
-        prog = _Progress(dist_.main and opts.progress, tc.epochs, steps_per_epoch, budget_s)
-        seen: list[int] = []
-        stop = done
-        eval_s = 0.0
-        try:
-            with prog:
-                epoch = start_epoch
-                while not stop and epoch < tc.epochs:
-                    state["epoch"] = epoch
-                    sampler.set_epoch(epoch)
-                    train_ds.set_epoch(epoch)
-                    idx = list(sampler)
-                    batches = [idx[i * tc.batch_size : (i + 1) * tc.batch_size] for i in range(steps_per_epoch)]
-                    first = state["step"] if epoch == start_epoch else 0
-                    state["step"] = first
-                    loader = DataLoader(
-                        train_ds,
-                        batch_sampler=batches[first:],
-                        collate_fn=collate,
-                        num_workers=tc.workers,
-                    )
-                    train_model.train()
-                    sums: dict[str, float] = {}
-                    n_sum = 0
-                    prog.start_epoch(epoch, first)
-                    for k, (imgs, pos, ign, _, _) in enumerate(loader, start=first):
-                        if dist_.any_flag(bool(budget_s and elapsed() >= budget_s)):
-                            stop = True
-                            break
-                        seen.extend(batches[k])
-                        t_step = time.time()
-                        frac = state["g"] / max(total_steps, 1)
-                        if budget_s:
-                            frac = max(frac, elapsed() / budget_s)
-                        lr = _lr_at(state["g"], frac, tc)
-                        for gr in opt.param_groups:
-                            gr["lr"] = lr
-                        x = imgs.to(dist_.device, non_blocking=True).float().div_(255.0)
-                        outs = train_model(x)
-                        loss, parts = yolo_loss(
-                            outs,
-                            pos.to(dist_.device),
-                            ign.to(dist_.device),
-                            anchors,
-                            spec.num_classes,
-                            weights_,
-                            tc.ignore_threshold,
-                        )
-                        if not torch.isfinite(loss):
-                            raise MgbtError(
-                                f"training diverged at epoch {epoch} step {k} (loss {float(loss)}); "
-                                "lower train.lr or check the labels"
-                            )
-                        opt.zero_grad(set_to_none=True)
-                        loss.backward()
-                        torch.nn.utils.clip_grad_norm_(model.parameters(), tc.grad_clip)
-                        opt.step()
-                        ema.update(model)
-                        state["g"] += 1
-                        state["step"] = k + 1
-                        for kk, v in parts.items():
-                            sums[kk] = sums.get(kk, 0.0) + v
-                        sums["loss"] = sums.get("loss", 0.0) + float(loss.detach())
-                        n_sum += 1
-                        prog.step(k + 1, float(loss.detach()), parts, time.time() - t_step, elapsed(), lr, eval_s)
-                    # ------------------------------------------------ end of epoch (or budget)
-                    if n_sum == 0:  # the budget was spent before this epoch's first step
-                        break
-                    dist_.sync_module(model)
-                    dist_.sync_module(ema.module)
-                    finished_epoch = state["step"] >= steps_per_epoch
-                    if finished_epoch:
-                        state["epoch"], state["step"] = epoch + 1, 0
-                    rec = {
-                        "epoch": epoch + 1,
-                        "complete": finished_epoch,
-                        "steps": state["g"],
-                        "lr": lr,
-                        "minutes": round(elapsed() / 60.0, 3),
-                    }
-                    rec.update({kk: round(v / max(n_sum, 1), 5) for kk, v in sums.items()})
-                    if dist_.main:
-                        vm = None
-                        if val_ds is not None:
-                            t_e = time.time()
-                            vm = validate(ema.module, val_ds, anchors, cfg, device=dist_.device)
-                            eval_s = time.time() - t_e
-                            rec.update(
-                                {
-                                    "val_map50_ariou": vm["map50_ariou"],
-                                    "val_map50_iou": vm["map50_iou"],
-                                    "val_map50_ariou_covered": vm.get("map50_ariou_covered"),
-                                    "val_angle_error_deg_median": vm["angle_error_deg_median"],
-                                    "val_center_error_px_median": vm["center_error_px_median"],
-                                }
-                            )
-                        score = (vm["map50_ariou"] or 0.0) if vm is not None else float(state["g"])
-                        history.append(rec)
-                        with open(out / "metrics.jsonl", "a", encoding="utf-8") as fh:
-                            fh.write(json.dumps(rec) + "\n")
-                        if score > best:
-                            best, best_epoch = score, epoch + 1
-                            save_weights(out / "best.pt", ema.module.state_dict(), weights_meta(vm), half=False)
-                        prog.epoch_done(rec)
-                    last_epoch = state["epoch"] >= tc.epochs
-                    save_ckpt(finished=stop or last_epoch)
-                    dist_.barrier()
-                    if finished_epoch:
-                        epoch += 1
-        except KeyboardInterrupt:
-            save_ckpt(finished=False)
-            if dist_.main:
-                log.info("interrupted: checkpoint written to %s (continue with --resume)", ckpt_path)
-            raise
-
-        # ---------------------------------------------------------------- card, export
-        summary = {
-            "out": str(out),
-            "epochs_done": state["epoch"],
-            "steps": state["g"],
-            "steps_per_epoch": steps_per_epoch,
-            "elapsed_min": round(elapsed() / 60.0, 2),
-            "wall_min_this_session": round((time.time() - wall0) / 60.0, 2),
-            "best_epoch": best_epoch,
-            "best_val_map50_ariou": best if val_ds is not None or val_samples else None,
-            "params": n_params,
-            "world_size": dist_.world,
-            "threads": threads,
-            "budget_stop": bool(budget_s and elapsed() >= budget_s and state["epoch"] < tc.epochs),
-        }
-        if dist_.main and (out / "best.pt").exists():
-            card = _model_card(out / "best.pt", run_meta, history, summary, dist_)
-            write_model_card(out / "best.pt", card)
-            if opts.export is not None:
-                _export(out / "best.pt", Path(opts.export), card)
-                summary["exported"] = str(opts.export)
+            _log_start(cfg, run, data, net, loaders, dist_)
+        state.session0 = time.time()  # this session's clock starts with the loop (data caching is not training)
+        ckpt = _Checkpoint(ckpt_path, run_meta, net, state, dist_)
+        seen = _train_loop(opts, out, cfg, run, net, loaders, state, ckpt, dist_)
+        summary = _finish(opts, out, run, data, net, loaders, state, run_meta, dist_, wall0)
         dist_.barrier()
-        return TrainResult(model, ema.module, dist_.rank, dist_.world, summary, seen)
+        return TrainResult(net.model, net.ema.module, dist_.rank, dist_.world, summary, seen)
     finally:
         dist_.close()
 
 
-def _command_line() -> str:
-    argv = sys.argv[1:] if sys.argv and sys.argv[0].endswith(("mgbt", "__main__.py", "cli.py")) else None
-    return " ".join(["mgbt"] + argv) if argv is not None else "run_training()"
+def _load_run(opts: TrainOptions, out: Path, ckpt_path: Path) -> _Run:
+    """Step 1: the config of a new run, or the checkpoint and config of ``--resume``.
 
-
-def _cpu_name() -> str | None:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return None
-
-
-def _sha256(path: Path) -> str:
-    import hashlib
-
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
-def _model_card(weights: Path, run_meta: dict, history: list, summary: dict, dist_) -> dict:
-    import platform
-
+    Raises:
+        MgbtError: ``out`` holds a run and ``--resume`` was not given; a checkpoint that
+            cannot be read or is not ours.
+    """
     import torch
 
-    from .weights import load_weights
+    from mgbt.config import load_config
 
-    _, wmeta = load_weights(weights)
+    ckpt = None
+    if ckpt_path.exists():
+        if not opts.resume:
+            raise MgbtError(f"{out}: already holds a run (last.pt); pass --resume to continue it, or another --out")
+        try:
+            ckpt = torch.load(ckpt_path, map_location="cpu", weights_only=True)
+        except Exception as exc:
+            raise MgbtError(f"{ckpt_path}: cannot read the checkpoint ({type(exc).__name__})") from None
+        if not isinstance(ckpt, dict) or ckpt.get("format") != CKPT_FORMAT:
+            raise MgbtError(f"{ckpt_path}: not an mgbt training checkpoint")
+        try:
+            meta = json.loads(ckpt["meta"])
+            cfg = _config_from_json(meta["config"])
+        except MgbtError:
+            raise
+        except (KeyError, TypeError, ValueError) as exc:
+            raise MgbtError(f"{ckpt_path}: damaged checkpoint metadata ({type(exc).__name__}: {exc!s:.120})") from None
+        if opts.overrides:
+            log.warning("--resume: the run's own config is used; --set is ignored")
+    else:
+        cfg = load_config(opts.config, opts.overrides)
+        meta = {}
+    if opts.epochs is not None:
+        cfg = _with_train(cfg, epochs=int(opts.epochs))
+    minutes = opts.minutes if opts.minutes is not None else meta.get("minutes")
+    budget_s = float(minutes) * 60.0 if minutes else None
+    threads = cfg.train.num_threads or cfg.detector.num_threads
+    return _Run(cfg, ckpt, meta, minutes, budget_s, threads)
+
+
+def _read_data(root: Path, cfg, dist_: Dist) -> _Data:
+    """Step 2: the training split (``train``, or a folder without splits), the held-out
+    split (``val``, at most ``train.val_max_frames``), and checks of the stored images.
+
+    Raises:
+        MgbtError: no training split, or no boxes in it.
+    """
+    from .data import check_channel_order, check_depth_range, label_files, open_dataset, read_split
+
+    tc, dc = cfg.train, cfg.detector
+    ds = open_dataset(root)
+    if "train" in ds.splits:
+        train_split = "train"
+    elif ds.splits == [""]:
+        train_split = ""
+    else:
+        raise MgbtError(f"{ds.root}: no 'train' split (found: {', '.join(ds.splits)})")
+    train_samples = read_split(ds, train_split, cfg.class_names, dc.input)
+    has_val = "val" in ds.splits and bool(label_files(ds, "val"))
+    val_samples = read_split(ds, "val", cfg.class_names, dc.input) if has_val else []
+    if tc.val_max_frames and len(val_samples) > tc.val_max_frames:
+        val_samples = val_samples[: tc.val_max_frames]
+    if not val_samples and dist_.main:
+        log.warning("%s: no 'val' split: no held-out evaluation; best.pt is the last epoch", ds.root)
+    swap_rb = False
+    if dc.input in ("gbd", "rgbd"):
+        check_depth_range(ds, dc.depth_range_m)  # stored GBD: encoded as the config's
+        swap_rb = bool(check_channel_order(train_samples[0], dc.depth_range_m))  # stored GBD only
+    n_boxes = sum(len(s.boxes) for s in train_samples)
+    if n_boxes == 0:
+        raise MgbtError(f"{ds.root}: the training split has no boxes")
+    return _Data(ds, train_samples, val_samples, swap_rb, n_boxes)
+
+
+def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist) -> _Net:
+    """Step 3: the anchors (k-means of the training boxes, paper §III-B; or the
+    checkpoint's), the network (biases set from the boxes per image on a new run), its EMA
+    and the AdamW optimiser, wrapped for DDP under torchrun.
+
+    Raises:
+        MgbtError: ``angle_mode=paper`` with angles that do not divide into the scales.
+    """
+    import torch
+
+    from .anchors import AnchorSet, build_anchors, kmeans_sizes
+    from .model import ModelSpec, RotatedYolo, count_parameters
+
+    tc, dc = cfg.train, cfg.detector
+    if ckpt is not None:
+        anchors = AnchorSet.from_json(meta["anchors"])
+        spec = ModelSpec.from_json(meta["spec"])
+    else:
+        ns = len(dc.strides)
+        k = dc.anchors_per_scale * ns
+        if dc.angle_mode == "paper":
+            k = len(dc.anchor_angles_deg)
+            if k % ns:
+                raise MgbtError(f"detector.angle_mode=paper: {k} angles (one per anchor) do not divide into {ns} scales")
+        sizes = kmeans_sizes(_model_px_sizes(data.train_samples, dc.image_size), k, seed=tc.seed)
+        anchors = build_anchors(sizes, dc.anchor_angles_deg, dc.strides, dc.angle_mode, dc.angle_residual_deg)
+        spec = ModelSpec.from_config(dc, len(cfg.class_names), anchors.per_scale)
+    model = RotatedYolo(spec)  # draws the initial weights: after the seed, before anything else draws
+    for m in model.modules():
+        if isinstance(m, torch.nn.BatchNorm2d):
+            m.momentum = tc.bn_momentum
+    if ckpt is None:
+        model.init_biases(objects_per_image=max(1.0, data.n_boxes / len(data.train_samples)), image_size=dc.image_size)
+    model.to(dist_.device)
+    ema = _Ema(model, tc.ema_decay)
+    opt = torch.optim.AdamW(_param_groups(model, tc.weight_decay), lr=tc.lr, betas=(0.9, 0.999))
+    train_model = model
+    if dist_.enabled:
+        from torch.nn.parallel import DistributedDataParallel as DDP
+
+        train_model = DDP(model, device_ids=[dist_.device] if dist_.device.type == "cuda" else None)
+    return _Net(anchors, spec, model, ema, opt, train_model, count_parameters(model))
+
+
+def _resume_state(run: _Run, net: _Net, opts: TrainOptions) -> _State:
+    """Where the run starts: the beginning, or (``--resume``) the checkpoint's weights,
+    optimiser, position and history. A finished run resumed without ``--epochs`` or
+    ``--minutes`` is ``done``: only the export is left."""
+    ckpt = run.ckpt
+    if ckpt is None:
+        return _State()
+    net.model.load_state_dict(ckpt["model"])
+    net.ema.module.load_state_dict(ckpt["ema"])
+    net.ema.updates = int(ckpt.get("ema_updates", 0))
+    net.opt.load_state_dict(ckpt["optimizer"])
+    return _State(
+        epoch=int(ckpt["epoch"]),
+        step=int(ckpt["step_in_epoch"]),
+        g=int(ckpt["global_step"]),
+        best=float(ckpt["best"]),
+        best_epoch=int(ckpt["best_epoch"]),
+        history=run.meta.get("history", []),
+        done=bool(run.meta.get("done", False)) and opts.epochs is None and opts.minutes is None,
+        elapsed_prev=float(ckpt["elapsed_s"]),
+    )
+
+
+def _cache_progress(what: str, dist_: Dist):
+    """A callback logging image caching every 10 s (rank 0), or None."""
+    if not dist_.main:
+        return None
+    last = [0.0]
+
+    def cb(i, n):
+        now = time.time()
+        if i == n or now - last[0] > 10:
+            last[0] = now
+            log.info("caching %s images: %d/%d", what, i, n)
+
+    return cb
+
+
+def _make_loaders(cfg, data: _Data, anchors, dist_: Dist) -> _Loaders:
+    """Step 4: the augmented training set (augmentation seeded per seed, epoch, sample),
+    its sampler (this rank's shard, shuffled by the seed), and the held-out set (rank 0).
+
+    Raises:
+        MgbtError: fewer training frames than one batch per process.
+    """
+    from torch.utils.data import DistributedSampler
+
+    from .data import ObbDataset
+
+    tc, dc = cfg.train, cfg.detector
+    train_ds = ObbDataset(
+        data.train_samples,
+        dc.input,
+        dc.image_size,
+        anchors,
+        tc,
+        augment=True,
+        seed=tc.seed,
+        cache=tc.cache,
+        swap_rb=data.swap_rb,
+        progress=_cache_progress("train", dist_),
+        depth_range_m=dc.depth_range_m,
+    )
+    val_ds = None
+    if data.val_samples and dist_.main:
+        val_ds = ObbDataset(
+            data.val_samples, dc.input, dc.image_size, anchors, tc, augment=False, cache=tc.cache, swap_rb=data.swap_rb,
+            depth_range_m=dc.depth_range_m,
+        )
+    sampler = DistributedSampler(
+        train_ds, num_replicas=dist_.world, rank=dist_.rank, shuffle=True, seed=tc.seed, drop_last=True
+    )
+    steps_per_epoch = len(sampler) // tc.batch_size
+    if steps_per_epoch == 0:
+        raise MgbtError(
+            f"{data.ds.root}: {len(data.train_samples)} training frames are fewer than batch_size {tc.batch_size}"
+            f" x {dist_.world} process(es)"
+        )
+    return _Loaders(train_ds, val_ds, sampler, steps_per_epoch, tc.epochs * steps_per_epoch)
+
+
+def _run_meta(cfg, run: _Run, data: _Data, net: _Net) -> dict:
+    """What the checkpoint, the weights and the model card say about the run."""
+    dc = cfg.detector
+    ds, train_samples = data.ds, data.train_samples
+    data_summary = {
+        "root": str(ds.root),
+        "format": ds.label_format,
+        "train_frames": len(train_samples),
+        "val_frames": len(data.val_samples),
+        "train_boxes": int(data.n_boxes),
+        "data_yaml": ds.meta,
+        "channel_order": "bgr" if data.swap_rb else "rgb",
+        "images_hold": ds.input,
+        "input_sources": {k: sum(s.source == k for s in train_samples) for k in sorted({s.source for s in train_samples})},
+    }
     return {
-        "model": "mgbt rotated-box YOLOv3 (paper §III-B), Green-Blue-Depth input (§IV-A)",
-        "input": run_meta["input"],
-        "angle_mode": run_meta["anchors"]["mode"],
-        "image_size": run_meta["image_size"],
-        "classes": run_meta["classes"],
-        "params": run_meta["params"],
-        "anchors": run_meta["anchors"],
-        "spec": run_meta["spec"],
-        "data": run_meta["data"],
-        "training": {
-            **summary,
-            "started": run_meta["started"],
-            "finished": time.strftime("%Y-%m-%dT%H:%M:%S"),
-            "budget_min": run_meta.get("minutes"),
-            "backend": dist_.backend or "single process",
-            "device": str(dist_.device),
-            "torch": torch.__version__,
-            "machine": f"{_cpu_name() or platform.machine()}, {os.cpu_count()} cpus",
-            "commands": run_meta.get("commands", []),
-        },
-        "val_metrics": wmeta.get("val_metrics"),
-        "history": history,
-        "config": run_meta["config"],
+        "config": cfg.model_dump(mode="json"),
+        "anchors": net.anchors.to_json(),
+        "spec": net.spec.to_json(),
+        "classes": cfg.class_names,
+        "covered": [c.covered for c in cfg.classes],
+        "input": dc.input,
+        "image_size": dc.image_size,
+        "depth_range_m": dc.depth_range_m,
+        "params": net.n_params,
+        "data": data_summary,
+        "minutes": run.minutes,
+        "started": run.meta.get("started", time.strftime("%Y-%m-%dT%H:%M:%S")),
+        "commands": list(run.meta.get("commands", [])) + [command_line()],
     }
 
 
-def _export(src: Path, dst: Path, card: dict) -> None:
-    """Copy the best weights to ``dst`` (float16, smaller) and write the model card beside them."""
-    from .weights import load_weights, save_weights, write_model_card
+def _log_start(cfg, run: _Run, data: _Data, net: _Net, loaders: _Loaders, dist_: Dist) -> None:
+    tc, dc = cfg.train, cfg.detector
+    log.info(
+        "mgbt train: %s params, %d anchors (%s), input %s %dpx, %d train / %d val frames, "
+        "%d steps/epoch x %d epochs, batch %d x %d process(es), %d threads%s",
+        f"{net.n_params / 1e6:.2f}M",
+        sum(net.anchors.per_scale),
+        net.anchors.mode,
+        dc.input,
+        dc.image_size,
+        len(data.train_samples),
+        len(data.val_samples),
+        loaders.steps_per_epoch,
+        tc.epochs,
+        tc.batch_size,
+        dist_.world,
+        run.threads,
+        f", budget {run.minutes} min" if run.minutes else "",
+    )
 
-    sd, meta = load_weights(src)
-    save_weights(dst, sd, meta, half=True)
-    card = dict(card)
-    card["weights_file"] = dst.name
-    card["size_bytes"] = dst.stat().st_size
-    card["sha256"] = _sha256(dst)
-    write_model_card(dst, card)
-    log.info("exported %s (%.1f MB) and its card to %s", dst, dst.stat().st_size / 1e6, dst.parent / "model_card.json")
 
+class _Checkpoint:
+    """Step 5's files: ``last.pt`` (everything to resume from) and the meta of a weights file."""
 
-# --------------------------------------------------------------------------- progress
+    def __init__(self, path: Path, run_meta: dict, net: _Net, state: _State, dist_: Dist) -> None:
+        self.path = path
+        self.run_meta = run_meta
+        self.net = net
+        self.state = state
+        self.dist = dist_
 
+    def save(self, finished: bool) -> None:
+        """Write ``last.pt`` atomically (rank 0)."""
+        from .weights import atomic_torch_save
 
-class _Progress:
-    """A rich progress bar with loss and ETA on a terminal; plain log lines otherwise."""
-
-    def __init__(self, enabled: bool, epochs: int, steps: int, budget_s: float | None) -> None:
-        self.enabled = enabled
-        self.epochs = epochs
-        self.steps = steps
-        self.budget_s = budget_s
-        self.rate = None
-        self._bar = None
-        self._task = None
-        self._last_log = 0.0
-        self.epoch = 0
-
-    def __enter__(self):
-        if not self.enabled:
-            return self
-        from rich.console import Console
-
-        console = Console(stderr=True)
-        if console.is_terminal:
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
-
-            self._bar = Progress(
-                TextColumn("[bold]epoch {task.fields[ep]}"),
-                BarColumn(),
-                MofNCompleteColumn(),
-                TextColumn("{task.fields[info]}"),
-                console=console,
-                transient=False,
-            )
-            self._bar.__enter__()
-        return self
-
-    def __exit__(self, *exc):
-        if self._bar is not None:
-            self._bar.__exit__(*exc)
-        return False
-
-    def start_epoch(self, epoch: int, first: int) -> None:
-        self.epoch = epoch
-        if self._bar is not None:
-            if self._task is not None:
-                self._bar.remove_task(self._task)
-            self._task = self._bar.add_task(
-                "train", total=self.steps, completed=first, ep=f"{epoch + 1}/{self.epochs}", info=""
-            )
-
-    def eta(self, step: int, elapsed: float, eval_s: float) -> float:
-        remaining = (self.epochs - self.epoch) * self.steps - step
-        eta = (self.rate or 0.0) * remaining + eval_s * (self.epochs - self.epoch)
-        if self.budget_s:
-            eta = min(eta, max(0.0, self.budget_s - elapsed))
-        return eta
-
-    def step(self, step: int, loss: float, parts: dict, dt: float, elapsed: float, lr: float, eval_s: float) -> None:
-        if not self.enabled:
+        if not self.dist.main:
             return
-        self.rate = dt if self.rate is None else 0.95 * self.rate + 0.05 * dt
-        eta = self.eta(step, elapsed, eval_s)
-        info = (
-            f"loss {loss:7.3f} (box {parts['box']:.2f} ang {parts['angle']:.2f} obj {parts['obj']:.2f} "
-            f"noobj {parts['noobj']:.2f} cls {parts['cls']:.2f})  {self.rate:.2f}s/step  "
-            f"elapsed {_fmt_min(elapsed)}  eta {_fmt_min(eta)}"
+        net, st = self.net, self.state
+        m = dict(self.run_meta)
+        m["history"] = st.history
+        m["done"] = finished
+        atomic_torch_save(
+            {
+                "format": CKPT_FORMAT,
+                "model": {k: v.detach().cpu() for k, v in net.model.state_dict().items()},
+                "ema": {k: v.detach().cpu() for k, v in net.ema.module.state_dict().items()},
+                "ema_updates": net.ema.updates,
+                "optimizer": net.opt.state_dict(),
+                "epoch": st.epoch,
+                "step_in_epoch": st.step,
+                "global_step": st.g,
+                "elapsed_s": st.elapsed(),
+                "best": st.best,
+                "best_epoch": st.best_epoch,
+                "meta": json.dumps(m),
+            },
+            self.path,
         )
-        if self._bar is not None:
-            self._bar.update(self._task, completed=step, info=info)
-        elif time.time() - self._last_log > 30:
-            self._last_log = time.time()
-            log.info("epoch %d/%d step %d/%d %s", self.epoch + 1, self.epochs, step, self.steps, info)
 
-    def epoch_done(self, rec: dict) -> None:
-        if not self.enabled:
-            return
-        val = rec.get("val_map50_ariou")
-        text = (
-            f"epoch {rec['epoch']}/{self.epochs}: loss {rec.get('loss', float('nan')):.3f}"
-            + (f", val mAP50 ArIOU {val:.3f} (IoU {rec.get('val_map50_iou') or 0:.3f})" if val is not None else "")
-            + (
-                f", angle err {rec['val_angle_error_deg_median']:.1f} deg"
-                if rec.get("val_angle_error_deg_median") is not None
-                else ""
-            )
-            + f", {rec['minutes']:.1f} min"
-            + (f", eta {_fmt_min(self.eta(self.steps, rec['minutes'] * 60.0, 0.0))}" if self.rate else "")
+    def weights_meta(self, val_metrics: dict | None) -> dict:
+        """The metadata of ``best.pt``: what the detector needs to load it, and how it scored."""
+        rm, st = self.run_meta, self.state
+        m = {k: rm[k] for k in ("spec", "anchors", "classes", "covered", "input", "image_size")}
+        m.update(
+            depth_range_m=rm["depth_range_m"],
+            config=rm["config"],
+            params=rm["params"],
+            data=rm["data"],
+            val_metrics=val_metrics,
+            epoch=st.epoch,
+            global_step=st.g,
+            elapsed_min=round(st.elapsed() / 60.0, 2),
         )
-        if self._bar is not None:
-            self._bar.console.print(text)
-        else:
-            log.info("%s", text)
+        return m
+
+
+def _train_loop(
+    opts, out: Path, cfg, run: _Run, net: _Net, loaders: _Loaders, state: _State, ckpt: _Checkpoint, dist_: Dist
+) -> list[int]:
+    """Step 5: epoch after epoch until ``train.epochs`` or the budget; a checkpoint after
+    each epoch (and on Ctrl-C, then re-raised). Returns the sample indices this rank saw."""
+    tc = cfg.train
+    prog = Progress(dist_.main and opts.progress, tc.epochs, loaders.steps_per_epoch, run.budget_s)
+    seen: list[int] = []
+    stop = state.done
+    eval_s = 0.0
+    start_epoch = state.epoch
+    try:
+        with prog:
+            epoch = start_epoch
+            while not stop and epoch < tc.epochs:
+                first = state.step if epoch == start_epoch else 0
+                sums, n_sum, lr, stop = _train_epoch(
+                    epoch, first, cfg, run, net, loaders, state, prog, seen, eval_s, dist_
+                )
+                if n_sum == 0:  # the budget was spent before this epoch's first step
+                    break
+                finished_epoch, eval_s = _end_epoch(
+                    epoch, sums, n_sum, lr, out, cfg, net, loaders, state, ckpt, prog, eval_s, dist_
+                )
+                ckpt.save(finished=stop or state.epoch >= tc.epochs)
+                dist_.barrier()
+                if finished_epoch:
+                    epoch += 1
+    except KeyboardInterrupt:
+        ckpt.save(finished=False)
+        if dist_.main:
+            log.info("interrupted: checkpoint written to %s (continue with --resume)", ckpt.path)
+        raise
+    return seen
+
+
+def _train_epoch(
+    epoch: int, first: int, cfg, run: _Run, net: _Net, loaders: _Loaders, state: _State, prog, seen: list,
+    eval_s: float, dist_: Dist,
+) -> tuple[dict, int, float | None, bool]:
+    """One epoch's steps from step ``first``: the learning rate by :func:`_lr_at`, the loss
+    (paper eq. 2), a clipped AdamW step, the EMA. Returns the summed loss parts, the number
+    of steps, the last learning rate, and whether the budget stopped it.
+
+    Raises:
+        MgbtError: the loss is not finite.
+    """
+    import torch
+    from torch.utils.data import DataLoader
+
+    from .data import collate
+    from .loss import LossWeights, yolo_loss
+
+    tc = cfg.train
+    weights_ = LossWeights(tc.box_weight, tc.angle_weight, tc.obj_weight, tc.noobj_weight, tc.cls_weight)
+    state.epoch = epoch
+    loaders.sampler.set_epoch(epoch)
+    loaders.train_ds.set_epoch(epoch)
+    idx = list(loaders.sampler)
+    batches = [idx[i * tc.batch_size : (i + 1) * tc.batch_size] for i in range(loaders.steps_per_epoch)]
+    state.step = first
+    loader = DataLoader(loaders.train_ds, batch_sampler=batches[first:], collate_fn=collate, num_workers=tc.workers)
+    net.train_model.train()
+    sums: dict[str, float] = {}
+    n_sum = 0
+    lr = None
+    prog.start_epoch(epoch, first)
+    for k, (imgs, pos, ign, _, _) in enumerate(loader, start=first):
+        if dist_.any_flag(bool(run.budget_s and state.elapsed() >= run.budget_s)):
+            return sums, n_sum, lr, True
+        seen.extend(batches[k])
+        t_step = time.time()
+        frac = state.g / max(loaders.total_steps, 1)
+        if run.budget_s:
+            frac = max(frac, state.elapsed() / run.budget_s)
+        lr = _lr_at(state.g, frac, tc)
+        for gr in net.opt.param_groups:
+            gr["lr"] = lr
+        x = imgs.to(dist_.device, non_blocking=True).float().div_(255.0)
+        outs = net.train_model(x)
+        loss, parts = yolo_loss(
+            outs, pos.to(dist_.device), ign.to(dist_.device), net.anchors, net.spec.num_classes, weights_, tc.ignore_threshold
+        )
+        if not torch.isfinite(loss):
+            raise MgbtError(
+                f"training diverged at epoch {epoch} step {k} (loss {float(loss)}); lower train.lr or check the labels"
+            )
+        net.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(net.model.parameters(), tc.grad_clip)
+        net.opt.step()
+        net.ema.update(net.model)
+        state.g += 1
+        state.step = k + 1
+        for kk, v in parts.items():
+            sums[kk] = sums.get(kk, 0.0) + v
+        sums["loss"] = sums.get("loss", 0.0) + float(loss.detach())
+        n_sum += 1
+        prog.step(k + 1, float(loss.detach()), parts, time.time() - t_step, state.elapsed(), lr, eval_s)
+    return sums, n_sum, lr, False
+
+
+def _end_epoch(
+    epoch: int, sums: dict, n_sum: int, lr: float, out: Path, cfg, net: _Net, loaders: _Loaders, state: _State,
+    ckpt: _Checkpoint, prog, eval_s: float, dist_: Dist,
+) -> tuple[bool, float]:
+    """After an epoch (or the part of it the budget left): ranks agree on the weights; rank
+    0 evaluates the EMA on the held-out set, appends to ``metrics.jsonl`` and keeps
+    ``best.pt``. Returns whether the epoch was complete, and the evaluation's seconds."""
+    from .weights import save_weights
+
+    dist_.sync_module(net.model)
+    dist_.sync_module(net.ema.module)
+    finished_epoch = state.step >= loaders.steps_per_epoch
+    if finished_epoch:
+        state.epoch, state.step = epoch + 1, 0
+    rec = {
+        "epoch": epoch + 1,
+        "complete": finished_epoch,
+        "steps": state.g,
+        "lr": lr,
+        "minutes": round(state.elapsed() / 60.0, 3),
+    }
+    rec.update({kk: round(v / max(n_sum, 1), 5) for kk, v in sums.items()})
+    if dist_.main:
+        vm = None
+        if loaders.val_ds is not None:
+            t_e = time.time()
+            vm = validate(net.ema.module, loaders.val_ds, net.anchors, cfg, device=dist_.device)
+            eval_s = time.time() - t_e
+            rec.update(
+                {
+                    "val_map50_ariou": vm["map50_ariou"],
+                    "val_map50_iou": vm["map50_iou"],
+                    "val_map50_ariou_covered": vm.get("map50_ariou_covered"),
+                    "val_angle_error_deg_median": vm["angle_error_deg_median"],
+                    "val_center_error_px_median": vm["center_error_px_median"],
+                }
+            )
+        score = (vm["map50_ariou"] or 0.0) if vm is not None else float(state.g)
+        state.history.append(rec)
+        with open(out / "metrics.jsonl", "a", encoding="utf-8") as fh:
+            fh.write(json.dumps(rec) + "\n")
+        if score > state.best:
+            state.best, state.best_epoch = score, epoch + 1
+            save_weights(out / "best.pt", net.ema.module.state_dict(), ckpt.weights_meta(vm), half=False)
+        prog.epoch_done(rec)
+    return finished_epoch, eval_s
+
+
+def _finish(
+    opts, out: Path, run: _Run, data: _Data, net: _Net, loaders: _Loaders, state: _State, run_meta: dict,
+    dist_: Dist, wall0: float,
+) -> dict:
+    """Step 6: the run's summary; rank 0 writes the model card beside ``best.pt`` and
+    (``--export``) a float16 copy with its card."""
+    from .weights import write_model_card
+
+    tc = run.cfg.train
+    summary = {
+        "out": str(out),
+        "epochs_done": state.epoch,
+        "steps": state.g,
+        "steps_per_epoch": loaders.steps_per_epoch,
+        "elapsed_min": round(state.elapsed() / 60.0, 2),
+        "wall_min_this_session": round((time.time() - wall0) / 60.0, 2),
+        "best_epoch": state.best_epoch,
+        "best_val_map50_ariou": state.best if loaders.val_ds is not None or data.val_samples else None,
+        "params": net.n_params,
+        "world_size": dist_.world,
+        "threads": run.threads,
+        "budget_stop": bool(run.budget_s and state.elapsed() >= run.budget_s and state.epoch < tc.epochs),
+    }
+    if dist_.main and (out / "best.pt").exists():
+        card = model_card(out / "best.pt", run_meta, state.history, summary, dist_)
+        write_model_card(out / "best.pt", card)
+        if opts.export is not None:
+            export_weights(out / "best.pt", Path(opts.export), card)
+            summary["exported"] = str(opts.export)
+    return summary
