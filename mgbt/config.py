@@ -178,6 +178,18 @@ class DetectorConfig(_Section):
     angle_residual_deg: float = Field(15.0, gt=0, le=90)  # regress mode: |b_theta - p_theta| bound
     max_detections: int = Field(100, ge=1, le=10000)  # per frame, after NMS
     rect: bool = True  # inference: pad the short side only to a multiple of the largest stride
+    # Cameras other than the training one: letterbox so that the table reaches the network at
+    # this many pixels per metre (the training frames' range); frames in range keep image_size.
+    # auto: the range the weights record (their metadata, else their model card); none: off.
+    scale_range_px_per_m: Literal["auto"] | tuple[float, float] | None = "auto"
+    max_image_size: int = Field(1280, ge=32, le=4096)  # the long side never grows past this
+
+    @field_validator("scale_range_px_per_m")
+    @classmethod
+    def _scale_range_ok(cls, v):
+        if isinstance(v, tuple) and not (0 < v[0] <= v[1] < 1e5):
+            raise ValueError("expected auto, null or [lo, hi] network pixels per metre, 0 < lo <= hi")
+        return v
 
     @field_validator("strides")
     @classmethod

@@ -1,6 +1,7 @@
-"""`mgbt plan` starts without what it does not need: no torch on the labels path, no open3d on
-any plan path, no scipy.ndimage for a rigid scene (it costs ~0.15 s), and the learned detector
-loads torch with idle OpenMP threads sleeping (OMP_WAIT_POLICY=PASSIVE unless the user set it)."""
+"""`mgbt plan` starts without what it does not need: no torch on the labels path nor on the
+default (ONNX Runtime) detector path, no open3d on any plan path, no scipy.ndimage for a rigid
+scene (it costs ~0.15 s), and the torch runtime loads torch with idle OpenMP threads sleeping
+(OMP_WAIT_POLICY=PASSIVE unless the user set it)."""
 
 from __future__ import annotations
 
@@ -45,11 +46,18 @@ def test_labels_path_loads_no_torch_open3d_or_scipy_ndimage() -> None:
     assert info["loaded"] == [], info
 
 
-def test_learned_detector_path_loads_no_open3d_and_torch_with_passive_threads() -> None:
+def test_learned_detector_path_loads_no_torch_open3d_or_scipy_ndimage() -> None:
+    """The default runtime is ONNX Runtime on the shipped export: torch (1 s of import) stays out;
+    cv2 (0.14 s) resamples the detector's input."""
     info = _probe()
+    assert info["loaded"] == ["cv2"], info
+
+
+def test_torch_runtime_loads_torch_with_passive_threads() -> None:
+    info = _probe("--set", "detector.runtime=torch")
     assert "torch" in info["loaded"] and "open3d" not in info["loaded"] and "scipy.ndimage" not in info["loaded"]
     assert info["omp"] == "PASSIVE"
-    assert _probe(env={"OMP_WAIT_POLICY": "ACTIVE"})["omp"] == "ACTIVE"  # the user's setting wins
+    assert _probe("--set", "detector.runtime=torch", env={"OMP_WAIT_POLICY": "ACTIVE"})["omp"] == "ACTIVE"  # the user's setting wins
 
 
 def test_depth_validation_shortcuts_give_the_same_values() -> None:

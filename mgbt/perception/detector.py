@@ -42,6 +42,22 @@ def build_model(meta: dict, device: str | None = None):
         return RotatedYolo(spec)
 
 
+def _training_scale_range(path: str | Path, meta: dict) -> tuple[float, float] | None:
+    """The network pixels per metre of table the weights were trained at: their metadata's
+    ``scale_range_px_per_m`` (mgbt train records it), else their model card's (the shipped
+    weights'), else None (unknown: frames are letterboxed to ``image_size`` as they were)."""
+    from .weights import read_model_card
+
+    r = meta.get("scale_range_px_per_m")
+    if r is None:
+        r = (read_model_card(path) or {}).get("scale_range_px_per_m")
+    try:
+        lo, hi = float(r[0]), float(r[1])
+    except (TypeError, ValueError, IndexError):
+        return None
+    return (lo, hi) if 0 < lo <= hi else None
+
+
 class YoloDetector:
     """Rotated-box YOLOv3 on Green-Blue-Depth (or RGB / RGB-D).
 
@@ -67,6 +83,9 @@ class YoloDetector:
         max_detections: int = 100,
         depth_range_m: float | None = None,
         rect: bool = True,
+        scale_range: Sequence[float] | None = None,
+        max_image_size: int = 1280,
+        table_fit=None,
         source: str = "",
     ) -> None:
         """``network``: a :class:`~mgbt.perception.runtime.Network`, or a torch
@@ -91,6 +110,12 @@ class YoloDetector:
         self.max_detections = int(max_detections)
         self.depth_range_m = float(depth_range_m if depth_range_m is not None else meta.get("depth_range_m", 0.15))
         self.rect = bool(rect)
+        self.scale_range = (float(scale_range[0]), float(scale_range[1])) if scale_range is not None else None
+        self.max_image_size = int(max_image_size)
+        from mgbt.geometry.plane import TableFit
+
+        # the planning scene's fit (cfg.table): one plane a frame for the depth channel and the scene
+        self.table_fit = table_fit if table_fit is not None else TableFit()
         self.angle_output = bool(meta["spec"]["angle_output"])
         self.network_file = source
         self.last_timing_ms: dict[str, float] = {}
@@ -106,6 +131,9 @@ class YoloDetector:
             "max_detections": self.max_detections,
             "depth_range_m": self.depth_range_m,
             "rect": self.rect,
+            "scale_range": self.scale_range,
+            "max_image_size": self.max_image_size,
+            "table_fit": self.table_fit,
             "source": self.source,
             **kw,
         }
@@ -129,6 +157,8 @@ class YoloDetector:
         threads = d.num_threads if d is not None else 1
         network, meta, source = load_network(path, rt, threads)
         if d is not None:
+            from mgbt.geometry.plane import TableFit
+
             if d.input != meta["input"]:
                 raise WeightsError(f"{path}: trained on input {meta['input']!r}, the config asks for {d.input!r}")
             if list(meta["classes"]) != cfg.class_names:
@@ -148,6 +178,9 @@ class YoloDetector:
                 "max_detections": d.max_detections,
                 "depth_range_m": d.depth_range_m,
                 "rect": d.rect,
+                "scale_range": _training_scale_range(path, meta) if d.scale_range_px_per_m == "auto" else d.scale_range_px_per_m,
+                "max_image_size": d.max_image_size,
+                "table_fit": TableFit.of(cfg.table),
                 **kw,
             }
         det = cls(network, meta, source=str(path), **kw)
@@ -169,29 +202,51 @@ class YoloDetector:
         height channel is measured from the frame's one table plane, the planning scene's."""
         from .inputs import frame_input
 
-        return frame_input(frame, self.input_mode, self.depth_range_m)
+        return frame_input(frame, self.input_mode, self.depth_range_m, self.table_fit)
 
     def detect(self, frame) -> Detections:
         """Detections of one frame (``mgbt.frame.Frame``), original pixels, best first."""
         return self.detect_batch([frame])[0]
 
+    def network_size(self, frame) -> int:
+        """The long side, in network pixels, to letterbox ``frame`` to: ``image_size``, or
+        with ``scale_range`` set, what brings the table to a scale the network was trained
+        on (:func:`~mgbt.perception.encode.metric_size`; a camera with another lens,
+        resolution or distance than the training camera's)."""
+        from .encode import metric_size, table_px_per_m
+
+        if self.scale_range is None:
+            return self.image_size
+        from mgbt.frame.derived import frame_table_plane
+
+        try:
+            plane = frame_table_plane(frame, self.table_fit)  # compose's (the scene's) fit, kept on the frame
+        except ValueError:
+            return self.image_size
+        ppm = table_px_per_m(frame.K, plane.normal, plane.offset)
+        h, w = frame.depth.shape
+        return metric_size(h, w, self.image_size, ppm, self.scale_range, self.max_image_size)
+
     def detect_batch(self, frames: Sequence) -> list[Detections]:
         t0 = time.perf_counter()
         images = [self.compose(f) for f in frames]
+        sizes = [self.network_size(f) for f in frames]
         t1 = time.perf_counter()
-        out = self.detect_images(images)
+        out = self.detect_images(images, sizes)
         self.last_timing_ms["compose"] = (t1 - t0) * 1e3
         return out
 
-    def detect_images(self, images: Sequence[np.ndarray]) -> list[Detections]:
-        """Detections of already-composed input images ((H, W, C) uint8 each)."""
+    def detect_images(self, images: Sequence[np.ndarray], sizes: Sequence[int] | None = None) -> list[Detections]:
+        """Detections of already-composed input images ((H, W, C) uint8 each); ``sizes``: the
+        long side of each in the network (default ``image_size``; see :meth:`network_size`)."""
         from .encode import decode_candidates, letterbox_image, letterbox_params, postprocess
 
         if len(images) == 0:
             return []
         t0 = time.perf_counter()
         stride = max(self.anchors.strides)
-        lbs = [letterbox_params(im.shape[0], im.shape[1], self.image_size, self.rect, stride) for im in images]
+        sizes = list(sizes) if sizes is not None else [self.image_size] * len(images)
+        lbs = [letterbox_params(im.shape[0], im.shape[1], n, self.rect, stride) for im, n in zip(images, sizes)]
         ch = max(lb.canvas_h for lb in lbs)
         cw = max(lb.canvas_w for lb in lbs)
         batch = np.zeros((len(images), ch, cw, images[0].shape[2]), np.uint8)

@@ -36,6 +36,8 @@ __all__ = [
     "Letterbox",
     "letterbox_params",
     "letterbox_image",
+    "table_px_per_m",
+    "metric_size",
     "wrap90",
     "build_targets",
     "TARGET_COLUMNS",
@@ -102,6 +104,65 @@ def letterbox_params(h: int, w: int, size: int, rect: bool = False, stride: int 
     else:
         cw = ch = int(math.ceil(size / stride) * stride)
     return Letterbox(r, new_w, new_h, cw, ch, (cw - new_w) // 2, (ch - new_h) // 2)
+
+
+def table_px_per_m(K: np.ndarray, normal: np.ndarray, offset: float) -> float | None:
+    """Image pixels per metre of table where the optical axis meets it.
+
+    Args:
+        K: (3, 3) intrinsics.
+        normal, offset: the table plane ``normal . x + offset = 0`` in the camera frame.
+
+    Returns:
+        ``mean(fx, fy) / t`` with ``t`` the distance along the optical axis to the plane;
+        None where the axis misses the table (parallel, or the table behind the camera).
+    """
+    nz = float(np.asarray(normal, np.float64)[2])
+    if abs(nz) < 1e-6:
+        return None
+    t = -float(offset) / nz
+    if not np.isfinite(t) or t <= 1e-3:
+        return None
+    return 0.5 * (float(K[0, 0]) + float(K[1, 1])) / t
+
+
+def metric_size(
+    h: int,
+    w: int,
+    size: int,
+    px_per_m: float | None,
+    scale_range: tuple[float, float] | None,
+    max_size: int = 1280,
+) -> int:
+    """The long side to letterbox a frame to, so that the table reaches the network at a
+    scale it was trained on.
+
+    The default letterbox scales the long side to ``size``: objects then appear at
+    ``px_per_m * size / max(h, w)`` network pixels per metre, which for the training camera
+    (640x480, fx 600, 0.6-0.8 m) stays in ``scale_range``. For another camera (wider lens,
+    higher, finer sensor) the image is resampled instead so that this figure is the nearest
+    end of ``scale_range`` -- the network sees objects at the sizes it learned. Frames already
+    in range, and frames with no usable plane, keep ``size`` (so they are planned exactly as
+    before).
+
+    Args:
+        h, w: the image size.
+        size: the configured long side (``detector.image_size``).
+        px_per_m: :func:`table_px_per_m` of the frame, or None.
+        scale_range: ``(lo, hi)`` network pixels per metre; None: always ``size``.
+        max_size: upper bound of the long side (network time grows with its square).
+
+    Returns:
+        The long side in network pixels.
+    """
+    if scale_range is None or px_per_m is None or not np.isfinite(px_per_m) or px_per_m <= 0:
+        return int(size)
+    lo, hi = float(scale_range[0]), float(scale_range[1])
+    at = px_per_m * size / max(h, w)
+    if lo <= at <= hi:
+        return int(size)
+    target = lo if at < lo else hi
+    return int(np.clip(round(size * target / at), 32, max_size))
 
 
 def letterbox_image(img: np.ndarray, lb: Letterbox) -> np.ndarray:

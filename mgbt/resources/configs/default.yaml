@@ -90,6 +90,10 @@ detector:                      # §III-B, §IV-A
   angle_residual_deg: 15       # regress mode: the angle may move this far from its prior (tanh-bounded)
   max_detections: 100          # per frame, after NMS
   rect: true                   # inference: pad only to a multiple of 32 (640x480 -> 320x256), not a square
+  scale_range_px_per_m: auto   # other cameras: letterbox so the table reaches the network at the px/m it was trained
+                               # at; auto: the range the weights record (shipped: [330, 520], from fx 600 +-3 %,
+                               # 0.6-0.8 m, tilt 0-25 deg at image_size 320) | [lo, hi] | null (off: image_size always)
+  max_image_size: 1280         # ... but the long side never grows past this (network time grows with its square)
 
 train:                         # mgbt train (the detector); weights files record the config they were trained with
   epochs: 40
