@@ -527,11 +527,50 @@ def _run_meta(cfg, run: _Run, data: _Data, net: _Net) -> dict:
         "image_size": dc.image_size,
         "depth_range_m": dc.depth_range_m,
         "params": net.n_params,
+        # the network scale of the training frames: the detector letterboxes other cameras to it
+        "scale_range_px_per_m": training_scale_range(train_samples, cfg),
         "data": data_summary,
         "minutes": run.minutes,
         "started": run.meta.get("started", time.strftime("%Y-%m-%dT%H:%M:%S")),
         "commands": list(run.meta.get("commands", [])) + [command_line()],
     }
+
+
+def training_scale_range(samples, cfg, max_samples: int = 200, seed: int = 0) -> list[float] | None:
+    """Network pixels per metre of table where the optical axis meets it (the figure
+    :meth:`~mgbt.perception.detector.YoloDetector.network_size` holds frames to), 2nd to 98th
+    percentile over up to ``max_samples`` training frames (seeded choice); None when no sample
+    has depth and K (stored GBD images only) or no table plane is found.
+
+    Each frame counts as :func:`~mgbt.perception.encode.letterbox_params` scales it for the
+    network (its long side to ``detector.image_size``); the augmentation's zoom is not counted.
+    """
+    from mgbt.frame.derived import frame_table_plane
+    from mgbt.geometry.plane import TableFit
+
+    from .data import sample_frame
+    from .encode import table_px_per_m
+
+    usable = [s for s in samples if s.frame is not None or s.source == "depth"]
+    if not usable:
+        return None
+    rng = np.random.default_rng(seed)
+    pick = sorted(rng.choice(len(usable), size=min(max_samples, len(usable)), replace=False))
+    fit = TableFit.of(cfg.table)
+    values = []
+    for i in pick:
+        try:
+            frame = sample_frame(usable[int(i)])
+            plane = frame_table_plane(frame, fit)
+        except (MgbtError, ValueError):
+            continue
+        ppm = table_px_per_m(frame.K, plane.normal, plane.offset)
+        if ppm is not None:
+            values.append(ppm * cfg.detector.image_size / max(frame.depth.shape))
+    if not values:
+        return None
+    lo, hi = np.percentile(values, [2.0, 98.0])
+    return [round(float(lo), 1), round(float(hi), 1)]
 
 
 def _log_start(cfg, run: _Run, data: _Data, net: _Net, loaders: _Loaders, dist_: Dist) -> None:
@@ -599,6 +638,7 @@ class _Checkpoint:
         m = {k: rm[k] for k in ("spec", "anchors", "classes", "covered", "input", "image_size")}
         m.update(
             depth_range_m=rm["depth_range_m"],
+            scale_range_px_per_m=rm["scale_range_px_per_m"],
             config=rm["config"],
             params=rm["params"],
             data=rm["data"],

@@ -93,6 +93,15 @@ def export_weights(src: Path, dst: Path, card: dict) -> None:
     card["sha256"] = _sha256(dst)
     write_model_card(dst, card)
     log.info("exported %s (%.1f MB) and its card to %s", dst, dst.stat().st_size / 1e6, dst.parent / "model_card.json")
+    import importlib.util
+
+    if importlib.util.find_spec("onnx") is None:
+        log.info("no onnx package: planning runs %s on torch; pip install 'mgbt[export]', then mgbt weights export %s", dst, dst)
+        return
+    from .runtime import export_onnx
+
+    onnx_path = export_onnx(dst)  # beside it: detector.runtime auto runs it on ONNX Runtime
+    log.info("exported %s (%.1f MB) for ONNX Runtime", onnx_path, onnx_path.stat().st_size / 1e6)
 
 
 # --------------------------------------------------------------------------- progress

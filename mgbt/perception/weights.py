@@ -194,6 +194,9 @@ def check_meta(path: str | Path, meta: Any) -> None:
         raise bad("image_size", "expected an integer from 32 to 2048")
     if "depth_range_m" in meta and not (_is_num(meta["depth_range_m"]) and meta["depth_range_m"] > 0):
         raise bad("depth_range_m", "expected a positive number of metres")
+    sr = meta.get("scale_range_px_per_m")
+    if sr is not None and not (isinstance(sr, list) and len(sr) == 2 and all(_is_num(v) for v in sr) and 0 < sr[0] <= sr[1]):
+        raise bad("scale_range_px_per_m", "expected null or [lo, hi] pixels per metre, 0 < lo <= hi")
     anchors = meta["anchors"]
     if not isinstance(anchors, dict):
         raise bad("anchors", "not a JSON object")

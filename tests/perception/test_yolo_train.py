@@ -178,6 +178,13 @@ def test_resume_mid_epoch_gives_the_same_weights(tmp_path, monkeypatch):
     assert card["training"]["steps"] == 9 and len(card["history"]) == 3
     det = YoloDetector.from_weights(exp)
     assert det.meta["dtype"] == "float16"
+    # the export step also writes the ONNX export beside it, which auto then runs
+    assert exp.with_suffix(".onnx").is_file() and det.runtime == "onnx"
+    # the training frames' network scale, which the detector holds other cameras to
+    lo, hi = det.meta["scale_range_px_per_m"]
+    assert 0 < lo <= hi
+    cfg = load_config(None, TINY + [f"detector.weights={exp}"])
+    assert YoloDetector.from_config(cfg).scale_range == (lo, hi)
 
 
 def test_minutes_budget_stops_the_run(tmp_path):
