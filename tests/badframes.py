@@ -3,7 +3,7 @@
 Used by ``tests/test_frame.py`` and by the CLI tests (``mgbt plan`` must turn each of
 these into one line on stderr and exit code 2)::
 
-    from badframes import build_bad_frames, build_good_frame
+    from tests.badframes import build_bad_frames, build_good_frame
     for bad in build_bad_frames(tmp_path):
         ...  # bad.path fails to load; the message contains bad.path.name and bad.expected
 

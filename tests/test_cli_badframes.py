@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from badframes import build_bad_frames
+from tests.badframes import build_bad_frames
 from mgbt import cli
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -5,10 +5,8 @@ from __future__ import annotations
 import json
 import logging
 import os
-import sys
 import warnings
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,8 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from badframes import (  # noqa: E402
+from tests.badframes import (
     GOOD_H,
     GOOD_VARIANTS,
     GOOD_W,
@@ -28,10 +25,10 @@ from badframes import (  # noqa: E402
     write_npz,
 )
 
-from mgbt import frame as fr  # noqa: E402
-from mgbt.frame import npz as frame_npz  # noqa: E402
-from mgbt.errors import FrameError, MgbtError  # noqa: E402
-from mgbt.frame import (  # noqa: E402
+from mgbt import frame as fr
+from mgbt.frame import npz as frame_npz
+from mgbt.errors import FrameError, MgbtError
+from mgbt.frame import (
     FRAME_SCHEMA,
     Cloud,
     Frame,

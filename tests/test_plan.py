@@ -5,18 +5,16 @@ from __future__ import annotations
 
 import json
 import os
-import sys
 from pathlib import Path
 
 import jsonschema
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent / "executive"))
-import bt_scenes  # noqa: E402
+from tests.executive import bt_scenes
 
-from mgbt.errors import MgbtError  # noqa: E402
-from mgbt.plan import KEY_ORDER, SCHEMA, check_output_path, grasp_to_base, load_schema, write_text_atomic  # noqa: E402
+from mgbt.errors import MgbtError
+from mgbt.plan import KEY_ORDER, SCHEMA, check_output_path, grasp_to_base, load_schema, write_text_atomic
 
 REPO = Path(__file__).resolve().parents[1]
 

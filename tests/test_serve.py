@@ -26,7 +26,7 @@ import pytest
 pytest.importorskip("starlette")
 pytest.importorskip("uvicorn")
 
-from badframes import build_bad_frames, build_good_frame  # noqa: E402
+from tests.badframes import build_bad_frames, build_good_frame  # noqa: E402
 from mgbt import cli  # noqa: E402
 from mgbt.client import PlanClient, PlanError, encode_frame  # noqa: E402
 from mgbt.config import load_config  # noqa: E402

@@ -3,14 +3,12 @@ excluded regions, a caption; written atomically as PNG."""
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent / "executive"))
-import bt_scenes  # noqa: E402
+from tests.executive import bt_scenes
 
 REPO = Path(__file__).resolve().parents[1]
 

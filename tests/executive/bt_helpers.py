@@ -1,9 +1,7 @@
 """Paths and helpers of the executive's tests.
 
-Kept out of ``conftest.py`` so that test modules import them by a name of their own
-(``from bt_helpers import ...``): ``from conftest import ...`` resolves to whichever
-``conftest.py`` is first on ``sys.path``, which is another directory's when the sim
-tests are collected in the same run.
+Kept out of ``conftest.py``: test modules import them as a module of the ``tests``
+package (``from tests.executive.bt_helpers import ...``), as every helper beside the tests.
 """
 
 from __future__ import annotations

@@ -3,18 +3,12 @@ the planner. Paths and the CLI helper live in bt_helpers.py."""
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import pytest
 
-HERE = Path(__file__).resolve().parent
-if str(HERE) not in sys.path:
-    sys.path.insert(0, str(HERE))
-
-import bt_scenes as scenes  # noqa: E402
-
-from bt_helpers import DEFAULT_TREE, FIXTURES, REPO, assert_one_line_error, run_cli  # noqa: E402,F401
+from tests.executive import bt_scenes as scenes
+from tests.executive.bt_helpers import DEFAULT_TREE
 
 
 @pytest.fixture(scope="session")

@@ -12,7 +12,7 @@ from pathlib import Path
 import jsonschema
 import numpy as np
 import pytest
-from bt_helpers import DEFAULT_TREE, FIXTURES, assert_one_line_error, run_cli
+from tests.executive.bt_helpers import DEFAULT_TREE, FIXTURES, assert_one_line_error, run_cli
 
 from mgbt.plan import load_schema
 

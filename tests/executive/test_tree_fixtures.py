@@ -9,7 +9,7 @@ from pathlib import Path
 
 import jsonschema
 import pytest
-from bt_helpers import FIXTURES
+from tests.executive.bt_helpers import FIXTURES
 
 #: file-name prefix -> (branch, action) the fixture was made for (fixtures/README.md)
 INTENDED = {

@@ -8,7 +8,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
-from bt_helpers import DEFAULT_TREE
+from tests.executive.bt_helpers import DEFAULT_TREE
 
 from mgbt.errors import TreeError
 from mgbt.executive.loader import load_tree, tree_nodes_model

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bt_scenes import EXPECTED, LAYOUTS
-from bt_helpers import DEFAULT_TREE
+from tests.executive.bt_scenes import EXPECTED, LAYOUTS
+from tests.executive.bt_helpers import DEFAULT_TREE
 
 from mgbt.errors import MgbtError, TreeError
 from mgbt.executive.runner import Planner

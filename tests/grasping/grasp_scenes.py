@@ -10,7 +10,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from grasp_tabletop import BoxSpec, Camera, detections_for, render, ridge_field, rbox_of_points
+from tests.grasping.grasp_tabletop import BoxSpec, Camera, detections_for, render, ridge_field, rbox_of_points
 from mgbt.detections import Detections
 
 TILTS = (0.0, 35.0)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import grasp_scenes as gs
-from grasp_tabletop import BoxSpec, Camera, detections_for, render
+from tests.grasping import grasp_scenes as gs
+from tests.grasping.grasp_tabletop import BoxSpec, Camera, detections_for, render
 from mgbt.geometry.rbox import scale
 from mgbt.grasping.lift import lift_detections, robust_range
 from mgbt.grasping.scene import build_planning_scene

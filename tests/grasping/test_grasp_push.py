@@ -9,8 +9,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-import grasp_scenes as gs
-from grasp_tabletop import BoxSpec, Camera, detections_for, render
+from tests.grasping import grasp_scenes as gs
+from tests.grasping.grasp_tabletop import BoxSpec, Camera, detections_for, render
 from mgbt.config import CONFIG_DIR, load_config
 from mgbt.grasping.gripper import finger_boxes, pusher_box
 from mgbt.grasping.lift import lift_detections

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-import grasp_scenes as gs
-from grasp_tabletop import Camera, render
+from tests.grasping import grasp_scenes as gs
+from tests.grasping.grasp_tabletop import Camera, render
 from mgbt.grasping.records import make_grasp, quaternion_xyzw, rounded
 from mgbt.grasping.reference import BRANCHES, plan_reference
 from mgbt.grasping.scene import build_planning_scene

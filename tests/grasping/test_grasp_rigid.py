@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import grasp_scenes as gs
+from tests.grasping import grasp_scenes as gs
 from mgbt.grasping.lift import lift_detections
 from mgbt.grasping.rigid import (
     count_candidates,

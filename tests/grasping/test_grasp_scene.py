@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import grasp_scenes as gs
-from grasp_tabletop import Camera, render
+from tests.grasping import grasp_scenes as gs
+from tests.grasping.grasp_tabletop import Camera, render
 from mgbt.geometry.box3d import Box3D
 from mgbt.grasping.scene import build_planning_scene, count_points_in_boxes, points_in_box
 

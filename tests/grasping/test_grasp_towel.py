@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-import grasp_scenes as gs
-from grasp_tabletop import Camera, render
+from tests.grasping import grasp_scenes as gs
+from tests.grasping.grasp_tabletop import Camera, render
 from mgbt.grasping.lift import lift_detections
 from mgbt.grasping.scene import build_planning_scene
 from mgbt.grasping.towel import exclusion_regions, rects_overlap, towel_grasp

@@ -1,18 +1,9 @@
-"""Shared set-up of the hardening tests (issues 8, 15): helpers importable by name, one
-planner per detector (ground-truth labels, and the default learned detector)."""
+"""Shared fixtures of the hardening tests: one planner per detector (ground-truth labels,
+and the default learned detector). Helpers are ``tests.hardening.hz_helpers``."""
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import pytest
-
-HERE = Path(__file__).resolve().parent
-for p in (HERE, HERE.parent, HERE.parent / "executive"):
-    if str(p) not in sys.path:
-        sys.path.insert(0, str(p))
-
 
 @pytest.fixture(scope="session")
 def hcfg():

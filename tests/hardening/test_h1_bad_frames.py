@@ -26,11 +26,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from badframes import GOOD_VARIANTS, build_bad_frames, build_good_frame
+from tests.badframes import GOOD_VARIANTS, build_bad_frames, build_good_frame
 from hypothesis import event, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
-from hz_helpers import assert_one_line, assert_valid_plan, fuzz_settings, run_main
+from tests.hardening.hz_helpers import assert_one_line, assert_valid_plan, fuzz_settings, run_main
 
 from mgbt.errors import FrameError, MgbtError
 from mgbt.frame import load_frame

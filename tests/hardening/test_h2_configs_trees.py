@@ -16,7 +16,7 @@ import ast
 from pathlib import Path
 
 import pytest
-from hz_helpers import FIXTURE_FILES, REPO, assert_one_line, run_main
+from tests.hardening.hz_helpers import FIXTURE_FILES, REPO, assert_one_line, run_main
 
 from mgbt.config import load_config
 from mgbt.errors import ConfigError, TreeError

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 import pytest
-from hz_helpers import FIXTURES, assert_valid_plan
+from tests.hardening.hz_helpers import FIXTURES, assert_valid_plan
 
 from mgbt.frame import load_frame, validate_arrays
 from mgbt.sim.scene import Scene, Towel, Wrinkle, camera_from_pose, make_object

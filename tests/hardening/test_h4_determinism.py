@@ -14,7 +14,7 @@ import subprocess
 import sys
 
 import pytest
-from hz_helpers import FIXTURE_FILES, REPO, strip_timing
+from tests.hardening.hz_helpers import FIXTURE_FILES, REPO, strip_timing
 
 pytestmark = pytest.mark.skipif(not FIXTURE_FILES, reason="fixtures/*.npz are not there")
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import importlib.util
 
 import pytest
-from hz_helpers import FIXTURE_FILES, REPO
+from tests.hardening.hz_helpers import FIXTURE_FILES, REPO
 
 pytestmark = pytest.mark.skipif(not FIXTURE_FILES, reason="fixtures/*.npz are not there")
 

@@ -16,7 +16,7 @@ import shutil
 from pathlib import Path
 
 import pytest
-from hz_helpers import FIXTURE_FILES, assert_one_line, run_main
+from tests.hardening.hz_helpers import FIXTURE_FILES, assert_one_line, run_main
 
 pytestmark = pytest.mark.skipif(not FIXTURE_FILES, reason="fixtures/*.npz are not there")
 

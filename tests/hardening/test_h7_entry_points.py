@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hz_helpers import FIXTURE_FILES, assert_valid_plan, call_cli
+from tests.hardening.hz_helpers import FIXTURE_FILES, assert_valid_plan, call_cli
 
 TINY = [
     "detector.image_size=64",
@@ -154,10 +154,7 @@ def test_a_frame_too_thin_for_the_detector_plane_is_one_frame_error(tmp_path) ->
 
 @pytest.fixture(scope="module")
 def tiny_data(tmp_path_factory) -> Path:
-    import sys
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "perception"))
-    from yolo_tinydata import write_dataset
+    from tests.perception.yolo_tinydata import write_dataset
 
     return write_dataset(tmp_path_factory.mktemp("tiny") / "data", n_train=2, n_val=1, size=64, seed=3)
 

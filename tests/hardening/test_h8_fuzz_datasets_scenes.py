@@ -27,7 +27,6 @@ import copy
 import json
 import os
 import shutil
-import sys
 import tempfile
 from pathlib import Path
 
@@ -35,10 +34,9 @@ import numpy as np
 import pytest
 from hypothesis import event, given
 from hypothesis import strategies as st
-from hz_helpers import TINY_DETECTOR, assert_no_traceback, call_cli, fuzz_settings
+from tests.hardening.hz_helpers import TINY_DETECTOR, assert_no_traceback, call_cli, fuzz_settings
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "perception"))
-from yolo_tinydata import CLASSES, write_dataset  # noqa: E402
+from tests.perception.yolo_tinydata import CLASSES, write_dataset
 
 FUZZ_DATASETS = int(os.environ.get("MGBT_FUZZ_DATASETS", "24"))
 FUZZ_SCENES = int(os.environ.get("MGBT_FUZZ_SCENES", "40"))

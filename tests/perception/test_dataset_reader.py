@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import sys
 from pathlib import Path
 
 import cv2
@@ -20,14 +19,13 @@ import numpy as np
 import pytest
 import yaml
 
-from yolo_tinydata import CLASSES, make_scene
+from tests.perception.yolo_tinydata import CLASSES, make_scene
 
 from mgbt.config import load_config
 from mgbt.frame import load_frame, save_frame
 from mgbt.perception.data import ObbDataset, load_input, open_dataset, read_split
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "hardening"))
-from hz_helpers import TINY_DETECTOR, assert_one_line, call_cli  # noqa: E402
+from tests.hardening.hz_helpers import TINY_DETECTOR, assert_one_line, call_cli
 
 SETS = sum((["--set", o] for o in TINY_DETECTOR), [])
 

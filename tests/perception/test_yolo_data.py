@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from yolo_tinydata import CLASSES, write_dataset
+from tests.perception.yolo_tinydata import CLASSES, write_dataset
 
 from mgbt.config import load_config
 from mgbt.errors import MgbtError

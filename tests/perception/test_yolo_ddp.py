@@ -9,7 +9,7 @@ import pytest
 torch = pytest.importorskip("torch")
 import torch.distributed as dist  # noqa: E402
 
-from yolo_tinydata import write_dataset  # noqa: E402
+from tests.perception.yolo_tinydata import write_dataset  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not dist.is_available() or not dist.is_gloo_available(), reason="no gloo backend")
 
@@ -32,7 +32,7 @@ def _free_port() -> int:
 def test_two_ranks_end_with_identical_weights(tmp_path):
     import torch.multiprocessing as mp
 
-    from yolo_ddp_worker import worker
+    from tests.perception.yolo_ddp_worker import worker
 
     data = write_dataset(tmp_path / "data", n_train=8, n_val=2, size=64, seed=5, n_objects=2)
     out, dump = tmp_path / "run", tmp_path / "dump"

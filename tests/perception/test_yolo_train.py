@@ -12,7 +12,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from yolo_tinydata import write_dataset  # noqa: E402
+from tests.perception.yolo_tinydata import write_dataset  # noqa: E402
 
 from mgbt.config import load_config  # noqa: E402
 from mgbt.frame import load_frame  # noqa: E402

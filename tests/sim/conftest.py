@@ -2,16 +2,10 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from simframes import render  # noqa: E402
-
-from mgbt.sim.scene import KINDS  # noqa: E402
+from mgbt.sim.scene import KINDS
+from tests.sim.simframes import render
 
 
 @pytest.fixture(scope="session")

@@ -19,7 +19,7 @@ from mgbt.sim.dataset import SynthOptions, generate_dataset
 from mgbt.sim.labels import format_dota, format_yolo_obb
 from mgbt.sim.scene import KINDS
 from mgbt.sim.synth import DEFAULT_CLASS_NAMES
-from simframes import SMALL
+from tests.sim.simframes import SMALL
 
 
 def _opts(out: Path, seed: int = 4, val_fraction: float = 0.3) -> SynthOptions:

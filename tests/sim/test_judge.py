@@ -488,3 +488,23 @@ def test_reads_the_simulators_scene_json():
     for tw, raw in zip(gt.towels, js["towels"]):
         assert tw.poly.mean(0) == pytest.approx(raw["center_base"][:2], abs=2e-6)
     assert any(ob.hidden for ob in gt.objects)
+
+
+def test_the_judge_imports_none_of_the_planner():
+    """The referee is independent of what it judges: the judge's package reads only plain
+    geometry (mgbt.geometry), the scene reader, and itself — never mgbt.grasping,
+    mgbt.executive or mgbt.perception (and so no point cloud and no collision counter)."""
+    import ast
+    from pathlib import Path
+
+    import mgbt.sim.judge as judge_pkg
+
+    allowed = ("mgbt.geometry", "mgbt.sim.judge", "mgbt.sim.scene_format")
+    for path in Path(judge_pkg.__file__).parent.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
+                [node.module] if isinstance(node, ast.ImportFrom) and node.module and node.level == 0 else []
+            )
+            for n in names:
+                if n.startswith("mgbt"):
+                    assert n.startswith(allowed), f"{path.name} imports {n}"

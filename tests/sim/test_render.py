@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from simframes import SMALL, render
+from tests.sim.simframes import SMALL, render
 from mgbt.geometry.plane import height_map
 from mgbt.sim.render import TOWEL_ID0
 

@@ -1,0 +1,1 @@
+"""Tests of mgbt.executive (the behaviour tree, its leaves, the runner)."""

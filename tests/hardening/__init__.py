@@ -1,0 +1,1 @@
+"""Bad input, determinism, long runs and fuzzing across every entry point."""

@@ -1,0 +1,1 @@
+"""Tests of mgbt.perception (the detector, its data, training, evaluation)."""

@@ -1,0 +1,1 @@
+"""Tests of mgbt.sim (synthetic scenes, rendering, the judge)."""

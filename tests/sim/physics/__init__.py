@@ -1,0 +1,1 @@
+"""Tests of mgbt.sim.physics (the MuJoCo world, execution, episodes)."""
