@@ -167,7 +167,7 @@ class DetectorConfig(_Section):
     num_threads: int = Field(2, ge=1, le=256)
     # Where the network runs (perception/runtime.py): auto = ONNX Runtime when an export that
     # matches the weights lies beside them (the shipped weights have one), else torch.
-    runtime: Literal["auto", "onnx", "torch"] = "auto"
+    runtime: Literal["auto", "openvino", "onnx", "torch"] = "auto"
     depth_range_m: float = Field(0.15, gt=0, le=2.0)  # height above the table mapped to the depth channel
     # Network size and anchors (mgbt/perception/model.py, anchors.py). Weights files carry
     # their own architecture; these fields shape what ``mgbt train`` builds.

@@ -7,7 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 extras="[serve,bags]"
-[ "${1:-}" = "--test" ] && extras="[test,serve,bags,viz3d]"  # viz3d (rerun-sdk, 190 MB) only where its tests run
+[ "${1:-}" = "--test" ] && extras="[test,serve,bags,viz3d,openvino]"  # viz3d (rerun-sdk, 190 MB) and openvino (180 MB) only where their tests run
 
 # open3d links libusb-1.0; py_trees' image export needs graphviz.
 need=""

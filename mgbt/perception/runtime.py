@@ -1,4 +1,4 @@
-"""Where the detector's network runs: ONNX Runtime (planning's default) or torch.
+"""Where the detector's network runs: ONNX Runtime (planning's default), OpenVINO, or torch.
 
 The network maps a batch of input images ``(B, C, H, W)`` float32 in ``[0, 1]`` to one raw
 head output per detection scale, ``(B, A, gh, gw, 5 + angle + classes)`` float32. Both
@@ -37,6 +37,8 @@ __all__ = [
     "Network",
     "TorchNetwork",
     "OnnxNetwork",
+    "OpenVinoNetwork",
+    "RUNTIMES",
     "onnx_path_for",
     "onnxruntime_available",
     "export_onnx",
@@ -142,6 +144,78 @@ class OnnxNetwork:
         return self.session.run(None, {self._input: x})
 
 
+def openvino_available() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("openvino") is not None
+
+
+class OpenVinoNetwork:
+    """The same ONNX export, compiled by OpenVINO for the CPU (float32 inference precision:
+    bfloat16, where a CPU has it, would move the outputs by ~0.1)."""
+
+    runtime = "openvino"
+
+    def __init__(self, request: Any, meta: dict, num_parameters: int, n_out: int) -> None:
+        self.request = request
+        self.meta = meta
+        self.in_channels = int(meta["spec"]["in_channels"])
+        self.num_parameters = int(num_parameters)
+        self._n_out = n_out
+
+    @classmethod
+    def from_file(cls, path: str | Path, num_threads: int = 1) -> "OpenVinoNetwork":
+        """Read and compile an export.
+
+        Raises:
+            WeightsError: missing, unreadable, not an mgbt export, or bad metadata.
+        """
+        import openvino as ov
+
+        from .weights import check_meta
+
+        p = Path(path)
+        if not p.is_file():
+            raise WeightsError(f"{p}: no such ONNX file")
+        core = ov.Core()
+        try:
+            model = core.read_model(str(p))
+        except Exception as exc:
+            first = " ".join(str(exc).split())[:160]
+            raise WeightsError(f"{p}: not a readable ONNX model ({type(exc).__name__}: {first})") from None
+
+        def prop(key: str) -> str:
+            try:
+                return str(model.get_rt_info(["framework", key]).value)
+            except Exception:  # absent key
+                return ""
+
+        if prop("mgbt.format") != ONNX_FORMAT:
+            raise WeightsError(f"{p}: not an mgbt detector export (expected metadata mgbt.format = {ONNX_FORMAT})")
+        try:
+            meta = json.loads(prop("mgbt.meta"))
+        except ValueError:
+            raise WeightsError(f"{p}: metadata mgbt.meta: missing or not JSON") from None
+        check_meta(p, meta)
+        n_out = len(model.outputs)
+        if n_out != len(meta["spec"]["strides"]):
+            raise WeightsError(f"{p}: {n_out} outputs for a network of {len(meta['spec']['strides'])} scales")
+        compiled = core.compile_model(
+            model,
+            "CPU",
+            {"INFERENCE_NUM_THREADS": int(num_threads), "INFERENCE_PRECISION_HINT": "f32", "PERFORMANCE_HINT": "LATENCY"},
+        )
+        net = cls(compiled.create_infer_request(), meta, int(prop("mgbt.num_parameters") or 0), n_out)
+        net.source_sha256 = prop("mgbt.source_sha256")
+        net._compiled = compiled  # the request needs its compiled model alive
+        return net
+
+    def __call__(self, x: np.ndarray) -> list[np.ndarray]:
+        self.request.infer({0: x})
+        # copies: the request's output buffers are reused by the next call
+        return [np.array(self.request.get_output_tensor(i).data) for i in range(self._n_out)]
+
+
 def onnx_path_for(weights: str | Path) -> Path:
     """Where the ONNX export of a ``.pt`` weights file lives: beside it, same stem."""
     return Path(weights).with_suffix(".onnx")
@@ -244,8 +318,9 @@ def load_network(
 
     Args:
         weights: a ``.pt`` weights file, or an ``.onnx`` export.
-        runtime: ``"onnx"``, ``"torch"``, or ``"auto"``: ONNX Runtime when the export
-            beside a ``.pt`` exists, matches it, and onnxruntime is installed; else torch.
+        runtime: ``"openvino"``, ``"onnx"`` (ONNX Runtime), ``"torch"``, or ``"auto"``: the
+            first installed of :data:`AUTO_ORDER` when the export beside a ``.pt`` exists and
+            matches it; else torch.
         num_threads: intra-op threads.
 
     Returns:
@@ -255,31 +330,55 @@ def load_network(
         WeightsError: the runtime cannot run these weights (one line naming the file).
     """
     p = Path(weights)
-    if runtime not in ("auto", "onnx", "torch"):
-        raise WeightsError(f"detector.runtime: {runtime!r}: expected auto, onnx or torch")
+    if runtime not in RUNTIMES:
+        raise WeightsError(f"detector.runtime: {runtime!r}: expected {', '.join(RUNTIMES)}")
     if p.suffix == ".onnx":
         if runtime == "torch":
             raise WeightsError(f"{p}: an ONNX export cannot run on detector.runtime torch (give its .pt)")
-        if not onnxruntime_available():
-            raise WeightsError(f"{p}: running an ONNX export needs onnxruntime (pip install onnxruntime)")
-        net = OnnxNetwork.from_file(p, num_threads, spin)
+        kind = _export_runtime(runtime)
+        if kind is None:
+            raise WeightsError(f"{p}: running an ONNX export needs openvino or onnxruntime (pip install onnxruntime)")
+        net = _open_export(kind, p, num_threads, spin)
         return net, net.meta, str(p)
     if runtime != "torch":
         op = onnx_path_for(p)
+        kind = _export_runtime(runtime)
         why = None
-        if not onnxruntime_available():
-            why = "onnxruntime is not installed"
+        if kind is None:
+            why = f"{'onnxruntime' if runtime == 'onnx' else runtime} is not installed"
         elif not op.is_file():
             why = f"no export {op.name} beside it (mgbt weights export {p})"
         else:
-            net = OnnxNetwork.from_file(op, num_threads, spin)
+            net = _open_export(kind, op, num_threads, spin)
             if p.is_file() and net.source_sha256 == _sha256(p):
                 return net, net.meta, str(op)
             why = f"{op.name} was exported from other weights (re-export: mgbt weights export {p})"
-        if runtime == "onnx":
-            raise WeightsError(f"{p}: detector.runtime onnx: {why}")
+        if runtime != "auto":
+            raise WeightsError(f"{p}: detector.runtime {runtime}: {why}")
         log.debug("%s: running on torch: %s", p, why)
     return _torch_network(p, num_threads)
+
+
+#: What ``detector.runtime`` takes. ``auto``: the first installed of :data:`AUTO_ORDER` that
+#: has a matching export, else torch.
+RUNTIMES = ("auto", "openvino", "onnx", "torch")
+#: ONNX Runtime first: OpenVINO ran this network as fast (within 10 %, side by side,
+#: benchmarks/bench_latency.py) for a 180 MB install and 0.3 s more at start; it is an option.
+AUTO_ORDER = ("onnx", "openvino")
+
+
+def _export_runtime(runtime: str) -> str | None:
+    """The runtime that will run an export for ``detector.runtime``; None: not installed."""
+    have = {"openvino": openvino_available, "onnx": onnxruntime_available}
+    if runtime in have:
+        return runtime if have[runtime]() else None
+    return next((k for k in AUTO_ORDER if have[k]()), None)
+
+
+def _open_export(kind: str, path: Path, num_threads: int, spin: bool):
+    if kind == "openvino":
+        return OpenVinoNetwork.from_file(path, num_threads)
+    return OnnxNetwork.from_file(path, num_threads, spin)
 
 
 def _torch_network(p: Path, num_threads: int) -> tuple[Network, dict, str]:

@@ -126,3 +126,30 @@ def test_weights_export_cli(tmp_path: Path) -> None:
     r = subprocess.run([sys.executable, "-m", "mgbt", "weights", "export", str(tmp_path / "none.pt")],
                        capture_output=True, text=True)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "none.pt" in r.stderr
+
+
+def test_openvino_runs_the_same_export(exported: Path, tmp_path: Path) -> None:
+    pytest.importorskip("openvino")
+    from mgbt.perception.runtime import OpenVinoNetwork
+
+    ov_net, meta, src = load_network(exported, "openvino")
+    torch_net, _, _ = load_network(exported, "torch")
+    assert ov_net.runtime == "openvino" and Path(src) == onnx_path_for(exported)
+    assert ov_net.num_parameters == torch_net.num_parameters and meta["classes"][0] == "toothpaste"
+    x = np.random.default_rng(1).random((1, 3, 192, 256), dtype=np.float32)
+    first = ov_net(x)
+    for u, v in zip(first, torch_net(x)):
+        np.testing.assert_allclose(u, v, atol=2e-4, rtol=1e-4)
+    kept = first[0].copy()
+    ov_net(np.zeros_like(x))  # the request reuses its output buffers: what it returned must not change
+    np.testing.assert_array_equal(first[0], kept)
+    junk = tmp_path / "junk.onnx"
+    junk.write_bytes(b"\x00not a model" * 10)
+    with pytest.raises(WeightsError, match=r"junk\.onnx: not a readable ONNX model"):
+        OpenVinoNetwork.from_file(junk)
+    # the .pt's export replaced by another's: never run in its place
+    pt = tmp_path / "w.pt"
+    shutil.copy(shipped_weights_path("gbd", "paper"), pt)
+    shutil.copy(onnx_path_for(exported), onnx_path_for(pt))
+    with pytest.raises(WeightsError, match=r"detector\.runtime openvino: w\.onnx was exported from other weights"):
+        load_network(pt, "openvino")
