@@ -15,11 +15,11 @@ that found nothing, a scene without a table) appends ``(branch, reason)`` to
 ``failures``; :class:`NoAction` gives the latest of those as the reason of a ``none``
 plan (or its own ``reason`` parameter).
 
-Reasons are worded as :func:`mgbt.grasping.reference.plan_reference` words them, so that
-on the default tree the plan agrees with the reference policy word for word; the rigid
-searches' order, skips and reasons are not copied here but come from
-:mod:`mgbt.grasping.rigid`'s step API, which :func:`~mgbt.grasping.rigid.rigid_search`
-uses too.
+Reasons are worded by :mod:`mgbt.grasping.reasons`, which
+:func:`mgbt.grasping.reference.plan_reference` words its plans with too, so that on the
+default tree the plan agrees with the reference policy word for word; the rigid searches'
+order, skips and reasons are not copied here but come from :mod:`mgbt.grasping.rigid`'s
+step API, which :func:`~mgbt.grasping.rigid.rigid_search` uses too.
 
 Iteration: :class:`RigidCandidate` and :class:`RotatedGrasp` take the steps of
 :func:`~mgbt.grasping.rigid.rigid_plan_steps` one candidate x sample per tick and
