@@ -81,7 +81,7 @@ detector:                      # §III-B, §IV-A
   nms_threshold: 0.3           # rotated NMS by ArIOU (eq. 2)
   nms_metric: ariou
   num_threads: 2
-  runtime: auto                # auto: ONNX Runtime with the .onnx export beside the weights (if it matches them), else torch | onnx | torch
+  runtime: auto                # auto: ONNX Runtime with the .onnx export beside the weights (if it matches them), else torch | onnx | openvino | torch
   depth_range_m: 0.15          # height above the table mapped to 0..255 in the depth channel
   width_multiple: 0.25         # network size: x YOLOv3's channels (32 ... 1024)
   depth_multiple: 0.33         # x YOLOv3's residual blocks per stage (1, 2, 8, 8, 4)
