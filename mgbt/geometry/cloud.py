@@ -16,7 +16,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MAX_RANGE_M", "Cloud", "backproject", "depth_to_cloud", "project", "ray_factors", "sampled_valid_points", "valid_points"]
+__all__ = [
+    "MAX_RANGE_M",
+    "Cloud",
+    "backproject",
+    "depth_to_cloud",
+    "points_of_pixels",
+    "project",
+    "ray_factors",
+    "sampled_valid_points",
+    "valid_pixels",
+    "valid_points",
+]
 
 #: A point with a coordinate beyond this (metres) is no reading (no camera sees that far;
 #: bounded coordinates keep every grid over them finite).
@@ -105,6 +116,44 @@ def sampled_valid_points(depth: np.ndarray, K: np.ndarray, max_points: int) -> n
     Returns:
         (<= max_points, 3) float32, raster order.
     """
+    pixels, z_img = valid_pixels(depth, K)
+    pix = pixels[:: max(1, -(-len(pixels) // max(int(max_points), 1)))]
+    return points_of_pixels(z_img, pix, K, np.asarray(depth).shape)
+
+
+def points_of_pixels(z_img: np.ndarray, pixels: np.ndarray, K: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """Camera-frame points of some pixels, to the bit those rows of :func:`valid_points`.
+
+    Args:
+        z_img: (H * W,) float32 flat depth (``valid_points``' third output).
+        pixels: (K,) int64 flat pixel indices (valid ones).
+        K: (3, 3) intrinsics; shape: (H, W).
+
+    Returns:
+        (K, 3) float32.
+    """
+    h, w = shape
+    ki = np.linalg.inv(_check_K(K)).astype(np.float32)
+    rows, cols = np.divmod(np.asarray(pixels, dtype=np.int64), w)
+    r, c = rows.astype(np.float32), cols.astype(np.float32)
+    ax = (c * ki[0, 0] + ki[0, 2]) + r * ki[0, 1]  # ray_factors' operations, pixel by pixel
+    ay = r * ki[1, 1] + ki[1, 2] if ki[1, 0] == 0.0 else (r * ki[1, 1] + ki[1, 2]) + c * ki[1, 0]
+    z = z_img[pixels]
+    out = np.empty((len(z), 3), np.float32)
+    with np.errstate(invalid="ignore", over="ignore"):
+        np.multiply(ax, z, out=out[:, 0])
+        np.multiply(ay, z, out=out[:, 1])
+    out[:, 2] = z
+    return out
+
+
+def valid_pixels(depth: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The pixels :func:`valid_points` keeps, without forming their points.
+
+    Returns:
+        ``pixels`` (M,) int64 flat (ascending) and the flat (H * W,) float32 depth;
+        ``points_of_pixels(z, pixels, K, shape)`` is then ``valid_points(depth, K)[0]``.
+    """
     depth = np.asarray(depth)
     if depth.ndim != 2:
         raise ValueError(f"depth must be (H, W), got {depth.shape}")
@@ -117,20 +166,9 @@ def sampled_valid_points(depth: np.ndarray, K: np.ndarray, max_points: int) -> n
     reach = max(abs(float(v)) for v in _corner_factors(ki, h, w)) if h * w else 1.0
     with np.errstate(invalid="ignore"):
         far = len(pixels) > 0 and bool(np.any((z_img > np.float32(MAX_RANGE_M / max(reach, 1.0))) & (z_img < np.inf)))
-    if far:  # points dropped as no reading shift the sampling: take the whole cloud
-        pts = valid_points(depth, K)[0]
-        return pts[:: max(1, -(-len(pts) // max(int(max_points), 1)))]
-    pix = pixels[:: max(1, -(-len(pixels) // max(int(max_points), 1)))]
-    rows, cols = np.divmod(pix, w)
-    r, c = rows.astype(np.float32), cols.astype(np.float32)
-    ax = (c * ki[0, 0] + ki[0, 2]) + r * ki[0, 1]  # ray_factors' operations, pixel by pixel
-    ay = r * ki[1, 1] + ki[1, 2] if ki[1, 0] == 0.0 else (r * ki[1, 1] + ki[1, 2]) + c * ki[1, 0]
-    z = z_img[pix]
-    out = np.empty((len(pix), 3), np.float32)
-    np.multiply(ax, z, out=out[:, 0])
-    np.multiply(ay, z, out=out[:, 1])
-    out[:, 2] = z
-    return out
+    if far:  # absurd depth x intrinsics: valid_points decides which points are no reading
+        _, pixels, z_img = valid_points(depth, K)
+    return pixels.astype(np.int64, copy=False), z_img
 
 
 def _corner_factors(ki: np.ndarray, h: int, w: int) -> list[float]:

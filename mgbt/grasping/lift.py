@@ -144,7 +144,7 @@ def lift_detection(
     hgt = uvh[:, 2].astype(np.float64)
     q = float(lc.trim_quantile)
     # Point spacing on the table (one pixel at the object's depth): sets the bin widths.
-    spacing = float(np.median(scene.points[idx, 2])) / float(scene.K[0, 0])
+    spacing = float(np.median(scene.z[scene.pixels[idx]])) / float(scene.K[0, 0])
     bin_w = max(1e-3, 1.2 * spacing)
     gap_w = max(3e-3, 3.0 * spacing)
 

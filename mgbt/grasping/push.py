@@ -224,7 +224,7 @@ def _executable_try(
     n_start = int(count_points_in_boxes(scene, [start_box])[0])
     assert obj.box is not None  # liftable
     own = Box3D(obj.box.center, obj.box.rotation, obj.box.extents + 2.0 * OWN_MARGIN_M)
-    pts = scene.points[points_in_box(scene, path_box)]
+    pts = scene.points_at(points_in_box(scene, path_box))
     n_path = int(np.count_nonzero(~(own.contains(pts) | start_box.contains(pts))))
     return PushTry(label, n_start, n_path, rc.collision_threshold, push, start_box, path_box)
 

@@ -1,7 +1,7 @@
 """The planning scene: everything the grasp planner derives once per frame.
 
-``build_planning_scene`` back-projects the depth image (float32,
-:func:`mgbt.geometry.cloud.valid_points`), finds the table plane by RANSAC
+``build_planning_scene`` takes the depth image's valid pixels (their points, float32
+:func:`mgbt.geometry.cloud.valid_points` to the bit, are formed where planning reads them), finds the table plane by RANSAC
 (docs/conventions.md#table-plane: found in the data, never assumed), measures every point's
 height above it (:func:`mgbt.geometry.plane.pixel_heights`), expresses the points above the table in table coordinates ``(u, v, h)``
 (``plane.basis()``: u = camera x projected on the table, v = n x u, h = height along
@@ -29,7 +29,7 @@ import numpy as np
 from mgbt.frame import Frame
 from mgbt.frame.derived import frame_table_plane
 from mgbt.geometry.box3d import Box3D
-from mgbt.geometry.cloud import valid_points
+from mgbt.geometry.cloud import points_of_pixels, valid_pixels
 from mgbt.geometry.plane import Plane, TableFit, fit_table_plane, pixel_heights
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -128,8 +128,10 @@ class PlanningScene:
         valid: False when there are no valid points or no table plane; see ``reason``.
         reason: "" when valid, else one sentence.
         shape: (H, W) of the depth image; K: (3, 3) intrinsics.
-        points: (M, 3) float32 camera-frame points of the valid pixels.
+        points: (M, 3) float32 camera-frame points of the valid pixels (formed on first
+            use: planning reads only some of them, :meth:`points_at`).
         pixels: (M,) int64 flat pixel index ``row * W + col`` of each point.
+        z: (H * W,) float32 flat depth the points are formed from.
         index_map: (H, W) int32 point index of each pixel, -1 where no reading.
         plane: the table plane (None when not valid).
         origin: (3,) camera-frame point of table coordinates (0, 0, 0): the foot of the
@@ -146,8 +148,8 @@ class PlanningScene:
     reason: str
     shape: tuple[int, int]
     K: np.ndarray
-    points: np.ndarray
     pixels: np.ndarray
+    z: np.ndarray
     index_map: np.ndarray
     plane: Plane | None = None
     origin: np.ndarray = field(default_factory=lambda: np.zeros(3))
@@ -160,7 +162,16 @@ class PlanningScene:
 
     @property
     def n_points(self) -> int:
-        return int(len(self.points))
+        return int(len(self.pixels))
+
+    @cached_property
+    def points(self) -> np.ndarray:
+        """(M, 3) float32 camera-frame points of every valid pixel (``valid_points``' to the bit)."""
+        return points_of_pixels(self.z, self.pixels, self.K, self.shape)
+
+    def points_at(self, index: np.ndarray) -> np.ndarray:
+        """(K,) point indices -> (K, 3) float32 camera-frame points (those rows of ``points``)."""
+        return points_of_pixels(self.z, self.pixels[np.asarray(index, dtype=np.int64)], self.K, self.shape)
 
     @property
     def n_above(self) -> int:
@@ -173,7 +184,7 @@ class PlanningScene:
 
     def table_coords(self, index: np.ndarray) -> np.ndarray:
         """(K,) point indices -> (K, 3) float32 table coordinates ``(u, v, h)``."""
-        return _table_coords(self.points[np.asarray(index, dtype=np.int64)], self.origin, self.basis)
+        return _table_coords(self.points_at(index), self.origin, self.basis)
 
     @cached_property
     def uvh(self) -> np.ndarray:
@@ -243,14 +254,14 @@ def _index_map(pixels: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return index_map.reshape(shape)
 
 
-def _invalid(reason: str, shape: tuple[int, int], K: np.ndarray, points: np.ndarray, pixels: np.ndarray) -> PlanningScene:
+def _invalid(reason: str, shape: tuple[int, int], K: np.ndarray, pixels: np.ndarray, z: np.ndarray) -> PlanningScene:
     return PlanningScene(
         valid=False,
         reason=reason,
         shape=shape,
         K=K,
-        points=points,
         pixels=pixels,
+        z=z,
         index_map=_index_map(pixels, shape),
     )
 
@@ -283,17 +294,22 @@ def build_planning_scene(
     if depth.ndim != 2 or K.shape != (3, 3):
         raise ValueError(f"depth must be (H, W) and K (3, 3), got {depth.shape} and {K.shape}")
     shape = (int(depth.shape[0]), int(depth.shape[1]))
-    points, pixels, z_flat = valid_points(depth, K)
-    if len(points) < 3:
-        return _invalid("the depth image has no valid readings", shape, K, points, pixels)
+    # Only the pixels here: the points are formed where planning reads them (above the
+    # table, in a box), which is a few percent of a frame (valid_points: 2.7 ms at 640x480).
+    pixels, z_flat = valid_pixels(depth, K)
+    if len(pixels) < 3:
+        return _invalid("the depth image has no valid readings", shape, K, pixels, z_flat)
     t = cfg.table
     if plane is None:
         # A frame's plane is fitted once and shared with the detector's input (GBD height).
         fit = TableFit.of(t)
         try:
-            plane = frame_table_plane(source, fit, points) if isinstance(source, Frame) else fit_table_plane(points, fit)
+            # table_plane's own sample, from the pixels at hand (the same bits, no second scan)
+            k = max(1, -(-len(pixels) // max(int(fit.sample_points), 3)))
+            sample = points_of_pixels(z_flat, pixels[::k], K, shape)
+            plane = frame_table_plane(source, fit, sample) if isinstance(source, Frame) else fit_table_plane(sample, fit)
         except ValueError:
-            return _invalid("no table plane could be fitted to the depth", shape, K, points, pixels)
+            return _invalid("no table plane could be fitted to the depth", shape, K, pixels, z_flat)
     basis = plane.basis()
     n = basis[2]
     origin = -float(plane.offset) * n
@@ -301,15 +317,15 @@ def build_planning_scene(
     height = pixel_heights(z_flat, K, shape, plane, pixels)
     above = height > np.float32(t.above_table_m)
     above_index = np.flatnonzero(above).astype(np.int64, copy=False)
-    uvh_above = _table_coords(points[above_index], origin, basis)
+    uvh_above = _table_coords(points_of_pixels(z_flat, pixels[above_index], K, shape), origin, basis)
     grid = GridIndex.build(uvh_above, above_index, grid_cell_m)
     return PlanningScene(
         valid=True,
         reason="",
         shape=shape,
         K=K,
-        points=points,
         pixels=pixels,
+        z=z_flat,
         index_map=_index_map(pixels, shape),
         plane=plane,
         origin=origin,
