@@ -384,6 +384,33 @@ def ariou_pairs(a: ArrayLike, b: ArrayLike) -> FloatArray:
 _NMS_BLOCK: int = 256
 
 
+def _upper_overlaps(b: FloatArray, metric: Metric) -> FloatArray:
+    """(N, N) overlaps of ``b``'s boxes with the later ones: entry ``(i, j)`` for ``i < j``
+    (``ariou`` / ``rotated_iou`` of ``b[i]`` with ``b[j]``, the same values), 0 elsewhere.
+    Greedy NMS reads only these; the lower half was half the clipping work."""
+    n = b.shape[0]
+    out = np.zeros((n, n))
+    if n < 2:
+        return out
+    bx = aabb(b)
+    hit = (bx[:, None, 0] <= bx[None, :, 2]) & (bx[None, :, 0] <= bx[:, None, 2])
+    hit &= (bx[:, None, 1] <= bx[None, :, 3]) & (bx[None, :, 1] <= bx[:, None, 3])
+    pos = b[:, 2] * b[:, 3] > 0
+    hit &= pos[:, None] & pos[None, :]
+    hit &= np.triu(np.ones((n, n), dtype=bool), 1)
+    i, j = np.nonzero(hit)
+    if i.size:
+        bi, bj = (normalize(b[i]), normalize(b[j])) if metric == "ariou" else (b[i], b[j])
+        for s in range(0, i.size, CHUNK_PAIRS):
+            ic, jc = slice(s, s + CHUNK_PAIRS), slice(s, s + CHUNK_PAIRS)
+            inter = _inter_area_kernel(bi[ic], bj[jc])
+            v = _iou_from_inter(inter, bi[ic, 2] * bi[ic, 3], bj[jc, 2] * bj[jc, 3])
+            if metric == "ariou":
+                v = v * angle_factor(bi[ic, 4], bj[jc, 4])
+            out[i[ic], j[jc]] = v
+    return out
+
+
 def rotated_nms(
     boxes: ArrayLike,
     scores: ArrayLike,
@@ -430,7 +457,7 @@ def rotated_nms(
         if not alive.any():
             continue
         cand = blk[alive]
-        o = overlap(sb[cand], sb[cand])
+        o = _upper_overlaps(sb[cand], metric)
         sup = np.zeros(cand.size, dtype=bool)
         for r in range(cand.size):
             if sup[r]:

@@ -356,3 +356,24 @@ def test_nms_matches_greedy_reference(metric: str, monkeypatch: pytest.MonkeyPat
     for thr in (0.1, 0.3, 0.6):
         got = rotated_nms(boxes, scores, thr, metric=metric)
         assert got.tolist() == _greedy_reference(boxes, scores, thr, metric)
+
+
+def test_nms_upper_overlaps_are_the_full_matrix_upper_half():
+    """rotated_nms clips only the pairs (i < j) greedy NMS reads: the same values as the
+    full ariou / rotated_iou matrix, bit for bit (clusters, duplicates, zero-size boxes)."""
+    from mgbt.geometry.iou import _upper_overlaps
+
+    rng = np.random.default_rng(11)
+    for trial in range(60):
+        n = int(rng.integers(1, 90))
+        c = rng.uniform(0, 200, (int(rng.integers(1, 6)), 2))
+        k = rng.integers(0, len(c), n)
+        b = np.column_stack([c[k] + rng.normal(0, 6, (n, 2)), rng.uniform(10, 60, n), rng.uniform(5, 30, n),
+                             rng.uniform(0, 180, n)])
+        b[: min(3, n)] = b[0]  # duplicates
+        if n > 4:
+            b[4, 3] = 0.0  # a zero-width box overlaps nothing
+        iu = np.triu_indices(n, 1)
+        assert np.array_equal(_upper_overlaps(b, "ariou")[iu], ariou(b, b)[iu])
+        assert np.array_equal(_upper_overlaps(b, "iou")[iu], rotated_iou(b, b)[iu])
+        assert not np.tril(_upper_overlaps(b, "ariou")).any()
