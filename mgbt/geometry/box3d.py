@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mgbt.geometry.vec import cross3
+
 __all__ = ["Box3D", "box_from_table_frame", "boxes_contain"]
 
 # Corner signs, ordered: bottom face (height -) then top face, counter-clockwise.
@@ -118,7 +120,7 @@ def box_from_table_frame(
     a2 = a2 / np.linalg.norm(a2)
     a = a2[0] * basis[0] + a2[1] * basis[1]
     n = basis[2]
-    b = np.cross(n, a)
+    b = cross3(n, a)
     rot = np.stack([a, b, n], axis=1)
     c = np.asarray(origin, dtype=np.float64) + np.asarray(center_uvh, dtype=np.float64) @ basis
     return Box3D(c, rot, np.asarray(extents, dtype=np.float64))

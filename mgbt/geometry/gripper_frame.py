@@ -17,6 +17,8 @@ import math
 
 import numpy as np
 
+from mgbt.geometry.vec import cross3
+
 __all__ = ["gripper_axes", "gripper_frame", "quaternion_xyzw"]
 
 
@@ -34,7 +36,7 @@ def gripper_axes(x: np.ndarray, z: np.ndarray) -> np.ndarray:
     keeps them bit for bit."""
     x = np.asarray(x, dtype=np.float64).reshape(3)
     z = np.asarray(z, dtype=np.float64).reshape(3)
-    return np.stack([x, np.cross(z, x), z], axis=1)
+    return np.stack([x, cross3(z, x), z], axis=1)
 
 
 def gripper_frame(closing_axis: np.ndarray, approach_axis: np.ndarray) -> np.ndarray:

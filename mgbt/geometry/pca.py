@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mgbt.geometry.vec import cross3
+
 __all__ = ["PCA2D", "pca2d", "canonical_direction2d", "principal_axes"]
 
 
@@ -118,5 +120,5 @@ def principal_axes(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
     for i in range(2):
         if v[i, int(np.argmax(np.abs(v[i])))] < 0:
             v[i] = -v[i]
-    v[2] = np.cross(v[0], v[1])
+    v[2] = cross3(v[0], v[1])
     return mean, v, np.maximum(w, 0.0)

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mgbt.geometry.cloud import sampled_valid_points
+from mgbt.geometry.vec import cross3
 
 
 @dataclass(frozen=True)
@@ -55,7 +56,7 @@ class Plane:
             y = np.array([0.0, 1.0, 0.0])
             u = y - (y @ n) * n
         u /= np.linalg.norm(u)
-        v = np.cross(n, u)
+        v = cross3(n, u)
         return np.stack([u, v, n])
 
 
