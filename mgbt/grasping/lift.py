@@ -81,12 +81,22 @@ def box_point_indices(scene: PlanningScene, box: np.ndarray, above_only: bool = 
     Returns:
         (K,) int64.
     """
+    if above_only:
+        return scene.above_index[box_above_ranks(scene, box)]
     r0, c0, window = rb.rbox_pixel_window(np.asarray(box, dtype=np.float64).reshape(5), scene.shape)
     idx = scene.index_map[r0 : r0 + window.shape[0], c0 : c0 + window.shape[1]][window]
-    idx = idx[idx >= 0].astype(np.int64)
-    if above_only and len(idx):
-        idx = idx[scene.above[idx]]
-    return idx
+    return idx[idx >= 0].astype(np.int64)
+
+
+def box_above_ranks(scene: PlanningScene, box: np.ndarray) -> np.ndarray:
+    """Ranks in ``scene.above_index`` (int64, ascending) of the above-table points whose
+    pixel lies in ``box`` (5,): ``above_index[r]`` are the points, ``uvh_above[r]`` their
+    table coordinates."""
+    if scene.above_map is None:
+        return np.zeros(0, np.int64)
+    r0, c0, window = rb.rbox_pixel_window(np.asarray(box, dtype=np.float64).reshape(5), scene.shape)
+    r = scene.above_map[r0 : r0 + window.shape[0], c0 : c0 + window.shape[1]][window]
+    return r[r >= 0].astype(np.int64)
 
 
 def _rbox_axis_uv(scene: PlanningScene, box: np.ndarray, height: float) -> np.ndarray | None:
@@ -132,14 +142,15 @@ def lift_detection(
     box = rbox
     if lc.box_shrink != 1.0:
         box = rb.scale(rbox, lc.box_shrink, lc.box_shrink)
-    idx = box_point_indices(scene, box)
+    ranks = box_above_ranks(scene, box)
+    idx = scene.above_index[ranks]
     if len(idx) < lc.min_points:
         return LiftedObject(
             **base,
             n_points=int(len(idx)),
             reason=f"only {len(idx)} points above the table in the box (needs {lc.min_points})",
         )
-    uvh = scene.table_coords(idx)
+    uvh = scene.uvh_above[ranks]
     uv = uvh[:, :2].astype(np.float64)
     hgt = uvh[:, 2].astype(np.float64)
     q = float(lc.trim_quantile)

@@ -132,7 +132,8 @@ class PlanningScene:
             use: planning reads only some of them, :meth:`points_at`).
         pixels: (M,) int64 flat pixel index ``row * W + col`` of each point.
         z: (H * W,) float32 flat depth the points are formed from.
-        index_map: (H, W) int32 point index of each pixel, -1 where no reading.
+        index_map: (H, W) int32 point index of each pixel, -1 where no reading (made on
+            first use: lifting reads ``above_map``).
         plane: the table plane (None when not valid).
         origin: (3,) camera-frame point of table coordinates (0, 0, 0): the foot of the
             camera centre on the table.
@@ -140,6 +141,10 @@ class PlanningScene:
         height: (M,) float32 height of every point above the table.
         above: (M,) bool, height > ``cfg.table.above_table_m``.
         above_index: (A,) int64 indices of the above-table points (ascending).
+        above_map: (H, W) int32 rank in ``above_index`` of each pixel's point, -1 where the
+            pixel has no point above the table.
+        uvh_above: (A, 3) float32 table coordinates of the above-table points, in
+            ``above_index`` order (``table_coords(above_index)``).
         grid: :class:`GridIndex` over the above-table points.
         above_table_m: the threshold used.
     """
@@ -150,19 +155,25 @@ class PlanningScene:
     K: np.ndarray
     pixels: np.ndarray
     z: np.ndarray
-    index_map: np.ndarray
     plane: Plane | None = None
     origin: np.ndarray = field(default_factory=lambda: np.zeros(3))
     basis: np.ndarray = field(default_factory=lambda: np.eye(3))
     height: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
     above: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     above_index: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    above_map: np.ndarray | None = None
+    uvh_above: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
     grid: GridIndex | None = None
     above_table_m: float = 0.0
 
     @property
     def n_points(self) -> int:
         return int(len(self.pixels))
+
+    @cached_property
+    def index_map(self) -> np.ndarray:
+        """(H, W) int32 point index of each pixel, -1 where no reading."""
+        return _index_map(self.pixels, self.shape)
 
     @cached_property
     def points(self) -> np.ndarray:
@@ -249,9 +260,14 @@ def _index_map(pixels: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     """(H, W) int32 point index of each pixel, -1 where no reading (``pixels`` ascending)."""
     if len(pixels) == shape[0] * shape[1]:  # every pixel has a reading
         return np.arange(len(pixels), dtype=np.int32).reshape(shape)
-    index_map = np.full(shape[0] * shape[1], -1, np.int32)
-    index_map[pixels] = np.arange(len(pixels), dtype=np.int32)
-    return index_map.reshape(shape)
+    return _rank_map(pixels, shape)
+
+
+def _rank_map(pixels: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """(H, W) int32: the rank of each of ``pixels`` (K,) in that array, -1 elsewhere."""
+    out = np.full(shape[0] * shape[1], -1, np.int32)
+    out[pixels] = np.arange(len(pixels), dtype=np.int32)
+    return out.reshape(shape)
 
 
 def _invalid(reason: str, shape: tuple[int, int], K: np.ndarray, pixels: np.ndarray, z: np.ndarray) -> PlanningScene:
@@ -262,7 +278,6 @@ def _invalid(reason: str, shape: tuple[int, int], K: np.ndarray, pixels: np.ndar
         K=K,
         pixels=pixels,
         z=z,
-        index_map=_index_map(pixels, shape),
     )
 
 
@@ -326,13 +341,14 @@ def build_planning_scene(
         K=K,
         pixels=pixels,
         z=z_flat,
-        index_map=_index_map(pixels, shape),
         plane=plane,
         origin=origin,
         basis=basis,
         height=height,
         above=above,
         above_index=above_index,
+        above_map=_rank_map(pixels[above_index], shape),
+        uvh_above=uvh_above,
         grid=grid,
         above_table_m=float(t.above_table_m),
     )
