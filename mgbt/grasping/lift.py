@@ -30,10 +30,12 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
+
 from mgbt.geometry import rbox as rb
-from mgbt.geometry.components import label8
 from mgbt.geometry.box3d import box_from_table_frame
+from mgbt.geometry.components import label8
 from mgbt.geometry.pca import canonical_direction2d, pca2d
+from mgbt.geometry.stats import median
 from mgbt.grasping.records import LiftedObject
 from mgbt.grasping.scene import PlanningScene
 
@@ -155,7 +157,7 @@ def lift_detection(
     hgt = uvh[:, 2].astype(np.float64)
     q = float(lc.trim_quantile)
     # Point spacing on the table (one pixel at the object's depth): sets the bin widths.
-    spacing = float(np.median(scene.z[scene.pixels[idx]])) / float(scene.K[0, 0])
+    spacing = median(scene.z[scene.pixels[idx]]) / float(scene.K[0, 0])
     bin_w = max(1e-3, 1.2 * spacing)
     gap_w = max(3e-3, 3.0 * spacing)
 
@@ -235,9 +237,9 @@ def _main_component(uv: np.ndarray, hgt: np.ndarray, cell: float) -> np.ndarray:
     sizes[0] = 0
     best = int(np.argmax(sizes))
     keep_labels = [best]
-    med_best = float(np.median(hgt[lab == best]))
+    med_best = median(hgt[lab == best])
     for k in np.flatnonzero(sizes >= 0.25 * sizes[best]):
-        if k != best and abs(float(np.median(hgt[lab == k])) - med_best) < SAME_HEIGHT_M:
+        if k != best and abs(median(hgt[lab == k]) - med_best) < SAME_HEIGHT_M:
             keep_labels.append(int(k))
     return np.isin(lab, keep_labels)
 
@@ -300,7 +302,7 @@ def robust_range(s: np.ndarray, bin_w: float, gap_w: float, frac: float = DENSE_
     cum = np.cumsum(counts)
     n = int(cum[-1])
     b1, bm, b3 = (int(np.searchsorted(cum, f * n)) for f in (0.25, 0.5, 0.75))
-    typical = float(np.median(counts[b1 : b3 + 1]))
+    typical = median(counts[b1 : b3 + 1])
     dense = counts >= max(frac * typical, 1.0)
     gap_bins = max(int(np.ceil(gap_w / bin_w)), 1)
     # A window of gap_bins consecutive non-dense bins is a gap.
