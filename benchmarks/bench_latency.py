@@ -5,6 +5,7 @@ machine and beside one competing busy process.
     python benchmarks/bench_latency.py                    # 40 frames of seed 9000, idle and --load
     python benchmarks/bench_latency.py --frames 60 --no-load
     python benchmarks/bench_latency.py --variants onnx:2,torch:2
+    PYTHONPATH=/old/checkout python benchmarks/bench_latency.py --variants default,labels   # older code
 
 Every variant plans every frame in turn (frame-major), so a slow moment of the machine hits
 all of them alike; each variant first plans 3 frames unmeasured. ``labels`` is the planner
@@ -50,6 +51,8 @@ def make_planners(variants: list[str]) -> dict:
     for v in variants:
         if v == "labels":
             cfg = load_config(None, ["detector.kind=labels"])
+        elif v == "default":  # the config as shipped (also what older checkouts understand)
+            cfg = load_config(None)
         else:
             rt, threads = v.split(":")
             cfg = load_config(None, [f"detector.runtime={rt}", f"detector.num_threads={threads}"])
@@ -91,7 +94,8 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=40)
     ap.add_argument("--seed", type=int, default=9000)
     ap.add_argument("--variants", default="openvino:1,openvino:2,onnx:1,onnx:2,torch:1,torch:2,labels",
-                    help="runtime:threads, comma-separated; 'labels' for planning with ground-truth boxes")
+                    help="runtime:threads, comma-separated; 'labels' for planning with ground-truth boxes, "
+                    "'default' for the shipped config")
     ap.add_argument("--no-load", action="store_true", help="skip the run beside a busy process")
     ap.add_argument("--load-only", action="store_true", help="only the run beside a busy process")
     a = ap.parse_args()
