@@ -346,6 +346,8 @@ WEIGHT_EDITS = {
     "image_size": (lambda m: m.update(image_size=10**7), "meta: image_size: expected an integer from 32 to 2048"),
     "classes_count": (lambda m: m.update(classes=["a"]), "meta: classes: 1 names for a network of 5 classes"),
     "input_mode": (lambda m: m.update(input="thermal"), "meta: input: expected one of gbd, rgb, rgbd"),
+    "scale_range": (lambda m: m.update(scale_range_px_per_m=[500, 300]), "meta: scale_range_px_per_m: expected null or [lo, hi]"),
+    "scale_range_text": (lambda m: m.update(scale_range_px_per_m="wide"), "meta: scale_range_px_per_m: expected null or [lo, hi]"),
 }
 
 
