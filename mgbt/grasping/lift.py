@@ -35,7 +35,7 @@ from mgbt.geometry import rbox as rb
 from mgbt.geometry.box3d import box_from_table_frame
 from mgbt.geometry.components import label8
 from mgbt.geometry.pca import canonical_direction2d, pca2d
-from mgbt.geometry.stats import median
+from mgbt.geometry.stats import median, quantile
 from mgbt.grasping.records import LiftedObject
 from mgbt.grasping.scene import PlanningScene
 
@@ -169,7 +169,7 @@ def lift_detection(
     comp = _main_component(uv, hgt, cell)
     # 2. Height: the top is the 1 - q quantile (flying pixels, strays of a taller neighbour).
     ch = hgt[comp]
-    top = float(np.quantile(ch, 1.0 - q)) if q > 0 else float(ch.max())
+    top = quantile(ch, 1.0 - q) if q > 0 else float(ch.max())
     hkeep = comp & (hgt <= top + 1e-9)
     kuv = uv[hkeep]
     # 3. Main axis by PCA of the occupied cells (not of the raw points: a tilted camera
