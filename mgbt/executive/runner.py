@@ -18,6 +18,7 @@ with and without it.
 from __future__ import annotations
 
 import logging
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -57,6 +58,10 @@ def tick_bound(cfg: Any, n_detections: int) -> int:
     return int(cfg.planner.max_ticks) + ticks_per_detection(cfg) * max(int(n_detections), 0)
 
 
+#: One run on the process-wide blackboard at a time (Planner.run).
+_BLACKBOARD_TURN = threading.RLock()
+
+
 class Planner:
     """A loaded tree, a config and a detector, ready to plan frames.
 
@@ -79,11 +84,19 @@ class Planner:
     def run(self, frame: Any, tracer: Any = None, keep: bool = False) -> RunResult:
         """Plan one frame.
 
+        py_trees' blackboard is one per process, and every tree keeps its keys under
+        ``/mgbt``: runs of any planners in one process take turns (threads wait for each
+        other), so one frame's values never mix with another's.
+
         Args:
             frame: a :class:`~mgbt.frame.Frame`.
             tracer: an optional :class:`~mgbt.executive.trace.Tracer`.
             keep: leave the blackboard as it is after the run (tests, benchmarks).
         """
+        with _BLACKBOARD_TURN:
+            return self._run(frame, tracer, keep)
+
+    def _run(self, frame: Any, tracer: Any, keep: bool) -> RunResult:
         from py_trees.common import Status
 
         from mgbt.plan import build_plan

@@ -220,3 +220,32 @@ def test_towel_grasp_reuses_the_regions_of_exclude_covered(frames, planner, monk
     assert (run.plan.action, run.plan.branch) == ("grasp_towel", "towel_covered")
     regions = run.plan.body["excluded"]["regions"]
     assert regions and len(counted) == len(regions)  # each region's points counted once
+
+
+def test_planners_in_threads_take_turns_on_the_blackboard(cfg) -> None:
+    """Two planners (two configs) planning in two threads at once give the plans each gives
+    alone: py_trees' blackboard is one per process, and runs take turns on it."""
+    import threading
+
+    from mgbt.config import load_config
+
+    root = Path(__file__).resolve().parents[2] / "fixtures"
+    frames = [load_frame(p) for p in sorted(root.glob("*.npz"))]
+    cfgs = [load_config(None, ["detector.kind=labels"]),
+            load_config(None, ["detector.kind=labels", "rigid.collision_threshold=5"])]
+    planners = [Planner(c, DEFAULT_TREE) for c in cfgs]
+    alone = [[without_timing(p.run(f).plan.to_dict()) for f in frames] for p in planners]
+    got: list[list] = [[], []]
+
+    def work(k: int) -> None:
+        for _ in range(3):
+            got[k].extend(without_timing(planners[k].run(f).plan.to_dict()) for f in frames)
+
+    threads = [threading.Thread(target=work, args=(k,)) for k in (0, 1)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert alone[0] != alone[1]  # the two configs plan differently
+    for k in (0, 1):
+        assert got[k] == alone[k] * 3
