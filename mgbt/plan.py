@@ -215,7 +215,7 @@ def load_schema() -> dict:
 # ----------------------------------------------------------------------------- writing
 
 
-def _same_file(a: Path, b: Path) -> bool:
+def same_file(a: Path, b: Path) -> bool:
     try:
         if a.exists() and b.exists():
             return os.path.samefile(a, b)

@@ -174,14 +174,14 @@ def _check_outputs_distinct(
     """No output over an input or another output, checked before any work: --out, --viz and
     --trace-out name different files, no per-frame file in an output folder is an input, and
     no two different frames write the same ``<stem>.plan.json`` / ``<stem>.png``."""
-    from mgbt.plan import _same_file
+    from mgbt.plan import same_file
 
     singles = [(opts.out if out_dir is None else None, "--out"), (opts.viz if viz_dir is None else None, "--viz"),
                (opts.trace_out, "--trace-out")]
     singles = [(Path(p), flag) for p, flag in singles if p is not None]
     for i, (a, fa) in enumerate(singles):
         for b, fb in singles[i + 1 :]:
-            if _same_file(a, b):
+            if same_file(a, b):
                 raise MgbtError(f"{a}: {fa} and {fb} name the same file; give each its own")
     if out_dir is None and viz_dir is None:
         return
@@ -195,7 +195,7 @@ def _check_outputs_distinct(
         if viz_dir is not None:
             check_output_path(viz_dir / f"{stem}.png", inputs, "picture")
         first = seen.setdefault(stem, Path(p))
-        if first != Path(p) and not _same_file(first, Path(p)):
+        if first != Path(p) and not same_file(first, Path(p)):
             where = out_dir if out_dir is not None else viz_dir
             raise MgbtError(
                 f"{where}: {first} and {p} would write the same {stem}.* output file; give the frames distinct names"
@@ -289,18 +289,18 @@ FORMATS = ("unicode", "dot", "svg", "png")
 
 def _labelled_shadow(tree: Any) -> Any:
     """A copy of the tree whose leaves read ``name (Type)`` where the two differ."""
-    from mgbt.executive.trace import _kind, _shadow_tree
+    from mgbt.executive.trace import node_kind, shadow_tree
 
     nodes = []
     for node in tree.nodes:
-        kind, memory = _kind(node)
+        kind, memory = node_kind(node)
         name = node.name
         if node.mgbt.kind == "leaf" and node.mgbt.explicit_name and node.name != node.mgbt.tag:
             name = f"{node.name} ({node.mgbt.tag})"
         nodes.append(
             {"name": name, "kind": kind, "memory": memory, "depth": node.mgbt.path.count("/"), "status": "INVALID"}
         )
-    root, _ = _shadow_tree(nodes)
+    root, _ = shadow_tree(nodes)
     return root
 
 

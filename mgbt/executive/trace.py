@@ -37,7 +37,7 @@ log = logging.getLogger("mgbt.trace")
 TRACE_SCHEMA = "mgbt.trace/v1"
 
 
-def _kind(node: Any) -> tuple[str, bool | None]:
+def node_kind(node: Any) -> tuple[str, bool | None]:
     import py_trees
 
     if isinstance(node, py_trees.composites.Parallel):
@@ -99,7 +99,7 @@ class Tracer:
         out_nodes = []
         for node in nodes:
             info = node.mgbt
-            kind, memory = _kind(node)
+            kind, memory = node_kind(node)
             seen = self._seen.get(id(node))
             rec: dict[str, Any] = {
                 "path": info.path,
@@ -140,7 +140,7 @@ class Tracer:
 # ----------------------------------------------------------------------------- rendering
 
 
-def _shadow_tree(nodes: list[dict]) -> tuple[Any, dict]:
+def shadow_tree(nodes: list[dict]) -> tuple[Any, dict]:
     """Plain py_trees nodes mirroring the recorded ones; returns (root, visited)."""
     import py_trees
     from py_trees.common import Status
@@ -192,7 +192,7 @@ def render(record: dict) -> str:
     """The text of one tick: ``tick N``, the tree, then what each visited leaf said and wrote."""
     import py_trees
 
-    root, visited = _shadow_tree(record["nodes"])
+    root, visited = shadow_tree(record["nodes"])
     lines = [f"tick {record['tick']}  ({record.get('ms', 0.0):.3f} ms)"]
     text = py_trees.display.unicode_tree(root, show_status=True, show_only_visited=True, visited=visited)
     lines.append(text.rstrip("\n"))

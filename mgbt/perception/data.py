@@ -973,7 +973,7 @@ class ObbDataset:
 
     def _load_resized(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Image resized so its long side is the model size, and its boxes in those pixels."""
-        from .encode import letterbox_params, _resize
+        from .encode import letterbox_params, resize_image
 
         import cv2
 
@@ -982,7 +982,7 @@ class ObbDataset:
         h, w = img.shape[:2]
         lb = letterbox_params(h, w, self.size)
         if (lb.new_h, lb.new_w) != (h, w):
-            img = _resize(img, lb.new_w, lb.new_h, cv2.INTER_AREA if lb.r < 1 else cv2.INTER_LINEAR)
+            img = resize_image(img, lb.new_w, lb.new_h, cv2.INTER_AREA if lb.r < 1 else cv2.INTER_LINEAR)
         b = np.array(s.boxes, np.float64).reshape(-1, 5)
         b[:, 0] = (b[:, 0] + 0.5) * lb.r - 0.5
         b[:, 1] = (b[:, 1] + 0.5) * lb.r - 0.5

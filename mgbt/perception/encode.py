@@ -171,19 +171,19 @@ def letterbox_image(img: np.ndarray, lb: Letterbox) -> np.ndarray:
 
     if img.shape[1] != lb.new_w or img.shape[0] != lb.new_h:
         interp = cv2.INTER_AREA if lb.r < 1 else cv2.INTER_LINEAR
-        img = _resize(img, lb.new_w, lb.new_h, interp)
+        img = resize_image(img, lb.new_w, lb.new_h, interp)
     out = np.zeros((lb.canvas_h, lb.canvas_w, img.shape[2]), np.uint8)
     out[lb.oy : lb.oy + lb.new_h, lb.ox : lb.ox + lb.new_w] = img
     return out
 
 
-def _resize(img: np.ndarray, w: int, h: int, interp: int) -> np.ndarray:
+def resize_image(img: np.ndarray, w: int, h: int, interp: int) -> np.ndarray:
     import cv2
 
     if img.shape[2] <= 4:
         out = cv2.resize(img, (w, h), interpolation=interp)
         return out.reshape(h, w, img.shape[2])
-    return np.concatenate([_resize(img[..., i : i + 1], w, h, interp) for i in range(img.shape[2])], axis=2)
+    return np.concatenate([resize_image(img[..., i : i + 1], w, h, interp) for i in range(img.shape[2])], axis=2)
 
 
 # --------------------------------------------------------------------------- targets

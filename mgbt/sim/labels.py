@@ -35,7 +35,7 @@ from mgbt.sim.scene import COVERED_CLASS, Camera, RigidObject, Scene
 # ----------------------------------------------------------------------------- projection
 
 
-def _hull(points: np.ndarray) -> np.ndarray:
+def outline_hull(points: np.ndarray) -> np.ndarray:
     """Convex hull (k, 2) of 2D points, counter-clockwise in (x, y) coordinates."""
     import cv2
 
@@ -73,7 +73,7 @@ def projected_outline(obj: RigidObject, camera: Camera) -> np.ndarray:
     diameter under a tilted camera. Any pose (toppled, leaning, rolled).
     """
     uv, _ = camera.project(obj.outline_points())
-    return _hull(uv)
+    return outline_hull(uv)
 
 
 def object_rbox(obj: RigidObject, camera: Camera) -> np.ndarray | None:
@@ -113,7 +113,7 @@ def silhouette_pixels(obj: RigidObject, camera: Camera) -> int:
 
     v, _ = object_mesh(obj)
     uv, _ = camera.project(v.astype(np.float64))
-    return polygon_pixel_count(_hull(uv), camera.width, camera.height)
+    return polygon_pixel_count(outline_hull(uv), camera.width, camera.height)
 
 
 # ----------------------------------------------------------------------------- annotation

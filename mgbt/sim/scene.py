@@ -159,9 +159,9 @@ class RigidObject:
         hull of :meth:`outline_points` in the table plane.
         """
         if abs(self.rotation[2, 2]) < 1.0 - 1e-9:
-            from mgbt.sim.labels import _hull  # cv2, imported on first use
+            from mgbt.sim.labels import outline_hull  # cv2, imported on first use
 
-            return _hull(self.outline_points()[:, :2])
+            return outline_hull(self.outline_points()[:, :2])
         hl, hw = 0.5 * self.size[0], 0.5 * self.size[1]
         local = np.array([[-hl, -hw], [hl, -hw], [hl, hw], [-hl, hw]])
         return self.center[:2] + local @ self.rotation[:2, :2].T
