@@ -63,6 +63,19 @@ def ray_factors(K: np.ndarray, shape: tuple[int, int]) -> tuple[np.ndarray, np.n
     return ax, ay
 
 
+def _readings(depth: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(depth, K, z_img, pixels)``: checked inputs, the flat (H * W,) float32 depth and the
+    flat indices (ascending) of its readings (finite, > 0)."""
+    depth = np.asarray(depth)
+    if depth.ndim != 2:
+        raise ValueError(f"depth must be (H, W), got {depth.shape}")
+    K = _check_K(K)
+    z_img = np.asarray(depth, dtype=np.float32).reshape(-1)
+    with np.errstate(invalid="ignore"):
+        pixels = np.flatnonzero(np.isfinite(z_img) & (z_img > 0))
+    return depth, K, z_img, pixels
+
+
 def valid_points(depth: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Camera-frame points of the valid pixels.
 
@@ -76,14 +89,8 @@ def valid_points(depth: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarr
         (ascending), and the flat (H * W,) float32 depth (for per-pixel products without
         the points, e.g. :func:`mgbt.geometry.plane.pixel_heights`).
     """
-    depth = np.asarray(depth)
-    if depth.ndim != 2:
-        raise ValueError(f"depth must be (H, W), got {depth.shape}")
-    K = _check_K(K)
+    depth, K, z_img, pixels = _readings(depth, K)
     h, w = depth.shape
-    z_img = np.asarray(depth, dtype=np.float32).reshape(-1)
-    with np.errstate(invalid="ignore"):
-        pixels = np.flatnonzero(np.isfinite(z_img) & (z_img > 0))
     ax, ay = ray_factors(K, (h, w))
     # The products are formed over the whole image and the valid rows taken after: one
     # gather of (M, 3) rows instead of three gathers and three strided column writes
@@ -154,14 +161,8 @@ def valid_pixels(depth: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarr
         ``pixels`` (M,) int64 flat (ascending) and the flat (H * W,) float32 depth;
         ``points_of_pixels(z, pixels, K, shape)`` is then ``valid_points(depth, K)[0]``.
     """
-    depth = np.asarray(depth)
-    if depth.ndim != 2:
-        raise ValueError(f"depth must be (H, W), got {depth.shape}")
-    K = _check_K(K)
+    depth, K, z_img, pixels = _readings(depth, K)
     h, w = depth.shape
-    z_img = np.asarray(depth, dtype=np.float32).reshape(-1)
-    with np.errstate(invalid="ignore"):
-        pixels = np.flatnonzero(np.isfinite(z_img) & (z_img > 0))
     ki = np.linalg.inv(K).astype(np.float32)
     reach = max(abs(float(v)) for v in _corner_factors(ki, h, w)) if h * w else 1.0
     with np.errstate(invalid="ignore"):

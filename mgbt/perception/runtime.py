@@ -20,7 +20,6 @@ it was exported from: an export that no longer matches its ``.pt`` is never used
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 from pathlib import Path
@@ -109,11 +108,7 @@ class OnnxNetwork:
         """
         import onnxruntime as ort
 
-        from .weights import check_meta
-
-        p = Path(path)
-        if not p.is_file():
-            raise WeightsError(f"{p}: no such ONNX file")
+        p = _existing_export(path)
         so = ort.SessionOptions()
         so.intra_op_num_threads = int(num_threads)
         so.inter_op_num_threads = 1
@@ -123,19 +118,9 @@ class OnnxNetwork:
         try:
             sess = ort.InferenceSession(str(p), so, providers=["CPUExecutionProvider"])
         except Exception as exc:  # ORT raises its own Fail/InvalidGraph/... types
-            first = " ".join(str(exc).split())[:160]
-            raise WeightsError(f"{p}: not a readable ONNX model ({type(exc).__name__}: {first})") from None
+            raise _unreadable(p, exc) from None
         props = sess.get_modelmeta().custom_metadata_map
-        if props.get("mgbt.format") != ONNX_FORMAT:
-            raise WeightsError(f"{p}: not an mgbt detector export (expected metadata mgbt.format = {ONNX_FORMAT})")
-        try:
-            meta = json.loads(props.get("mgbt.meta", ""))
-        except ValueError:
-            raise WeightsError(f"{p}: metadata mgbt.meta: missing or not JSON") from None
-        check_meta(p, meta)
-        n_out = len(sess.get_outputs())
-        if n_out != len(meta["spec"]["strides"]):
-            raise WeightsError(f"{p}: {n_out} outputs for a network of {len(meta['spec']['strides'])} scales")
+        meta = _export_meta(p, props.get, len(sess.get_outputs()))
         net = cls(sess, meta, int(props.get("mgbt.num_parameters", "0") or 0))
         net.source_sha256 = props.get("mgbt.source_sha256", "")
         return net
@@ -172,34 +157,21 @@ class OpenVinoNetwork:
         """
         import openvino as ov
 
-        from .weights import check_meta
-
-        p = Path(path)
-        if not p.is_file():
-            raise WeightsError(f"{p}: no such ONNX file")
+        p = _existing_export(path)
         core = ov.Core()
         try:
             model = core.read_model(str(p))
         except Exception as exc:
-            first = " ".join(str(exc).split())[:160]
-            raise WeightsError(f"{p}: not a readable ONNX model ({type(exc).__name__}: {first})") from None
+            raise _unreadable(p, exc) from None
 
-        def prop(key: str) -> str:
+        def prop(key: str, default: str = "") -> str:
             try:
                 return str(model.get_rt_info(["framework", key]).value)
             except Exception:  # absent key
-                return ""
+                return default
 
-        if prop("mgbt.format") != ONNX_FORMAT:
-            raise WeightsError(f"{p}: not an mgbt detector export (expected metadata mgbt.format = {ONNX_FORMAT})")
-        try:
-            meta = json.loads(prop("mgbt.meta"))
-        except ValueError:
-            raise WeightsError(f"{p}: metadata mgbt.meta: missing or not JSON") from None
-        check_meta(p, meta)
+        meta = _export_meta(p, prop, len(model.outputs))
         n_out = len(model.outputs)
-        if n_out != len(meta["spec"]["strides"]):
-            raise WeightsError(f"{p}: {n_out} outputs for a network of {len(meta['spec']['strides'])} scales")
         compiled = core.compile_model(
             model,
             "CPU",
@@ -216,17 +188,48 @@ class OpenVinoNetwork:
         return [np.array(self.request.get_output_tensor(i).data) for i in range(self._n_out)]
 
 
+def _existing_export(path: str | Path) -> Path:
+    p = Path(path)
+    if not p.is_file():
+        raise WeightsError(f"{p}: no such ONNX file")
+    return p
+
+
+def _unreadable(p: Path, exc: Exception) -> WeightsError:
+    first = " ".join(str(exc).split())[:160]
+    return WeightsError(f"{p}: not a readable ONNX model ({type(exc).__name__}: {first})")
+
+
+def _export_meta(p: Path, prop, n_out: int) -> dict:
+    """The detector metadata of an export, checked: ``prop(key, default)`` reads its
+    metadata (ONNX Runtime's map, OpenVINO's rt_info); ``n_out`` its output count.
+
+    Raises:
+        WeightsError: not an mgbt export, metadata missing or bad, outputs not one per scale.
+    """
+    from .weights import check_meta
+
+    if prop("mgbt.format", "") != ONNX_FORMAT:
+        raise WeightsError(f"{p}: not an mgbt detector export (expected metadata mgbt.format = {ONNX_FORMAT})")
+    try:
+        meta = json.loads(prop("mgbt.meta", ""))
+    except ValueError:
+        raise WeightsError(f"{p}: metadata mgbt.meta: missing or not JSON") from None
+    check_meta(p, meta)
+    if n_out != len(meta["spec"]["strides"]):
+        raise WeightsError(f"{p}: {n_out} outputs for a network of {len(meta['spec']['strides'])} scales")
+    return meta
+
+
 def onnx_path_for(weights: str | Path) -> Path:
     """Where the ONNX export of a ``.pt`` weights file lives: beside it, same stem."""
     return Path(weights).with_suffix(".onnx")
 
 
 def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+    from .weights import file_sha256
+
+    return file_sha256(path)
 
 
 def export_onnx(weights: str | Path, out: str | Path | None = None) -> Path:

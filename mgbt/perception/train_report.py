@@ -37,13 +37,9 @@ def _cpu_name() -> str | None:
 
 
 def _sha256(path: Path) -> str:
-    import hashlib
+    from .weights import file_sha256
 
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+    return file_sha256(path)
 
 
 def model_card(weights: Path, run_meta: dict, history: list, summary: dict, dist_) -> dict:

@@ -31,6 +31,7 @@ __all__ = [
     "save_weights",
     "load_weights",
     "atomic_torch_save",
+    "file_sha256",
     "write_model_card",
     "read_model_card",
 ]
@@ -46,6 +47,17 @@ def shipped_weights_path(input_mode: str, angle_mode: str) -> Path:
     return WEIGHTS_DIR / f"yolo_{input_mode}_{angle_mode}.pt"
 
 
+def file_sha256(path: str | Path) -> str:
+    """The sha256 of a file (model cards, ONNX exports), read 1 MB at a time."""
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
 def atomic_torch_save(obj: Any, path: str | Path) -> None:
     """``torch.save`` to a temporary file beside ``path``, then rename over it."""
     import torch
@@ -53,10 +65,9 @@ def atomic_torch_save(obj: Any, path: str | Path) -> None:
     with atomic_open(path, make_parents=True) as fh:
         torch.save(obj, fh)
 
+
 def save_weights(path: str | Path, state_dict: dict, meta: dict, half: bool = True) -> None:
     """Write a weights file (atomically). ``meta`` must be JSON-able."""
-    import torch
-
     sd = {}
     for k, v in state_dict.items():
         t = v.detach().cpu().clone()
