@@ -424,6 +424,7 @@ def bench(
     tree: Optional[str] = typer.Option(None, "--tree", help="Behaviour tree file (default: from the config)."),
     no_noise: bool = typer.Option(False, "--no-noise", help="Generate scenes without depth noise."),
     judge: str = typer.Option("geometry", "--judge", help="geometry | physics (execute each plan in MuJoCo) | both."),
+    camera: Optional[str] = typer.Option(None, "--camera", help="Camera preset of the generated scenes (d415_640 | d435_848 | hd_1280 | wide_640_far | random; its stereo sensor too); default: the training camera."),
 ) -> None:
     """Benchmark grasp outcomes on held-out synthetic scenes, with the paper's claims as ablations."""
     import json as _json
@@ -445,6 +446,7 @@ def bench(
         overrides=list(set_ or []),
         tree=tree,
         noise=not no_noise,
+        camera=camera,
         judge=judge,
         out=out,
     )

@@ -205,3 +205,22 @@ def test_the_judge_ignores_the_planners_tuning():
             verdicts.append((planner is planners[1], plan["action"], a.failure))
     tuned_pushes = [v for v in verdicts if v[0] and v[1] == "push"]
     assert tuned_pushes and all(f == "needless_push" for _, _, f in tuned_pushes), verdicts
+
+
+def test_bench_camera_axis():
+    """--camera draws the bench scenes with a camera preset (and its stereo sensor): the same
+    scene kinds and layouts of the seed, seen by another camera; an unknown name is one line."""
+    from mgbt.bench import BenchOptions, generate_scenes, run_bench
+    from mgbt.config import load_config
+
+    cfg = load_config(None)
+    wide = list(generate_scenes(2, 9000, cfg, camera="d435_848"))
+    plain = list(generate_scenes(2, 9000, cfg))
+    assert [s.frame.depth.shape for s in wide] == [(480, 848)] * 2
+    assert [s.frame.depth.shape for s in plain] == [(480, 640)] * 2
+    assert [s.kind for s in wide] == [s.kind for s in plain]
+    assert wide[0].frame.scene["sensor"] == "stereo"
+    rep = run_bench(BenchOptions(scenes=2, seed=9000, detector="labels", ablations=[], camera="d435_848"))
+    assert rep["camera"] == "d435_848" and "--camera d435_848" in rep["command"]
+    with pytest.raises(MgbtError, match="--camera: unknown camera preset 'nope'"):
+        run_bench(BenchOptions(scenes=1, ablations=[], camera="nope"))

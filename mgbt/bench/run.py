@@ -134,6 +134,7 @@ class BenchOptions:
     overrides: Sequence[str] = ()
     tree: str | None = None
     noise: bool = True
+    camera: str | None = None  # a camera preset (mgbt/sim/cameras.py) for the generated scenes
     judge: str = "geometry"  # geometry | physics | both
     warmup: bool = True  # plan the first scene once with every variant, untimed, before measuring
     out: Path | None = None  # where write_outputs will write: checked before any work starts
@@ -155,6 +156,12 @@ def run_bench(opts: BenchOptions, progress: Callable[[int, int, str], None] | No
 
     if opts.out is not None:
         check_out_dir(opts.out)
+    if opts.camera is not None:
+        from mgbt.sim.cameras import camera_preset
+
+        camera_preset(opts.camera)  # an unknown name is one line before any work
+        if opts.data is not None:
+            raise MgbtError("--camera: the scenes of --data come with their own camera; give one or the other")
     overrides = with_detector(opts.overrides, opts.detector)
     cfg = load_config(opts.config, overrides)
     if opts.judge not in JUDGES:
@@ -168,7 +175,7 @@ def run_bench(opts: BenchOptions, progress: Callable[[int, int, str], None] | No
         if opts.data is not None:
             scenes: Iterable[Scene] = bench_scenes.read_scenes(opts.data, opts.scenes, opts.kinds)
         else:
-            scenes = bench_scenes.generate_scenes(opts.scenes, opts.seed, cfg, opts.kinds, opts.noise)
+            scenes = bench_scenes.generate_scenes(opts.scenes, opts.seed, cfg, opts.kinds, opts.noise, opts.camera)
         records, gen_ms = _run_scenes(live, scenes, cfg, models, opts, physics, progress)
     primary = opts.judge == "physics"
     main, ablations = _summaries(variants, records, primary)
@@ -179,6 +186,7 @@ def run_bench(opts: BenchOptions, progress: Callable[[int, int, str], None] | No
         "seed": opts.seed if opts.data is None else None,
         "detector": cfg.detector.kind,
         "kinds": list(opts.kinds) if opts.kinds else None,
+        "camera": opts.camera,
         **main,
         "ablations": ablations,
         "judge": {"margins": asdict(JudgeMargins()), "gripper": asdict(models[0]), "family": asdict(models[1])},
@@ -297,6 +305,8 @@ def _command_line(opts: BenchOptions) -> str:
         parts.append(f"--detector {opts.detector}")
     if opts.kinds:
         parts.append(f"--kinds {','.join(opts.kinds)}")
+    if opts.camera:
+        parts.append(f"--camera {opts.camera}")
     if tuple(opts.ablations) != ABLATIONS:
         parts.append(f"--ablations {','.join(opts.ablations) or 'none'}")
     for o in opts.overrides:

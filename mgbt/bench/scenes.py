@@ -29,14 +29,23 @@ def _class_names(cfg: Any) -> tuple[str, ...]:
     return tuple(cfg.class_names)
 
 
-def synth_options(seed: int, cfg: Any, kinds: Sequence[str] | None = None, noise: bool = True) -> Any:
-    """What ``mgbt synth`` would draw scenes of ``seed`` with (no files written)."""
+def synth_options(
+    seed: int, cfg: Any, kinds: Sequence[str] | None = None, noise: bool = True, camera: str | None = None
+) -> Any:
+    """What ``mgbt synth`` would draw scenes of ``seed`` with (no files written); ``camera``:
+    a preset of :mod:`mgbt.sim.cameras` (its camera and its sensor) in place of the default camera."""
     from mgbt.sim.dataset import SynthOptions, restricted_params
     from mgbt.sim.scene import KINDS, SceneParams
 
     params = SceneParams()
     if kinds:
         params = restricted_params(params, kinds)
+    extra: dict = {}
+    if camera is not None:
+        from mgbt.sim.cameras import camera_preset, preset_params
+
+        params = preset_params(camera, params)
+        extra = {"sensor": camera_preset(camera).sensor, "camera": camera}
     return SynthOptions(
         out="",
         seed=int(seed),
@@ -48,15 +57,19 @@ def synth_options(seed: int, cfg: Any, kinds: Sequence[str] | None = None, noise
         covered_visible_fraction=float(cfg.sim.covered_visible_fraction),
         depth_range_m=float(cfg.detector.depth_range_m),
         write_frames=False,
+        **extra,
     )
 
 
-def generate_scenes(n: int, seed: int, cfg: Any, kinds: Sequence[str] | None = None, noise: bool = True) -> Iterator[Scene]:
-    """Scenes ``0 .. n-1`` of ``seed``, drawn and rendered in memory as ``mgbt synth`` would."""
+def generate_scenes(
+    n: int, seed: int, cfg: Any, kinds: Sequence[str] | None = None, noise: bool = True, camera: str | None = None
+) -> Iterator[Scene]:
+    """Scenes ``0 .. n-1`` of ``seed``, drawn and rendered in memory as ``mgbt synth`` would
+    (``mgbt synth --camera`` with ``camera``)."""
     from mgbt.frame import validate_arrays
     from mgbt.sim.dataset import make_frame
 
-    opts = synth_options(seed, cfg, kinds, noise)
+    opts = synth_options(seed, cfg, kinds, noise, camera)
     for i in range(int(n)):
         sf = make_frame(i, opts)
         name = f"seed{seed}_{i:06d}.npz"
