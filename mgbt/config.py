@@ -69,6 +69,17 @@ class TableConfig(_Section):
     sample_points: int = Field(5000, ge=100)
     above_table_m: float = Field(0.006, ge=0, le=0.2)  # points higher than this are "above the table"
     seed: int = 0
+    # The point counts (C_T, lift.min_points, towel.wrinkle.min_points) hold for a camera whose
+    # table shows at this many image pixels per metre (where the optical axis meets it); a frame
+    # outside the range scales them by (its px/m / the nearest end)^2. None: fixed counts.
+    reference_px_per_m: tuple[float, float] | None = (660.0, 1040.0)
+
+    @field_validator("reference_px_per_m")
+    @classmethod
+    def _reference_ok(cls, v):
+        if v is not None and not (0 < v[0] <= v[1] < 1e6):
+            raise ValueError("expected null or [lo, hi] pixels per metre, 0 < lo <= hi")
+        return v
 
 
 class LiftConfig(_Section):

@@ -112,7 +112,6 @@ class PlanRecording:
             regs = list(towel.excluded)
             colors = [ORANGE if r.kind == "covered" else MAGENTA for r in regs]
             rec.log(f"{base}/excluded", _boxes(rr, [r.box for r in regs], colors))
-        ct = cfg.rigid.collision_threshold
         k = 0
         for att in outcome.attempts:
             if not att.finger_boxes:
@@ -120,6 +119,7 @@ class PlanRecording:
             k += 1
             rec.set_time("tick", sequence=k)
             counts = (att.n_left, att.n_right)
+            ct = att.threshold if att.threshold is not None else cfg.rigid.collision_threshold
             colors = [RED if (not att.within_limit or c > ct) else BLUE for c in counts]
             labels = [f"{att.target}.{att.sample} N={c}" for c in counts]
             rec.log(f"{base}/attempts/{k}", _boxes(rr, list(att.finger_boxes), colors, labels))

@@ -259,7 +259,7 @@ def draw_plan(frame: Any, run: Any, cfg: Any) -> np.ndarray:
             continue
         # each finger on its own: red when it holds more than C_T points (or the opening
         # is over the limit), blue when free
-        ct = cfg.rigid.collision_threshold
+        ct = _threshold(att, cfg)
         for box, n in zip(att.finger_boxes, (att.n_left, att.n_right)):
             colour = RED if (not att.within_limit or n > ct) else BLUE
             _draw_fingers(img, (box,), K, colour, 0.28, att.rotated, 1, obstacles, 1.0)
@@ -302,17 +302,21 @@ def draw_plan(frame: Any, run: Any, cfg: Any) -> np.ndarray:
     return _with_caption(img, run.plan)
 
 
+def _threshold(att: Any, cfg: Any) -> int:
+    """The C_T an attempt's counts were held against (scaled for the frame's point density)."""
+    return att.threshold if att.threshold is not None else cfg.rigid.collision_threshold
+
+
 def _legend(img: np.ndarray, outcome: Any, cfg: Any) -> None:
     """A key to what was drawn (only the kinds present)."""
     import cv2
 
     tried = [a for a in outcome.attempts if a.finger_boxes and not (outcome.grasp is not None and a.grasp is outcome.grasp)]
     items = []
-    ct = cfg.rigid.collision_threshold
-    counts = [(a.within_limit, n) for a in tried for n in (a.n_left, a.n_right)]
-    if any(ok and n <= ct for ok, n in counts):
+    counts = [(a.within_limit, n, _threshold(a, cfg)) for a in tried for n in (a.n_left, a.n_right)]
+    if any(ok and n <= ct for ok, n, ct in counts):
         items.append(("free", BLUE))
-    if any(not ok or n > ct for ok, n in counts):
+    if any(not ok or n > ct for ok, n, ct in counts):
         items.append(("colliding", RED))
     if outcome.grasp is not None:
         items.append(("chosen grasp", GREEN))

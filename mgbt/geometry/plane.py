@@ -234,3 +234,23 @@ def height_map(depth: np.ndarray, K: np.ndarray, plane: Plane) -> np.ndarray:
     with np.errstate(invalid="ignore"):
         z = np.where(np.isfinite(z) & (z > 0), z, np.float32(np.nan)).reshape(-1)
     return pixel_heights(z, K, (H, W), plane).reshape(H, W)
+
+
+def table_px_per_m(K: np.ndarray, normal: np.ndarray, offset: float) -> float | None:
+    """Image pixels per metre of table where the optical axis meets it.
+
+    Args:
+        K: (3, 3) intrinsics.
+        normal, offset: the table plane ``normal . x + offset = 0`` in the camera frame.
+
+    Returns:
+        ``mean(fx, fy) / t`` with ``t`` the distance along the optical axis to the plane;
+        None where the axis misses the table (parallel, or the table behind the camera).
+    """
+    nz = float(np.asarray(normal, np.float64)[2])
+    if abs(nz) < 1e-6:
+        return None
+    t = -float(offset) / nz
+    if not np.isfinite(t) or t <= 1e-3:
+        return None
+    return 0.5 * (float(K[0, 0]) + float(K[1, 1])) / t

@@ -146,11 +146,12 @@ def lift_detection(
         box = rb.scale(rbox, lc.box_shrink, lc.box_shrink)
     ranks = box_above_ranks(scene, box)
     idx = scene.above_index[ranks]
-    if len(idx) < lc.min_points:
+    min_points = scene.scaled_count(lc.min_points)
+    if len(idx) < min_points:
         return LiftedObject(
             **base,
             n_points=int(len(idx)),
-            reason=f"only {len(idx)} points above the table in the box (needs {lc.min_points})",
+            reason=f"only {len(idx)} points above the table in the box (needs {min_points})",
         )
     uvh = scene.uvh_above[ranks]
     uv = uvh[:, :2].astype(np.float64)

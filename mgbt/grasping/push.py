@@ -220,13 +220,13 @@ def _executable_try(
     start_box = pusher_box(start, d3, approach, above, gc)
     path_box = pusher_box(start, d3, approach, above, gc, travel=travel)
     if not rc.collision_test:  # the ablation: unchecked, like its rigid grasps
-        return PushTry(label, -1, -1, rc.collision_threshold, push, start_box, path_box)
+        return PushTry(label, -1, -1, scene.scaled_count(rc.collision_threshold), push, start_box, path_box)
     n_start = int(count_points_in_boxes(scene, [start_box])[0])
     assert obj.box is not None  # liftable
     own = Box3D(obj.box.center, obj.box.rotation, obj.box.extents + 2.0 * OWN_MARGIN_M)
     pts = scene.points_at(points_in_box(scene, path_box))
     n_path = int(np.count_nonzero(~(own.contains(pts) | start_box.contains(pts))))
-    return PushTry(label, n_start, n_path, rc.collision_threshold, push, start_box, path_box)
+    return PushTry(label, n_start, n_path, scene.scaled_count(rc.collision_threshold), push, start_box, path_box)
 
 
 def push_search(scene: PlanningScene, objects: Sequence[LiftedObject], cfg: "Config") -> PushResult:

@@ -234,6 +234,8 @@ class Attempt:
         finger_boxes: (V(L), V(R)) or () when not built.
         clamped: the opening is the gripper's limit instead of the factor's opening,
             which was over it (``rigid.clamp_opening``, see :func:`~mgbt.grasping.rigid.rigid_opening`).
+        threshold: the C_T the counts were held against (the config's, scaled for the
+            frame's point density: ``PlanningScene.scaled_count``); None: not counted.
     """
 
     target: int
@@ -248,6 +250,7 @@ class Attempt:
     grasp: Grasp | None = None
     finger_boxes: tuple[Box3D, ...] = ()
     clamped: bool = False
+    threshold: int | None = None
 
     @property
     def feasible(self) -> bool:

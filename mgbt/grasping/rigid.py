@@ -213,8 +213,9 @@ def rigid_attempt(scene: PlanningScene, obj: LiftedObject, sample: int, rotated:
     grasp = make_grasp(position, closing, scene.basis, opening, kind="rigid")
     boxes = finger_boxes(position, grasp.closing_axis, grasp.approach_axis, opening, max(obj.top - tip, 0.0), gc)
     within = _within_limit(opening, gc)
+    ct = scene.scaled_count(rc.collision_threshold)
     if rc.collision_test:
-        col = finger_collision(scene, boxes, rc.collision_threshold)
+        col = finger_collision(scene, boxes, ct)
         nl, nr, collision = col.n_left, col.n_right, col.collision
     else:
         nl, nr, collision = -1, -1, False
@@ -222,7 +223,7 @@ def rigid_attempt(scene: PlanningScene, obj: LiftedObject, sample: int, rotated:
     if not within:
         reasons.append(_over_limit_reason(opening, gc))
     if collision:
-        reasons.append(f"collision: N(L)={nl}, N(R)={nr}, C_T={rc.collision_threshold}")
+        reasons.append(f"collision: N(L)={nl}, N(R)={nr}, C_T={ct}")
     return Attempt(
         target=obj.index,
         sample=sample,
@@ -236,6 +237,7 @@ def rigid_attempt(scene: PlanningScene, obj: LiftedObject, sample: int, rotated:
         grasp=grasp,
         finger_boxes=boxes,
         clamped=clamped,
+        threshold=ct,
     )
 
 

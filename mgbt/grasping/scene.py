@@ -30,7 +30,7 @@ from mgbt.frame import Frame
 from mgbt.frame.derived import frame_table_plane
 from mgbt.geometry.box3d import Box3D
 from mgbt.geometry.cloud import points_of_pixels, valid_pixels
-from mgbt.geometry.plane import Plane, TableFit, fit_table_plane, pixel_heights
+from mgbt.geometry.plane import Plane, TableFit, fit_table_plane, pixel_heights, table_px_per_m
 
 if TYPE_CHECKING:  # pragma: no cover
     from mgbt.config import Config
@@ -147,6 +147,8 @@ class PlanningScene:
             ``above_index`` order (``table_coords(above_index)``).
         grid: :class:`GridIndex` over the above-table points.
         above_table_m: the threshold used.
+        count_scale: how the config's point counts scale for this frame's point density
+            (``table.reference_px_per_m``; 1 for the camera they were set for).
     """
 
     valid: bool
@@ -165,6 +167,13 @@ class PlanningScene:
     uvh_above: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
     grid: GridIndex | None = None
     above_table_m: float = 0.0
+    count_scale: float = 1.0
+
+    def scaled_count(self, n: int) -> int:
+        """A point count of the config (C_T, a min_points) for this frame's point density."""
+        if self.count_scale == 1.0 or n <= 0:
+            return int(n)
+        return max(1, int(round(n * self.count_scale)))
 
     @property
     def n_points(self) -> int:
@@ -263,6 +272,21 @@ def _index_map(pixels: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return _rank_map(pixels, shape)
 
 
+def count_scale(K: np.ndarray, plane: Plane, reference_px_per_m: Sequence[float] | None) -> float:
+    """How point counts scale with a frame's point density: ``(ppm / clamp(ppm, lo, hi))^2``
+    with ``ppm`` the table's pixels per metre where the optical axis meets it (points per
+    area grow with its square); 1 inside the reference range, or without one."""
+    if reference_px_per_m is None:
+        return 1.0
+    ppm = table_px_per_m(K, plane.normal, plane.offset)
+    if ppm is None:
+        return 1.0
+    lo, hi = float(reference_px_per_m[0]), float(reference_px_per_m[1])
+    if lo <= ppm <= hi:
+        return 1.0
+    return (ppm / (lo if ppm < lo else hi)) ** 2
+
+
 def _rank_map(pixels: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     """(H, W) int32: the rank of each of ``pixels`` (K,) in that array, -1 elsewhere."""
     out = np.full(shape[0] * shape[1], -1, np.int32)
@@ -351,6 +375,7 @@ def build_planning_scene(
         uvh_above=uvh_above,
         grid=grid,
         above_table_m=float(t.above_table_m),
+        count_scale=count_scale(K, plane, t.reference_px_per_m),
     )
 
 

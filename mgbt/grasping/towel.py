@@ -285,7 +285,7 @@ def _component_wrinkles(
     bounds = np.concatenate(([0], np.cumsum(n_pts)))
     out: list[Wrinkle] = []
     for k in range(1, n_labels + 1):
-        if n_pts[k] < wc.min_points:
+        if n_pts[k] < scene.scaled_count(wc.min_points):
             continue
         sel = order[bounds[k] : bounds[k + 1]]
         uv = uvh[sel, :2].astype(np.float64)
@@ -414,12 +414,12 @@ def find_wrinkles(scene: PlanningScene, uvh: np.ndarray, cfg: "Config") -> tuple
         there are fewer than ``wrinkle.min_points`` points).
     """
     wc = cfg.towel.wrinkle
-    if len(uvh) < wc.min_points:
+    if len(uvh) < scene.scaled_count(wc.min_points):
         return [], None
     hm = HeightMap(uvh, wc.grid_m, wc.smooth_m)
     prom = np.where(hm.occupied, hm.prominence, np.nan)
     step = max(0.5 * wc.min_prominence_m, 1e-3)
-    labels, n = split_ridges(prom, hm.count, wc.min_prominence_m, step, wc.min_points)
+    labels, n = split_ridges(prom, hm.count, wc.min_prominence_m, step, scene.scaled_count(wc.min_points))
     ws = _component_wrinkles(scene, hm, uvh, labels, n, "ridge", cfg)
     ws.sort(key=lambda w: (-w.score, w.center_uv[0], w.center_uv[1]))
     return [replace(w, id=i) for i, w in enumerate(ws)], hm
@@ -449,7 +449,7 @@ def _highest_patches(
         k = labels.ravel()[top]
         comp = labels == k
         taken |= comp
-        if float(hm.count[comp].sum()) < wc.min_points:  # a spike, not a patch
+        if float(hm.count[comp].sum()) < scene.scaled_count(wc.min_points):  # a spike, not a patch
             continue
         lab = comp.astype(np.int32)
         ws = _component_wrinkles(scene, hm, uvh, lab, 1, "highest", cfg)
@@ -557,7 +557,7 @@ def towel_grasp(
     tc = cfg.towel
     if not scene.valid:
         return TowelResult(None, None, (), (), 0, 0, f"no planning scene: {scene.reason}")
-    if scene.n_above < tc.wrinkle.min_points or scene.grid is None:
+    if scene.n_above < scene.scaled_count(tc.wrinkle.min_points) or scene.grid is None:
         return TowelResult(None, None, (), (), 0, scene.n_above, "nothing above the table")
     if regions is not None:
         removed, regions = excluded_mask(scene, list(regions))
@@ -568,7 +568,7 @@ def towel_grasp(
     n_removed = int(removed.sum())
     free_uvh = scene.grid.uvh[~removed] if n_removed else scene.grid.uvh
     n_free = int(len(free_uvh))
-    if n_free < tc.wrinkle.min_points:
+    if n_free < scene.scaled_count(tc.wrinkle.min_points):
         return TowelResult(
             None, None, (), tuple(regions), n_removed, n_free, "every point above the table lies in an excluded region"
         )

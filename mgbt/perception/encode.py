@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mgbt.geometry.iou import ariou
+from mgbt.geometry.plane import table_px_per_m
 from mgbt.geometry.rbox import normalize
 
 from .anchors import AnchorSet
@@ -104,26 +105,6 @@ def letterbox_params(h: int, w: int, size: int, rect: bool = False, stride: int 
     else:
         cw = ch = int(math.ceil(size / stride) * stride)
     return Letterbox(r, new_w, new_h, cw, ch, (cw - new_w) // 2, (ch - new_h) // 2)
-
-
-def table_px_per_m(K: np.ndarray, normal: np.ndarray, offset: float) -> float | None:
-    """Image pixels per metre of table where the optical axis meets it.
-
-    Args:
-        K: (3, 3) intrinsics.
-        normal, offset: the table plane ``normal . x + offset = 0`` in the camera frame.
-
-    Returns:
-        ``mean(fx, fy) / t`` with ``t`` the distance along the optical axis to the plane;
-        None where the axis misses the table (parallel, or the table behind the camera).
-    """
-    nz = float(np.asarray(normal, np.float64)[2])
-    if abs(nz) < 1e-6:
-        return None
-    t = -float(offset) / nz
-    if not np.isfinite(t) or t <= 1e-3:
-        return None
-    return 0.5 * (float(K[0, 0]) + float(K[1, 1])) / t
 
 
 def metric_size(

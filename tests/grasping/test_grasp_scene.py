@@ -122,3 +122,43 @@ def test_counter_ignores_table_points(cfg):
     assert sc.valid and sc.n_above == 0
     b = Box3D(sc.to_camera([0, 0, 0.0]), sc.basis.T, [0.2, 0.2, 0.05])  # straddles the table
     assert count_points_in_boxes(sc, [b]).tolist() == [0]
+
+
+def test_point_counts_scale_with_the_frames_point_density():
+    """C_T and the min_points were set for the training camera (table.reference_px_per_m):
+    a frame inside that density keeps them; a sparser or denser one scales them by the
+    square of its pixels per metre over the range's nearest end (points per area)."""
+    import pytest
+
+    from mgbt.config import load_config
+    from mgbt.geometry.plane import Plane
+    from mgbt.grasping.scene import count_scale
+
+    K = np.array([[600.0, 0, 320], [0, 600.0, 240], [0, 0, 1]])
+    down = lambda z: Plane(normal=np.array([0.0, 0.0, -1.0]), offset=z)  # noqa: E731  table z metres away
+    ref = (660.0, 1040.0)
+    assert count_scale(K, down(0.7), ref) == 1.0  # 857 px/m: the training camera
+    assert count_scale(K, down(1.2), ref) == pytest.approx((500 / 660) ** 2)  # far: sparser
+    assert count_scale(K, down(0.4), ref) == pytest.approx((1500 / 1040) ** 2)  # near: denser
+    assert count_scale(K, down(1.2), None) == 1.0  # null: the paper's fixed counts
+
+    # a frame seen through a lens of half the focal length: a quarter of the points per area
+    from pathlib import Path
+
+    from mgbt.frame import load_frame
+    from mgbt.grasping.lift import lift_detections
+    from mgbt.grasping.rigid import rigid_search
+    from mgbt.perception.detections import LabelsDetector
+
+    frame = load_frame(Path(__file__).resolve().parents[2] / "fixtures" / "rigid_crowded_pair.npz")
+    cfg = load_config(None)
+    dets = LabelsDetector(5).detect(frame)
+    scene = build_planning_scene(frame, cfg)
+    assert scene.count_scale == 1.0 and scene.scaled_count(60) == 60
+    res = rigid_search(scene, lift_detections(scene, dets, cfg), cfg)
+    assert res.attempts and all(a.threshold == 60 for a in res.attempts)
+    K2 = frame.K.copy()
+    K2[:2, :] *= 0.5
+    sparse = build_planning_scene((frame.depth, K2), cfg)
+    assert 0.1 < sparse.count_scale < 0.5 and sparse.scaled_count(60) == round(60 * sparse.count_scale)
+    assert sparse.scaled_count(0) == 0 and sparse.scaled_count(1) == 1

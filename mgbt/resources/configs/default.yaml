@@ -16,6 +16,9 @@ table:                         # table plane found by RANSAC, never assumed (cam
   sample_points: 5000          # RANSAC scores triplets on a seeded subsample (same plane as 20000 to 1e-7, 5x faster)
   above_table_m: 0.006         # a point this high above the plane is on something
   seed: 0
+  reference_px_per_m: [660, 1040]  # the point counts below (C_T, lift/wrinkle min_points) hold at this density: the
+                               # training camera, fx 600 at 0.6-0.8 m, tilt 0-25; other cameras scale them by
+                               # (px/m / nearest end)^2. null: the counts as written (the paper's one camera)
 
 lift:                          # §III-C: "2D position information is mapped to the 3D point cloud"
   trim_quantile: 0.02          # drop this share at each end (stray points of neighbours, depth edges)

@@ -18,6 +18,7 @@ table:                         # table plane found by RANSAC, never assumed (cam
   sample_points: 5000          # RANSAC scores triplets on a seeded subsample (same plane as 20000 to 1e-7, 5x faster)
   above_table_m: 0.006         # a point this high above the plane is on something
   seed: 0
+  reference_px_per_m: null    # the paper's fixed point counts (default.yaml scales them for other cameras)
 
 lift:                          # §III-C: "2D position information is mapped to the 3D point cloud"
   trim_quantile: 0.02          # drop this share at each end (stray points of neighbours, depth edges)
