@@ -180,6 +180,7 @@ class DetectorConfig(_Section):
     # matches the weights lies beside them (the shipped weights have one), else torch.
     runtime: Literal["auto", "openvino", "onnx", "torch"] = "auto"
     depth_range_m: float = Field(0.15, gt=0, le=2.0)  # height above the table mapped to the depth channel
+    fill_holes_px: int = Field(0, ge=0, le=64)  # depth channel: holes inside objects filled from their rim, this many steps (0: off)
     # Network size and anchors (mgbt/perception/model.py, anchors.py). Weights files carry
     # their own architecture; these fields shape what ``mgbt train`` builds.
     width_multiple: float = Field(0.25, gt=0, le=2.0)  # x YOLOv3's channels (32 ... 1024)

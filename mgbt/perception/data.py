@@ -779,7 +779,9 @@ def sample_frame(sample: Sample):
     return validate_arrays(arrays, str(sample.depth))
 
 
-def load_input(sample: Sample, mode: str, swap_rb: bool = False, depth_range_m: float = 0.15) -> np.ndarray:
+def load_input(
+    sample: Sample, mode: str, swap_rb: bool = False, depth_range_m: float = 0.15, fill_holes_px: int | None = None
+) -> np.ndarray:
     """The model input of a sample in ``mode`` (gbd | rgb | rgbd): (H, W, 3|4) uint8.
 
     ``frame`` and ``depth`` samples: :func:`mgbt.perception.inputs.frame_input` of
@@ -787,9 +789,10 @@ def load_input(sample: Sample, mode: str, swap_rb: bool = False, depth_range_m: 
     ``gbd`` samples: images/ as stored (``swap_rb``: the file holds BGR).
     """
     if sample.source in ("frame", "depth"):
-        from .inputs import frame_input
+        from .inputs import FILL_HOLES_PX, frame_input
 
-        img = frame_input(sample_frame(sample), mode, depth_range_m)  # type: ignore[arg-type]
+        fill = FILL_HOLES_PX if fill_holes_px is None else fill_holes_px
+        img = frame_input(sample_frame(sample), mode, depth_range_m, fill_holes_px=fill)  # type: ignore[arg-type]
         if img.shape[:2] != tuple(sample.hw):
             src = sample.frame if sample.source == "frame" else sample.depth
             raise MgbtError(
@@ -946,6 +949,7 @@ class ObbDataset:
         swap_rb: bool = False,
         progress=None,
         depth_range_m: float = 0.15,
+        fill_holes_px: int | None = None,
     ) -> None:
         self.samples = samples
         self.mode = mode
@@ -957,6 +961,7 @@ class ObbDataset:
         self.epoch = 0
         self.swap_rb = swap_rb
         self.depth_range_m = float(depth_range_m)  # composed inputs: the config's detector.depth_range_m
+        self.fill_holes_px = fill_holes_px  # ... and its detector.fill_holes_px
         self._cache: list[tuple[np.ndarray, np.ndarray]] | None = None
         if cache:
             self._cache = []
@@ -978,7 +983,7 @@ class ObbDataset:
         import cv2
 
         s = self.samples[i]
-        img = load_input(s, self.mode, self.swap_rb, self.depth_range_m)
+        img = load_input(s, self.mode, self.swap_rb, self.depth_range_m, self.fill_holes_px)
         h, w = img.shape[:2]
         lb = letterbox_params(h, w, self.size)
         if (lb.new_h, lb.new_w) != (h, w):

@@ -151,7 +151,7 @@ def check_dataset(root: str | Path, cfg) -> DataReport:
         try:
             if s.source in ("frame", "depth"):
                 fr = sample_frame(s)
-                img = frame_input(fr, mode, dr)
+                img = frame_input(fr, mode, dr, fill_holes_px=cfg.detector.fill_holes_px)
                 if img.shape[:2] != tuple(s.hw):
                     src = s.frame if s.source == "frame" else s.depth
                     raise MgbtError(
@@ -160,7 +160,7 @@ def check_dataset(root: str | Path, cfg) -> DataReport:
                 depth = np.asarray(fr.depth)
                 no_colour += fr.rgb is None and mode != "rgb"
             else:
-                load_input(s, mode, depth_range_m=dr)
+                load_input(s, mode, depth_range_m=dr, fill_holes_px=cfg.detector.fill_holes_px)
         except MgbtError as exc:
             _problem(report, str(exc))
             continue

@@ -86,6 +86,7 @@ class YoloDetector:
         scale_range: Sequence[float] | None = None,
         max_image_size: int = 1280,
         table_fit=None,
+        fill_holes_px: int | None = None,
         source: str = "",
     ) -> None:
         """``network``: a :class:`~mgbt.perception.runtime.Network`, or a torch
@@ -116,6 +117,9 @@ class YoloDetector:
 
         # the planning scene's fit (cfg.table): one plane a frame for the depth channel and the scene
         self.table_fit = table_fit if table_fit is not None else TableFit()
+        from .inputs import FILL_HOLES_PX
+
+        self.fill_holes_px = int(FILL_HOLES_PX if fill_holes_px is None else fill_holes_px)
         self.angle_output = bool(meta["spec"]["angle_output"])
         self.network_file = source
         self.last_timing_ms: dict[str, float] = {}
@@ -134,6 +138,7 @@ class YoloDetector:
             "scale_range": self.scale_range,
             "max_image_size": self.max_image_size,
             "table_fit": self.table_fit,
+            "fill_holes_px": self.fill_holes_px,
             "source": self.source,
             **kw,
         }
@@ -181,6 +186,7 @@ class YoloDetector:
                 "scale_range": _training_scale_range(path, meta) if d.scale_range_px_per_m == "auto" else d.scale_range_px_per_m,
                 "max_image_size": d.max_image_size,
                 "table_fit": TableFit.of(cfg.table),
+                "fill_holes_px": d.fill_holes_px,
                 **kw,
             }
         det = cls(network, meta, source=str(path), **kw)
@@ -202,7 +208,7 @@ class YoloDetector:
         height channel is measured from the frame's one table plane, the planning scene's."""
         from .inputs import frame_input
 
-        return frame_input(frame, self.input_mode, self.depth_range_m, self.table_fit)
+        return frame_input(frame, self.input_mode, self.depth_range_m, self.table_fit, self.fill_holes_px)
 
     def detect(self, frame) -> Detections:
         """Detections of one frame (``mgbt.frame.Frame``), original pixels, best first."""

@@ -212,7 +212,7 @@ def evaluate_dataset(
         fr = as_frame(s)
         if fr is not None:
             return d.detect(fr)
-        return d.detect_images([load_input(s, d.input_mode, depth_range_m=d.depth_range_m)])[0]
+        return d.detect_images([load_input(s, d.input_mode, depth_range_m=d.depth_range_m, fill_holes_px=d.fill_holes_px)])[0]
 
     dets, gts = [], []
     for i, s in enumerate(samples):
@@ -233,7 +233,7 @@ def evaluate_dataset(
             elif isinstance(det, LabelsDetector):
                 inputs.append(s)
             else:
-                inputs.append(load_input(s, det.input_mode, depth_range_m=det.depth_range_m))
+                inputs.append(load_input(s, det.input_mode, depth_range_m=det.depth_range_m, fill_holes_px=det.fill_holes_px))
         for _ in range(3):
             _timed(det, inputs[0])
         for x in inputs:

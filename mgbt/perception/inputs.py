@@ -26,6 +26,53 @@ from mgbt.geometry.plane import Plane, TableFit, height_map, table_plane
 
 InputMode = Literal["gbd", "rgb", "rgbd"]
 
+#: Holes in the depth channel -- connected pixels with no reading -- whose rim lies on
+#: objects (at least :data:`FILL_RIM_ON_OBJECTS` of the rim's pixels above the table) can take
+#: the heights of that rim, grown inward ``detector.fill_holes_px`` pixels (3x3 maximum each
+#: step): a stereo camera's holes inside objects (dark or shiny faces) otherwise read as
+#: table. Holes that border the table (a projector's shadow, a dropout at an edge) stay 0, so
+#: objects do not grow into them. Off by default (0): on stereo frames it raises mAP50 by
+#: 0.03-0.07 with the shipped weights, but grasp outcomes on the bench stayed level, and the
+#: weights were trained without it (README, *Detector: mgbt eval*).
+FILL_HOLES_PX = 0
+FILL_RIM_ON_OBJECTS = 0.9
+
+
+def fill_holes(d8: np.ndarray, holes: np.ndarray, steps: int) -> np.ndarray:
+    """(H, W) uint8 depth channel with the holes (``holes`` (H, W) bool) that lie on
+    objects filled (see :data:`FILL_HOLES_PX`).
+
+    Returns:
+        (H, W) uint8 (``d8`` itself when there is nothing to fill).
+    """
+    if steps <= 0 or not holes.any():
+        return d8
+    import cv2
+
+    n, lab = cv2.connectedComponents(holes.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return d8
+    kernel = np.ones((3, 3), np.uint8)
+    # each rim pixel (valid, next to a hole) names the hole beside it (the largest label)
+    near = cv2.dilate(lab.astype(np.float32), kernel).astype(np.int64)
+    rim = (near > 0) & ~holes
+    which = near[rim]
+    total = np.bincount(which, minlength=n)
+    on_obj = np.bincount(which, weights=(d8[rim] > 0).astype(np.float64), minlength=n)
+    fill = (total > 0) & (on_obj >= FILL_RIM_ON_OBJECTS * np.maximum(total, 1))
+    fill[0] = False
+    if not fill.any():
+        return d8
+    todo = fill[lab]
+    out = d8.copy()
+    for _ in range(int(steps)):
+        grown = cv2.dilate(out, kernel)
+        out[todo] = grown[todo]
+        todo &= out == 0
+        if not todo.any():
+            break
+    return out
+
 
 def encode_height(height: np.ndarray, depth_range_m: float) -> np.ndarray:
     """(H, W) metres -> (H, W) uint8: 0 at the table (and for no reading), 255 at depth_range_m."""
@@ -41,6 +88,7 @@ def compose_input(
     mode: InputMode = "gbd",
     depth_range_m: float = 0.15,
     plane: Plane | None = None,
+    fill_holes_px: int = FILL_HOLES_PX,
 ) -> np.ndarray:
     """The image the detector sees.
 
@@ -51,6 +99,7 @@ def compose_input(
         mode: ``gbd`` -> (H, W, 3) [depth, G, B]; ``rgb`` -> (H, W, 3); ``rgbd`` -> (H, W, 4).
         depth_range_m: height above the table that maps to 255.
         plane: the table plane; :func:`~mgbt.geometry.plane.table_plane` of the depth when None.
+        fill_holes_px: :func:`fill_holes` steps for the pixels with no reading (0: off).
 
     Returns:
         (H, W, C) uint8.
@@ -61,7 +110,8 @@ def compose_input(
         return np.ascontiguousarray(colour)
     if plane is None:
         plane = table_plane(depth, K)
-    d8 = encode_height(height_map(depth, K, plane), depth_range_m)
+    height = height_map(depth, K, plane)
+    d8 = fill_holes(encode_height(height, depth_range_m), ~np.isfinite(height), fill_holes_px)
     if mode == "gbd":
         out = colour.copy()
         out[..., 0] = d8
@@ -71,7 +121,9 @@ def compose_input(
     raise ValueError(f"unknown input mode {mode!r}")
 
 
-def frame_input(frame, mode: InputMode = "gbd", depth_range_m: float = 0.15, fit: TableFit = TableFit()) -> np.ndarray:
+def frame_input(
+    frame, mode: InputMode = "gbd", depth_range_m: float = 0.15, fit: TableFit = TableFit(), fill_holes_px: int = FILL_HOLES_PX
+) -> np.ndarray:
     """The detector's input of a frame (``mgbt.frame.Frame``), exactly as planning composes it.
 
     The height channel is measured from the frame's table plane
@@ -91,7 +143,7 @@ def frame_input(frame, mode: InputMode = "gbd", depth_range_m: float = 0.15, fit
             plane = frame_table_plane(frame, fit)
         except ValueError as exc:  # too few readings, or all on one line: the frame's fault
             raise FrameError(f"{frame.path}: depth: no table plane for the detector's depth channel ({exc})") from None
-    return compose_input(frame.rgb, frame.depth, frame.K, mode, depth_range_m, plane=plane)
+    return compose_input(frame.rgb, frame.depth, frame.K, mode, depth_range_m, plane=plane, fill_holes_px=fill_holes_px)
 
 
 def input_channels(mode: InputMode) -> int:

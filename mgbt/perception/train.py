@@ -483,12 +483,13 @@ def _make_loaders(cfg, data: _Data, anchors, dist_: Dist) -> _Loaders:
         swap_rb=data.swap_rb,
         progress=_cache_progress("train", dist_),
         depth_range_m=dc.depth_range_m,
+        fill_holes_px=dc.fill_holes_px,
     )
     val_ds = None
     if data.val_samples and dist_.main:
         val_ds = ObbDataset(
             data.val_samples, dc.input, dc.image_size, anchors, tc, augment=False, cache=tc.cache, swap_rb=data.swap_rb,
-            depth_range_m=dc.depth_range_m,
+            depth_range_m=dc.depth_range_m, fill_holes_px=dc.fill_holes_px,
         )
     sampler = DistributedSampler(
         train_ds, num_replicas=dist_.world, rank=dist_.rank, shuffle=True, seed=tc.seed, drop_last=True

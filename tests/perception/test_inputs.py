@@ -45,3 +45,28 @@ def test_plane_fitted_when_not_given() -> None:
     depth, K, _ = _scene()
     gbd = compose_input(None, depth, K, "gbd", 0.15)
     assert abs(int(gbd[15, 15, 0]) - round(0.06 / 0.15 * 255)) <= 1
+
+
+def test_fill_holes_fills_holes_on_objects_and_leaves_those_at_the_table():
+    """detector.fill_holes_px: a hole inside an object (a dark face) takes the object's height;
+    a hole between an object and the table (a projector's shadow), and one in the table, stay 0."""
+    from mgbt.perception.inputs import fill_holes
+
+    d8 = np.zeros((40, 60), np.uint8)
+    d8[10:30, 10:30] = 200  # an object
+    holes = np.zeros_like(d8, dtype=bool)
+    holes[15:20, 15:20] = True  # inside it
+    holes[10:30, 30:33] = True  # its shadow, beside it on the table
+    holes[5:8, 45:50] = True  # in the table
+    d8[holes] = 0
+    out = fill_holes(d8, holes, 3)
+    assert (out[15:20, 15:20] == 200).all()
+    assert (out[10:30, 30:33] == 0).all() and (out[5:8, 45:50] == 0).all()
+    assert (out[~holes] == d8[~holes]).all()
+    assert fill_holes(d8, holes, 0) is d8  # off
+    big = d8.copy()
+    bh = np.zeros_like(holes)
+    bh[11:29, 11:29] = True  # a hole wider than twice the steps: only its rim band fills
+    big[bh] = 0
+    got = fill_holes(big, bh, 3)
+    assert (got[11:14, 11:29] == 200).all() and (got[20, 20] == 0)

@@ -86,6 +86,8 @@ detector:                      # §III-B, §IV-A
   num_threads: 2
   runtime: auto                # auto: ONNX Runtime with the .onnx export beside the weights (if it matches them), else torch | onnx | openvino | torch
   depth_range_m: 0.15          # height above the table mapped to 0..255 in the depth channel
+  fill_holes_px: 0             # GBD depth channel: holes whose rim lies on objects (a stereo camera's dark or shiny faces)
+                               # take the rim's heights, grown this many px; 0: off (holes read as table). 3: stereo mAP50 +0.03-0.07
   width_multiple: 0.25         # network size: x YOLOv3's channels (32 ... 1024)
   depth_multiple: 0.33         # x YOLOv3's residual blocks per stage (1, 2, 8, 8, 4)
   strides: [8, 16, 32]         # detection scales (YOLOv3: three, with upsampling and concatenation)
