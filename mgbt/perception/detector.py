@@ -64,9 +64,14 @@ class YoloDetector:
     Attributes:
         name: ``"yolo"``.
         meta: the weights file's metadata (spec, anchors, classes, training summary).
-        network: where the network runs (:mod:`~mgbt.perception.runtime`: ONNX Runtime or torch).
-        runtime: ``"onnx"`` or ``"torch"``.
-        last_timing_ms: ``{"prepare", "network", "post"}`` of the last call.
+        network: where the network runs (:mod:`~mgbt.perception.runtime`).
+        runtime: ``"onnx"``, ``"openvino"`` or ``"torch"``.
+        network_file: the file the network was read from (the ``.onnx`` export of ``source``
+            when an export runs it).
+        scale_range: network pixels per metre of table the frames are held to (None: always
+            ``image_size``); table_fit: the table plane's fit (the planning scene's);
+            fill_holes_px: :func:`~mgbt.perception.inputs.fill_holes` steps.
+        last_timing_ms: ``{"compose", "prepare", "network", "post"}`` of the last call.
     """
 
     name = "yolo"
@@ -91,7 +96,10 @@ class YoloDetector:
     ) -> None:
         """``network``: a :class:`~mgbt.perception.runtime.Network`, or a torch
         :class:`~mgbt.perception.model.RotatedYolo` (run by torch, its Conv+BN fused)."""
+        from mgbt.geometry.plane import TableFit
+
         from .anchors import AnchorSet
+        from .inputs import FILL_HOLES_PX
 
         if not isinstance(getattr(network, "runtime", None), str):  # a torch module
             from .runtime import TorchNetwork
@@ -113,12 +121,8 @@ class YoloDetector:
         self.rect = bool(rect)
         self.scale_range = (float(scale_range[0]), float(scale_range[1])) if scale_range is not None else None
         self.max_image_size = int(max_image_size)
-        from mgbt.geometry.plane import TableFit
-
         # the planning scene's fit (cfg.table): one plane a frame for the depth channel and the scene
         self.table_fit = table_fit if table_fit is not None else TableFit()
-        from .inputs import FILL_HOLES_PX
-
         self.fill_holes_px = int(FILL_HOLES_PX if fill_holes_px is None else fill_holes_px)
         self.angle_output = bool(meta["spec"]["angle_output"])
         self.network_file = source
