@@ -76,6 +76,13 @@ def _readings(depth: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     return depth, K, z_img, pixels
 
 
+def _any_far(z_img: np.ndarray, pixels: np.ndarray, reach: float) -> bool:
+    """Whether a reading's point could lie beyond :data:`MAX_RANGE_M` (``reach``: the largest
+    ray factor magnitude, >= 1): a contiguous test on the depth, not a strided max over points."""
+    with np.errstate(invalid="ignore"):
+        return len(pixels) > 0 and bool(np.any((z_img > np.float32(MAX_RANGE_M / reach)) & (z_img < np.inf)))
+
+
 def valid_points(depth: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Camera-frame points of the valid pixels.
 
@@ -103,9 +110,7 @@ def valid_points(depth: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarr
     pts = full if len(pixels) == h * w else np.take(full, pixels, axis=0)
     # The ray factors are affine in (row, col): their largest magnitude is at a corner.
     reach = max([abs(float(a[i])) for a in (ax, ay) for i in (0, w - 1, -w, -1)] + [1.0]) if h * w else 1.0
-    with np.errstate(invalid="ignore"):  # a contiguous test, not a strided max over pts[:, 2]
-        far = len(pixels) > 0 and bool(np.any((z_img > np.float32(MAX_RANGE_M / reach)) & (z_img < np.inf)))
-    if far:
+    if _any_far(z_img, pixels, reach):
         # absurd depth x intrinsics (float32 overflow, points light-seconds away): no reading
         with np.errstate(invalid="ignore"):
             ok = np.all(np.abs(pts) <= MAX_RANGE_M, axis=1)
@@ -164,10 +169,8 @@ def valid_pixels(depth: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarr
     depth, K, z_img, pixels = _readings(depth, K)
     h, w = depth.shape
     ki = np.linalg.inv(K).astype(np.float32)
-    reach = max(abs(float(v)) for v in _corner_factors(ki, h, w)) if h * w else 1.0
-    with np.errstate(invalid="ignore"):
-        far = len(pixels) > 0 and bool(np.any((z_img > np.float32(MAX_RANGE_M / max(reach, 1.0))) & (z_img < np.inf)))
-    if far:  # absurd depth x intrinsics: valid_points decides which points are no reading
+    reach = max([abs(float(v)) for v in _corner_factors(ki, h, w)] + [1.0]) if h * w else 1.0
+    if _any_far(z_img, pixels, reach):  # absurd depth x intrinsics: valid_points decides which points are no reading
         _, pixels, z_img = valid_points(depth, K)
     return pixels.astype(np.int64, copy=False), z_img
 

@@ -170,8 +170,8 @@ class OpenVinoNetwork:
             except Exception:  # absent key
                 return default
 
-        meta = _export_meta(p, prop, len(model.outputs))
         n_out = len(model.outputs)
+        meta = _export_meta(p, prop, n_out)
         compiled = core.compile_model(
             model,
             "CPU",
@@ -226,12 +226,6 @@ def onnx_path_for(weights: str | Path) -> Path:
     return Path(weights).with_suffix(".onnx")
 
 
-def _sha256(path: Path) -> str:
-    from .weights import file_sha256
-
-    return file_sha256(path)
-
-
 def export_onnx(weights: str | Path, out: str | Path | None = None) -> Path:
     """Export a ``.pt`` weights file to ONNX (needs torch and the ``onnx`` package).
 
@@ -256,7 +250,7 @@ def export_onnx(weights: str | Path, out: str | Path | None = None) -> Path:
 
     from .detector import build_model
     from .model import count_parameters
-    from .weights import load_weights
+    from .weights import file_sha256, load_weights
 
     src = Path(weights)
     dst = Path(out) if out is not None else onnx_path_for(src)
@@ -305,7 +299,7 @@ def export_onnx(weights: str | Path, out: str | Path | None = None) -> Path:
         "mgbt.format": ONNX_FORMAT,
         "mgbt.meta": json.dumps(meta, sort_keys=True),
         "mgbt.source": src.name,
-        "mgbt.source_sha256": _sha256(src),
+        "mgbt.source_sha256": file_sha256(src),
         "mgbt.num_parameters": str(count_parameters(model)),
     }.items():
         mo.metadata_props.append(onnx.StringStringEntryProto(key=key, value=value))
@@ -332,6 +326,8 @@ def load_network(
     Raises:
         WeightsError: the runtime cannot run these weights (one line naming the file).
     """
+    from .weights import file_sha256
+
     p = Path(weights)
     if runtime not in RUNTIMES:
         raise WeightsError(f"detector.runtime: {runtime!r}: expected {', '.join(RUNTIMES)}")
@@ -353,7 +349,7 @@ def load_network(
             why = f"no export {op.name} beside it (mgbt weights export {p})"
         else:
             net = _open_export(kind, op, num_threads, spin)
-            if p.is_file() and net.source_sha256 == _sha256(p):
+            if p.is_file() and net.source_sha256 == file_sha256(p):
                 return net, net.meta, str(op)
             why = f"{op.name} was exported from other weights (re-export: mgbt weights export {p})"
         if runtime != "auto":

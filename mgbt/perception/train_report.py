@@ -36,12 +36,6 @@ def _cpu_name() -> str | None:
     return None
 
 
-def _sha256(path: Path) -> str:
-    from .weights import file_sha256
-
-    return file_sha256(path)
-
-
 def model_card(weights: Path, run_meta: dict, history: list, summary: dict, dist_) -> dict:
     import platform
 
@@ -79,14 +73,14 @@ def model_card(weights: Path, run_meta: dict, history: list, summary: dict, dist
 
 def export_weights(src: Path, dst: Path, card: dict) -> None:
     """Copy the best weights to ``dst`` (float16, smaller) and write the model card beside them."""
-    from .weights import load_weights, save_weights, write_model_card
+    from .weights import file_sha256, load_weights, save_weights, write_model_card
 
     sd, meta = load_weights(src)
     save_weights(dst, sd, meta, half=True)
     card = dict(card)
     card["weights_file"] = dst.name
     card["size_bytes"] = dst.stat().st_size
-    card["sha256"] = _sha256(dst)
+    card["sha256"] = file_sha256(dst)
     write_model_card(dst, card)
     log.info("exported %s (%.1f MB) and its card to %s", dst, dst.stat().st_size / 1e6, dst.parent / "model_card.json")
     import importlib.util

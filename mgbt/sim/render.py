@@ -301,6 +301,19 @@ def _rotate(v: np.ndarray, R: np.ndarray) -> np.ndarray:
     return out
 
 
+def depth_jumps(z: np.ndarray, step_m: float = 0.008) -> np.ndarray:
+    """(H, W) bool: the pixels on either side of a depth jump of more than ``step_m`` between
+    horizontal or vertical neighbours (``z`` (H, W) metres)."""
+    jump = np.zeros(z.shape, bool)
+    dzx = np.abs(np.diff(z, axis=1)) > step_m
+    dzy = np.abs(np.diff(z, axis=0)) > step_m
+    jump[:, 1:] |= dzx
+    jump[:, :-1] |= dzx
+    jump[1:, :] |= dzy
+    jump[:-1, :] |= dzy
+    return jump
+
+
 def _upsample2(mask: np.ndarray, H: int, W: int) -> np.ndarray:
     """A mask computed on every second pixel, back to (H, W) bool (nearest)."""
     m = np.asarray(mask).astype(bool)
@@ -569,13 +582,7 @@ def _depth_noise(hits: _Hits, cam, sc, rng: np.random.Generator) -> np.ndarray:
         tfar = 1.0 - 0.004 / float(np.median(z[::4, ::4]))
         drop |= _upsample2(sc.test_occlusions(o3d.core.Tensor(rays), 0.0, tfar).numpy(), H, W)
     # depth discontinuities: ragged band
-    jump = np.zeros((H, W), bool)
-    dzx = np.abs(np.diff(z, axis=1)) > 0.008
-    dzy = np.abs(np.diff(z, axis=0)) > 0.008
-    jump[:, 1:] |= dzx
-    jump[:, :-1] |= dzx
-    jump[1:, :] |= dzy
-    jump[:-1, :] |= dzy
+    jump = depth_jumps(z)
     band = cv2.dilate(jump.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
     u = rng.random((H, W), dtype=f32)
     drop |= band & (u < 0.45)
@@ -658,14 +665,7 @@ def _stereo_depth(hits: _Hits, scene: Scene, sc, rng: np.random.Generator, m: St
     t_sig = math.radians(m.tilt_sigma_deg)
     tx, ty = (float(np.clip(v * t_sig, -3 * t_sig, 3 * t_sig)) for v in rng.normal(0.0, 1.0, size=2))
     out = z * (f32(1.0 + scale) + f32(tx) * xn + f32(ty) * yn) + sigma * noise
-    # depth edges: a jump of more than 8 mm between neighbours
-    jump = np.zeros((H, W), bool)
-    dzx = np.abs(np.diff(z, axis=1)) > 0.008
-    dzy = np.abs(np.diff(z, axis=0)) > 0.008
-    jump[:, 1:] |= dzx
-    jump[:, :-1] |= dzx
-    jump[1:, :] |= dzy
-    jump[:-1, :] |= dzy
+    jump = depth_jumps(z)
     u = rng.random((H, W), dtype=f32)
     # flying pixels: the matching window straddles the edge and reads a depth in between
     k3 = np.ones((3, 3), np.uint8)
