@@ -229,7 +229,7 @@ def synth(
 
 @app.command()
 def train(
-    data: Path = typer.Option(..., "--data", help="Data set folder: YOLO-OBB / DOTA labels with images + depth/ + K (or stored GBD, mgbt synth), or labelled .npz frames; mgbt data check DIR lists its problems."),
+    data: List[Path] = typer.Option(..., "--data", help="Data set folder: YOLO-OBB / DOTA labels with images + depth/ + K (or stored GBD, mgbt synth), or labelled .npz frames; mgbt data check DIR lists its problems. Repeat to train on several together."),
     out: Path = typer.Option(..., "--out", help="Run folder: checkpoints, best.pt, metrics.jsonl, model_card.json."),
     epochs: Optional[int] = typer.Option(None, "--epochs", help="Epochs (default: train.epochs of the config)."),
     minutes: Optional[float] = typer.Option(None, "--minutes", help="Time budget for the whole run (resumes included)."),
@@ -246,7 +246,7 @@ def train(
 
     res = run_training(
         TrainOptions(
-            data=data,
+            data=list(data) if len(data) > 1 else data[0],
             out=out,
             config=config,
             overrides=list(set_ or []),

@@ -254,9 +254,21 @@ class TrainConfig(_Section):
     depth_noise: float = Field(3.0, ge=0, le=64)  # max std of Gaussian noise on the depth channel (levels)
     depth_shift: float = Field(4.0, ge=0, le=64)  # table-plane error: offset and tilt of the depth channel (levels)
     colour_jitter: float = Field(0.2, ge=0, lt=1)  # gain and offset on the colour channels
+    # Hold the training frames to this many network pixels per metre of table (as the detector
+    # holds other cameras: detector.scale_range_px_per_m), and record it in the weights; frames
+    # with depth and K only. None: each frame's long side to detector.image_size, and the
+    # weights record the range those frames span.
+    scale_range_px_per_m: tuple[float, float] | None = None
     # Held-out evaluation each epoch.
     val_max_frames: int = Field(200, ge=0)  # 0: all of the val split
     eval_score_threshold: float = Field(0.01, ge=0, le=1)  # scores kept for the precision-recall curve
+
+    @field_validator("scale_range_px_per_m")
+    @classmethod
+    def _scale_range_ok(cls, v):
+        if v is not None and not (0 < v[0] <= v[1] < 1e5):
+            raise ValueError("expected null or [lo, hi] network pixels per metre, 0 < lo <= hi")
+        return v
 
 
 class PlannerConfig(_Section):

@@ -750,19 +750,25 @@ def read_depth(path: Path) -> np.ndarray:
     return d
 
 
+def has_geometry(sample: Sample) -> bool:
+    """Whether a sample has the depth and K a frame is made of (a frame file, or depth/ + K)."""
+    return sample.frame is not None or (sample.depth is not None and sample.K is not None)
+
+
 def sample_frame(sample: Sample):
     """The frame a sample's input is composed from (``mgbt.frame.Frame``, validated).
 
     ``frame`` samples: the frame file. ``depth`` samples: depth/ (integer depth times
     ``depth_scale``; float depth in metres), K and the colour image, checked by
     :func:`mgbt.frame.validate_arrays` as a frame file is (errors name the depth file).
+    Stored GBD samples: their frame file, else their depth/ and K (:func:`has_geometry`).
     """
     from mgbt.frame import load_frame, validate_arrays
 
-    if sample.source != "depth":
-        if sample.frame is None:
-            raise MgbtError(f"{sample.name}: no frame or depth to compose the input from")
+    if sample.source != "depth" and sample.frame is not None:
         return load_frame(sample.frame)
+    if not has_geometry(sample):
+        raise MgbtError(f"{sample.name}: no frame or depth to compose the input from")
     assert sample.depth is not None
     raw = read_depth(sample.depth)
     arrays: dict = {"depth": raw, "K": sample.K}
@@ -777,6 +783,40 @@ def sample_frame(sample: Sample):
     if colour is not None:
         arrays["rgb"] = read_image(colour)[..., :3]
     return validate_arrays(arrays, str(sample.depth))
+
+
+def network_long_sides(
+    samples: Sequence[Sample],
+    image_size: int,
+    scale_range: tuple[float, float] | None,
+    fit=None,
+    max_size: int = 1280,
+    progress=None,
+) -> list[int]:
+    """The long side each sample is letterboxed to for the network:
+    :func:`~mgbt.perception.inputs.network_long_side` of its frame (``train.scale_range_px_per_m``:
+    the detector's own sizing), ``image_size`` for samples without depth and K (stored GBD
+    images alone) or with ``scale_range`` None.
+
+    Raises:
+        MgbtError: a frame or depth image that cannot be read (names the file).
+    """
+    from mgbt.geometry.plane import TableFit
+
+    from .inputs import network_long_side
+
+    if scale_range is None:
+        return [int(image_size)] * len(samples)
+    fit = fit if fit is not None else TableFit()
+    out = []
+    for i, s in enumerate(samples):
+        if not has_geometry(s):
+            out.append(int(image_size))
+        else:
+            out.append(network_long_side(sample_frame(s), image_size, scale_range, fit, max_size))
+        if progress is not None:
+            progress(i + 1, len(samples))
+    return out
 
 
 def load_input(
@@ -881,7 +921,8 @@ def augment_affine(
     """The 2x3 affine map from image pixels into the model canvas.
 
     Centres the image in the ``canvas x canvas`` square; with ``rng``, random flips, a
-    quarter turn, a zoom ``1 +- scale`` and a shift up to ``shift * canvas``. Pixel
+    quarter turn, a zoom ``1 +- scale`` and a shift up to ``shift * canvas`` (plus, along a
+    side where the image is larger than the canvas, up to the overhang). Pixel
     centres map to pixel centres (``cv2.warpAffine``'s convention).
     """
     h, w = hw
@@ -897,8 +938,12 @@ def augment_affine(
             R = np.linalg.matrix_power(_QUARTER[1], k)
             L = R @ L
         s = 1.0 + float(rng.uniform(-scale, scale))
-        dx = float(rng.uniform(-shift, shift)) * canvas
-        dy = float(rng.uniform(-shift, shift)) * canvas
+        # an image larger than the canvas (held to a metric scale) is cropped: the shift
+        # reaches every part of it over the epochs (the zoom's overhang is not counted, so
+        # images that fit keep the shift they always had)
+        room = np.maximum(0.0, (np.abs(L) @ np.array([w, h], float) - canvas) / 2.0)
+        dx = float(rng.uniform(-shift, shift)) * canvas if room[0] == 0 else float(rng.uniform(-1.0, 1.0)) * (shift * canvas + room[0])
+        dy = float(rng.uniform(-shift, shift)) * canvas if room[1] == 0 else float(rng.uniform(-1.0, 1.0)) * (shift * canvas + room[1])
     L = s * L
     c_in = np.array([(w - 1) / 2.0, (h - 1) / 2.0])
     c_out = np.array([(canvas - 1) / 2.0 + dx, (canvas - 1) / 2.0 + dy])
@@ -950,6 +995,7 @@ class ObbDataset:
         progress=None,
         depth_range_m: float = 0.15,
         fill_holes_px: int | None = None,
+        long_sides: Sequence[int] | None = None,
     ) -> None:
         self.samples = samples
         self.mode = mode
@@ -962,6 +1008,8 @@ class ObbDataset:
         self.swap_rb = swap_rb
         self.depth_range_m = float(depth_range_m)  # composed inputs: the config's detector.depth_range_m
         self.fill_holes_px = fill_holes_px  # ... and its detector.fill_holes_px
+        # each sample's long side before augmentation (network_long_sides); None: image_size
+        self.long_sides = list(long_sides) if long_sides is not None else [self.size] * len(samples)
         self._cache: list[tuple[np.ndarray, np.ndarray]] | None = None
         if cache:
             self._cache = []
@@ -977,7 +1025,8 @@ class ObbDataset:
         self.epoch = int(epoch)
 
     def _load_resized(self, i: int) -> tuple[np.ndarray, np.ndarray]:
-        """Image resized so its long side is the model size, and its boxes in those pixels."""
+        """Image resized to its long side (the model size, or ``long_sides``), and its boxes
+        in those pixels."""
         from .encode import letterbox_params, resize_image
 
         import cv2
@@ -985,7 +1034,7 @@ class ObbDataset:
         s = self.samples[i]
         img = load_input(s, self.mode, self.swap_rb, self.depth_range_m, self.fill_holes_px)
         h, w = img.shape[:2]
-        lb = letterbox_params(h, w, self.size)
+        lb = letterbox_params(h, w, self.long_sides[i])
         if (lb.new_h, lb.new_w) != (h, w):
             img = resize_image(img, lb.new_w, lb.new_h, cv2.INTER_AREA if lb.r < 1 else cv2.INTER_LINEAR)
         b = np.array(s.boxes, np.float64).reshape(-1, 5)

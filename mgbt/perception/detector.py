@@ -223,19 +223,9 @@ class YoloDetector:
         with ``scale_range`` set, what brings the table to a scale the network was trained
         on (:func:`~mgbt.perception.encode.metric_size`; a camera with another lens,
         resolution or distance than the training camera's)."""
-        from .encode import metric_size, table_px_per_m
+        from .inputs import network_long_side
 
-        if self.scale_range is None:
-            return self.image_size
-        from mgbt.frame.derived import frame_table_plane
-
-        try:
-            plane = frame_table_plane(frame, self.table_fit)  # compose's (the scene's) fit, kept on the frame
-        except ValueError:
-            return self.image_size
-        ppm = table_px_per_m(frame.K, plane.normal, plane.offset)
-        h, w = frame.depth.shape
-        return metric_size(h, w, self.image_size, ppm, self.scale_range, self.max_image_size)
+        return network_long_side(frame, self.image_size, self.scale_range, self.table_fit, self.max_image_size)
 
     def detect_batch(self, frames: Sequence) -> list[Detections]:
         t0 = time.perf_counter()

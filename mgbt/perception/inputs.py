@@ -148,3 +148,31 @@ def frame_input(
 
 def input_channels(mode: InputMode) -> int:
     return 4 if mode == "rgbd" else 3
+
+
+def network_long_side(
+    frame,
+    image_size: int,
+    scale_range: tuple[float, float] | None,
+    fit: TableFit = TableFit(),
+    max_size: int = 1280,
+) -> int:
+    """The long side, in network pixels, to letterbox ``frame`` to: ``image_size``, or with
+    ``scale_range`` set, what brings the table (its one plane,
+    :func:`~mgbt.frame.derived.frame_table_plane`) to that many network pixels per metre
+    (:func:`~mgbt.perception.encode.metric_size`). The detector sizes every frame with it,
+    and ``mgbt train`` its training frames when ``train.scale_range_px_per_m`` is set, so both
+    see a camera with another lens, resolution or distance at the same scale. No plane:
+    ``image_size``.
+    """
+    from .encode import metric_size, table_px_per_m
+
+    if scale_range is None:
+        return int(image_size)
+    try:
+        plane = frame_table_plane(frame, fit)
+    except ValueError:
+        return int(image_size)
+    ppm = table_px_per_m(frame.K, plane.normal, plane.offset)
+    h, w = frame.depth.shape
+    return metric_size(h, w, image_size, ppm, scale_range, max_size)

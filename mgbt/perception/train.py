@@ -55,7 +55,7 @@ CKPT_FORMAT = "mgbt.train-checkpoint/v1"
 
 @dataclass
 class TrainOptions:
-    data: Path
+    data: Path | list[Path]  # one data set folder, or several trained on together
     out: Path
     config: Path | None = None
     overrides: list[str] = field(default_factory=list)
@@ -129,10 +129,11 @@ def _lr_at(step: int, progress: float, tc) -> float:
     return lo + 0.5 * (tc.lr - lo) * (1.0 + math.cos(math.pi * p))
 
 
-def _model_px_sizes(samples, image_size: int) -> np.ndarray:
+def _model_px_sizes(samples, long_sides) -> np.ndarray:
+    """(N, 2) box sizes in network pixels (each sample at its long side), for the anchors."""
     out = []
-    for s in samples:
-        r = image_size / max(s.hw)
+    for s, n in zip(samples, long_sides):
+        r = n / max(s.hw)
         if len(s.boxes):
             out.append(s.boxes[:, 2:4] * r)
     return np.concatenate(out) if out else np.zeros((0, 2))
@@ -212,11 +213,13 @@ class _Run:
 class _Data:
     """The data set read (step 2)."""
 
-    ds: object
+    sets: list  # the DataSets, in --data order
     train_samples: list
     val_samples: list
     swap_rb: bool  # stored GBD images in BGR order
     n_boxes: int
+    long_sides: list  # each training frame's long side in the network (train.scale_range_px_per_m)
+    val_long_sides: list
 
 
 @dataclass
@@ -343,16 +346,48 @@ def _load_run(opts: TrainOptions, out: Path, ckpt_path: Path) -> _Run:
     return _Run(cfg, ckpt, meta, minutes, budget_s, threads)
 
 
-def _read_data(root: Path, cfg, dist_: Dist) -> _Data:
+def _read_data(roots: Path | list[Path], cfg, dist_: Dist) -> _Data:
     """Step 2: the training split (``train``, or a folder without splits), the held-out
-    split (``val``, at most ``train.val_max_frames``), and checks of the stored images.
+    split (``val``, at most ``train.val_max_frames``), and checks of the stored images, of
+    one data set or of several together (say, your camera's frames and synthetic ones: the
+    held-out frames taken from each in turn).
 
     Raises:
-        MgbtError: no training split, or no boxes in it.
+        MgbtError: no training split, or no boxes in it; data sets whose stored GBD images
+            differ in channel order.
     """
-    from .data import check_channel_order, check_depth_range, label_files, open_dataset, read_split
+    from mgbt.geometry.plane import TableFit
+
+    from .data import network_long_sides
 
     tc, dc = cfg.train, cfg.detector
+    parts = [_read_one(Path(r), cfg, dist_) for r in ([roots] if isinstance(roots, (str, Path)) else roots)]
+    ds, _, _, swap_rb = parts[0]
+    for other in parts[1:]:
+        if other[3] != swap_rb:
+            raise MgbtError(
+                f"{other[0].root}: its GBD images are {'BGR' if other[3] else 'RGB'}, those of {ds.root} are "
+                f"{'BGR' if swap_rb else 'RGB'}: train them apart, or write them in one order"
+            )
+    train_samples = [s for p in parts for s in p[1]]
+    val_lists = [p[2] for p in parts]
+    val_samples = [v[i] for i in range(max(map(len, val_lists), default=0)) for v in val_lists if i < len(v)]
+    if tc.val_max_frames and len(val_samples) > tc.val_max_frames:
+        val_samples = val_samples[: tc.val_max_frames]
+    n_boxes = sum(len(s.boxes) for s in train_samples)
+    if n_boxes == 0:
+        raise MgbtError(f"{', '.join(str(p[0].root) for p in parts)}: the training split has no boxes")
+    sized = (dc.image_size, tc.scale_range_px_per_m, TableFit.of(cfg.table), dc.max_image_size)
+    long_sides = network_long_sides(train_samples, *sized, progress=_cache_progress("train", dist_, "sizing"))
+    val_long_sides = network_long_sides(val_samples, *sized)
+    return _Data([p[0] for p in parts], train_samples, val_samples, swap_rb, n_boxes, long_sides, val_long_sides)
+
+
+def _read_one(root: Path, cfg, dist_: Dist):
+    """One data set of step 2: ``(DataSet, train samples, val samples, swap_rb)``."""
+    from .data import check_channel_order, check_depth_range, label_files, open_dataset, read_split
+
+    dc = cfg.detector
     ds = open_dataset(root)
     if "train" in ds.splits:
         train_split = "train"
@@ -363,18 +398,13 @@ def _read_data(root: Path, cfg, dist_: Dist) -> _Data:
     train_samples = read_split(ds, train_split, cfg.class_names, dc.input)
     has_val = "val" in ds.splits and bool(label_files(ds, "val"))
     val_samples = read_split(ds, "val", cfg.class_names, dc.input) if has_val else []
-    if tc.val_max_frames and len(val_samples) > tc.val_max_frames:
-        val_samples = val_samples[: tc.val_max_frames]
     if not val_samples and dist_.main:
         log.warning("%s: no 'val' split: no held-out evaluation; best.pt is the last epoch", ds.root)
     swap_rb = False
     if dc.input in ("gbd", "rgbd"):
         check_depth_range(ds, dc.depth_range_m)  # stored GBD: encoded as the config's
         swap_rb = bool(check_channel_order(train_samples[0], dc.depth_range_m))  # stored GBD only
-    n_boxes = sum(len(s.boxes) for s in train_samples)
-    if n_boxes == 0:
-        raise MgbtError(f"{ds.root}: the training split has no boxes")
-    return _Data(ds, train_samples, val_samples, swap_rb, n_boxes)
+    return ds, train_samples, val_samples, swap_rb
 
 
 def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist) -> _Net:
@@ -401,7 +431,7 @@ def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist)
             k = len(dc.anchor_angles_deg)
             if k % ns:
                 raise MgbtError(f"detector.angle_mode=paper: {k} angles (one per anchor) do not divide into {ns} scales")
-        sizes = kmeans_sizes(_model_px_sizes(data.train_samples, dc.image_size), k, seed=tc.seed)
+        sizes = kmeans_sizes(_model_px_sizes(data.train_samples, data.long_sides), k, seed=tc.seed)
         anchors = build_anchors(sizes, dc.anchor_angles_deg, dc.strides, dc.angle_mode, dc.angle_residual_deg)
         spec = ModelSpec.from_config(dc, len(cfg.class_names), anchors.per_scale)
     model = RotatedYolo(spec)  # draws the initial weights: after the seed, before anything else draws
@@ -444,8 +474,8 @@ def _resume_state(run: _Run, net: _Net, opts: TrainOptions) -> _State:
     )
 
 
-def _cache_progress(what: str, dist_: Dist):
-    """A callback logging image caching every 10 s (rank 0), or None."""
+def _cache_progress(what: str, dist_: Dist, doing: str = "caching"):
+    """A callback logging image caching (or another pass over the images) every 10 s (rank 0), or None."""
     if not dist_.main:
         return None
     last = [0.0]
@@ -454,7 +484,7 @@ def _cache_progress(what: str, dist_: Dist):
         now = time.time()
         if i == n or now - last[0] > 10:
             last[0] = now
-            log.info("caching %s images: %d/%d", what, i, n)
+            log.info("%s %s images: %d/%d", doing, what, i, n)
 
     return cb
 
@@ -484,12 +514,13 @@ def _make_loaders(cfg, data: _Data, anchors, dist_: Dist) -> _Loaders:
         progress=_cache_progress("train", dist_),
         depth_range_m=dc.depth_range_m,
         fill_holes_px=dc.fill_holes_px,
+        long_sides=data.long_sides,
     )
     val_ds = None
     if data.val_samples and dist_.main:
         val_ds = ObbDataset(
             data.val_samples, dc.input, dc.image_size, anchors, tc, augment=False, cache=tc.cache, swap_rb=data.swap_rb,
-            depth_range_m=dc.depth_range_m, fill_holes_px=dc.fill_holes_px,
+            depth_range_m=dc.depth_range_m, fill_holes_px=dc.fill_holes_px, long_sides=data.val_long_sides,
         )
     sampler = DistributedSampler(
         train_ds, num_replicas=dist_.world, rank=dist_.rank, shuffle=True, seed=tc.seed, drop_last=True
@@ -497,7 +528,7 @@ def _make_loaders(cfg, data: _Data, anchors, dist_: Dist) -> _Loaders:
     steps_per_epoch = len(sampler) // tc.batch_size
     if steps_per_epoch == 0:
         raise MgbtError(
-            f"{data.ds.root}: {len(data.train_samples)} training frames are fewer than batch_size {tc.batch_size}"
+            f"{data.sets[0].root}: {len(data.train_samples)} training frames are fewer than batch_size {tc.batch_size}"
             f" x {dist_.world} process(es)"
         )
     return _Loaders(train_ds, val_ds, sampler, steps_per_epoch, tc.epochs * steps_per_epoch)
@@ -506,7 +537,7 @@ def _make_loaders(cfg, data: _Data, anchors, dist_: Dist) -> _Loaders:
 def _run_meta(cfg, run: _Run, data: _Data, net: _Net) -> dict:
     """What the checkpoint, the weights and the model card say about the run."""
     dc = cfg.detector
-    ds, train_samples = data.ds, data.train_samples
+    ds, train_samples = data.sets[0], data.train_samples
     data_summary = {
         "root": str(ds.root),
         "format": ds.label_format,
@@ -518,6 +549,13 @@ def _run_meta(cfg, run: _Run, data: _Data, net: _Net) -> dict:
         "images_hold": ds.input,
         "input_sources": {k: sum(s.source == k for s in train_samples) for k in sorted({s.source for s in train_samples})},
     }
+    if len(data.sets) > 1:  # several --data: each one's own summary too
+        data_summary["sets"] = [
+            {"root": str(d.root), "format": d.label_format, "data_yaml": d.meta, "images_hold": d.input} for d in data.sets
+        ]
+    if cfg.train.scale_range_px_per_m is not None:
+        held = [n for n in data.long_sides if n != dc.image_size]
+        data_summary["held_to_scale"] = {"frames_resized": len(held), "long_side_max": max(held, default=dc.image_size)}
     return {
         "config": cfg.model_dump(mode="json"),
         "anchors": net.anchors.to_json(),
@@ -545,14 +583,18 @@ def training_scale_range(samples, cfg, max_samples: int = 200, seed: int = 0) ->
 
     Each frame counts as :func:`~mgbt.perception.encode.letterbox_params` scales it for the
     network (its long side to ``detector.image_size``); the augmentation's zoom is not counted.
+    With ``train.scale_range_px_per_m`` set, the frames were held to that range: it is the
+    answer, and no frame is read.
     """
+    if cfg.train.scale_range_px_per_m is not None:
+        return [float(v) for v in cfg.train.scale_range_px_per_m]
     from mgbt.frame.derived import frame_table_plane
     from mgbt.geometry.plane import TableFit
 
-    from .data import sample_frame
+    from .data import has_geometry, sample_frame
     from .encode import table_px_per_m
 
-    usable = [s for s in samples if s.frame is not None or s.source == "depth"]
+    usable = [s for s in samples if has_geometry(s)]
     if not usable:
         return None
     rng = np.random.default_rng(seed)

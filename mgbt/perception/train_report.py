@@ -49,6 +49,7 @@ def model_card(weights: Path, run_meta: dict, history: list, summary: dict, dist
         "input": run_meta["input"],
         "angle_mode": run_meta["anchors"]["mode"],
         "image_size": run_meta["image_size"],
+        "scale_range_px_per_m": run_meta.get("scale_range_px_per_m"),
         "classes": run_meta["classes"],
         "params": run_meta["params"],
         "anchors": run_meta["anchors"],

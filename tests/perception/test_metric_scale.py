@@ -90,3 +90,88 @@ def test_the_scale_range_is_the_weights_own(tmp_path) -> None:
     assert YoloDetector.from_config(cfg).scale_range is None
     cfg = load_config(None, [f"detector.weights={mine}", "detector.scale_range_px_per_m=[300,400]"])
     assert YoloDetector.from_config(cfg).scale_range == (300.0, 400.0)
+
+
+def _preset_data(tmp_path: Path, name: str, n: int = 2) -> Path:
+    from mgbt.config import load_config
+    from mgbt.perception.evaluate import camera_synth_options
+    from mgbt.sim.dataset import generate_dataset
+
+    opts = camera_synth_options(load_config(None, []), name, seed=4, scale=0.5)
+    generate_dataset(opts.__class__(**{**opts.__dict__, "out": str(tmp_path / name)}), n)
+    return tmp_path / name
+
+
+def test_training_holds_frames_to_the_scale_range_as_the_detector_does(tmp_path) -> None:
+    """train.scale_range_px_per_m: each training frame is resized to the long side the
+    detector gives the same frame, and the augmentation's shift then reaches every box of a
+    frame larger than the canvas."""
+    from mgbt.config import load_config
+    from mgbt.perception.anchors import build_anchors
+    from mgbt.perception.data import ObbDataset, network_long_sides, open_dataset, read_split, sample_frame
+    from mgbt.perception.detector import YoloDetector
+
+    root = _preset_data(tmp_path, "wide_640_far")  # 320x240, fx 190 at ~1 m: about 95 network px/m
+    rng = (330.0, 520.0)
+    cfg = load_config(None, ["detector.scale_range_px_per_m=[330,520]", "train.depth_noise=0", "train.colour_jitter=0"])
+    samples = read_split(open_dataset(root), "all", cfg.class_names, "gbd")
+    sides = network_long_sides(samples, 320, rng)
+    det = YoloDetector.from_config(cfg)
+    assert sides == [det.network_size(sample_frame(s)) for s in samples]
+    assert all(n > 320 for n in sides)  # upsampled: the same scale the detector holds it to
+    assert network_long_sides(samples, 320, None) == [320, 320]
+
+    anchors = build_anchors(np.array([[20.0, 8], [30, 12], [40, 16]]), cfg.detector.anchor_angles_deg, [8, 16, 32])
+    ds = ObbDataset(samples, "gbd", 320, anchors, cfg.train, augment=True, seed=1, long_sides=sides)
+    for i, s in enumerate(samples):
+        img, boxes = ds._load_resized(i)
+        assert max(img.shape[:2]) == sides[i]
+        assert np.allclose(boxes[:, 2:4], s.boxes[:, 2:4] * sides[i] / max(s.hw))
+    i = int(np.argmax([len(s.boxes) for s in samples]))
+    seen = set()
+    for epoch in range(60):
+        ds.set_epoch(epoch)
+        img, boxes, _ = ds.item_numpy(i)
+        assert img.shape == (320, 320, 3)
+        ref = ds._load_resized(i)[1]
+        # which boxes of the frame this crop shows: the one of nearest aspect and size (a
+        # similarity keeps both up to the zoom of at most 15 %)
+        for b in boxes:
+            aspect = np.abs(np.log(ref[:, 2] / ref[:, 3]) - np.log(b[2] / b[3]))
+            seen.add(int(np.argmin(aspect + np.abs(np.log(ref[:, 2] * ref[:, 3] / (b[2] * b[3]))))))
+    assert len(seen) == len(samples[i].boxes)
+
+
+def test_the_augmentation_keeps_its_shift_for_images_inside_the_canvas() -> None:
+    from mgbt.perception.data import augment_affine
+
+    for seed in range(20):
+        M = augment_affine((240, 320), 320, np.random.default_rng(seed), shift=0.08)
+        c = M[:, :2] @ np.array([159.5, 119.5]) + M[:, 2]
+        assert np.all(np.abs(c - 159.5) <= 0.08 * 320 + 1e-9)
+        big = augment_affine((480, 900), 320, np.random.default_rng(seed), shift=0.08)
+        cb = big[:, :2] @ np.array([449.5, 239.5]) + big[:, 2]
+        assert np.all(np.abs(cb - 159.5) <= 0.08 * 320 + (np.array([900, 900]) - 320) / 2 + 1e-9)
+
+
+def test_the_crops_of_a_large_image_reach_its_every_part() -> None:
+    """Held to a metric scale, a frame can be larger than the canvas: over the epochs the
+    canvas centre falls all along its long side, not only near its middle."""
+    from mgbt.perception.data import augment_affine
+
+    along = []
+    for seed in range(300):
+        M = augment_affine((480, 900), 320, np.random.default_rng(seed), rot90=False, flip=0.0, shift=0.08)
+        src = np.linalg.solve(M[:, :2], np.array([159.5, 159.5]) - M[:, 2])  # the image point at the canvas centre
+        along.append(src[0])
+    assert min(along) < 900 * 0.25 and max(along) > 900 * 0.75
+
+
+def test_a_held_range_is_what_the_weights_record() -> None:
+    from mgbt.config import load_config
+    from mgbt.perception.train import training_scale_range
+
+    cfg = load_config(None, ["train.scale_range_px_per_m=[300,500]"])
+    assert training_scale_range([], cfg) == [300.0, 500.0]  # no frame read
+    with pytest.raises(Exception, match="lo <= hi"):
+        load_config(None, ["train.scale_range_px_per_m=[500,300]"])

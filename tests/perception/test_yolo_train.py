@@ -15,6 +15,7 @@ torch = pytest.importorskip("torch")
 from tests.perception.yolo_tinydata import write_dataset  # noqa: E402
 
 from mgbt.config import load_config  # noqa: E402
+from mgbt.errors import MgbtError  # noqa: E402
 from mgbt.frame import load_frame  # noqa: E402
 from mgbt.geometry.iou import ariou  # noqa: E402
 from mgbt.perception.detector import YoloDetector  # noqa: E402
@@ -261,3 +262,30 @@ def test_speed_report_runs():
     assert r["params"] > 0 and r["latency_ms_median"] > 0 and r["train_step_s_median"] > 0
     assert r["latency_ms_median_quietest_10"] <= r["latency_ms_p90"]
     assert r["steps_in_55_min"] > 0
+
+
+def test_several_data_sets_train_together(tmp_path):
+    """--data A --data B: the training frames of both, the held-out frames of each in turn,
+    and both named in the card; two data sets whose GBD files differ in channel order refuse."""
+    import cv2
+
+    from mgbt.perception.distributed import Dist
+    from mgbt.perception.train import _read_data
+
+    a = write_dataset(tmp_path / "a", n_train=2, n_val=3, size=64, seed=1)
+    b = write_dataset(tmp_path / "b", n_train=3, n_val=2, size=64, seed=2)
+    cfg = load_config(None, ["train.val_max_frames=4"])
+    data = _read_data([a, b], cfg, Dist())
+    assert len(data.train_samples) == 5 and [d.root for d in data.sets] == [a, b]
+    assert [str(s.image).split("/")[-4] for s in data.val_samples] == ["a", "b", "a", "b"]
+    assert data.long_sides == [cfg.detector.image_size] * 5  # train.scale_range_px_per_m off
+
+    res = run_training(TrainOptions(data=[a, b], out=tmp_path / "run", overrides=TINY + ["detector.image_size=64"], epochs=1, progress=False))
+    card = json.loads((tmp_path / "run" / "model_card.json").read_text())["best.pt"]
+    assert card["data"]["train_frames"] == 5 and [x["root"] for x in card["data"]["sets"]] == [str(a), str(b)]
+    assert res.summary["steps"] >= 1
+
+    for p in sorted((b / "images" / "train").glob("*.png")):
+        cv2.imwrite(str(p), cv2.imread(str(p))[..., ::-1])  # b's files now hold BGR
+    with pytest.raises(MgbtError, match="BGR.*train them apart"):
+        _read_data([a, b], cfg, Dist())
