@@ -68,6 +68,10 @@ class TableConfig(_Section):
     ransac_iterations: int = Field(200, ge=10, le=100000)
     sample_points: int = Field(5000, ge=100)
     above_table_m: float = Field(0.006, ge=0, le=0.2)  # points higher than this are "above the table"
+    # ... or higher than this many standard deviations of the table's own depth noise, when that
+    # is more (measured per frame below the plane, where only noise lies): a stereo camera a
+    # metre off reads the table +-2-3.5 mm, and 6 mm would let thousands of table points rise. None: off.
+    above_table_noise_sigmas: float | None = Field(3.5, gt=0, le=20)
     seed: int = 0
     # The point counts (C_T, lift.min_points, towel.wrinkle.min_points) hold for a camera whose
     # table shows at this many image pixels per metre (where the optical axis meets it); a frame

@@ -254,3 +254,26 @@ def table_px_per_m(K: np.ndarray, normal: np.ndarray, offset: float) -> float | 
     if not np.isfinite(t) or t <= 1e-3:
         return None
     return 0.5 * (float(K[0, 0]) + float(K[1, 1])) / t
+
+
+def table_noise_sigma(height: np.ndarray, window_m: float = 0.03, min_points: int = 200) -> float | None:
+    """The standard deviation of the table's depth noise, from the heights below its plane.
+
+    Nothing on a table lies below it, so the readings there (within ``window_m``; farther
+    down is the floor past the table's edge) are the table's own noise: half of a normal
+    spread, whose median distance is 0.6745 sigma. Objects, towels and flying pixels at their
+    edges all lie above the plane and do not bias it.
+
+    Args:
+        height: (M,) heights above the plane, metres (any subsample of a frame's).
+        window_m: how far below the plane a reading still counts as table.
+        min_points: fewer readings below the plane than this: None.
+
+    Returns:
+        Sigma in metres, or None.
+    """
+    h = np.asarray(height)
+    below = h[(h < 0) & (h > -window_m)]
+    if len(below) < min_points:
+        return None
+    return float(-np.median(below)) / 0.6745

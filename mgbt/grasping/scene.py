@@ -30,7 +30,7 @@ from mgbt.frame import Frame
 from mgbt.frame.derived import frame_table_plane
 from mgbt.geometry.box3d import Box3D
 from mgbt.geometry.cloud import points_of_pixels, valid_pixels
-from mgbt.geometry.plane import Plane, TableFit, fit_table_plane, pixel_heights, table_px_per_m
+from mgbt.geometry.plane import Plane, TableFit, fit_table_plane, pixel_heights, table_noise_sigma, table_px_per_m
 
 if TYPE_CHECKING:  # pragma: no cover
     from mgbt.config import Config
@@ -139,14 +139,14 @@ class PlanningScene:
             camera centre on the table.
         basis: (3, 3) rows u, v, n (``plane.basis()``).
         height: (M,) float32 height of every point above the table.
-        above: (M,) bool, height > ``cfg.table.above_table_m``.
+        above: (M,) bool, height > ``above_table_m``.
         above_index: (A,) int64 indices of the above-table points (ascending).
         above_map: (H, W) int32 rank in ``above_index`` of each pixel's point, -1 where the
             pixel has no point above the table.
         uvh_above: (A, 3) float32 table coordinates of the above-table points, in
             ``above_index`` order (``table_coords(above_index)``).
         grid: :class:`GridIndex` over the above-table points.
-        above_table_m: the threshold used.
+        above_table_m: the threshold used (:func:`above_table_threshold`).
         count_scale: how the config's point counts scale for this frame's point density
             (``table.reference_px_per_m``; 1 for the camera they were set for).
     """
@@ -305,6 +305,29 @@ def _invalid(reason: str, shape: tuple[int, int], K: np.ndarray, pixels: np.ndar
     )
 
 
+def above_table_threshold(height: np.ndarray, above_table_m: float, noise_sigmas: float | None) -> float:
+    """The height above the plane at which a point is on something: ``table.above_table_m``,
+    or ``noise_sigmas`` standard deviations of the table's own depth noise when that is more
+    (:func:`~mgbt.geometry.plane.table_noise_sigma` of every 8th height).
+
+    The training camera reads the table +-1 mm and keeps ``above_table_m``. A stereo camera a
+    metre off reads it +-2-3.5 mm (and a few mm of warp its fitted plane cannot absorb): at
+    6 mm, 1-3 % of the table's points rise, a speckle that planned towel grasps on an empty
+    table (README, *Other cameras*). The price at such a camera: a towel's flat body (3-6 mm)
+    sinks below the threshold with the noise, so only its higher wrinkles are seen.
+
+    Args:
+        height: (M,) heights above the plane of the frame's valid points, metres.
+        noise_sigmas: None: ``above_table_m`` always.
+    """
+    threshold = float(above_table_m)
+    if noise_sigmas is not None:
+        sigma = table_noise_sigma(height[::8])
+        if sigma is not None:
+            threshold = max(threshold, float(noise_sigmas) * sigma)
+    return threshold
+
+
 def build_planning_scene(
     source: Frame | tuple[np.ndarray, np.ndarray],
     cfg: "Config",
@@ -354,7 +377,8 @@ def build_planning_scene(
     origin = -float(plane.offset) * n
     # Heights of all points; table coordinates only of those above the table.
     height = pixel_heights(z_flat, K, shape, plane, pixels)
-    above = height > np.float32(t.above_table_m)
+    threshold = above_table_threshold(height, t.above_table_m, t.above_table_noise_sigmas)
+    above = height > np.float32(threshold)
     above_index = np.flatnonzero(above).astype(np.int64, copy=False)
     uvh_above = _table_coords(points_of_pixels(z_flat, pixels[above_index], K, shape), origin, basis)
     grid = GridIndex.build(uvh_above, above_index, grid_cell_m)
@@ -374,7 +398,7 @@ def build_planning_scene(
         above_map=_rank_map(pixels[above_index], shape),
         uvh_above=uvh_above,
         grid=grid,
-        above_table_m=float(t.above_table_m),
+        above_table_m=threshold,
         count_scale=count_scale(K, plane, t.reference_px_per_m),
     )
 

@@ -52,3 +52,14 @@ def test_deterministic_and_errors():
         fit_plane(np.zeros((2, 3)))
     with pytest.raises(ValueError):
         fit_plane(np.zeros((10, 3)))  # all the same point
+
+
+def test_table_noise_sigma_reads_the_noise_below_the_plane() -> None:
+    from mgbt.geometry.plane import table_noise_sigma
+
+    rng = np.random.default_rng(0)
+    table = rng.normal(0.0, 0.002, 50000)
+    things = rng.uniform(0.005, 0.1, 20000)  # objects, towels, flying pixels: all above
+    floor = np.full(3000, -0.7)  # past the table's edge
+    assert table_noise_sigma(np.concatenate([table, things, floor])) == pytest.approx(0.002, rel=0.03)
+    assert table_noise_sigma(things) is None  # nothing below: no estimate

@@ -162,3 +162,29 @@ def test_point_counts_scale_with_the_frames_point_density():
     sparse = build_planning_scene((frame.depth, K2), cfg)
     assert 0.1 < sparse.count_scale < 0.5 and sparse.scaled_count(60) == round(60 * sparse.count_scale)
     assert sparse.scaled_count(0) == 0 and sparse.scaled_count(1) == 1
+
+
+@pytest.mark.parametrize("noise_mm", [0.5, 3.0])
+def test_the_above_table_threshold_rises_over_the_tables_noise(cfg, noise_mm):
+    """A camera whose table reads +-3 mm (a stereo camera a metre off) would raise ~2 % of
+    the table's points over 6 mm: the threshold follows the noise measured below the plane
+    (table.above_table_noise_sigmas), and a quiet camera keeps table.above_table_m."""
+    from mgbt.config import load_config
+
+    cam, depth, _, _ = gs.isolated(0.0)
+    depth = depth.copy()
+    rng = np.random.default_rng(3)
+    valid = depth > 0
+    depth[valid] += rng.normal(0.0, noise_mm * 1e-3, int(valid.sum())).astype(depth.dtype)
+    fixed = build_planning_scene((depth, cam.K), load_config(None, ["table.above_table_noise_sigmas=null"]))
+    sc = build_planning_scene((depth, cam.K), cfg)
+    box_pts = (sc.uvh[:, 2] > 0.02).sum()  # the 5 cm box's upper part
+    if noise_mm < 1.0:
+        assert sc.above_table_m == cfg.table.above_table_m == 0.006
+        assert np.array_equal(sc.above, fixed.above)
+    else:
+        assert sc.above_table_m == pytest.approx(cfg.table.above_table_noise_sigmas * noise_mm * 1e-3, rel=0.1)
+        table_risen = fixed.n_above - box_pts
+        assert table_risen > 0.01 * sc.n_points  # with 6 mm: a speckle of table points over it
+        assert sc.n_above - box_pts < 0.001 * sc.n_points  # with the noise's threshold: almost none
+    assert (sc.above & (sc.uvh[:, 2] > 0.02)).sum() == box_pts  # the box stays above

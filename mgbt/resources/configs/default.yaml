@@ -15,6 +15,7 @@ table:                         # table plane found by RANSAC, never assumed (cam
   ransac_iterations: 200
   sample_points: 5000          # RANSAC scores triplets on a seeded subsample (same plane as 20000 to 1e-7, 5x faster)
   above_table_m: 0.006         # a point this high above the plane is on something
+  above_table_noise_sigmas: 3.5   # ... or this many sigmas of the table's depth noise (measured below the plane), if more
   seed: 0
   reference_px_per_m: [660, 1040]  # the point counts below (C_T, lift/wrinkle min_points) hold at this density: the
                                # training camera, fx 600 at 0.6-0.8 m, tilt 0-25; other cameras scale them by

@@ -17,6 +17,7 @@ table:                         # table plane found by RANSAC, never assumed (cam
   ransac_iterations: 200
   sample_points: 5000          # RANSAC scores triplets on a seeded subsample (same plane as 20000 to 1e-7, 5x faster)
   above_table_m: 0.006         # a point this high above the plane is on something
+  above_table_noise_sigmas: null  # (default.yaml 3.5: or this many sigmas of the table's depth noise, if more; the paper: a fixed threshold)
   seed: 0
   reference_px_per_m: null    # the paper's fixed point counts (default.yaml scales them for other cameras)
 
