@@ -489,6 +489,8 @@ def _read_sample(ds: DataSet, split: str, lp: Path, class_names: Sequence[str], 
     depth = _find(depth_dir, stem, DEPTH_EXTS) if depth_dir is not None and depth_dir.is_dir() else None
     source = _source(ds, split, lp, img_dir, image, rgb, frame, depth, depth_dir, mode)
     colour = image or rgb
+    if source == "colour" and ds.input == "gbd":
+        image = None  # images/ hold Green-Blue-Depth: the colour input is rgb/, never them
     if colour is not None:
         hw = _image_hw(colour)
     elif depth is not None:

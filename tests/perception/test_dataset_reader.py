@@ -300,3 +300,23 @@ def test_data_check_lists_every_problem_of_a_broken_set(user_set, tmp_path) -> N
     assert "samples: train 1/3, val 0/1" in out and "3 problem(s)" in out
     assert "classes: " in out and "depth: 1 images" in out
     assert "Traceback" not in err
+
+
+def test_rgb_input_of_a_gbd_data_set_is_its_colour_images(tmp_path) -> None:
+    """--set detector.input=rgb on a set whose images/ hold GBD (mgbt synth's): the network
+    trains on rgb/, the frame's colour that planning feeds it -- never on the GBD images."""
+    from mgbt.frame import load_frame
+    from mgbt.sim.dataset import generate_dataset
+    from mgbt.perception.evaluate import camera_synth_options
+
+    cfg = load_config()
+    opts = camera_synth_options(cfg, "d415_640", seed=2, scale=0.25)
+    generate_dataset(opts.__class__(**{**opts.__dict__, "out": str(tmp_path / "s")}), 2)
+    ds = open_dataset(tmp_path / "s")
+    assert ds.input == "gbd"
+    for s in read_split(ds, "all", cfg.class_names, "rgb"):
+        img = load_input(s, "rgb")
+        assert np.array_equal(img, cv2.imread(str(s.rgb))[..., ::-1])
+        if s.frame is not None:
+            assert np.array_equal(img, load_frame(s.frame).rgb)
+        assert not np.array_equal(img, load_input(read_split(ds, "all", cfg.class_names, "gbd")[0], "gbd"))
