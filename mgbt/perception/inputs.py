@@ -31,9 +31,9 @@ InputMode = Literal["gbd", "rgb", "rgbd"]
 #: the heights of that rim, grown inward ``detector.fill_holes_px`` pixels (3x3 maximum each
 #: step): a stereo camera's holes inside objects (dark or shiny faces) otherwise read as
 #: table. Holes that border the table (a projector's shadow, a dropout at an edge) stay 0, so
-#: objects do not grow into them. Off by default (0): on stereo frames it raises mAP50 by
-#: 0.03-0.07 with the shipped weights, but grasp outcomes on the bench stayed level, and the
-#: weights were trained without it (README, *Detector: mgbt eval*).
+#: objects do not grow into them. Off by default (0): on stereo frames it raised mAP50 by
+#: 0.03-0.07 with the previous weights, but grasp outcomes on the bench stayed level, and the
+#: shipped weights were trained on stereo holes without it (README, *Detector: mgbt eval*).
 FILL_HOLES_PX = 0
 FILL_RIM_ON_OBJECTS = 0.9
 
