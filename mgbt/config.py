@@ -51,6 +51,13 @@ class ClassSpec(_Section):
     shape: Literal["box", "cylinder"] = "box"
 
 
+def _px_per_m_range(v, top: float, expected: str):
+    """A ``[lo, hi]`` pixels-per-metre range key's check (None passes): 0 < lo <= hi < top."""
+    if v is not None and not (0 < v[0] <= v[1] < top):
+        raise ValueError(f"expected {expected}, 0 < lo <= hi")
+    return v
+
+
 def _default_classes() -> list[ClassSpec]:
     return [
         ClassSpec(name="toothpaste", covered=False, shape="box"),
@@ -81,9 +88,7 @@ class TableConfig(_Section):
     @field_validator("reference_px_per_m")
     @classmethod
     def _reference_ok(cls, v):
-        if v is not None and not (0 < v[0] <= v[1] < 1e6):
-            raise ValueError("expected null or [lo, hi] pixels per metre, 0 < lo <= hi")
-        return v
+        return _px_per_m_range(v, 1e6, "null or [lo, hi] pixels per metre")
 
 
 class LiftConfig(_Section):
@@ -203,9 +208,7 @@ class DetectorConfig(_Section):
     @field_validator("scale_range_px_per_m")
     @classmethod
     def _scale_range_ok(cls, v):
-        if isinstance(v, tuple) and not (0 < v[0] <= v[1] < 1e5):
-            raise ValueError("expected auto, null or [lo, hi] network pixels per metre, 0 < lo <= hi")
-        return v
+        return v if not isinstance(v, tuple) else _px_per_m_range(v, 1e5, "auto, null or [lo, hi] network pixels per metre")
 
     @field_validator("strides")
     @classmethod
@@ -270,9 +273,7 @@ class TrainConfig(_Section):
     @field_validator("scale_range_px_per_m")
     @classmethod
     def _scale_range_ok(cls, v):
-        if v is not None and not (0 < v[0] <= v[1] < 1e5):
-            raise ValueError("expected null or [lo, hi] network pixels per metre, 0 < lo <= hi")
-        return v
+        return _px_per_m_range(v, 1e5, "null or [lo, hi] network pixels per metre")
 
 
 class PlannerConfig(_Section):

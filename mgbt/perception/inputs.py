@@ -22,7 +22,7 @@ import numpy as np
 
 from mgbt.errors import FrameError
 from mgbt.frame.derived import frame_table_plane
-from mgbt.geometry.plane import Plane, TableFit, height_map, table_plane
+from mgbt.geometry.plane import Plane, TableFit, height_map, table_plane, table_px_per_m
 
 InputMode = Literal["gbd", "rgb", "rgbd"]
 
@@ -165,7 +165,7 @@ def network_long_side(
     see a camera with another lens, resolution or distance at the same scale. No plane:
     ``image_size``.
     """
-    from .encode import metric_size, table_px_per_m
+    from .encode import metric_size
 
     if scale_range is None:
         return int(image_size)
