@@ -97,6 +97,10 @@ class LiftConfig(_Section):
     trim_quantile: float = Field(0.02, ge=0, lt=0.5)  # drop stray points of neighbours
     min_points: int = Field(30, ge=1)
     box_shrink: float = Field(1.0, gt=0, le=2.0)  # scale the 2D box before selecting points
+    # (not in the paper) when fewer than this share of the box's pixels read above the table
+    # (a dark or shiny object's stereo holes), the footprint is the 2D box cast onto the table,
+    # not the few points'; None: always the points' (the paper)
+    min_box_coverage: float | None = Field(0.3, ge=0, le=1)
 
 
 class GripperConfig(_Section):

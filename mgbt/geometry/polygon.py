@@ -4,6 +4,9 @@ Pure numpy, float64, metres (or any unit: nothing here assumes one). A polygon i
 ``(k, 2)`` array of vertices; a segment (k = 2) or a point (k = 1) is a degenerate polygon
 and is allowed wherever a polygon is.
 
+:func:`clip_convex` intersects two convex polygons (the lifting of an object whose depth is
+mostly holes: :func:`mgbt.grasping.lift.rbox_footprint_uv`).
+
 The one separating-axis test of the package (:func:`sat_penetration`) serves the scene
 sampler (:mod:`mgbt.sim.scene`: do two footprints overlap?) and the judge
 (:mod:`mgbt.sim.judge`: how deep does a finger reach into an object?).
@@ -15,6 +18,7 @@ import numpy as np
 
 __all__ = [
     "convex_hull",
+    "clip_convex",
     "sat_penetration",
     "polygon_distance",
     "points_polygon_distance",
@@ -49,6 +53,35 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
             upper.pop()
         upper.append(p)
     return np.array(lower[:-1] + upper[:-1])
+
+
+def clip_convex(subject: np.ndarray, clip: np.ndarray) -> np.ndarray:
+    """The intersection of two convex polygons (Sutherland-Hodgman).
+
+    Args:
+        subject, clip: (k, 2) convex polygons, either vertex order.
+
+    Returns:
+        (m, 2) the intersection, counter-clockwise; (0, 2) when they do not overlap.
+    """
+    out = convex_hull(subject)
+    c = convex_hull(clip)
+    if len(out) < 3 or len(c) < 3:
+        return np.zeros((0, 2))
+    for a, b in zip(c, np.roll(c, -1, axis=0)):
+        if len(out) == 0:
+            break
+        e = b - a
+        side = e[0] * (out[:, 1] - a[1]) - e[1] * (out[:, 0] - a[0])  # >= 0: inside (left of a->b)
+        nxt, s_nxt = np.roll(out, -1, axis=0), np.roll(side, -1)
+        kept: list[np.ndarray] = []
+        for p, q, sp, sq in zip(out, nxt, side, s_nxt):
+            if sp >= 0:
+                kept.append(p)
+            if (sp >= 0) != (sq >= 0):  # the edge p->q crosses the clip line
+                kept.append(p + (q - p) * (sp / (sp - sq)))
+        out = np.array(kept).reshape(-1, 2)
+    return convex_hull(out) if len(out) else np.zeros((0, 2))
 
 
 def _edge_normals(poly: np.ndarray) -> np.ndarray:

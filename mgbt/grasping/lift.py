@@ -20,7 +20,14 @@ For one detection (all in table coordinates ``(u, v, h)``):
 5. extents along / across the axis: the dense body of the projections
    (:func:`robust_range`: sparse strays and anything beyond a gap are cut), so
    ``length`` (h_r) and ``width`` (w_r) are the footprint's, not the trimmed core's;
-   the box stands on the table (height axis = the table normal, extent = ``top``).
+   the box stands on the table (height axis = the table normal, extent = ``top``);
+6. (not in the paper) when fewer than ``lift.min_box_coverage`` of the box's pixels read
+   above the table -- a dark or shiny object a stereo camera sees as holes, whose few points
+   span part of it -- centre, axis and extents are the 2D box's, cast onto the table
+   (:func:`rbox_footprint_uv`; ``footprint = "rbox"``; the points still give the top).
+   At the training camera every object's points cover about 75 % of its box or more; at a
+   wide stereo camera a metre off, 5 of 301 covered under 20 %, and footprints from their
+   points gave openings that closed on them (README, *Other cameras*).
 
 Too few points (``cfg.lift.min_points``) -> ``liftable = False`` with a reason.
 """
@@ -35,6 +42,7 @@ from mgbt.geometry import rbox as rb
 from mgbt.geometry.box3d import box_from_table_frame
 from mgbt.geometry.components import label8
 from mgbt.geometry.pca import canonical_direction2d, pca2d
+from mgbt.geometry.polygon import clip_convex
 from mgbt.geometry.stats import median, quantile
 from mgbt.grasping.records import LiftedObject
 from mgbt.grasping.scene import PlanningScene
@@ -43,7 +51,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from mgbt.config import Config
     from mgbt.detections import Detections
 
-__all__ = ["box_point_indices", "lift_detection", "lift_detections", "SQUARE_ELONGATION"]
+__all__ = ["box_point_indices", "lift_detection", "lift_detections", "rbox_footprint_uv", "SQUARE_ELONGATION"]
 
 #: Below this sqrt(lambda1 / lambda2) the footprint counts as square and the main axis
 #: comes from the 2D box's angle instead of PCA.
@@ -113,6 +121,37 @@ def _rbox_axis_uv(scene: PlanningScene, box: np.ndarray, height: float) -> np.nd
     if float(np.hypot(*d)) < 1e-9:
         return None
     return canonical_direction2d(d)
+
+
+def rbox_footprint_uv(scene: PlanningScene, box: np.ndarray, top: float) -> tuple[np.ndarray, np.ndarray, float, float] | None:
+    """The footprint on the table of an upright object ``top`` metres high whose image lies in
+    the 2D box (5,).
+
+    Any point of the object's footprint (at height 0), and the same ``(u, v)`` on its top (at
+    ``top``), images inside the box; so the footprint lies in the box cast onto the table and
+    in the box cast onto the plane ``h = top``. What a slanted ray sees beyond the footprint
+    (side faces, the top) widens the two casts on opposite sides, so their intersection is
+    close to the footprint; its smallest rectangle is returned (exact seen from above; a
+    little larger seen at a slant, by the 2D box's slack around the object's image).
+
+    Returns:
+        ``(center_uv (2,), axis_uv (2,) unit, length, width)`` with length >= width, or None
+        (a ray misses the plane, or the casts do not overlap).
+    """
+    px = rb.corners(np.asarray(box, dtype=np.float64).reshape(5))
+    low = scene.pixel_rays_on_plane(px, 0.0)
+    high = scene.pixel_rays_on_plane(px, max(float(top), 0.0))
+    if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
+        return None
+    poly = clip_convex(low[:, :2], high[:, :2])
+    if len(poly) < 3:
+        return None
+    r = rb.min_area_box(poly)
+    length, width = float(r[2]), float(r[3])
+    if not width > 1e-6:
+        return None
+    c = rb.corners(r)
+    return r[:2].copy(), canonical_direction2d(c[1] - c[0]), length, width
 
 
 def lift_detection(
@@ -191,15 +230,29 @@ def lift_detection(
     if width > length:  # keep h_r >= w_r: the main axis is the long one
         length, width = width, length
         axis = canonical_direction2d(minor)
+    # 5. Too few of the box's pixels read above the table (a dark or shiny object's stereo
+    #    holes): the points span a part of the object, and an opening of 1.5 w_r from them
+    #    closes on it. The detector saw the whole object: its box, cast onto the table.
+    coverage = len(idx) / max(int(rb.rbox_pixel_window(box, scene.shape)[2].sum()), 1)
+    footprint = "points"
+    if lc.min_box_coverage is not None and coverage < lc.min_box_coverage:
+        cast = rbox_footprint_uv(scene, rbox, top)
+        if cast is not None:
+            center_uv, axis, length, width = cast
+            footprint, source = "rbox", "rbox"
     if not width > 1e-6:  # one row or column of points: w_r unknown, and an opening 1.5 w_r of 0
         return LiftedObject(
             **base,
             n_points=int(hkeep.sum()),
             reason=f"its {int(hkeep.sum())} points lie on one line on the table (no width to grasp across)",
         )
-    t = (uv - p1.mean) @ frame.T
-    t0, t1 = t[:, 0], t[:, 1]
-    keep = hkeep & (t0 >= lo[0] - 1e-12) & (t0 <= hi[0] + 1e-12) & (t1 >= lo[1] - 1e-12) & (t1 <= hi[1] + 1e-12)
+    if footprint == "points":
+        t = (uv - p1.mean) @ frame.T
+        t0, t1 = t[:, 0], t[:, 1]
+        keep = hkeep & (t0 >= lo[0] - 1e-12) & (t0 <= hi[0] + 1e-12) & (t1 >= lo[1] - 1e-12) & (t1 <= hi[1] + 1e-12)
+    else:
+        t = (uv - center_uv) @ np.stack([axis, [-axis[1], axis[0]]]).T
+        keep = hkeep & (np.abs(t[:, 0]) <= 0.5 * length + 1e-12) & (np.abs(t[:, 1]) <= 0.5 * width + 1e-12)
     top = max(top, 1e-6)
     box3d = box_from_table_frame(
         scene.origin, scene.basis, np.array([center_uv[0], center_uv[1], 0.5 * top]), axis, np.array([length, width, top])
@@ -215,6 +268,8 @@ def lift_detection(
         width=width,
         top=top,
         axis_source=source,
+        footprint=footprint,
+        box_coverage=float(coverage),
         point_index=idx[keep],
     )
 

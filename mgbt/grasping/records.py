@@ -171,6 +171,11 @@ class LiftedObject:
         length, width: h_r and w_r, metres (footprint along / across the main axis).
         top: height of the top above the table, metres.
         axis_source: ``"pca"`` or ``"rbox"`` (the 2D box's angle, when PCA is ambiguous).
+        footprint: ``"points"`` (centre, axis and extents from the points) or ``"rbox"`` (the
+            2D box cast onto the table: too few of its pixels read above the table,
+            ``lift.min_box_coverage``).
+        box_coverage: share of the 2D box's pixels (in the image) whose points stand above
+            the table.
         point_index: (n_points,) int64 indices into the scene's points (kept, trimmed).
     """
 
@@ -189,6 +194,8 @@ class LiftedObject:
     width: float = 0.0
     top: float = 0.0
     axis_source: str = "pca"
+    footprint: str = "points"
+    box_coverage: float = 0.0
     point_index: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 
     @property
@@ -210,6 +217,7 @@ class LiftedObject:
             "width": rounded(self.width),
             "top": rounded(self.top),
             "n_points": int(self.n_points),
+            "footprint": self.footprint,
             "liftable": bool(self.liftable),
             "reason": self.reason,
         }
@@ -595,7 +603,7 @@ class Outcome:
             for o in self.objects:
                 if o.index == self.target:
                     t = o.to_json(class_names)
-                    target = {k: t[k] for k in ("class", "score", "rbox", "box3d")}
+                    target = {k: t[k] for k in ("class", "score", "rbox", "box3d", "footprint")}
         return {
             "action": self.action,
             "branch": self.branch,

@@ -72,6 +72,49 @@ def test_robust_to_a_neighbours_stray_points(cfg, tilt):
     _check(sc, cam, o, target, tol=0.003, ang_tol=0.01)
 
 
+def _dark_object(cam, depth, det, spec, keep_px: int = 8):
+    """The object's readings gone but for a keep_px x keep_px patch of its top near one end (a
+    dark or shiny object a stereo camera sees as holes)."""
+    from mgbt.geometry.rbox import rbox_pixel_mask
+
+    d = depth.copy()
+    inside = rbox_pixel_mask(det.rboxes[0], d.shape)
+    end = cam.world_to_camera([spec.x + 0.3 * spec.length * spec.axis[0], spec.y + 0.3 * spec.length * spec.axis[1], spec.height])
+    u, v, w = cam.K @ end
+    c, r = int(u / w) - keep_px // 2, int(v / w) - keep_px // 2
+    patch = np.zeros_like(inside)
+    patch[r : r + keep_px, c : c + keep_px] = True
+    d[inside & ~patch] = np.nan
+    return d
+
+
+@pytest.mark.parametrize("tilt", gs.TILTS)
+def test_a_box_mostly_holes_takes_its_footprint_from_the_2d_box(cfg, tilt):
+    cam, depth, det, boxes = gs.isolated(tilt)
+    spec = boxes[0]
+    d = _dark_object(cam, depth, det, spec)
+    sc, objs = _lift(cfg, d, cam, det)
+    o = objs[0]
+    assert o.liftable and o.footprint == "rbox" and o.axis_source == "rbox"
+    assert o.box_coverage < cfg.lift.min_box_coverage
+    assert o.top == pytest.approx(spec.height, abs=0.002)  # the patch is on the top
+    # exact seen from above; tilted, the 2D box's slack corners make it a little larger
+    # (it holds the true footprint: an opening from it clears the object)
+    assert spec.length - 1e-3 <= o.length <= 1.2 * spec.length
+    assert spec.width - 1e-3 <= o.width <= 1.2 * spec.width
+    want_c = cam.world_to_camera([spec.x, spec.y, 0.5 * o.top])
+    assert np.linalg.norm(o.box.center - want_c) < 0.005
+    want_a = cam.camera_dir([*spec.axis, 0.0])
+    assert abs(abs(o.box.rotation[:, 0] @ want_a) - 1.0) < 0.01
+    # the paper's footprint (the points') is the patch's: a fraction of the object
+    cfg_paper = cfg.model_copy(update={"lift": cfg.lift.model_copy(update={"min_box_coverage": None})})
+    p = lift_detections(sc, det, cfg_paper)[0]
+    assert p.footprint == "points" and p.width < 0.5 * spec.width
+    # the whole object read: the points' footprint, as before
+    full = _lift(cfg, depth, cam, det)[1][0]
+    assert full.footprint == "points" and full.box_coverage > 0.6
+
+
 def test_unliftable_boxes(cfg):
     cam, depth, det, boxes = gs.isolated(0.0)
     empty_table = np.array([[80.0, 80.0, 40.0, 20.0, 0.0]])  # nothing above the table there

@@ -25,6 +25,10 @@ lift:                          # §III-C: "2D position information is mapped to 
   trim_quantile: 0.02          # drop this share at each end (stray points of neighbours, depth edges)
   min_points: 30               # fewer points in a box: the detection cannot be lifted
   box_shrink: 1.0              # scale of the 2D box used to select points
+  min_box_coverage: 0.3        # fewer of the box's pixels above the table (stereo holes on a dark or shiny
+                               # object): its footprint is the 2D box cast onto the table. null: the points'
+  min_box_coverage: 0.3        # fewer of the box's pixels above the table (stereo holes on a dark or shiny
+                               # object): its footprint is the 2D box cast onto the table. null: the points'
 
 gripper:                       # two-finger parallel gripper
   max_opening_m: 0.085         # the opening limit tested in the rotate-90 fallback (§IV-C)
