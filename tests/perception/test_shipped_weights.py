@@ -36,9 +36,16 @@ def test_card_describes_the_file(name: str) -> None:
     assert card is not None, f"{name}: no entry in model_card.json"
     assert card["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
     assert card["size_bytes"] == path.stat().st_size < 20 * 1024 * 1024
-    # an hour of this 2-core machine: a run on one thread (two ablations side by side) counts half
     tr = card["training"]
-    assert tr["elapsed_min"] * min(int(tr.get("threads", 2)), 2) / 2 <= 60.0
+    if name == "yolo_gbd_regress.pt":  # the default: an hour of this 2-core machine
+        assert tr["elapsed_min"] <= 60.0
+    else:
+        # an ablation is comparable by the default's data and steps (issue 14), not by its
+        # minutes: a run beside benchmarks or another run is slower, and gives the same weights
+        default = read_model_card(WEIGHTS_DIR / "yolo_gbd_regress.pt")
+        assert tr["steps"] == default["training"]["steps"]
+        assert [d["root"] for d in card["data"]["sets"]] == [d["root"] for d in default["data"]["sets"]]
+        assert card["data"]["train_frames"] == default["data"]["train_frames"]
     test = card["test_metrics"]
     assert test["frames"] >= 300 and test["split"] == "all"
     # every shipped model detects well on the held-out seed (the default: the issue's bar)
