@@ -32,8 +32,9 @@ InputMode = Literal["gbd", "rgb", "rgbd"]
 #: step): a stereo camera's holes inside objects (dark or shiny faces) otherwise read as
 #: table. Holes that border the table (a projector's shadow, a dropout at an edge) stay 0, so
 #: objects do not grow into them. Off by default (0): on stereo frames it raised mAP50 by
-#: 0.03-0.07 with the previous weights, but grasp outcomes on the bench stayed level, and the
-#: shipped weights were trained on stereo holes without it (README, *Detector: mgbt eval*).
+#: 0.03-0.07 with the previous weights, but grasp outcomes on the bench stayed level; the
+#: shipped weights, trained on stereo holes without it, move by -0.010..+0.013 with 3 (README,
+#: *Detector: mgbt eval*).
 FILL_HOLES_PX = 0
 FILL_RIM_ON_OBJECTS = 0.9
 
