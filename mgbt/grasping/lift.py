@@ -102,11 +102,16 @@ def box_above_ranks(scene: PlanningScene, box: np.ndarray) -> np.ndarray:
     """Ranks in ``scene.above_index`` (int64, ascending) of the above-table points whose
     pixel lies in ``box`` (5,): ``above_index[r]`` are the points, ``uvh_above[r]`` their
     table coordinates."""
+    return _box_above_ranks_and_pixels(scene, box)[0]
+
+
+def _box_above_ranks_and_pixels(scene: PlanningScene, box: np.ndarray) -> tuple[np.ndarray, int]:
+    """:func:`box_above_ranks`, and how many pixels of the image the box covers."""
     if scene.above_map is None:
-        return np.zeros(0, np.int64)
+        return np.zeros(0, np.int64), 0
     r0, c0, window = rb.rbox_pixel_window(np.asarray(box, dtype=np.float64).reshape(5), scene.shape)
     r = scene.above_map[r0 : r0 + window.shape[0], c0 : c0 + window.shape[1]][window]
-    return r[r >= 0].astype(np.int64)
+    return r[r >= 0].astype(np.int64), int(window.sum())
 
 
 def _rbox_axis_uv(scene: PlanningScene, box: np.ndarray, height: float) -> np.ndarray | None:
@@ -183,7 +188,7 @@ def lift_detection(
     box = rbox
     if lc.box_shrink != 1.0:
         box = rb.scale(rbox, lc.box_shrink, lc.box_shrink)
-    ranks = box_above_ranks(scene, box)
+    ranks, box_pixels = _box_above_ranks_and_pixels(scene, box)
     idx = scene.above_index[ranks]
     min_points = scene.scaled_count(lc.min_points)
     if len(idx) < min_points:
@@ -233,7 +238,7 @@ def lift_detection(
     # 5. Too few of the box's pixels read above the table (a dark or shiny object's stereo
     #    holes): the points span a part of the object, and an opening of 1.5 w_r from them
     #    closes on it. The detector saw the whole object: its box, cast onto the table.
-    coverage = len(idx) / max(int(rb.rbox_pixel_window(box, scene.shape)[2].sum()), 1)
+    coverage = len(idx) / max(box_pixels, 1)
     footprint = "points"
     if lc.min_box_coverage is not None and coverage < lc.min_box_coverage:
         cast = rbox_footprint_uv(scene, rbox, top)
