@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from mgbt.config import CONFIG_DIR, DEFAULT_CONFIG, dump_config, load_config, parse_override
+from mgbt.config import CONFIG_DIR, DEFAULT_CONFIG, dump_config, load_config, parse_override, safe_load_unique
 from mgbt.errors import ConfigError
 
 # The paper's values (docs/paper.md#thresholds).
@@ -92,6 +92,9 @@ def test_good_override_applies() -> None:
         ("- a\n- b\n", "top level must be a mapping"),
         ("rigid: [unclosed\n", "not valid YAML"),
         ("rigid: !!python/object/apply:os.system ['echo hi']\n", "not valid YAML"),
+        # YAML keeps the last of two copies silently; a tuned value would be lost unseen
+        ("rigid:\n  collision_threshold: 60\n  collision_threshold: 70\n", "key 'collision_threshold' given twice (lines 2 and 3)"),
+        ("rigid:\n  collision_threshold: 60\nlift: {}\nrigid: {}\n", "key 'rigid' given twice (lines 1 and 4)"),
     ],
 )
 def test_bad_files_name_the_file_and_key(tmp_path: Path, text: str, expected: str) -> None:
@@ -101,6 +104,13 @@ def test_bad_files_name_the_file_and_key(tmp_path: Path, text: str, expected: st
         load_config(path)
     msg = str(err.value)
     assert "\n" not in msg and str(path) in msg and expected in msg
+
+
+def test_merge_keys_may_still_be_overridden() -> None:
+    """``<<: *base`` then the same key is YAML's override, not a duplicate."""
+    doc = safe_load_unique("a: &b {x: 1, y: 2}\nc:\n  <<: *b\n  x: 3\n")
+    assert doc == {"a": {"x": 1, "y": 2}, "c": {"x": 3, "y": 2}}
+    assert safe_load_unique("{1: a, '1': b}") == {1: "a", "1": "b"}  # an int and a string differ
 
 
 def test_missing_file(tmp_path: Path) -> None:

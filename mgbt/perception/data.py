@@ -61,6 +61,7 @@ from typing import Sequence
 import numpy as np
 import yaml
 
+from mgbt.config import safe_load_unique, yaml_problem
 from mgbt.errors import MgbtError
 from mgbt.geometry.iou import intersection_area_pairs
 from mgbt.geometry.rbox import corners, from_corners, normalize
@@ -160,8 +161,10 @@ def open_dataset(root: str | Path) -> DataSet:
         p = root / cand
         if p.is_file():
             try:
-                meta = yaml.safe_load(p.read_text(encoding="utf-8")) or {}
-            except (yaml.YAMLError, UnicodeDecodeError):
+                meta = safe_load_unique(p.read_text(encoding="utf-8")) or {}
+            except yaml.YAMLError as exc:
+                raise MgbtError(f"{p}: {yaml_problem(exc)}") from None
+            except UnicodeDecodeError:
                 raise MgbtError(f"{p}: not valid YAML") from None
             except OSError as exc:
                 raise MgbtError(f"{p}: cannot read ({exc.strerror or type(exc).__name__})") from None

@@ -16,6 +16,7 @@ import ast
 from pathlib import Path
 
 import pytest
+import yaml
 from tests.hardening.hz_helpers import FIXTURE_FILES, REPO, assert_one_line, run_main
 
 from mgbt.config import load_config
@@ -109,18 +110,32 @@ def test_a_python_tag_is_never_executed(tmp_path) -> None:
 
 
 def test_the_package_reads_yaml_with_safe_load_only() -> None:
-    """No ``yaml.load`` / ``unsafe_load`` / ``full_load`` / custom Loader anywhere in mgbt/."""
+    """No ``yaml.load`` / ``unsafe_load`` / ``full_load`` / custom Loader anywhere in mgbt/, but
+    the one ``yaml.load(text, Loader=_UniqueKeyLoader)`` of config.py, a SafeLoader subclass."""
+    from mgbt.config import _UniqueKeyLoader
+
+    assert issubclass(_UniqueKeyLoader, yaml.SafeLoader)
     unsafe = {"load", "load_all", "unsafe_load", "unsafe_load_all", "full_load", "full_load_all"}
+    allowed = set()
     found = []
     for path in sorted((REPO / "mgbt").rglob("*.py")):
         tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
         for node in ast.walk(tree):
+            if (
+                isinstance(node, ast.Call)
+                and isinstance(node.func, ast.Attribute)
+                and node.func.attr == "load"
+                and [(k.arg, getattr(k.value, "id", None)) for k in node.keywords] == [("Loader", "_UniqueKeyLoader")]
+            ):
+                allowed.add((path.name, node.func.lineno))
             if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "yaml":
                 if node.attr in unsafe or node.attr in ("Loader", "FullLoader", "UnsafeLoader", "CLoader"):
-                    found.append(f"{path.relative_to(REPO)}:{node.lineno}: yaml.{node.attr}")
+                    found.append((path.name, node.lineno, f"{path.relative_to(REPO)}:{node.lineno}: yaml.{node.attr}"))
             if isinstance(node, ast.ImportFrom) and node.module == "yaml":
-                found += [f"{path.relative_to(REPO)}:{node.lineno}: from yaml import {a.name}" for a in node.names if a.name in unsafe]
-    assert not found, found
+                found += [(path.name, node.lineno, f"{path.relative_to(REPO)}:{node.lineno}: from yaml import {a.name}") for a in node.names if a.name in unsafe]
+    assert len(allowed) == 1 and next(iter(allowed))[0] == "config.py", allowed
+    bad = [msg for name, line, msg in found if (name, line) not in allowed]
+    assert not bad, bad
 
 
 # ----------------------------------------------------------------------------- trees

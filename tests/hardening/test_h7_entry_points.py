@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from tests.hardening.hz_helpers import FIXTURE_FILES, assert_valid_plan, call_cli
 
 TINY = [
@@ -194,7 +195,9 @@ def test_data_yaml_of_exponential_aliases_is_refused_quickly(tiny_data, tmp_path
 def test_a_bad_mgbt_block_in_data_yaml(tiny_data, tmp_path) -> None:
     data = tmp_path / "data"
     shutil.copytree(tiny_data, data)
-    (data / "data.yaml").write_text((data / "data.yaml").read_text() + "mgbt: {input: gbd, depth_range_m: deep}\n")
+    doc = yaml.safe_load((data / "data.yaml").read_text())
+    doc["mgbt"] = {"input": "gbd", "depth_range_m": "deep"}  # replaced: a second `mgbt:` is its own error
+    (data / "data.yaml").write_text(yaml.safe_dump(doc))
     _one_error_line(*call_cli("train", "--data", data, "--out", tmp_path / "run", "--epochs", "1", *sum((["--set", o] for o in TINY), [])),
                     "data.yaml: mgbt: depth_range_m: expected a number")
 

@@ -203,3 +203,6 @@ def test_bad_datasets_name_the_file(tmp_path: Path) -> None:
     y.write_text("names: [a\n")
     with pytest.raises(MgbtError, match="not valid YAML"):
         open_dataset(tmp_path)
+    y.write_text(yaml.safe_dump(doc) + "names: [a]\n")
+    with pytest.raises(MgbtError, match=r"data.yaml: key 'names' given twice"):
+        open_dataset(tmp_path)
