@@ -201,6 +201,9 @@ class DetectorConfig(_Section):
     strides: list[int] = Field(default_factory=lambda: [8, 16, 32])  # detection scales
     anchors_per_scale: int = Field(3, ge=1, le=9)  # k-means sizes per scale (paper: 9 in all)
     angle_residual_deg: float = Field(15.0, gt=0, le=90)  # regress mode: |b_theta - p_theta| bound
+    # Which grid cells predict a box (encode.py): centre = the paper's eq. 1 (the cell holding
+    # the centre); neighbours = also the two nearest neighbouring cells (YOLOv5's assignment).
+    cells: Literal["centre", "neighbours"] = "centre"
     max_detections: int = Field(100, ge=1, le=10000)  # per frame, after NMS
     rect: bool = True  # inference: pad the short side only to a multiple of the largest stride
     # Cameras other than the training one: letterbox so that the table reaches the network at

@@ -24,7 +24,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["AnchorSet", "kmeans_sizes", "size_iou", "build_anchors"]
+__all__ = ["AnchorSet", "CELL_MODES", "kmeans_sizes", "size_iou", "build_anchors"]
+
+#: Which cells predict a box (:attr:`AnchorSet.cells`).
+CELL_MODES = ("centre", "neighbours")
 
 
 def size_iou(sizes: np.ndarray, centres: np.ndarray) -> np.ndarray:
@@ -107,13 +110,18 @@ class AnchorSet:
     """Anchors of every scale: ``anchors[s]`` is a list of ``(length, width, angle_deg)``.
 
     Sizes are pixels at the model's input size. ``mode`` is ``regress`` or ``paper``;
-    ``residual_deg`` bounds the regressed angle residual (regress mode).
+    ``residual_deg`` bounds the regressed angle residual (regress mode). ``cells`` says which
+    grid cells predict a box and how they place its centre (:mod:`mgbt.perception.encode`):
+    ``centre`` (the paper's eq. 1: the cell holding the centre, ``sigma(t) + c``) or
+    ``neighbours`` (also the two nearest neighbouring cells, ``2 sigma(t) - 0.5 + c``, as
+    YOLOv5 assigns: three times the positives per box).
     """
 
     strides: tuple[int, ...]
     anchors: tuple[tuple[tuple[float, float, float], ...], ...]
     mode: str = "regress"
     residual_deg: float = 15.0
+    cells: str = "centre"
 
     @property
     def per_scale(self) -> list[int]:
@@ -131,12 +139,15 @@ class AnchorSet:
         return np.concatenate(arrs, axis=0), scale, local
 
     def to_json(self) -> dict:
-        return {
+        d = {
             "strides": list(self.strides),
             "anchors": [[list(a) for a in s] for s in self.anchors],
             "mode": self.mode,
             "residual_deg": self.residual_deg,
         }
+        if self.cells != "centre":  # weights without the key are the paper's centre cells
+            d["cells"] = self.cells
+        return d
 
     @classmethod
     def from_json(cls, d: dict) -> "AnchorSet":
@@ -147,7 +158,10 @@ class AnchorSet:
         mode = str(d.get("mode", "regress"))
         if mode not in ("regress", "paper"):
             raise ValueError(f"anchors: unknown mode {mode!r}")
-        return cls(strides, anchors, mode, float(d.get("residual_deg", 15.0)))
+        cells = str(d.get("cells", "centre"))
+        if cells not in CELL_MODES:
+            raise ValueError(f"anchors: unknown cells {cells!r}")
+        return cls(strides, anchors, mode, float(d.get("residual_deg", 15.0)), cells)
 
 
 def build_anchors(
@@ -156,6 +170,7 @@ def build_anchors(
     strides: list[int],
     mode: str = "regress",
     residual_deg: float = 15.0,
+    cells: str = "centre",
 ) -> AnchorSet:
     """Deal sorted sizes to scales and attach angles.
 
@@ -167,6 +182,7 @@ def build_anchors(
         mode: ``regress`` (every size x every angle) or ``paper`` (K must equal the number
             of angles; one angle per size).
         residual_deg: bound of the regressed residual (regress).
+        cells: :attr:`AnchorSet.cells`.
 
     Returns:
         The anchor set.
@@ -198,4 +214,6 @@ def build_anchors(
             scales.append(tuple(row))
     else:
         raise ValueError(f"unknown angle mode {mode!r}")
-    return AnchorSet(tuple(int(s) for s in strides), tuple(scales), mode, float(residual_deg))
+    if cells not in CELL_MODES:
+        raise ValueError(f"unknown cells {cells!r}")
+    return AnchorSet(tuple(int(s) for s in strides), tuple(scales), mode, float(residual_deg), cells)

@@ -8,6 +8,11 @@ Decoding, for a cell ``(c_x, c_y)`` of a scale with stride ``s`` and an anchor
     b_theta = p_theta                           (angle_mode "paper")
     b_theta = p_theta + r tanh(t_theta)         (angle_mode "regress", r = residual bound)
 
+With ``AnchorSet.cells == "neighbours"`` the centre is ``b_x = 2 sigma(t_x) - 0.5 + c_x``
+(so ``[-0.5, 1.5)`` of a cell), and a box is assigned to its cell and to the two cells beside it
+nearest its centre (one along x, one along y), as YOLOv5 does: three times the positives, and
+a centre near a cell's edge is reached from either side.
+
 The paper's ``(b_w, b_h)`` are our ``(width, length)``: ``length`` is the side along
 ``theta``. Angles are 180-periodic: residual targets are ``wrap(theta_gt - p_theta)`` into
 ``[-90, 90)``, and decoded boxes are normalised (length >= width, angle in [0, 180)).
@@ -213,6 +218,7 @@ def build_targets(
     ign = (ar >= IGNORE_CANDIDATE) & ~pos
     rows = []
     ign_rows = []
+    neighbours = anchors.cells == "neighbours"
     for n, t in zip(*np.nonzero(pos | ign)):
         s = int(scale_of[t])
         stride = anchors.strides[s]
@@ -225,27 +231,46 @@ def build_targets(
             ign_rows.append((s, int(local[t]), gy, gx, *boxes[n]))
             continue
         pl, pw = flat[t, 0], flat[t, 1]
-        rows.append(
-            (
-                s,
-                int(local[t]),
-                gy,
-                gx,
-                float(np.clip(gxf - gx, 0.0, 1.0)),
-                float(np.clip(gyf - gy, 0.0, 1.0)),
-                math.log(boxes[n, 2] / pl),
-                math.log(boxes[n, 3] / pw),
-                float(dtheta[n, t]),
-                int(classes[n]),
-                2.0 - boxes[n, 2] * boxes[n, 3] / float(H * W),
+        fx, fy = gxf - gx, gyf - gy
+        cells = [(gx, gy, float(np.clip(fx, 0.0, 1.0)), float(np.clip(fy, 0.0, 1.0)))]
+        if neighbours:
+            # the neighbour nearest the centre along each axis; its offset lies in [-0.5, 1.5)
+            if 0.0 <= fx < 0.5 and gx > 0:
+                cells.append((gx - 1, gy, fx + 1.0, cells[0][3]))
+            elif 0.5 < fx <= 1.0 and gx < gw - 1:
+                cells.append((gx + 1, gy, fx - 1.0, cells[0][3]))
+            if 0.0 <= fy < 0.5 and gy > 0:
+                cells.append((gx, gy - 1, cells[0][2], fy + 1.0))
+            elif 0.5 < fy <= 1.0 and gy < gh - 1:
+                cells.append((gx, gy + 1, cells[0][2], fy - 1.0))
+        for cx_, cy_, ox, oy in cells:
+            rows.append(
+                (
+                    s,
+                    int(local[t]),
+                    cy_,
+                    cx_,
+                    ox,
+                    oy,
+                    math.log(boxes[n, 2] / pl),
+                    math.log(boxes[n, 3] / pw),
+                    float(dtheta[n, t]),
+                    int(classes[n]),
+                    2.0 - boxes[n, 2] * boxes[n, 3] / float(H * W),
+                )
             )
-        )
     pos_arr = np.asarray(rows, np.float32).reshape(-1, len(TARGET_COLUMNS))
     ign_arr = np.asarray(ign_rows, np.float32).reshape(-1, 9)
     return pos_arr, ign_arr
 
 
 # --------------------------------------------------------------------------- decoding
+
+
+def cell_offset(sig, cells: str):
+    """A centre's offset in its cell from ``sigma(t)`` (numpy or torch): ``sigma(t)`` for the
+    paper's ``centre`` cells, ``2 sigma(t) - 0.5`` for ``neighbours`` (module docstring)."""
+    return sig if cells == "centre" else 2.0 * sig - 0.5
 
 
 def decode_outputs(outputs, anchors: AnchorSet, angle_output: bool):
@@ -273,8 +298,8 @@ def decode_outputs(outputs, anchors: AnchorSet, angle_output: bool):
             torch.arange(gw, device=raw.device, dtype=raw.dtype),
             indexing="ij",
         )
-        cx = (torch.sigmoid(raw[..., 0]) + gx) * stride
-        cy = (torch.sigmoid(raw[..., 1]) + gy) * stride
+        cx = (cell_offset(torch.sigmoid(raw[..., 0]), anchors.cells) + gx) * stride
+        cy = (cell_offset(torch.sigmoid(raw[..., 1]), anchors.cells) + gy) * stride
         ln = an[:, 0].view(1, a, 1, 1) * torch.exp(raw[..., 2].clamp(-MAX_LOG_SIZE, MAX_LOG_SIZE))
         wd = an[:, 1].view(1, a, 1, 1) * torch.exp(raw[..., 3].clamp(-MAX_LOG_SIZE, MAX_LOG_SIZE))
         th = an[:, 2].view(1, a, 1, 1).expand(b, a, gh, gw)
@@ -328,8 +353,8 @@ def decode_candidates(outputs, anchors: AnchorSet, angle_output: bool, score_thr
             p = r[a, gy, gx]  # (k, K)
             an = anchors.array(s).astype(p.dtype)[a]
             st = np.float32(anchors.strides[s])
-            cx = (_sigmoid(p[:, 0]) + gx.astype(p.dtype)) * st
-            cy = (_sigmoid(p[:, 1]) + gy.astype(p.dtype)) * st
+            cx = (cell_offset(_sigmoid(p[:, 0]), anchors.cells) + gx.astype(p.dtype)) * st
+            cy = (cell_offset(_sigmoid(p[:, 1]), anchors.cells) + gy.astype(p.dtype)) * st
             ln = an[:, 0] * np.exp(np.clip(p[:, 2], -MAX_LOG_SIZE, MAX_LOG_SIZE))
             wd = an[:, 1] * np.exp(np.clip(p[:, 3], -MAX_LOG_SIZE, MAX_LOG_SIZE))
             th = an[:, 2] + (np.float32(anchors.residual_deg) * np.tanh(p[:, 4]) if angle_output else np.float32(0.0))

@@ -534,7 +534,7 @@ def speed_report(cfg, weights: str | Path | None = None, frames: int = 60, train
         ns = len(dc.strides)
         k = len(dc.anchor_angles_deg) if dc.angle_mode == "paper" else dc.anchors_per_scale * ns
         sizes = np.sort(np.column_stack([np.linspace(20, 100, k), np.linspace(12, 40, k)]), axis=1)[:, ::-1]
-        anchors = build_anchors(sizes, dc.anchor_angles_deg, dc.strides, dc.angle_mode, dc.angle_residual_deg)
+        anchors = build_anchors(sizes, dc.anchor_angles_deg, dc.strides, dc.angle_mode, dc.angle_residual_deg, dc.cells)
         spec = ModelSpec.from_config(dc, len(cfg.class_names), anchors.per_scale)
         model = RotatedYolo(spec)
         model.init_biases()

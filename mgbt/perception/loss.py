@@ -2,7 +2,7 @@
 
 Per positive anchor (targets from :func:`mgbt.perception.encode.build_targets`)::
 
-    box   = (2 - l w / HW) [ (sigma(t_x) - f_x)^2 + (sigma(t_y) - f_y)^2
+    box   = (2 - l w / HW) [ (o(t_x) - f_x)^2 + (o(t_y) - f_y)^2       (o: encode.cell_offset)
                              + (t_l - log(l / p_l))^2 + (t_w - log(w / p_w))^2 ]
     angle = (tanh(t_theta) - wrap(theta - p_theta) / r)^2          (regress mode only)
     cls   = sum_c BCE(t_c, [c == class])
@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
+
+from .encode import cell_offset
 
 __all__ = ["LossWeights", "yolo_loss"]
 
@@ -81,7 +83,9 @@ def yolo_loss(
             gx = ps[:, 4].long()
             p = raw[b, a, gy, gx]  # (m, K)
             w = ps[:, 11]
-            xy = (torch.sigmoid(p[:, 0]) - ps[:, 5]) ** 2 + (torch.sigmoid(p[:, 1]) - ps[:, 6]) ** 2
+            ox = cell_offset(torch.sigmoid(p[:, 0]), anchors.cells)
+            oy = cell_offset(torch.sigmoid(p[:, 1]), anchors.cells)
+            xy = (ox - ps[:, 5]) ** 2 + (oy - ps[:, 6]) ** 2
             lw = (p[:, 2] - ps[:, 7]) ** 2 + (p[:, 3] - ps[:, 8]) ** 2
             l_box = l_box + (w * (xy + lw)).sum()
             if angle_output:
@@ -117,8 +121,8 @@ def _good_predictions(raw, ig, anchors, s: int, angle_output: bool, threshold: f
         p = raw[b, a, gy, gx].detach().double()
         an = torch.as_tensor(anchors.array(s), dtype=torch.float64, device=p.device)[a]
         st = float(anchors.strides[s])
-        cx = (torch.sigmoid(p[:, 0]) + gx) * st
-        cy = (torch.sigmoid(p[:, 1]) + gy) * st
+        cx = (cell_offset(torch.sigmoid(p[:, 0]), anchors.cells) + gx) * st
+        cy = (cell_offset(torch.sigmoid(p[:, 1]), anchors.cells) + gy) * st
         ln = an[:, 0] * torch.exp(p[:, 2].clamp(-6, 6))
         wd = an[:, 1] * torch.exp(p[:, 3].clamp(-6, 6))
         th = an[:, 2] + (anchors.residual_deg * torch.tanh(p[:, 4]) if angle_output else 0.0)

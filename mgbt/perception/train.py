@@ -432,7 +432,7 @@ def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist)
             if k % ns:
                 raise MgbtError(f"detector.angle_mode=paper: {k} angles (one per anchor) do not divide into {ns} scales")
         sizes = kmeans_sizes(_model_px_sizes(data.train_samples, data.long_sides), k, seed=tc.seed)
-        anchors = build_anchors(sizes, dc.anchor_angles_deg, dc.strides, dc.angle_mode, dc.angle_residual_deg)
+        anchors = build_anchors(sizes, dc.anchor_angles_deg, dc.strides, dc.angle_mode, dc.angle_residual_deg, dc.cells)
         spec = ModelSpec.from_config(dc, len(cfg.class_names), anchors.per_scale)
     model = RotatedYolo(spec)  # draws the initial weights: after the seed, before anything else draws
     for m in model.modules():
@@ -623,7 +623,7 @@ def _log_start(cfg, run: _Run, data: _Data, net: _Net, loaders: _Loaders, dist_:
         "%d steps/epoch x %d epochs, batch %d x %d process(es), %d threads%s",
         f"{net.n_params / 1e6:.2f}M",
         sum(net.anchors.per_scale),
-        net.anchors.mode,
+        net.anchors.mode + ("" if net.anchors.cells == "centre" else f", {net.anchors.cells} cells"),
         dc.input,
         dc.image_size,
         len(data.train_samples),

@@ -228,6 +228,8 @@ def check_meta(path: str | Path, meta: Any) -> None:
         raise bad("anchors: mode", "expected regress or paper")
     if spec["angle_output"] != (mode == "regress"):
         raise bad("spec: angle_output", f"{spec['angle_output']} does not fit angle mode {mode!r}")
+    if anchors.get("cells", "centre") not in ("centre", "neighbours"):
+        raise bad("anchors: cells", "expected centre or neighbours")
     if "residual_deg" in anchors and not (_is_num(anchors["residual_deg"]) and 0 < anchors["residual_deg"] <= 90):
         raise bad("anchors: residual_deg", "expected a number in (0, 90]")
 

@@ -346,6 +346,7 @@ WEIGHT_EDITS = {
     "anchors_mode": (lambda m: m["anchors"].update(mode="fancy"), "meta: anchors: mode: expected regress or paper"),
     "anchors_mode_vs_spec": (lambda m: m["anchors"].update(mode="paper"), "meta: spec: angle_output: True does not fit angle mode 'paper'"),
     "anchors_residual": (lambda m: m["anchors"].update(residual_deg=-3), "meta: anchors: residual_deg"),
+    "anchors_cells": (lambda m: m["anchors"].update(cells="everywhere"), "meta: anchors: cells: expected centre or neighbours"),
     "image_size": (lambda m: m.update(image_size=10**7), "meta: image_size: expected an integer from 32 to 2048"),
     "classes_count": (lambda m: m.update(classes=["a"]), "meta: classes: 1 names for a network of 5 classes"),
     "input_mode": (lambda m: m.update(input="thermal"), "meta: input: expected one of gbd, rgb, rgbd"),

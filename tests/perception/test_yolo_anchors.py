@@ -70,9 +70,14 @@ def _raw_from_targets(pos, anchors, canvas, num_classes, angle_output):
         torch.full((1, len(anchors.anchors[s]), canvas // st, canvas // st, k), -20.0, dtype=torch.float64)
         for s, st in enumerate(anchors.strides)
     ]
-    for row in pos:
+    # a neighbour cell's row may share a slot with another box's own cell: own cells last, so
+    # that every box keeps the prediction of its own cell
+    own = np.all((pos[:, 4:6] >= 0) & (pos[:, 4:6] <= 1), axis=1)
+    for row in np.concatenate([pos[~own], pos[own]]):
         s, a, gy, gx, fx, fy, tl, tw, dth = row[:9]
         o = outs[int(s)][0, int(a), int(gy), int(gx)]
+        if anchors.cells == "neighbours":  # offset = 2 sigma - 0.5
+            fx, fy = (fx + 0.5) / 2.0, (fy + 0.5) / 2.0
         fx, fy = np.clip([fx, fy], 1e-9, 1 - 1e-9)
         o[0] = math.log(fx / (1 - fx))
         o[1] = math.log(fy / (1 - fy))
@@ -83,12 +88,12 @@ def _raw_from_targets(pos, anchors, canvas, num_classes, angle_output):
     return outs
 
 
-@pytest.mark.parametrize("mode", ["regress", "paper"])
-def test_encode_decode_round_trip(mode):
+@pytest.mark.parametrize("mode, cells", [("regress", "centre"), ("paper", "centre"), ("regress", "neighbours"), ("paper", "neighbours")])
+def test_encode_decode_round_trip(mode, cells):
     rng = np.random.default_rng(3)
     canvas = 320
     sizes = np.array([[20, 10], [30, 14], [36, 20], [50, 20], [60, 30], [70, 40], [90, 24], [110, 50], [150, 60]], float)
-    anchors = build_anchors(sizes, ANGLES, [8, 16, 32], mode, 15.0)
+    anchors = build_anchors(sizes, ANGLES, [8, 16, 32], mode, 15.0, cells)
     gt = np.column_stack(
         [
             rng.uniform(20, 300, 12),
@@ -110,13 +115,35 @@ def test_encode_decode_round_trip(mode):
     dec = normalize(dec)
     for g in gt:
         # the decoded boxes of this GT's positives
-        d = dec[np.hypot(dec[:, 0] - g[0], dec[:, 1] - g[1]) < 1e-6]
+        d = dec[np.hypot(dec[:, 0] - g[0], dec[:, 1] - g[1]) < 1e-5]  # targets are float32
         assert len(d) >= 1
-        assert np.allclose(d[:, :4], g[:4], atol=1e-6)
+        assert np.allclose(d[:, :4], g[:4], atol=1e-5)
         if mode == "regress":  # exact angle, through the 180 deg wrap
             assert np.all(np.abs(wrap90(d[:, 4] - g[4])) < 1e-6)
         else:  # b_theta = p_theta: the angle of the matched anchor, whatever the box's
             assert set(np.round(d[:, 4], 6)) <= set(ANGLES)
+
+
+def test_neighbour_cells_add_the_two_nearest_cells_and_decode_to_one_centre():
+    """YOLOv5's assignment: the centre's cell and, along x and y, the neighbour nearer the
+    centre; each row's offset, decoded in its own cell, is the same centre."""
+    sizes = np.array([[40.0, 10.0]] * 3)
+    centre = build_anchors(sizes, ANGLES, [8, 16, 32], "regress", 15.0)
+    near = build_anchors(sizes, ANGLES, [8, 16, 32], "regress", 15.0, "neighbours")
+    assert AnchorSet.from_json(near.to_json()) == near and "cells" not in centre.to_json()
+    gt = np.array([[100.0 + 2.0, 100.0 + 7.0, 40.0, 10.0, 172.0]])  # stride 8: cell (12, 13), fx 0.75, fy 0.375
+    p0, _ = build_targets(gt, [0], centre, (320, 320), 0.5)
+    p1, _ = build_targets(gt, [0], near, (320, 320), 0.5)
+    assert len(p1) == 3 * len(p0)
+    s8 = p1[(p1[:, 0] == 0) & (p1[:, 1] == p0[0, 1])]
+    cells = {(int(r[3]), int(r[2])) for r in s8}
+    assert cells == {(12, 13), (13, 13), (12, 12)}  # (gx, gy): its own, the right one, the one above
+    for r in s8:
+        assert -0.5 <= r[4] < 1.5 and -0.5 <= r[5] < 1.5
+        assert (r[3] + r[4]) * 8 == pytest.approx(102.0) and (r[2] + r[5]) * 8 == pytest.approx(107.0)
+    # no neighbour outside the grid: a centre in the first cell's left half keeps one x cell
+    edge, _ = build_targets(np.array([[2.0, 12.0, 40.0, 10.0, 172.0]]), [0], near, (320, 320), 0.5)
+    assert int(edge[:, 3].min()) == 0
 
 
 def test_matching_uses_ariou_and_the_angle_bound():
@@ -147,13 +174,13 @@ def test_letterbox_maps_back():
     assert np.allclose(lb.to_model(b)[0, 2:], [40.0, 10.0, 33.0])
 
 
-@pytest.mark.parametrize("mode", ["regress", "paper"])
-def test_candidate_decoding_matches_full_decoding(mode):
+@pytest.mark.parametrize("mode, cells", [("regress", "centre"), ("paper", "centre"), ("regress", "neighbours")])
+def test_candidate_decoding_matches_full_decoding(mode, cells):
     from mgbt.perception.encode import decode_candidates, postprocess
 
     torch.manual_seed(0)
     sizes = np.array([[20, 10], [30, 14], [36, 20], [50, 20], [60, 30], [70, 40], [90, 24], [110, 50], [150, 60]], float)
-    anchors = build_anchors(sizes, ANGLES, [8, 16, 32], mode, 15.0)
+    anchors = build_anchors(sizes, ANGLES, [8, 16, 32], mode, 15.0, cells)
     k = 4 + int(mode == "regress") + 1 + 5
     outs = [torch.randn(2, len(anchors.anchors[s]), 160 // st, 160 // st, k) * 3 for s, st in enumerate(anchors.strides)]
     full = postprocess(*decode_outputs(outs, anchors, mode == "regress"), 0.9, 0.3)

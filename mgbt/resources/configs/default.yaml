@@ -96,6 +96,7 @@ detector:                      # §III-B, §IV-A
   strides: [8, 16, 32]         # detection scales (YOLOv3: three, with upsampling and concatenation)
   anchors_per_scale: 3         # k-means "dimension clusters" per scale (9 sizes in all, as YOLOv3)
   angle_residual_deg: 15       # regress mode: the angle may move this far from its prior (tanh-bounded)
+  cells: centre                # which grid cells predict a box: centre (eq. 1: sigma(t) + c) | neighbours (+ the 2 nearest, YOLOv5)
   max_detections: 100          # per frame, after NMS
   rect: true                   # inference: pad only to a multiple of 32 (640x480 -> 320x256), not a square
   scale_range_px_per_m: auto   # other cameras: letterbox so the table reaches the network at the px/m it was trained
