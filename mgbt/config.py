@@ -101,6 +101,11 @@ class LiftConfig(_Section):
     # (a dark or shiny object's stereo holes), the footprint is the 2D box cast onto the table,
     # not the few points'; None: always the points' (the paper)
     min_box_coverage: float | None = Field(0.3, ge=0, le=1)
+    # (not in the paper) along the main or the minor axis, when the 2D box's centre cast onto
+    # the plane at half the object's height lies further than this from the points' centre,
+    # the box's is the centre there and the extent grows to keep every point inside (the points
+    # of a lying can lean to the side the camera sees); None: always the points' (the paper)
+    box_centre_tolerance_m: float | None = Field(0.003, ge=0, le=1)
 
 
 class GripperConfig(_Section):

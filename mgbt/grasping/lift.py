@@ -21,6 +21,13 @@ For one detection (all in table coordinates ``(u, v, h)``):
    (:func:`robust_range`: sparse strays and anything beyond a gap are cut), so
    ``length`` (h_r) and ``width`` (w_r) are the footprint's, not the trimmed core's;
    the box stands on the table (height axis = the table normal, extent = ``top``);
+   (not in the paper) where, along either axis, the 2D box's centre cast onto the plane at
+   half the object's height lies more than ``lift.box_centre_tolerance_m`` (3 mm) from the
+   points' centre, the box's is the centre along that axis and the extent grows to hold every
+   point (:func:`_box_centred_range`): a lying can seen at a slant shows its near flank and
+   hides its far one, so its points lean toward the camera (13 mm at the training camera,
+   22 mm at a stereo one, ground-truth boxes); the cast centre does not (parallax widens both
+   sides of the cast alike);
 6. (not in the paper) when fewer than ``lift.min_box_coverage`` of the box's pixels read
    above the table -- a dark or shiny object a stereo camera sees as holes, whose few points
    span part of it -- centre, axis and extents are the 2D box's, cast onto the table
@@ -128,6 +135,42 @@ def _rbox_axis_uv(scene: PlanningScene, box: np.ndarray, height: float) -> np.nd
     return canonical_direction2d(d)
 
 
+def _box_centred_range(
+    scene: PlanningScene,
+    box: np.ndarray,
+    top: float,
+    origin: np.ndarray,
+    frame: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    tolerance: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The footprint's range along the main and minor axes, re-centred on the 2D box (lift step 4b).
+
+    Args:
+        box: (5,) the detection's rotated box, pixels.
+        top: the object's height.
+        origin: (2,) uv the ranges are measured from; frame: (2, 2) rows main, minor (unit).
+        lo, hi: (2,) the points' range along each row of ``frame``, from ``origin``.
+        tolerance: metres of disagreement allowed before the box's centre is taken.
+
+    Returns:
+        ``(lo, hi)`` (2,) each: unchanged along an axis where the box's centre (cast onto
+        ``h = top / 2``) lies within ``tolerance`` of the points' centre, else symmetric about
+        the box's centre and reaching the farther end of the points' range.
+    """
+    c = scene.pixel_rays_on_plane(np.asarray(box[:2], dtype=np.float64)[None], 0.5 * max(float(top), 0.0))[0]
+    if not np.all(np.isfinite(c)):
+        return lo, hi
+    cb = (c[:2] - origin) @ frame.T  # the box's centre in the ranges' coordinates
+    cp = 0.5 * (lo + hi)
+    move = np.abs(cb - cp) > tolerance
+    if not move.any():
+        return lo, hi
+    half = np.maximum(hi - cb, cb - lo)
+    return np.where(move, cb - half, lo), np.where(move, cb + half, hi)
+
+
 def rbox_footprint_uv(scene: PlanningScene, box: np.ndarray, top: float) -> tuple[np.ndarray, np.ndarray, float, float] | None:
     """The footprint on the table of an upright object ``top`` metres high whose image lies in
     the 2D box (5,).
@@ -232,6 +275,14 @@ def lift_detection(
     lo, hi = _footprint_range(kuv, p1.mean, frame, bin_w, gap_w)
     center_uv = p1.mean + (0.5 * (lo + hi)) @ frame
     length, width = float(hi[0] - lo[0]), float(hi[1] - lo[1])
+    # 4b. The points lean to the side the camera sees where the far side is hidden (a lying
+    #     can's far flank, one-sided stereo holes); the 2D box's centre cast at half the
+    #     object's height is unbiased by that parallax. Where the two disagree along an axis,
+    #     centre on the box's and widen the extent so that every point stays inside.
+    if lc.box_centre_tolerance_m is not None:
+        lo, hi = _box_centred_range(scene, rbox, top, p1.mean, frame, lo, hi, lc.box_centre_tolerance_m)
+        center_uv = p1.mean + (0.5 * (lo + hi)) @ frame
+        length, width = float(hi[0] - lo[0]), float(hi[1] - lo[1])
     if width > length:  # keep h_r >= w_r: the main axis is the long one
         length, width = width, length
         axis = canonical_direction2d(minor)

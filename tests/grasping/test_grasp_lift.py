@@ -107,7 +107,7 @@ def test_a_box_mostly_holes_takes_its_footprint_from_the_2d_box(cfg, tilt):
     want_a = cam.camera_dir([*spec.axis, 0.0])
     assert abs(abs(o.box.rotation[:, 0] @ want_a) - 1.0) < 0.01
     # the paper's footprint (the points') is the patch's: a fraction of the object
-    cfg_paper = cfg.model_copy(update={"lift": cfg.lift.model_copy(update={"min_box_coverage": None})})
+    cfg_paper = cfg.model_copy(update={"lift": cfg.lift.model_copy(update={"min_box_coverage": None, "box_centre_tolerance_m": None})})
     p = lift_detections(sc, det, cfg_paper)[0]
     assert p.footprint == "points" and p.width < 0.5 * spec.width
     # the whole object read: the points' footprint, as before
@@ -149,3 +149,51 @@ def test_robust_range():
     assert lo == pytest.approx(0.0, abs=2e-4) and hi == pytest.approx(0.04, abs=2e-4)
     lo, hi = robust_range(np.array([0.5]), 0.001, 0.003)
     assert lo == hi == 0.5
+
+
+def _centre_errors(cfg, camera, n_scenes):
+    """Per rigid object of ``n_scenes`` bench scenes (seed 9000) with ground-truth boxes: the
+    lifted centre's error along the closing (minor) axis against the true footprint's, metres,
+    and the object's class."""
+    from mgbt.bench.scenes import synth_options
+    from mgbt.frame import validate_arrays
+    from mgbt.sim.dataset import make_frame
+    from mgbt.sim.judge.truth import GroundTruth
+
+    opts = synth_options(9000, cfg, camera=camera)
+    out = []
+    for i in range(n_scenes):
+        sf = make_frame(i, opts)
+        fr = validate_arrays(sf.frame_arrays(), source=f"s{i}")
+        gt = GroundTruth.from_scene(sf.scene_json)
+        sc = build_planning_scene(fr, cfg)
+        objs = lift_detections(sc, Detections(fr.gt_rboxes, fr.gt_classes, np.ones(len(fr.gt_classes))), cfg)
+        for o, c in zip(objs, fr.gt_classes):
+            if cfg.is_covered_class(int(c)) or not o.liftable:
+                continue
+            p = gt.point(sc.to_camera(np.array([o.center_uv[0], o.center_uv[1], 0.0])))[:2]
+            solid = min(gt.objects, key=lambda s: float(np.linalg.norm(s.center[:2] - p)))
+            minor = gt.direction(sc.direction(o.minor_uv))[:2]
+            minor /= np.linalg.norm(minor)
+            proj = solid.footprint() @ minor
+            out.append((cfg.class_names[int(c)], float(p @ minor - 0.5 * (proj.max() + proj.min()))))
+    return out
+
+
+@pytest.mark.parametrize("camera", [None, "d435_848"])
+def test_a_lying_cans_centre_comes_from_its_box_where_its_points_lean(cfg, camera):
+    """A lying can seen at a slant shows its near flank and hides its far one, so its points'
+    centre leans toward the camera (up to 5 mm in these 12 scenes at the training camera, 13 mm
+    in 40; 22 mm at a stereo one); the 2D box cast at half its height does not lean. Flat-topped
+    boxes, whose top face is their footprint, keep their points' centre where the two agree."""
+    paper = cfg.model_copy(update={"lift": cfg.lift.model_copy(update={"box_centre_tolerance_m": None})})
+    before = _centre_errors(paper, camera, 12)
+    after = _centre_errors(cfg, camera, 12)
+    assert [c for c, _ in before] == [c for c, _ in after]
+    cans_before = np.abs([e for c, e in before if c == "can"])
+    cans_after = np.abs([e for c, e in after if c == "can"])
+    assert len(cans_after) >= 8
+    assert cans_before.max() > 0.0045  # the lean is real ...
+    assert cans_after.max() < 0.004 and np.median(cans_after) < np.median(cans_before)  # ... and gone
+    every_after = np.abs([e for _, e in after])
+    assert np.quantile(every_after, 0.9) < np.quantile(np.abs([e for _, e in before]), 0.9)
