@@ -445,15 +445,15 @@ class _UniqueKeyLoader(yaml.SafeLoader):
                 if key_node.tag == "tag:yaml.org,2002:merge":
                     continue
                 key = self.construct_object(key_node, deep=True)
+                line = key_node.start_mark.line + 1
                 try:
-                    first = seen.setdefault(key, key_node.start_mark.line + 1)
+                    first = seen.get(key)
+                    seen.setdefault(key, line)
                 except TypeError:  # an unhashable key: the base class reports it
                     continue
-                if first != key_node.start_mark.line + 1:
-                    raise DuplicateKeyError(
-                        None, None, f"key {_SHORT_REPR.repr(key)} given twice (lines {first} and "
-                        f"{key_node.start_mark.line + 1})", key_node.start_mark
-                    )
+                if first is not None:
+                    where = f"line {line}" if first == line else f"lines {first} and {line}"
+                    raise DuplicateKeyError(None, None, f"key {_SHORT_REPR.repr(key)} given twice ({where})", key_node.start_mark)
         return super().construct_mapping(node, deep=deep)
 
 

@@ -95,6 +95,7 @@ def test_good_override_applies() -> None:
         # YAML keeps the last of two copies silently; a tuned value would be lost unseen
         ("rigid:\n  collision_threshold: 60\n  collision_threshold: 70\n", "key 'collision_threshold' given twice (lines 2 and 3)"),
         ("rigid:\n  collision_threshold: 60\nlift: {}\nrigid: {}\n", "key 'rigid' given twice (lines 1 and 4)"),
+        ("rigid: {collision_threshold: 60, collision_threshold: 70}\n", "key 'collision_threshold' given twice (line 1)"),
     ],
 )
 def test_bad_files_name_the_file_and_key(tmp_path: Path, text: str, expected: str) -> None:
