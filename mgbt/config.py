@@ -448,12 +448,12 @@ class _UniqueKeyLoader(yaml.SafeLoader):
                 line = key_node.start_mark.line + 1
                 try:
                     first = seen.get(key)
-                    seen.setdefault(key, line)
                 except TypeError:  # an unhashable key: the base class reports it
                     continue
                 if first is not None:
                     where = f"line {line}" if first == line else f"lines {first} and {line}"
                     raise DuplicateKeyError(None, None, f"key {_SHORT_REPR.repr(key)} given twice ({where})", key_node.start_mark)
+                seen[key] = line
         return super().construct_mapping(node, deep=deep)
 
 
@@ -464,9 +464,9 @@ def safe_load_unique(text: str) -> Any:
 
 def yaml_problem(exc: yaml.YAMLError) -> str:
     """A one-line reason for a YAML error: ``not valid YAML at line N`` or the duplicate key."""
-    mark = getattr(exc, "problem_mark", None)
     if isinstance(exc, DuplicateKeyError):
         return str(exc.problem)
+    mark = getattr(exc, "problem_mark", None)
     return "not valid YAML" + (f" at line {mark.line + 1}" if mark is not None else "")
 
 

@@ -273,16 +273,14 @@ def lift_detection(
     minor = np.array([-axis[1], axis[0]])
     frame = np.stack([axis, minor])  # rows: main, minor
     lo, hi = _footprint_range(kuv, p1.mean, frame, bin_w, gap_w)
-    center_uv = p1.mean + (0.5 * (lo + hi)) @ frame
-    length, width = float(hi[0] - lo[0]), float(hi[1] - lo[1])
     # 4b. The points lean to the side the camera sees where the far side is hidden (a lying
     #     can's far flank, one-sided stereo holes); the 2D box's centre cast at half the
     #     object's height is unbiased by that parallax. Where the two disagree along an axis,
     #     centre on the box's and widen the extent so that every point stays inside.
     if lc.box_centre_tolerance_m is not None:
         lo, hi = _box_centred_range(scene, rbox, top, p1.mean, frame, lo, hi, lc.box_centre_tolerance_m)
-        center_uv = p1.mean + (0.5 * (lo + hi)) @ frame
-        length, width = float(hi[0] - lo[0]), float(hi[1] - lo[1])
+    center_uv = p1.mean + (0.5 * (lo + hi)) @ frame
+    length, width = float(hi[0] - lo[0]), float(hi[1] - lo[1])
     if width > length:  # keep h_r >= w_r: the main axis is the long one
         length, width = width, length
         axis = canonical_direction2d(minor)

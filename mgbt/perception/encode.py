@@ -232,33 +232,25 @@ def build_targets(
             continue
         pl, pw = flat[t, 0], flat[t, 1]
         fx, fy = gxf - gx, gyf - gy
-        cells = [(gx, gy, float(np.clip(fx, 0.0, 1.0)), float(np.clip(fy, 0.0, 1.0)))]
+        slots = [(gx, gy, float(np.clip(fx, 0.0, 1.0)), float(np.clip(fy, 0.0, 1.0)))]  # (gx, gy, fx, fy)
         if neighbours:
             # the neighbour nearest the centre along each axis; its offset lies in [-0.5, 1.5)
             if 0.0 <= fx < 0.5 and gx > 0:
-                cells.append((gx - 1, gy, fx + 1.0, cells[0][3]))
+                slots.append((gx - 1, gy, fx + 1.0, slots[0][3]))
             elif 0.5 < fx <= 1.0 and gx < gw - 1:
-                cells.append((gx + 1, gy, fx - 1.0, cells[0][3]))
+                slots.append((gx + 1, gy, fx - 1.0, slots[0][3]))
             if 0.0 <= fy < 0.5 and gy > 0:
-                cells.append((gx, gy - 1, cells[0][2], fy + 1.0))
+                slots.append((gx, gy - 1, slots[0][2], fy + 1.0))
             elif 0.5 < fy <= 1.0 and gy < gh - 1:
-                cells.append((gx, gy + 1, cells[0][2], fy - 1.0))
-        for cx_, cy_, ox, oy in cells:
-            rows.append(
-                (
-                    s,
-                    int(local[t]),
-                    cy_,
-                    cx_,
-                    ox,
-                    oy,
-                    math.log(boxes[n, 2] / pl),
-                    math.log(boxes[n, 3] / pw),
-                    float(dtheta[n, t]),
-                    int(classes[n]),
-                    2.0 - boxes[n, 2] * boxes[n, 3] / float(H * W),
-                )
-            )
+                slots.append((gx, gy + 1, slots[0][2], fy - 1.0))
+        box_cols = (
+            math.log(boxes[n, 2] / pl),
+            math.log(boxes[n, 3] / pw),
+            float(dtheta[n, t]),
+            int(classes[n]),
+            2.0 - boxes[n, 2] * boxes[n, 3] / float(H * W),
+        )
+        rows.extend((s, int(local[t]), sy, sx, ox, oy, *box_cols) for sx, sy, ox, oy in slots)
     pos_arr = np.asarray(rows, np.float32).reshape(-1, len(TARGET_COLUMNS))
     ign_arr = np.asarray(ign_rows, np.float32).reshape(-1, 9)
     return pos_arr, ign_arr

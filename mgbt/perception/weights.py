@@ -23,6 +23,7 @@ from typing import Any
 from mgbt.atomic import atomic_open, atomic_write
 from mgbt.config import RESOURCES
 from mgbt.errors import WeightsError
+from mgbt.perception.anchors import CELL_MODES
 
 __all__ = [
     "FORMAT",
@@ -228,8 +229,8 @@ def check_meta(path: str | Path, meta: Any) -> None:
         raise bad("anchors: mode", "expected regress or paper")
     if spec["angle_output"] != (mode == "regress"):
         raise bad("spec: angle_output", f"{spec['angle_output']} does not fit angle mode {mode!r}")
-    if anchors.get("cells", "centre") not in ("centre", "neighbours"):
-        raise bad("anchors: cells", "expected centre or neighbours")
+    if anchors.get("cells", "centre") not in CELL_MODES:
+        raise bad("anchors: cells", "expected " + " or ".join(CELL_MODES))
     if "residual_deg" in anchors and not (_is_num(anchors["residual_deg"]) and 0 < anchors["residual_deg"] <= 90):
         raise bad("anchors: residual_deg", "expected a number in (0, 90]")
 
