@@ -256,6 +256,14 @@ class TrainConfig(_Section):
     num_threads: int | None = Field(None, ge=1, le=256)  # None: detector.num_threads
     workers: int = Field(0, ge=0, le=64)  # DataLoader worker processes
     cache: bool = True  # hold the letterboxed images in memory
+    # Forward pass in bfloat16 (torch autocast; weights, loss and optimiser stay float32) and
+    # channels-last activations. auto: bf16 where the CPU has bf16 matrix units (AMX or
+    # AVX512-BF16) or a CUDA device supports it, else fp32. 1.8x the steps a minute on the
+    # 2-core Xeon here; recorded in the weights' card.
+    precision: Literal["auto", "bf16", "fp32"] = "auto"
+    # torch.compile the network for training (needs a C++ compiler; about 90 s to compile
+    # on the first step, then 1.6x the steps a minute here). Off in tests and short runs.
+    compile: bool = False
     # Matching ground truth to anchors by ArIOU of the centred shapes (paper eq. 2).
     match_threshold: float = Field(0.5, ge=0, le=1)  # + best anchor of each box
     ignore_threshold: float = Field(0.5, ge=0, le=1)  # YOLOv3: a non-positive prediction this good gets no objectness loss
@@ -265,6 +273,7 @@ class TrainConfig(_Section):
     obj_weight: float = Field(1.0, ge=0)
     noobj_weight: float = Field(1.0, ge=0)
     cls_weight: float = Field(1.0, ge=0)
+    probiou_weight: float = Field(0.0, ge=0)  # beyond the paper: 1 - ProbIoU per positive (loss.py); 0: off
     # Augmentation (boxes follow every transform exactly).
     flip: float = Field(0.5, ge=0, le=1)  # probability of each of the two flips
     rot90: bool = True  # random quarter turns

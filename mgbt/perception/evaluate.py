@@ -575,9 +575,12 @@ def speed_report(cfg, weights: str | Path | None = None, frames: int = 60, train
     for k2, v2 in parts.items():
         res[f"latency_{k2}_ms_median"] = float(np.median(v2))
     # Training step.
-    train_model = RotatedYolo(spec)
+    from .train import forward_at, resolve_precision
+
+    train_model = RotatedYolo(spec).to(memory_format=torch.channels_last)  # as mgbt train holds it
     train_model.init_biases()
     train_model.train()
+    precision = resolve_precision(tc.precision, torch.device("cpu"))
     opt = torch.optim.AdamW(train_model.parameters(), lr=1e-4)
     S = dc.image_size
     items = []
@@ -593,7 +596,8 @@ def speed_report(cfg, weights: str | Path | None = None, frames: int = 60, train
     times = []
     for _ in range(train_steps + 1):
         t = time.perf_counter()
-        loss, _ = yolo_loss(train_model(x), pos, ign, anchors, spec.num_classes, LossWeights(), tc.ignore_threshold)
+        outs = forward_at(train_model, x, precision, torch.device("cpu"))
+        loss, _ = yolo_loss(outs, pos, ign, anchors, spec.num_classes, LossWeights(), tc.ignore_threshold)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -602,6 +606,7 @@ def speed_report(cfg, weights: str | Path | None = None, frames: int = 60, train
     res["train_step_s_median"] = step
     res["train_step_s_min"] = float(min(times[1:]))
     res["train_batch_size"] = tc.batch_size
+    res["train_precision"] = precision
     res["train_threads"] = tc.num_threads or dc.num_threads
     res["train_images_per_s"] = tc.batch_size / step
     res["steps_in_55_min"] = int(55 * 60 / step)

@@ -10,6 +10,14 @@ Per positive anchor (targets from :func:`mgbt.perception.encode.build_targets`):
 and over every anchor ``obj = BCE(t_o, 1)`` for positives, ``BCE(t_o, 0)`` for the rest
 except the ignored near misses. Each term is summed and divided by the batch size (as
 YOLOv3 sums), then weighted by the ``train.*_weight`` config keys.
+
+Beyond the paper, ``train.probiou_weight`` > 0 adds a rotated-box overlap term per positive,
+``1 - ProbIoU(decoded prediction, box)`` (Llerena et al. 2021, "Gaussian bounding boxes and
+probabilistic intersection-over-union"; the box loss of today's OBB detectors): each box as
+the Gaussian of a uniform rectangle, their overlap one minus the Hellinger distance. The
+squared errors weigh a pixel of centre error alike on every box; the overlap weighs it by
+the box's width, which is what a thin object's IoU turns on. It cannot see the angle of a
+square (its Gaussian is round): the angle term stays.
 """
 
 from __future__ import annotations
@@ -21,7 +29,7 @@ import torch.nn.functional as F
 
 from .encode import cell_offset
 
-__all__ = ["LossWeights", "yolo_loss"]
+__all__ = ["LossWeights", "yolo_loss", "probiou"]
 
 
 @dataclass(frozen=True)
@@ -31,6 +39,7 @@ class LossWeights:
     obj: float = 1.0
     noobj: float = 1.0
     cls: float = 1.0
+    probiou: float = 0.0
 
 
 def yolo_loss(
@@ -65,7 +74,7 @@ def yolo_loss(
     io = 4 + int(angle_output)
     dev = outputs[0].device
     zero = torch.zeros((), device=dev)
-    l_box, l_ang, l_obj, l_noobj, l_cls = zero, zero, zero, zero, zero
+    l_box, l_ang, l_obj, l_noobj, l_cls, l_iou = zero, zero, zero, zero, zero, zero
     for s, raw in enumerate(outputs):
         obj_logit = raw[..., io]
         target = torch.zeros_like(obj_logit)
@@ -88,6 +97,8 @@ def yolo_loss(
             xy = (ox - ps[:, 5]) ** 2 + (oy - ps[:, 6]) ** 2
             lw = (p[:, 2] - ps[:, 7]) ** 2 + (p[:, 3] - ps[:, 8]) ** 2
             l_box = l_box + (w * (xy + lw)).sum()
+            if weights.probiou > 0:
+                l_iou = l_iou + (1.0 - _positive_probiou(p, ps, ox, oy, anchors, s, angle_output)).sum()
             if angle_output:
                 l_ang = l_ang + ((torch.tanh(p[:, 4]) - ps[:, 9] / residual_deg) ** 2).sum()
             onehot = F.one_hot(ps[:, 10].long().clamp(0, num_classes - 1), num_classes).to(p.dtype)
@@ -104,9 +115,63 @@ def yolo_loss(
         "noobj": weights.noobj * l_noobj / bsz,
         "cls": weights.cls * l_cls / bsz,
     }
+    if weights.probiou > 0:
+        parts["probiou"] = weights.probiou * l_iou / bsz
     total = sum(parts.values())
     return total, {k: float(v.detach()) for k, v in parts.items()}
 
+
+def _positive_probiou(p, ps, ox, oy, anchors, s: int, angle_output: bool) -> torch.Tensor:
+    """ProbIoU of each positive's decoded prediction with its box, in grid cells of scale ``s``.
+
+    Args:
+        p: (m, K) raw outputs of the positive anchors; ps: their (m, 12) target rows;
+        ox, oy: (m,) their decoded centre offsets in the cell.
+    """
+    an = torch.as_tensor(anchors.array(s), dtype=p.dtype, device=p.device)[ps[:, 2].long()]  # (m, 3)
+    st = float(anchors.strides[s])
+    pl, pw = an[:, 0] / st, an[:, 1] / st
+    gx, gy = ps[:, 4], ps[:, 3]
+    pred_theta = an[:, 2] + (anchors.residual_deg * torch.tanh(p[:, 4]) if angle_output else 0.0)
+    pred = torch.stack(
+        [gx + ox, gy + oy, pl * torch.exp(p[:, 2].clamp(-6, 6)), pw * torch.exp(p[:, 3].clamp(-6, 6)), pred_theta], 1
+    )
+    box = torch.stack([gx + ps[:, 5], gy + ps[:, 6], pl * torch.exp(ps[:, 7]), pw * torch.exp(ps[:, 8]), an[:, 2] + ps[:, 9]], 1)
+    return probiou(pred, box)
+
+
+def probiou(a: torch.Tensor, b: torch.Tensor, eps: float = 1e-7) -> torch.Tensor:
+    """Probabilistic IoU of rotated boxes pairwise (Llerena et al. 2021), differentiable.
+
+    Each box ``(cx, cy, length, width, angle_deg)`` is the Gaussian of a uniform rectangle
+    (mean its centre, covariance ``R diag(length^2, width^2) R^T / 12``); the result is
+    ``1 - H``, H the Hellinger distance from their Bhattacharyya distance (capped at 100).
+
+    Args:
+        a, b: (N, 5) boxes in one unit.
+
+    Returns:
+        (N,) values in [0, 1]: 1 for equal boxes, falling to 0 as they part.
+    """
+
+    def cov(x):
+        t = torch.deg2rad(x[:, 4])
+        c, s_ = torch.cos(t), torch.sin(t)
+        v1, v2 = x[:, 2] ** 2 / 12.0, x[:, 3] ** 2 / 12.0
+        return v1 * c * c + v2 * s_ * s_, v1 * s_ * s_ + v2 * c * c, (v1 - v2) * c * s_
+
+    a1, b1, c1 = cov(a)
+    a2, b2, c2 = cov(b)
+    dx, dy = a[:, 0] - b[:, 0], a[:, 1] - b[:, 1]
+    sa, sb, sc = a1 + a2, b1 + b2, c1 + c2
+    det = sa * sb - sc * sc
+    t1 = 0.25 * (sa * dy * dy + sb * dx * dx) / (det + eps)
+    t2 = -0.5 * sc * dx * dy / (det + eps)
+    det1 = (a1 * b1 - c1 * c1).clamp(min=0)
+    det2 = (a2 * b2 - c2 * c2).clamp(min=0)
+    t3 = 0.5 * torch.log(det / (4.0 * torch.sqrt(det1 * det2) + eps) + eps)
+    bd = (t1 + t2 + t3).clamp(eps, 100.0)
+    return 1.0 - torch.sqrt(1.0 - torch.exp(-bd) + eps)
 
 
 def _good_predictions(raw, ig, anchors, s: int, angle_output: bool, threshold: float) -> torch.Tensor:

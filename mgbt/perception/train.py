@@ -22,6 +22,11 @@ The learning rate warms up linearly, then follows a cosine over the run's progre
 is the larger of the share of steps done and the share of the --minutes budget spent, so
 a run cut by its budget still ends annealed.
 
+Precision (``train.precision``): the forward pass runs under bfloat16 autocast where the
+device has fast bf16 arithmetic (``auto``; on this project's Xeon, AMX: 1.8x the steps a
+minute of float32), with weights, optimiser, loss and EMA in float32; activations are
+channels-last. The weights' card records which it was (``training.precision``).
+
 :func:`run_training` reads as its steps, each a function below it in order: config (or
 the checkpoint), data, network, loaders, the loop (epoch, end of epoch, checkpoint), card
 and export. The processes of a torchrun are :mod:`mgbt.perception.distributed`; the
@@ -48,7 +53,7 @@ from mgbt.perception.train_report import Progress, command_line, export_weights,
 
 log = logging.getLogger(__name__)
 
-__all__ = ["TrainOptions", "TrainResult", "run_training", "validate"]
+__all__ = ["TrainOptions", "TrainResult", "run_training", "validate", "resolve_precision", "forward_at"]
 
 CKPT_FORMAT = "mgbt.train-checkpoint/v1"
 
@@ -233,6 +238,8 @@ class _Net:
     opt: object
     train_model: object  # the network, or its DDP wrapper
     n_params: int
+    precision: str = "fp32"  # train.precision made concrete for this device: bf16 | fp32
+    eager_model: object = None  # train_model before torch.compile (train.compile), to fall back to
 
 
 @dataclass
@@ -440,7 +447,8 @@ def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist)
             m.momentum = tc.bn_momentum
     if ckpt is None:
         model.init_biases(objects_per_image=max(1.0, data.n_boxes / len(data.train_samples)), image_size=dc.image_size)
-    model.to(dist_.device)
+    # channels-last: oneDNN's convolutions run 1.1-1.3x faster on it here (same weights' values)
+    model.to(dist_.device, memory_format=torch.channels_last)
     ema = _Ema(model, tc.ema_decay)
     opt = torch.optim.AdamW(_param_groups(model, tc.weight_decay), lr=tc.lr, betas=(0.9, 0.999))
     train_model = model
@@ -448,7 +456,42 @@ def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist)
         from torch.nn.parallel import DistributedDataParallel as DDP
 
         train_model = DDP(model, device_ids=[dist_.device] if dist_.device.type == "cuda" else None)
-    return _Net(anchors, spec, model, ema, opt, train_model, count_parameters(model))
+    precision = resolve_precision(tc.precision, dist_.device)
+    eager = train_model
+    if tc.compile:
+        train_model = torch.compile(train_model)  # compiled on the first step
+    return _Net(anchors, spec, model, ema, opt, train_model, count_parameters(model), precision, eager)
+
+
+def _first_line(exc: Exception, limit: int = 160) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def resolve_precision(precision: str, device) -> str:
+    """``train.precision`` for ``device``: ``auto`` is ``bf16`` where bfloat16 matrix
+    arithmetic is fast (a CPU with AMX or AVX512-BF16, a CUDA device that supports it), else
+    ``fp32``; ``bf16`` and ``fp32`` are taken as given."""
+    import torch
+
+    if precision != "auto":
+        return precision
+    if device.type == "cuda":
+        return "bf16" if torch.cuda.is_bf16_supported() else "fp32"
+    cpu = torch.cpu
+    fast = any(getattr(cpu, f, lambda: False)() for f in ("_is_amx_tile_supported", "_is_avx512_bf16_supported"))
+    return "bf16" if fast else "fp32"
+
+
+def forward_at(model, x, precision: str, device):
+    """``model(x)`` with its convolutions in ``precision`` (bf16: torch autocast; the
+    weights stay float32), the outputs as float32 for the loss."""
+    import torch
+
+    x = x.contiguous(memory_format=torch.channels_last)
+    with torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bf16"):
+        outs = model(x)
+    return [o.float() for o in outs]
 
 
 def _resume_state(run: _Run, net: _Net, opts: TrainOptions) -> _State:
@@ -620,7 +663,7 @@ def _log_start(cfg, run: _Run, data: _Data, net: _Net, loaders: _Loaders, dist_:
     tc, dc = cfg.train, cfg.detector
     log.info(
         "mgbt train: %s params, %d anchors (%s), input %s %dpx, %d train / %d val frames, "
-        "%d steps/epoch x %d epochs, batch %d x %d process(es), %d threads%s",
+        "%d steps/epoch x %d epochs, batch %d x %d process(es), %d threads, %s%s",
         f"{net.n_params / 1e6:.2f}M",
         sum(net.anchors.per_scale),
         net.anchors.mode + ("" if net.anchors.cells == "centre" else f", {net.anchors.cells} cells"),
@@ -633,6 +676,7 @@ def _log_start(cfg, run: _Run, data: _Data, net: _Net, loaders: _Loaders, dist_:
         tc.batch_size,
         dist_.world,
         run.threads,
+        net.precision,
         f", budget {run.minutes} min" if run.minutes else "",
     )
 
@@ -747,7 +791,9 @@ def _train_epoch(
     from .loss import LossWeights, yolo_loss
 
     tc = cfg.train
-    weights_ = LossWeights(tc.box_weight, tc.angle_weight, tc.obj_weight, tc.noobj_weight, tc.cls_weight)
+    weights_ = LossWeights(
+        tc.box_weight, tc.angle_weight, tc.obj_weight, tc.noobj_weight, tc.cls_weight, tc.probiou_weight
+    )
     state.epoch = epoch
     loaders.sampler.set_epoch(epoch)
     loaders.train_ds.set_epoch(epoch)
@@ -772,7 +818,14 @@ def _train_epoch(
         for gr in net.opt.param_groups:
             gr["lr"] = lr
         x = imgs.to(dist_.device, non_blocking=True).float().div_(255.0)
-        outs = net.train_model(x)
+        try:
+            outs = forward_at(net.train_model, x, net.precision, dist_.device)
+        except Exception as exc:  # torch.compile fails on the first call (no compiler, ...)
+            if net.train_model is net.eager_model:
+                raise
+            log.warning("train.compile: the network did not compile (%s); training it uncompiled", _first_line(exc))
+            net.train_model = net.eager_model
+            outs = forward_at(net.train_model, x, net.precision, dist_.device)
         loss, parts = yolo_loss(
             outs, pos.to(dist_.device), ign.to(dist_.device), net.anchors, net.spec.num_classes, weights_, tc.ignore_threshold
         )
@@ -864,6 +917,8 @@ def _finish(
         "params": net.n_params,
         "world_size": dist_.world,
         "threads": run.threads,
+        "precision": net.precision,
+        "compiled": net.train_model is not net.eager_model,
         "budget_stop": bool(run.budget_s and state.elapsed() >= run.budget_s and state.epoch < tc.epochs),
     }
     if dist_.main and (out / "best.pt").exists():

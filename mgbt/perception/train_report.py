@@ -160,7 +160,9 @@ class Progress:
         eta = self.eta(step, elapsed, eval_s)
         info = (
             f"loss {loss:7.3f} (box {parts['box']:.2f} ang {parts['angle']:.2f} obj {parts['obj']:.2f} "
-            f"noobj {parts['noobj']:.2f} cls {parts['cls']:.2f})  {self.rate:.2f}s/step  "
+            f"noobj {parts['noobj']:.2f} cls {parts['cls']:.2f}"
+            + (f" probiou {parts['probiou']:.2f}" if "probiou" in parts else "")
+            + f")  {self.rate:.2f}s/step  "
             f"elapsed {fmt_min(elapsed)}  eta {fmt_min(eta)}"
         )
         if self._bar is not None:

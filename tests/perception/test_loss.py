@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 torch = pytest.importorskip("torch")
@@ -112,3 +113,56 @@ def test_a_near_miss_that_predicts_its_box_is_not_punished_as_background():
     far[0, 5] += 40.0  # the box it is near lies elsewhere: background after all
     _, not_ignored = yolo_loss(raw, torch.zeros(0, 12), far, _anchors(), C)
     assert not_ignored["noobj"] == pytest.approx(BIG, rel=1e-4)
+
+
+# ----------------------------------------------------------------------------- ProbIoU
+
+
+def test_probiou_is_one_for_equal_boxes_and_falls_as_they_part():
+    from mgbt.perception.loss import probiou
+
+    box = torch.tensor([[40.0, 30.0, 40.0, 8.0, 30.0]])
+    assert float(probiou(box, box)) == pytest.approx(1.0, abs=1e-3)
+    # the same box written the other way round (width first, +90 deg) or half a turn on
+    same = torch.tensor([[40.0, 30.0, 8.0, 40.0, 120.0], [40.0, 30.0, 40.0, 8.0, 210.0]])
+    assert probiou(box.expand(2, 5), same).tolist() == pytest.approx([1.0, 1.0], abs=1e-3)
+    shifts = torch.tensor([0.0, 1.0, 2.0, 4.0, 8.0, 30.0])
+    moved = box.repeat(len(shifts), 1)
+    moved[:, 0] += shifts * math.cos(math.radians(120))  # across the long side
+    moved[:, 1] += shifts * math.sin(math.radians(120))
+    v = probiou(box.expand(len(shifts), 5), moved)
+    assert torch.all(v[1:] < v[:-1]) and float(v[-1]) < 0.05
+    assert torch.allclose(probiou(moved, box.expand(len(shifts), 5)), v)  # symmetric
+
+
+def test_probiou_weighs_a_pixel_across_a_thin_box_more_than_across_a_wide_one():
+    """What the squared errors cannot: the same 2 px centre error costs a toothpaste-thin
+    box far more overlap than a wide one, as its polygon IoU does."""
+    from mgbt.geometry.iou import rotated_iou_pairs
+    from mgbt.perception.loss import probiou
+
+    thin, wide = [40.0, 30.0, 40.0, 6.0, 0.0], [40.0, 30.0, 40.0, 30.0, 0.0]
+    a = torch.tensor([thin, wide])
+    b = a.clone()
+    b[:, 1] += 2.0  # across both
+    v = probiou(a, b)
+    iou = rotated_iou_pairs(a.numpy().astype(np.float64), b.numpy().astype(np.float64))
+    assert float(v[0]) < float(v[1]) and iou[0] < iou[1]
+
+
+def test_the_probiou_term_adds_a_part_that_a_perfect_prediction_zeroes():
+    raw = _outputs()
+    p = _pos()
+    _perfect(raw[0], p)
+    _, off = yolo_loss(raw, p, NO_IGNORE, _anchors(), C)
+    assert "probiou" not in off
+    loss, parts = yolo_loss(raw, p, NO_IGNORE, _anchors(), C, LossWeights(probiou=2.0))
+    assert parts["probiou"] < 2e-3 and float(loss) < 2e-3
+    raw[0][0, 0, 1, 0, 0] += 1.0  # the centre off in x
+    raw0 = raw[0].clone().requires_grad_(True)
+    loss, parts = yolo_loss([raw0], p, NO_IGNORE, _anchors(), C, LossWeights(probiou=2.0))
+    _, unit = yolo_loss([raw0], p, NO_IGNORE, _anchors(), C, LossWeights(probiou=1.0))
+    assert parts["probiou"] == pytest.approx(2 * unit["probiou"]) and parts["probiou"] > 0.01
+    only, _ = yolo_loss([raw0], p, NO_IGNORE, _anchors(), C, LossWeights(box=0.0, probiou=1.0))
+    only.backward()
+    assert torch.isfinite(raw0.grad).all() and float(raw0.grad[0, 0, 1, 0, 0]) > 0  # pulls t_x back

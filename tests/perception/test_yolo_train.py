@@ -289,3 +289,63 @@ def test_several_data_sets_train_together(tmp_path):
         cv2.imwrite(str(p), cv2.imread(str(p))[..., ::-1])  # b's files now hold BGR
     with pytest.raises(MgbtError, match="BGR.*train them apart"):
         _read_data([a, b], cfg, Dist())
+
+
+# ----------------------------------------------------------------------------- precision, compile
+
+
+def test_auto_precision_is_bf16_only_where_the_cpu_has_bf16_units(monkeypatch):
+    from mgbt.perception.train import resolve_precision
+
+    cpu = torch.device("cpu")
+    assert resolve_precision("fp32", cpu) == "fp32" and resolve_precision("bf16", cpu) == "bf16"
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: False, raising=False)
+    monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: False, raising=False)
+    assert resolve_precision("auto", cpu) == "fp32"
+    monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: True, raising=False)
+    assert resolve_precision("auto", cpu) == "bf16"
+
+
+def test_a_bf16_forward_gives_float32_outputs_near_the_fp32_ones():
+    from mgbt.perception.model import ModelSpec, RotatedYolo
+    from mgbt.perception.train import forward_at
+
+    torch.manual_seed(0)
+    model = RotatedYolo(ModelSpec(anchors_per_scale=[3, 3], strides=[8, 16], width_multiple=0.125)).eval()
+    x = torch.rand(2, 3, 64, 64)
+    with torch.no_grad():
+        full = forward_at(model, x, "fp32", torch.device("cpu"))
+        half = forward_at(model, x, "bf16", torch.device("cpu"))
+    for a, b in zip(full, half):
+        assert b.dtype == torch.float32 and b.shape == a.shape
+        assert float((a - b).abs().max()) < 0.05 * float(a.abs().max()) + 0.05
+
+
+@pytest.mark.parametrize("precision", ["bf16", "fp32"])
+def test_each_precision_trains_and_the_card_says_which(tmp_path, precision):
+    data = write_dataset(tmp_path / "data", n_train=2, n_val=0, size=64, seed=4)
+    ov = TINY + NO_AUG + ["detector.image_size=64", f"train.precision={precision}", "train.probiou_weight=1.0"]
+    res = run_training(TrainOptions(data=data, out=tmp_path / "run", overrides=ov, epochs=25, progress=False))
+    hist = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    assert hist[-1]["loss"] < 0.1 * hist[0]["loss"], (hist[0], hist[-1])
+    assert hist[-1]["probiou"] < hist[0]["probiou"]
+    card = json.loads((tmp_path / "run" / "model_card.json").read_text())["best.pt"]
+    assert card["training"]["precision"] == precision and card["training"]["compiled"] is False
+    assert res.summary["precision"] == precision
+
+
+def test_a_network_that_does_not_compile_trains_uncompiled(tmp_path, monkeypatch, caplog):
+    """train.compile where torch.compile fails on the first step (no C++ compiler, say):
+    a warning, then the same run uncompiled."""
+
+    class Broken(torch.nn.Module):
+        def forward(self, x):
+            raise RuntimeError("InvalidCxxCompiler: No working C++ compiler found")
+
+    monkeypatch.setattr(torch, "compile", lambda model, **kw: Broken())
+    data = write_dataset(tmp_path / "data", n_train=4, n_val=0, size=64, seed=2, n_objects=2)
+    ov = TINY + ["detector.image_size=64", "train.compile=true"]
+    with caplog.at_level("WARNING", logger="mgbt.perception.train"):
+        res = run_training(TrainOptions(data=data, out=tmp_path / "run", overrides=ov, epochs=2, progress=False))
+    assert res.summary["steps"] == 4 and res.summary["compiled"] is False
+    assert any("did not compile" in r.getMessage() and "C++ compiler" in r.getMessage() for r in caplog.records)
