@@ -291,6 +291,9 @@ def run_training(opts: TrainOptions) -> TrainResult:
     ckpt_path = out / "last.pt"
     try:
         run = _load_run(opts, out, ckpt_path)
+        exported = _export_finished_run(opts, out, run, dist_)
+        if exported is not None:
+            return exported
         cfg = run.cfg
         torch.set_num_threads(run.threads)
         _seed_all(cfg.train.seed)
@@ -351,6 +354,35 @@ def _load_run(opts: TrainOptions, out: Path, ckpt_path: Path) -> _Run:
     budget_s = float(minutes) * 60.0 if minutes else None
     threads = cfg.train.num_threads or cfg.detector.num_threads
     return _Run(cfg, ckpt, meta, minutes, budget_s, threads)
+
+
+def _export_finished_run(opts: TrainOptions, out: Path, run: _Run, dist_: Dist) -> TrainResult | None:
+    """``--resume --export`` of a finished run: its ``best.pt`` and card exported as step 6
+    exports them, without reading and caching the data again (minutes for thousands of
+    frames). None when the run is not finished or has no card (the full path then runs)."""
+    import torch
+
+    from .model import ModelSpec, RotatedYolo
+    from .weights import read_model_card
+
+    finished = bool(run.meta.get("done")) and opts.epochs is None and opts.minutes is None
+    best = out / "best.pt"
+    if not (opts.export is not None and run.ckpt is not None and finished and best.is_file()):
+        return None
+    card = read_model_card(best)
+    if not isinstance(card, dict) or not isinstance(card.get("training"), dict):
+        return None
+    training = {**card["training"], "commands": list(card["training"].get("commands", [])) + [command_line()]}
+    card = {**card, "training": training}
+    if dist_.main:
+        export_weights(best, Path(opts.export), card)
+    spec = ModelSpec.from_json(run.meta["spec"])
+    model, ema = RotatedYolo(spec), RotatedYolo(spec)
+    model.load_state_dict(run.ckpt["model"])
+    ema.load_state_dict(run.ckpt["ema"])
+    summary = {k: v for k, v in training.items() if k != "commands"} | {"exported": str(opts.export)}
+    dist_.barrier()
+    return TrainResult(model, ema, dist_.rank, dist_.world, summary, [])
 
 
 def _read_data(roots: Path | list[Path], cfg, dist_: Dist) -> _Data:

@@ -170,13 +170,17 @@ def test_resume_mid_epoch_gives_the_same_weights(tmp_path, monkeypatch):
         assert torch.allclose(a_model[k].float(), b_model[k].float(), atol=1e-5), k
         assert torch.allclose(a_ema[k].float(), b_ema[k].float(), atol=1e-5), k
     assert a["global_step"] == b["global_step"] == 9
-    # a finished run resumed only exports (weights + model card)
+    # a finished run resumed only exports (weights + model card), without the data
+    import shutil
+
+    shutil.rmtree(data)
     exp = tmp_path / "ship" / "yolo_gbd_regress.pt"
     again = run_training(TrainOptions(data=data, out=tmp_path / "cut", resume=True, export=exp, progress=False))
     assert again.summary["steps"] == 9
     card = json.loads((exp.parent / "model_card.json").read_text())[exp.name]
     assert card["data"]["train_frames"] == 6 and card["params"] > 0 and card["sha256"]
     assert card["training"]["steps"] == 9 and len(card["history"]) == 3
+    assert len(card["training"]["commands"]) == 3  # the run, its resume, and this export
     det = YoloDetector.from_weights(exp)
     assert det.meta["dtype"] == "float16"
     # the export step also writes the ONNX export beside it, which auto then runs
