@@ -158,18 +158,17 @@ def probiou(a: torch.Tensor, b: torch.Tensor, eps: float = 1e-7) -> torch.Tensor
         t = torch.deg2rad(x[:, 4])
         c, s_ = torch.cos(t), torch.sin(t)
         v1, v2 = x[:, 2] ** 2 / 12.0, x[:, 3] ** 2 / 12.0
-        return v1 * c * c + v2 * s_ * s_, v1 * s_ * s_ + v2 * c * c, (v1 - v2) * c * s_
+        return v1 * c * c + v2 * s_ * s_, v1 * s_ * s_ + v2 * c * c, (v1 - v2) * c * s_, v1 * v2
 
-    a1, b1, c1 = cov(a)
-    a2, b2, c2 = cov(b)
+    a1, b1, c1, det1 = cov(a)  # det1 = v1 v2 exactly: a1 b1 - c1^2 cancels to 0 or below for thin boxes
+    a2, b2, c2, det2 = cov(b)
     dx, dy = a[:, 0] - b[:, 0], a[:, 1] - b[:, 1]
     sa, sb, sc = a1 + a2, b1 + b2, c1 + c2
-    det = sa * sb - sc * sc
+    det = torch.maximum(sa * sb - sc * sc, det1 + det2)  # det(S1 + S2) >= det S1 + det S2
     t1 = 0.25 * (sa * dy * dy + sb * dx * dx) / (det + eps)
     t2 = -0.5 * sc * dx * dy / (det + eps)
-    det1 = (a1 * b1 - c1 * c1).clamp(min=0)
-    det2 = (a2 * b2 - c2 * c2).clamp(min=0)
-    t3 = 0.5 * torch.log(det / (4.0 * torch.sqrt(det1 * det2) + eps) + eps)
+    root = a[:, 2] * a[:, 3] * b[:, 2] * b[:, 3] / 144.0  # sqrt(det1 det2), without the sqrt's infinite slope at 0
+    t3 = 0.5 * torch.log(det / (4.0 * root + eps) + eps)
     bd = (t1 + t2 + t3).clamp(eps, 100.0)
     return 1.0 - torch.sqrt(1.0 - torch.exp(-bd) + eps)
 
@@ -193,5 +192,9 @@ def _good_predictions(raw, ig, anchors, s: int, angle_output: bool, threshold: f
         th = an[:, 2] + (anchors.residual_deg * torch.tanh(p[:, 4]) if angle_output else 0.0)
         pred = torch.stack([cx, cy, ln, wd, th], 1).cpu().numpy()
         gt = ig[:, 5:10].double().cpu().numpy()
+        # a diverged network's NaN boxes are no near misses (and the loss, NaN too, then says it diverged)
+        finite = np.isfinite(pred).all(axis=1)
+        pred[~finite] = gt[~finite]
         ok = ariou_pairs(normalize(np.maximum(pred, [-np.inf, -np.inf, 1e-6, 1e-6, -np.inf])), normalize(gt)) >= threshold
+        ok &= finite
     return torch.from_numpy(ok).to(ig.device)

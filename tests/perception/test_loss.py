@@ -166,3 +166,13 @@ def test_the_probiou_term_adds_a_part_that_a_perfect_prediction_zeroes():
     only, _ = yolo_loss([raw0], p, NO_IGNORE, _anchors(), C, LossWeights(box=0.0, probiou=1.0))
     only.backward()
     assert torch.isfinite(raw0.grad).all() and float(raw0.grad[0, 0, 1, 0, 0]) > 0  # pulls t_x back
+
+
+def test_a_diverged_network_gives_a_nan_loss_not_an_error():
+    """NaN outputs near a box: the ignore rule skips them, and the loss is NaN, which
+    mgbt train reports as a diverged run (one line), not as a geometry error."""
+    raw = _outputs()
+    raw[0][0, 0, 0, 1, :] = float("nan")
+    ign = torch.tensor([[0, 0, 0, 0, 1, 12.0, 4.0, 16.0, 8.0, 0.0]])
+    loss, _ = yolo_loss(raw, _pos(), ign, _anchors(), C, LossWeights(probiou=1.0))
+    assert not torch.isfinite(loss)
