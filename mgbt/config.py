@@ -258,11 +258,12 @@ class TrainConfig(_Section):
     cache: bool = True  # hold the letterboxed images in memory
     # Forward pass in bfloat16 (torch autocast; weights, loss and optimiser stay float32) and
     # channels-last activations. auto: bf16 where the CPU has bf16 matrix units (AMX or
-    # AVX512-BF16) or a CUDA device supports it, else fp32. 1.8x the steps a minute on the
-    # 2-core Xeon here; recorded in the weights' card.
+    # AVX512-BF16) or a CUDA device supports it, else fp32. 1.7x the steps a minute of the
+    # float32 loop on the 2-core Xeon here; recorded in the weights' card.
     precision: Literal["auto", "bf16", "fp32"] = "auto"
     # torch.compile the network for training (needs a C++ compiler; about 90 s to compile
-    # on the first step, then 1.6x the steps a minute here). Off in tests and short runs.
+    # on the first step; with bf16, 2.0x the float32 loop's steps a minute here). Off in
+    # tests and short runs.
     compile: bool = False
     # Matching ground truth to anchors by ArIOU of the centred shapes (paper eq. 2).
     match_threshold: float = Field(0.5, ge=0, le=1)  # + best anchor of each box

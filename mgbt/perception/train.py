@@ -23,9 +23,10 @@ is the larger of the share of steps done and the share of the --minutes budget s
 a run cut by its budget still ends annealed.
 
 Precision (``train.precision``): the forward pass runs under bfloat16 autocast where the
-device has fast bf16 arithmetic (``auto``; on this project's Xeon, AMX: 1.8x the steps a
-minute of float32), with weights, optimiser, loss and EMA in float32; activations are
-channels-last. The weights' card records which it was (``training.precision``).
+device has fast bf16 arithmetic (``auto``; on this project's Xeon, AMX: 1.7x the steps a
+minute of float32, 2.0x with ``train.compile``), with weights, optimiser, loss and EMA in
+float32; activations are channels-last. The weights' card records which it was
+(``training.precision``, ``training.compiled``).
 
 :func:`run_training` reads as its steps, each a function below it in order: config (or
 the checkpoint), data, network, loaders, the loop (epoch, end of epoch, checkpoint), card
@@ -479,7 +480,7 @@ def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist)
             m.momentum = tc.bn_momentum
     if ckpt is None:
         model.init_biases(objects_per_image=max(1.0, data.n_boxes / len(data.train_samples)), image_size=dc.image_size)
-    # channels-last: oneDNN's convolutions run 1.1-1.3x faster on it here (same weights' values)
+    # channels-last: oneDNN's convolutions run 1.1-1.3x faster in that memory order here
     model.to(dist_.device, memory_format=torch.channels_last)
     ema = _Ema(model, tc.ema_decay)
     opt = torch.optim.AdamW(_param_groups(model, tc.weight_decay), lr=tc.lr, betas=(0.9, 0.999))

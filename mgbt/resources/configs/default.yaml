@@ -121,8 +121,8 @@ train:                         # mgbt train (the detector); weights files record
   num_threads: null            # null: detector.num_threads
   workers: 0                   # DataLoader worker processes (0: in the training process)
   cache: true                  # hold the letterboxed images in memory (about 0.3 MB a frame at 320)
-  precision: auto              # forward pass in bfloat16 autocast where the CPU has AMX / AVX512-BF16 (1.8x faster here) | bf16 | fp32
-  compile: false               # torch.compile the network (needs a C++ compiler; ~90 s on the first step, then 1.6x faster)
+  precision: auto              # forward pass in bfloat16 autocast where the CPU has AMX / AVX512-BF16 (1.7x faster here) | bf16 | fp32
+  compile: false               # torch.compile the network (needs a C++ compiler; ~90 s on the first step; with bf16 2.0x faster)
   match_threshold: 0.5         # anchors whose shape ArIOU with a box reaches this are positives (+ the best one)
   ignore_threshold: 0.5        # YOLOv3: a non-positive prediction with this ArIOU to a box gets no objectness loss
   box_weight: 1.0              # sum-of-squared-error on t_x, t_y, t_w, t_h (YOLOv3, paper §III-B)
