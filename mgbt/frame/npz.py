@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import struct
+import tokenize
 import zipfile
 import zlib
 from collections.abc import Mapping
@@ -148,7 +149,8 @@ def _read_npz(fh: Any, source: str) -> tuple[dict[str, np.ndarray], list[str]]:
             known = key in KNOWN_KEYS
             try:
                 shape, dtype = _read_member_header(z.zip, member)
-            except (*_ZIP_ERRORS, ValueError, TypeError, SyntaxError) as exc:
+            except (*_ZIP_ERRORS, ValueError, TypeError, SyntaxError, tokenize.TokenError) as exc:
+                # numpy tokenizes the header's dict: a cut one raises TokenError
                 raise fail(source, key, f"corrupt or not a numpy array ({one_line(str(exc)) or type(exc).__name__})") from None
             _check_header(source, key, shape, dtype, known)
             if not known:

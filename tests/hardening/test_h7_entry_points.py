@@ -436,3 +436,21 @@ def test_fuzzed_weights_metadata_loads_or_is_one_weights_error(tmp_path) -> None
         det.detect_images([image])
 
     run()
+
+
+def test_a_npy_member_whose_header_dict_is_cut_is_one_frame_error(tmp_path):
+    """Found by the CI fuzz (500 examples): numpy tokenizes a member's header dict, and an
+    unterminated one raised tokenize.TokenError through load_frame."""
+    import zipfile
+
+    from mgbt.errors import MgbtError
+    from mgbt.frame import load_frame
+
+    header = b"{'descr': '<f4', 'fortran_order': False, 'shape': (3,"
+    header += b" " * (63 - len(header) % 64) + b"\n"
+    npy = b"\x93NUMPY\x01\x00" + len(header).to_bytes(2, "little") + header + b"\x00" * 12
+    path = tmp_path / "cut_header.npz"
+    with zipfile.ZipFile(path, "w") as zf:
+        zf.writestr("depth.npy", npy)
+    with pytest.raises(MgbtError, match="cut_header.npz.*depth.*corrupt or not a numpy array"):
+        load_frame(path)
