@@ -130,14 +130,22 @@ def _positive_probiou(p, ps, ox, oy, anchors, s: int, angle_output: bool) -> tor
     """
     an = torch.as_tensor(anchors.array(s), dtype=p.dtype, device=p.device)[ps[:, 2].long()]  # (m, 3)
     st = float(anchors.strides[s])
-    pl, pw = an[:, 0] / st, an[:, 1] / st
+    an = torch.cat([an[:, :2] / st, an[:, 2:]], 1)  # lengths in cells
     gx, gy = ps[:, 4], ps[:, 3]
-    pred_theta = an[:, 2] + (anchors.residual_deg * torch.tanh(p[:, 4]) if angle_output else 0.0)
-    pred = torch.stack(
-        [gx + ox, gy + oy, pl * torch.exp(p[:, 2].clamp(-6, 6)), pw * torch.exp(p[:, 3].clamp(-6, 6)), pred_theta], 1
-    )
-    box = torch.stack([gx + ps[:, 5], gy + ps[:, 6], pl * torch.exp(ps[:, 7]), pw * torch.exp(ps[:, 8]), an[:, 2] + ps[:, 9]], 1)
+    pred = _decode_at(p, ox, oy, gx, gy, an, anchors.residual_deg if angle_output else None)
+    box = torch.stack([gx + ps[:, 5], gy + ps[:, 6], an[:, 0] * torch.exp(ps[:, 7]), an[:, 1] * torch.exp(ps[:, 8]), an[:, 2] + ps[:, 9]], 1)
     return probiou(pred, box)
+
+
+def _decode_at(p, ox, oy, gx, gy, an, residual_deg: float | None, stride: float = 1.0) -> torch.Tensor:
+    """(m, 5) boxes ``cx, cy, l, w, angle`` decoded from raw outputs ``p`` (m, K) at cells
+    ``(gx, gy)`` (m,) with centre offsets ``ox, oy`` (m,) (eq. 1) and anchors ``an`` (m, 3),
+    in the anchors' length unit (centres: cells times ``stride``); ``residual_deg`` None:
+    the anchor's angle (paper mode)."""
+    th = an[:, 2] + (residual_deg * torch.tanh(p[:, 4]) if residual_deg is not None else 0.0)
+    ln = an[:, 0] * torch.exp(p[:, 2].clamp(-6, 6))
+    wd = an[:, 1] * torch.exp(p[:, 3].clamp(-6, 6))
+    return torch.stack([(ox + gx) * stride, (oy + gy) * stride, ln, wd, th], 1)
 
 
 def probiou(a: torch.Tensor, b: torch.Tensor, eps: float = 1e-7) -> torch.Tensor:
@@ -184,13 +192,10 @@ def _good_predictions(raw, ig, anchors, s: int, angle_output: bool, threshold: f
         b, a, gy, gx = (ig[:, k].long() for k in (0, 2, 3, 4))
         p = raw[b, a, gy, gx].detach().double()
         an = torch.as_tensor(anchors.array(s), dtype=torch.float64, device=p.device)[a]
-        st = float(anchors.strides[s])
-        cx = (cell_offset(torch.sigmoid(p[:, 0]), anchors.cells) + gx) * st
-        cy = (cell_offset(torch.sigmoid(p[:, 1]), anchors.cells) + gy) * st
-        ln = an[:, 0] * torch.exp(p[:, 2].clamp(-6, 6))
-        wd = an[:, 1] * torch.exp(p[:, 3].clamp(-6, 6))
-        th = an[:, 2] + (anchors.residual_deg * torch.tanh(p[:, 4]) if angle_output else 0.0)
-        pred = torch.stack([cx, cy, ln, wd, th], 1).cpu().numpy()
+        ox = cell_offset(torch.sigmoid(p[:, 0]), anchors.cells)
+        oy = cell_offset(torch.sigmoid(p[:, 1]), anchors.cells)
+        residual = anchors.residual_deg if angle_output else None
+        pred = _decode_at(p, ox, oy, gx, gy, an, residual, float(anchors.strides[s])).cpu().numpy()
         gt = ig[:, 5:10].double().cpu().numpy()
         # a diverged network's NaN boxes are no near misses (and the loss, NaN too, then says it diverged)
         finite = np.isfinite(pred).all(axis=1)

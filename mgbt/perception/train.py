@@ -361,8 +361,6 @@ def _export_finished_run(opts: TrainOptions, out: Path, run: _Run, dist_: Dist) 
     """``--resume --export`` of a finished run: its ``best.pt`` and card exported as step 6
     exports them, without reading and caching the data again (minutes for thousands of
     frames). None when the run is not finished or has no card (the full path then runs)."""
-    import torch
-
     from .model import ModelSpec, RotatedYolo
     from .weights import read_model_card
 
@@ -494,11 +492,6 @@ def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist)
     if tc.compile:
         train_model = torch.compile(train_model)  # compiled on the first step
     return _Net(anchors, spec, model, ema, opt, train_model, count_parameters(model), precision, eager)
-
-
-def _first_line(exc: Exception, limit: int = 160) -> str:
-    text = " ".join(str(exc).split()) or type(exc).__name__
-    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def resolve_precision(precision: str, device) -> str:
@@ -856,7 +849,12 @@ def _train_epoch(
         except Exception as exc:  # torch.compile fails on the first call (no compiler, ...)
             if net.train_model is net.eager_model:
                 raise
-            log.warning("train.compile: the network did not compile (%s); training it uncompiled", _first_line(exc))
+            from .weights import _one_line
+
+            log.warning(
+                "train.compile: the network did not compile (%s); training it uncompiled",
+                _one_line(str(exc)) or type(exc).__name__,
+            )
             net.train_model = net.eager_model
             outs = forward_at(net.train_model, x, net.precision, dist_.device)
         loss, parts = yolo_loss(
