@@ -235,6 +235,7 @@ def train(
     minutes: Optional[float] = typer.Option(None, "--minutes", help="Time budget for the whole run (resumes included)."),
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out (a finished run: only export)."),
     export: Optional[Path] = typer.Option(None, "--export", help="Also write the best weights (+ model card) here."),
+    init: Optional[Path] = typer.Option(None, "--init", help="Start from these weights (fine-tune; e.g. the shipped detector on your own frames) instead of a random network."),
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
     json_out: bool = typer.Option(False, "--json", help="Print the run summary as one JSON object."),
@@ -254,6 +255,7 @@ def train(
             minutes=minutes,
             resume=resume,
             export=export,
+            init=init,
         )
     )
     if res.rank == 0:

@@ -275,6 +275,7 @@ class TrainConfig(_Section):
     noobj_weight: float = Field(1.0, ge=0)
     cls_weight: float = Field(1.0, ge=0)
     probiou_weight: float = Field(0.0, ge=0)  # beyond the paper: 1 - ProbIoU per positive (loss.py); 0: off
+    objectness_iou: float = Field(0.0, ge=0, le=1)  # beyond the paper: positives' objectness target (1 - r) + r ProbIoU (loss.py); 0: 1
     # Augmentation (boxes follow every transform exactly).
     flip: float = Field(0.5, ge=0, le=1)  # probability of each of the two flips
     rot90: bool = True  # random quarter turns

@@ -808,20 +808,109 @@ def network_long_sides(
     """
     from mgbt.geometry.plane import TableFit
 
-    from .inputs import network_long_side
+    from .encode import metric_size
+    from .inputs import frame_px_per_m
 
     if scale_range is None:
         return [int(image_size)] * len(samples)
     fit = fit if fit is not None else TableFit()
+    cache = TableScaleCache.open(fit)
     out = []
     for i, s in enumerate(samples):
         if not has_geometry(s):
             out.append(int(image_size))
         else:
-            out.append(network_long_side(sample_frame(s), image_size, scale_range, fit, max_size))
+            key = cache.key(s)
+            known = cache.get(key)
+            if known is None:
+                frame = sample_frame(s)
+                known = (*frame.depth.shape, frame_px_per_m(frame, fit))
+                cache.put(key, known)
+            h, w, ppm = known
+            out.append(metric_size(h, w, image_size, ppm, scale_range, max_size))
         if progress is not None:
             progress(i + 1, len(samples))
+    cache.save()
     return out
+
+
+class TableScaleCache:
+    """What sizing a training frame for the network costs a table-plane fit for (its image
+    size and :func:`~mgbt.perception.inputs.frame_px_per_m`), kept between runs: 50-80 ms a
+    frame, minutes for a few thousand frames before every ``mgbt train``.
+
+    One JSON file, ``$MGBT_CACHE_DIR/table-scale.json`` (default ``$XDG_CACHE_HOME/mgbt``, else
+    ``~/.cache/mgbt``; ``MGBT_CACHE_DIR=off``: no cache). An entry is keyed by the file's path,
+    size and modification time, the data set's K and depth scale (depth/ samples) and the
+    table fit, so an edited file or another fit is measured again. A cache that cannot be read
+    or written is left alone: sizing then measures every frame, as without one.
+    """
+
+    MAX_ENTRIES = 200_000  # about 20 MB; beyond it the oldest entries go
+
+    def __init__(self, path: Path | None, fit, entries: dict) -> None:
+        self.path = path
+        self.fit = repr(fit)
+        self.entries = entries
+        self.dirty = False
+
+    @classmethod
+    def open(cls, fit) -> "TableScaleCache":
+        import json
+        import os
+
+        env = os.environ.get("MGBT_CACHE_DIR", "")
+        if env.strip().lower() == "off":
+            return cls(None, fit, {})
+        base = Path(env) if env else Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "mgbt"
+        path = base / "table-scale.json"
+        try:
+            entries = json.loads(path.read_text())
+            if not isinstance(entries, dict):
+                entries = {}
+        except (OSError, ValueError):
+            entries = {}
+        return cls(path, fit, entries)
+
+    def key(self, sample: "Sample") -> str | None:
+        import hashlib
+
+        f = sample.frame if sample.source != "depth" and sample.frame is not None else sample.depth
+        try:
+            st = Path(f).stat()  # type: ignore[arg-type]
+        except (OSError, TypeError):
+            return None
+        k = np.asarray(sample.K, np.float64).tobytes() if sample.K is not None else b""
+        ident = f"{Path(f).resolve()}|{st.st_size}|{st.st_mtime_ns}|{sample.depth_scale}|{self.fit}|".encode() + k
+        return hashlib.sha1(ident).hexdigest()
+
+    def get(self, key: str | None) -> tuple | None:
+        v = self.entries.get(key) if key is not None else None
+        if not (isinstance(v, list) and len(v) == 3):
+            return None
+        return int(v[0]), int(v[1]), (None if v[2] is None else float(v[2]))
+
+    def put(self, key: str | None, value: tuple) -> None:
+        if key is None or self.path is None:
+            return
+        h, w, ppm = value
+        self.entries.pop(key, None)  # re-inserted last: the newest
+        self.entries[key] = [int(h), int(w), None if ppm is None else float(ppm)]
+        self.dirty = True
+
+    def save(self) -> None:
+        import json
+
+        from mgbt.atomic import atomic_write
+
+        if not self.dirty or self.path is None:
+            return
+        items = list(self.entries.items())[-self.MAX_ENTRIES :]
+        try:
+            atomic_write(self.path, json.dumps(dict(items)), make_parents=True)
+        except Exception as exc:  # a read-only home, a full disk: sizing just measures again next time
+            log.debug("table-scale cache %s not written (%s)", self.path, exc)
+        self.dirty = False
 
 
 def load_input(

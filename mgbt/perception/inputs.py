@@ -170,10 +170,16 @@ def network_long_side(
 
     if scale_range is None:
         return int(image_size)
+    h, w = frame.depth.shape
+    return metric_size(h, w, image_size, frame_px_per_m(frame, fit), scale_range, max_size)
+
+
+def frame_px_per_m(frame, fit: TableFit = TableFit()) -> float | None:
+    """Image pixels per metre of the frame's table (its one plane,
+    :func:`~mgbt.frame.derived.frame_table_plane`) where the optical axis meets it
+    (:func:`~mgbt.geometry.plane.table_px_per_m`); None: no plane, or the axis misses it."""
     try:
         plane = frame_table_plane(frame, fit)
     except ValueError:
-        return int(image_size)
-    ppm = table_px_per_m(frame.K, plane.normal, plane.offset)
-    h, w = frame.depth.shape
-    return metric_size(h, w, image_size, ppm, scale_range, max_size)
+        return None
+    return table_px_per_m(frame.K, plane.normal, plane.offset)

@@ -18,6 +18,13 @@ the Gaussian of a uniform rectangle, their overlap one minus the Hellinger dista
 squared errors weigh a pixel of centre error alike on every box; the overlap weighs it by
 the box's width, which is what a thin object's IoU turns on. It cannot see the angle of a
 square (its Gaussian is round): the angle term stays.
+
+Also beyond the paper, ``train.objectness_iou`` = r > 0 makes a positive's objectness target
+``(1 - r) + r * ProbIoU(decoded prediction, box)`` (held constant: no gradient flows into
+the box through it) instead of 1 -- YOLOv5's IoU-aware objectness, the spirit of today's
+task-aligned scores. With binary targets a box that straddles two thin neighbours can score
+as high as one that fits either, and rotated NMS then keeps the straddler; with IoU targets
+the score ranks boxes by how well they fit.
 """
 
 from __future__ import annotations
@@ -40,6 +47,7 @@ class LossWeights:
     noobj: float = 1.0
     cls: float = 1.0
     probiou: float = 0.0
+    objectness_iou: float = 0.0  # r: a positive's objectness target (1 - r) + r ProbIoU (0: 1, YOLOv3)
 
 
 def yolo_loss(
@@ -78,6 +86,7 @@ def yolo_loss(
     for s, raw in enumerate(outputs):
         obj_logit = raw[..., io]
         target = torch.zeros_like(obj_logit)
+        positive = torch.zeros_like(obj_logit)  # 1 at positive anchors (target: what their objectness learns)
         mask = torch.ones_like(obj_logit)
         ig = ignore[ignore[:, 1] == s]
         if len(ig):
@@ -97,17 +106,22 @@ def yolo_loss(
             xy = (ox - ps[:, 5]) ** 2 + (oy - ps[:, 6]) ** 2
             lw = (p[:, 2] - ps[:, 7]) ** 2 + (p[:, 3] - ps[:, 8]) ** 2
             l_box = l_box + (w * (xy + lw)).sum()
+            fit = None
+            if weights.probiou > 0 or weights.objectness_iou > 0:
+                fit = _positive_probiou(p, ps, ox, oy, anchors, s, angle_output)
             if weights.probiou > 0:
-                l_iou = l_iou + (1.0 - _positive_probiou(p, ps, ox, oy, anchors, s, angle_output)).sum()
+                l_iou = l_iou + (1.0 - fit).sum()
             if angle_output:
                 l_ang = l_ang + ((torch.tanh(p[:, 4]) - ps[:, 9] / residual_deg) ** 2).sum()
             onehot = F.one_hot(ps[:, 10].long().clamp(0, num_classes - 1), num_classes).to(p.dtype)
             l_cls = l_cls + F.binary_cross_entropy_with_logits(p[:, io + 1 :], onehot, reduction="sum")
-            target[b, a, gy, gx] = 1.0
+            positive[b, a, gy, gx] = 1.0
+            r = float(weights.objectness_iou)
+            target[b, a, gy, gx] = 1.0 if r == 0 else (1.0 - r) + r * fit.detach().clamp(0.0, 1.0).to(target.dtype)
             mask[b, a, gy, gx] = 1.0
         bce = F.binary_cross_entropy_with_logits(obj_logit, target, reduction="none")
-        l_obj = l_obj + (bce * target).sum()
-        l_noobj = l_noobj + (bce * mask * (1.0 - target)).sum()
+        l_obj = l_obj + (bce * positive).sum()
+        l_noobj = l_noobj + (bce * mask * (1.0 - positive)).sum()
     parts = {
         "box": weights.box * l_box / bsz,
         "angle": weights.angle * l_ang / bsz,

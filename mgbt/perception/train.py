@@ -70,6 +70,7 @@ class TrainOptions:
     resume: bool = False
     export: Path | None = None
     progress: bool = True
+    init: Path | None = None  # start from these weights (fine-tune) instead of a random network
 
 
 @dataclass
@@ -213,6 +214,7 @@ class _Run:
     minutes: float | None  # the --minutes budget (the checkpoint's, when resuming without one)
     budget_s: float | None
     threads: int
+    init: tuple | None = None  # --init on a new run: (state_dict, its meta, the record for the card)
 
 
 @dataclass
@@ -299,7 +301,7 @@ def run_training(opts: TrainOptions) -> TrainResult:
         torch.set_num_threads(run.threads)
         _seed_all(cfg.train.seed)
         data = _read_data(opts.data, cfg, dist_)
-        net = _build_network(cfg, data, run.ckpt, run.meta, dist_)
+        net = _build_network(cfg, data, run.ckpt, run.meta, dist_, run.init)
         state = _resume_state(run, net, opts)
         loaders = _make_loaders(cfg, data, net.anchors, dist_)
         run_meta = _run_meta(cfg, run, data, net)
@@ -351,10 +353,62 @@ def _load_run(opts: TrainOptions, out: Path, ckpt_path: Path) -> _Run:
         meta = {}
     if opts.epochs is not None:
         cfg = _with_train(cfg, epochs=int(opts.epochs))
+    init = None
+    if opts.init is not None:
+        if ckpt is not None:
+            log.warning("--resume: the run continues from its checkpoint; --init is ignored")
+        else:
+            cfg, init = _read_init(Path(opts.init), cfg)
     minutes = opts.minutes if opts.minutes is not None else meta.get("minutes")
     budget_s = float(minutes) * 60.0 if minutes else None
     threads = cfg.train.num_threads or cfg.detector.num_threads
-    return _Run(cfg, ckpt, meta, minutes, budget_s, threads)
+    return _Run(cfg, ckpt, meta, minutes, budget_s, threads, init)
+
+
+def _read_init(path: Path, cfg) -> tuple:
+    """``--init``: the weights a new run starts from (fine-tuning, say the shipped detector on
+    your own camera's frames), checked against the config, and the config they train with:
+    their network and anchors replace ``detector.*``'s architecture and the k-means of the
+    boxes; with ``train.scale_range_px_per_m`` unset, frames are held to the network scale the
+    weights were trained at (what the detector will hold them to).
+
+    Returns:
+        ``(cfg, (state_dict, meta, record))``; ``record`` names the weights in the card.
+
+    Raises:
+        WeightsError: not readable weights. MgbtError: input mode, angle mode or classes
+            differ from the config's.
+    """
+    from .weights import file_sha256, load_weights
+
+    sd, meta = load_weights(path)
+    dc = cfg.detector
+    mode = meta["anchors"].get("mode") if isinstance(meta.get("anchors"), dict) else None
+    for what, theirs, ours, key in (
+        ("input", meta["input"], dc.input, "detector.input"),
+        ("angle mode", mode, dc.angle_mode, "detector.angle_mode"),
+    ):
+        if theirs != ours:
+            raise MgbtError(f"--init {path}: the weights' {what} is {theirs}, the config's {ours} (--set {key}={theirs})")
+    if list(meta["classes"]) != list(cfg.class_names):
+        raise MgbtError(
+            f"--init {path}: the weights' classes ({', '.join(meta['classes'])}) are not the config's"
+            f" ({', '.join(cfg.class_names)}); fine-tuning keeps the classes"
+        )
+    if int(meta["image_size"]) != int(dc.image_size):
+        raise MgbtError(f"--init {path}: the weights' image size is {meta['image_size']}, the config's {dc.image_size}")
+    held = meta.get("scale_range_px_per_m")
+    if cfg.train.scale_range_px_per_m is None and held is not None:
+        cfg = _with_train(cfg, scale_range_px_per_m=(float(held[0]), float(held[1])))
+        log.info("--init: frames held to the weights' network scale %s px/m", held)
+    record = {
+        "weights": path.name,
+        "sha256": file_sha256(path),
+        "steps": meta.get("global_step"),
+        "elapsed_min": meta.get("elapsed_min"),
+        "init": (meta.get("init") or None),  # what those weights started from, if anything
+    }
+    return cfg, (sd, meta, record)
 
 
 def _export_finished_run(opts: TrainOptions, out: Path, run: _Run, dist_: Dist) -> TrainResult | None:
@@ -445,7 +499,7 @@ def _read_one(root: Path, cfg, dist_: Dist):
     return ds, train_samples, val_samples, swap_rb
 
 
-def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist) -> _Net:
+def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist, init: tuple | None = None) -> _Net:
     """Step 3: the anchors (k-means of the training boxes, paper §III-B; or the
     checkpoint's), the network (biases set from the boxes per image on a new run), its EMA
     and the AdamW optimiser, wrapped for DDP under torchrun.
@@ -462,6 +516,9 @@ def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist)
     if ckpt is not None:
         anchors = AnchorSet.from_json(meta["anchors"])
         spec = ModelSpec.from_json(meta["spec"])
+    elif init is not None:  # --init: the weights' own network and anchors
+        anchors = AnchorSet.from_json(init[1]["anchors"])
+        spec = ModelSpec.from_json(init[1]["spec"])
     else:
         ns = len(dc.strides)
         k = dc.anchors_per_scale * ns
@@ -476,7 +533,9 @@ def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist)
     for m in model.modules():
         if isinstance(m, torch.nn.BatchNorm2d):
             m.momentum = tc.bn_momentum
-    if ckpt is None:
+    if init is not None and ckpt is None:
+        model.load_state_dict(init[0], strict=True)  # what check_meta passed fits the spec it describes
+    elif ckpt is None:
         model.init_biases(objects_per_image=max(1.0, data.n_boxes / len(data.train_samples)), image_size=dc.image_size)
     # channels-last: oneDNN's convolutions run 1.1-1.3x faster in that memory order here
     model.to(dist_.device, memory_format=torch.channels_last)
@@ -639,6 +698,8 @@ def _run_meta(cfg, run: _Run, data: _Data, net: _Net) -> dict:
         "scale_range_px_per_m": training_scale_range(train_samples, cfg),
         "data": data_summary,
         "minutes": run.minutes,
+        # --init: the weights this run started from (a resumed run keeps its own record)
+        "init": run.init[2] if run.init is not None else run.meta.get("init"),
         "started": run.meta.get("started", time.strftime("%Y-%m-%dT%H:%M:%S")),
         "commands": list(run.meta.get("commands", [])) + [command_line()],
     }
@@ -760,6 +821,8 @@ class _Checkpoint:
             global_step=st.g,
             elapsed_min=round(st.elapsed() / 60.0, 2),
         )
+        if rm.get("init"):
+            m["init"] = rm["init"]
         return m
 
 
@@ -818,7 +881,7 @@ def _train_epoch(
 
     tc = cfg.train
     weights_ = LossWeights(
-        tc.box_weight, tc.angle_weight, tc.obj_weight, tc.noobj_weight, tc.cls_weight, tc.probiou_weight
+        tc.box_weight, tc.angle_weight, tc.obj_weight, tc.noobj_weight, tc.cls_weight, tc.probiou_weight, tc.objectness_iou
     )
     state.epoch = epoch
     loaders.sampler.set_epoch(epoch)

@@ -65,6 +65,8 @@ def model_card(weights: Path, run_meta: dict, history: list, summary: dict, dist
             "torch": torch.__version__,
             "machine": f"{_cpu_name() or platform.machine()}, {os.cpu_count()} cpus",
             "commands": run_meta.get("commands", []),
+            # --init: the weights it was fine-tuned from (their steps and minutes come on top)
+            "init_from": run_meta.get("init"),
         },
         "val_metrics": wmeta.get("val_metrics"),
         "history": history,

@@ -176,3 +176,27 @@ def test_a_diverged_network_gives_a_nan_loss_not_an_error():
     ign = torch.tensor([[0, 0, 0, 0, 1, 12.0, 4.0, 16.0, 8.0, 0.0]])
     loss, _ = yolo_loss(raw, _pos(), ign, _anchors(), C, LossWeights(probiou=1.0))
     assert not torch.isfinite(loss)
+
+
+def test_iou_aware_objectness_asks_a_poor_fit_for_a_lower_score():
+    """``objectness_iou`` r: a positive's objectness target is (1 - r) + r ProbIoU. A
+    perfect box keeps target 1 (its objectness loss near 0 at a sure score); the same sure
+    score on a box off by a cell pays, more as r grows, and the gradient lowers it; r = 0 is
+    the paper's loss to the bit."""
+    raw = _outputs()
+    p = _pos()
+    _perfect(raw[0], p)
+    _, sure = yolo_loss(raw, p, NO_IGNORE, _anchors(), C, LossWeights(objectness_iou=1.0))
+    assert sure["obj"] < 0.05  # ProbIoU of a perfect box is 1 - 5e-4: a hair under 1 at logit 30
+    raw[0][0, 0, 1, 0, 2] += 1.5  # the box 4.5x too long: a poor fit at a sure score
+    base, bparts = yolo_loss(raw, p, NO_IGNORE, _anchors(), C)
+    same, sparts = yolo_loss(raw, p, NO_IGNORE, _anchors(), C, LossWeights(objectness_iou=0.0))
+    assert float(base) == float(same) and bparts == sparts
+    obj = [yolo_loss(raw, p, NO_IGNORE, _anchors(), C, LossWeights(objectness_iou=r))[1]["obj"] for r in (0.0, 0.5, 1.0)]
+    assert obj[0] < 1e-6 < obj[1] < obj[2] and obj[2] > 10 * sure["obj"]
+    raw0 = raw[0].clone().requires_grad_(True)
+    loss, parts = yolo_loss([raw0], p, NO_IGNORE, _anchors(), C, LossWeights(box=0.0, objectness_iou=1.0))
+    assert parts["noobj"] < 1e-6  # the positive counts as a positive, not as background
+    loss.backward()
+    assert float(raw0.grad[0, 0, 1, 0, 5]) > 0  # descending it lowers the objectness logit
+    assert float(raw0.grad[0, 0, 1, 0, 2]) == 0  # the target is held: no pull on the box through it

@@ -150,6 +150,39 @@ def test_training_holds_frames_to_the_scale_range_as_the_detector_does(tmp_path)
     assert len(seen) == len(samples[i].boxes)
 
 
+
+def test_the_sizing_of_training_frames_is_cached_between_runs(tmp_path, monkeypatch) -> None:
+    """network_long_sides keeps each frame's table scale in MGBT_CACHE_DIR: a second run
+    reads no frame and gives the same sizes; a frame written again is measured again; a
+    broken cache file is measured over, and MGBT_CACHE_DIR=off keeps nothing."""
+    import os
+
+    from mgbt.config import load_config
+    from mgbt.perception import data as D
+
+    root = _preset_data(tmp_path, "wide_640_far")
+    samples = D.read_split(D.open_dataset(root), "all", load_config().class_names, "gbd")
+    cache_dir = tmp_path / "cache"
+    monkeypatch.setenv("MGBT_CACHE_DIR", str(cache_dir))
+    rng = (330.0, 520.0)
+    first = D.network_long_sides(samples, 320, rng)
+    assert (cache_dir / "table-scale.json").is_file() and all(n > 320 for n in first)
+    read = []
+    real = D.sample_frame
+    monkeypatch.setattr(D, "sample_frame", lambda s: read.append(s.name) or real(s))
+    assert D.network_long_sides(samples, 320, rng) == first and read == []
+    assert D.network_long_sides(samples, 320, (100.0, 120.0)) != first and read == []  # another range: no frame read
+    f = samples[0].frame if samples[0].source != "depth" and samples[0].frame is not None else samples[0].depth
+    os.utime(f, ns=(os.stat(f).st_atime_ns, os.stat(f).st_mtime_ns + 10**9))
+    assert D.network_long_sides(samples, 320, rng) == first and read == [samples[0].name]
+    (cache_dir / "table-scale.json").write_text("{not json")
+    assert D.network_long_sides(samples, 320, rng) == first and len(read) == 1 + len(samples)
+    monkeypatch.setenv("MGBT_CACHE_DIR", "off")
+    off = tmp_path / "off"
+    monkeypatch.setenv("XDG_CACHE_HOME", str(off))
+    assert D.network_long_sides(samples, 320, rng) == first and not off.exists()
+
+
 def test_the_augmentation_keeps_its_shift_for_images_inside_the_canvas() -> None:
     from mgbt.perception.data import augment_affine
 

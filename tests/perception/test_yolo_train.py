@@ -73,6 +73,59 @@ def test_loss_falls_and_the_detector_finds_the_boxes(overfit_run):
     assert fp <= 1, fp
 
 
+
+def test_init_fine_tunes_from_weights_and_the_card_says_from_what(overfit_run, tmp_path):
+    """--init: a new run starts from a weights file (its network, anchors and tensors), and
+    its card names them; at a learning rate of ~0 the fine-tuned weights are the ones it
+    started from, so the start is exactly those weights, not a random network."""
+    from mgbt.perception.weights import file_sha256, load_weights, read_model_card
+
+    data, run, _ = overfit_run
+    src = run / "best.pt"
+    ov = TINY + NO_AUG + ["train.lr=1e-12", "train.weight_decay=0"]
+    res = run_training(TrainOptions(data=data, out=tmp_path / "ft", overrides=ov, epochs=1, progress=False, init=src))
+    assert res.summary["steps"] == 1
+    a, ma = load_weights(src)
+    b, mb = load_weights(tmp_path / "ft" / "best.pt")
+    assert mb["anchors"] == ma["anchors"] and mb["spec"] == ma["spec"]
+    params = [k for k in a if not k.endswith(("running_mean", "running_var", "num_batches_tracked"))]  # BN stats move with any step
+    assert len(params) > 10 and all(torch.allclose(a[k].float(), b[k].float(), atol=1e-6) for k in params)
+    rec = read_model_card(tmp_path / "ft" / "best.pt")["training"]["init_from"]
+    assert rec["weights"] == "best.pt" and rec["sha256"] == file_sha256(src) and rec["steps"] == ma["global_step"]
+    assert mb["init"] == rec
+    # from scratch, the same step gives other weights
+    res = run_training(TrainOptions(data=data, out=tmp_path / "new", overrides=ov, epochs=1, progress=False))
+    c, _ = load_weights(tmp_path / "new" / "best.pt")
+    assert not all(torch.allclose(a[k].float(), c[k].float(), atol=1e-3) for k in params)
+
+
+@pytest.mark.parametrize(
+    "extra, says",
+    [
+        (["detector.angle_mode=paper", "detector.anchors_per_scale=3"], "angle mode is regress, the config's paper"),
+        (["detector.input=rgb"], "input is gbd, the config's rgb"),
+        (["detector.image_size=64"], "image size is 96, the config's 64"),
+    ],
+)
+def test_init_weights_that_do_not_fit_the_config_are_one_line(overfit_run, tmp_path, extra, says):
+    data, run, _ = overfit_run
+    opts = TrainOptions(data=data, out=tmp_path / "ft", overrides=TINY + extra, epochs=1, progress=False, init=run / "best.pt")
+    with pytest.raises(MgbtError, match=says) as e:
+        run_training(opts)
+    assert "\n" not in str(e.value) and str(run / "best.pt") in str(e.value)
+    assert not (tmp_path / "ft" / "last.pt").exists()
+
+
+def test_init_of_a_missing_file_is_one_line_through_the_cli(tmp_path):
+    from typer.testing import CliRunner
+
+    from mgbt.cli import app
+
+    data = write_dataset(tmp_path / "data", n_train=2, n_val=0, size=64, seed=8, n_objects=2)
+    r = CliRunner().invoke(app, ["train", "--data", str(data), "--out", str(tmp_path / "run"), "--init", str(tmp_path / "no.pt")])
+    assert r.exit_code != 0 and "no such weights file" in str(r.exception)
+
+
 def test_boxes_come_back_in_the_frames_pixels(overfit_run):
     """A frame twice the model's size is letterboxed down; boxes map back to its pixels."""
     import cv2

@@ -131,6 +131,7 @@ train:                         # mgbt train (the detector); weights files record
   noobj_weight: 1.0            # BCE objectness, negatives
   cls_weight: 1.0              # BCE per class
   probiou_weight: 0.0          # beyond the paper: + 1 - ProbIoU(prediction, box) per positive, a rotated-box overlap loss; 0: off
+  objectness_iou: 0.0          # beyond the paper: a positive's objectness target (1 - r) + r * ProbIoU (YOLOv5's IoU-aware score); 0: 1 (YOLOv3)
   flip: 0.5                    # augmentation: probability of each flip
   rot90: true                  # random quarter turns
   scale: 0.15                  # zoom 1 +- 0.15

@@ -125,6 +125,7 @@ train:                         # mgbt train (the detector); weights files record
   noobj_weight: 1.0            # BCE objectness, negatives
   cls_weight: 1.0              # BCE per class
   probiou_weight: 0.0          # the paper's loss: squared errors only
+  objectness_iou: 0.0          # the paper's (YOLOv3's) objectness: 1 at every positive
   flip: 0.5                    # augmentation: probability of each flip
   rot90: true                  # random quarter turns
   scale: 0.15                  # zoom 1 +- 0.15
