@@ -191,7 +191,7 @@ class DetectorConfig(_Section):
     anchor_angles_deg: list[float] = Field(default_factory=lambda: [10.0 + 20.0 * i for i in range(9)])
     image_size: int = Field(320, ge=32, le=2048)
     score_threshold: float = Field(0.3, ge=0, le=1)
-    nms_threshold: float = Field(0.3, ge=0, le=1)  # rotated NMS by ArIOU
+    nms_threshold: float = Field(0.45, ge=0, le=1)  # rotated NMS by ArIOU (YOLOv3: 0.45)
     nms_metric: Literal["ariou", "iou"] = "ariou"
     num_threads: int = Field(2, ge=1, le=256)
     # Where the network runs (perception/runtime.py): auto = ONNX Runtime when an export that

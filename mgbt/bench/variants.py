@@ -63,8 +63,10 @@ VARIANTS: tuple[VariantSpec, ...] = (
     ),
     VariantSpec(
         "paper_angles",
-        "yolo, angle_mode=paper",
-        overrides=("detector.kind=yolo", "detector.angle_mode=paper"),
+        "yolo, angle_mode=paper (NMS 0.3, as configs/paper.yaml)",
+        # its 20-degree anchor angles leave near-duplicates that NMS at 0.45 keeps (seed 778:
+        # mAP50 0.945 at 0.3, 0.934 at 0.45): the row compares angle modes, each at its best NMS
+        overrides=("detector.kind=yolo", "detector.angle_mode=paper", "detector.nms_threshold=0.3"),
         weights_need=("angle mode", "paper"),
     ),
 )
