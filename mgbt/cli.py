@@ -23,7 +23,7 @@ from typing import List, Optional
 
 import typer
 
-from mgbt.errors import EXIT_BUG, EXIT_USAGE, MgbtError
+from mgbt.errors import EXIT_BUG, EXIT_USAGE, MgbtError, one_line
 
 app = typer.Typer(
     name="mgbt",
@@ -565,11 +565,6 @@ def _debug() -> bool:
     return _DEBUG or os.environ.get("MGBT_DEBUG", "").strip() not in ("", "0")
 
 
-def _one_line(exc: BaseException, limit: int = 400) -> str:
-    text = _printable(" ".join(str(exc).split()))
-    return text if len(text) <= limit else text[: limit - 3] + "..."
-
-
 def main() -> None:
     """Console entry point: every error is one line on stderr.
 
@@ -604,7 +599,7 @@ def main() -> None:
         if isinstance(exc, MemoryError):
             what = "out of memory"
         else:
-            what = exc.strerror or _one_line(exc) or type(exc).__name__
+            what = exc.strerror or one_line(exc, 400) or type(exc).__name__
             where = f"{_printable(str(exc.filename))}" if exc.filename is not None else type(exc).__name__
             what = f"{where}: {what}"
         typer.echo(f"mgbt: error: {what}", err=True)
@@ -614,5 +609,5 @@ def main() -> None:
         if debug:
             traceback.print_exc()
         hint = "" if debug else " — run with --debug for the traceback"
-        typer.echo(f"mgbt: internal error (a bug, please report): {type(exc).__name__}: {_one_line(exc)}{hint}", err=True)
+        typer.echo(f"mgbt: internal error (a bug, please report): {type(exc).__name__}: {one_line(exc, 400)}{hint}", err=True)
         sys.exit(EXIT_BUG)

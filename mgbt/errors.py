@@ -27,6 +27,18 @@ class WeightsError(MgbtError):
     """A detector weights file that is missing or corrupt."""
 
 
+def one_line(text: object, limit: int | None = None) -> str:
+    """``text`` (a message, an exception) on one printable line, as every error here is:
+    runs of whitespace, newlines included, become one space; other control characters are
+    escaped as Python writes them; past ``limit`` characters it ends in ``...``."""
+    s = " ".join(str(text).split())
+    if not s.isprintable():
+        s = "".join(c if c.isprintable() else repr(c)[1:-1] for c in s)
+    if limit is not None and len(s) > limit:
+        s = s[: max(limit - 3, 0)] + "..."
+    return s
+
+
 EXIT_USAGE = 2
 """Exit code of every error the input caused (this family, a usage error, a refused file)."""
 

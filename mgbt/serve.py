@@ -42,7 +42,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-from mgbt.errors import ConfigError, MgbtError
+from mgbt.errors import ConfigError, MgbtError, one_line
 
 log = logging.getLogger("mgbt.serve")
 
@@ -67,15 +67,7 @@ class ServeError(Exception):
     def __init__(self, status: int, message: str) -> None:
         super().__init__(message)
         self.status = int(status)
-        self.message = one_line(message)
-
-
-def one_line(text: Any, limit: int = 1000) -> str:
-    """``text`` on one printable line (control characters escaped as Python writes them)."""
-    s = " ".join(str(text).split())
-    if not s.isprintable():
-        s = "".join(c if c.isprintable() else repr(c)[1:-1] for c in s)
-    return s if len(s) <= limit else s[: limit - 3] + "..."
+        self.message = one_line(message, 1000)
 
 
 def _debug() -> bool:
@@ -148,9 +140,9 @@ class PlanService:
             with self._lock:
                 self._planner(None, ())
         except MgbtError as exc:
-            self.failed = one_line(exc)
+            self.failed = one_line(exc, 1000)
         except Exception as exc:  # noqa: BLE001 - reported like the CLI's internal errors
-            self.failed = one_line(f"internal error while loading: {type(exc).__name__}: {exc}")
+            self.failed = one_line(f"internal error while loading: {type(exc).__name__}: {exc}", 1000)
         self.load_s = time.perf_counter() - t0
         self.ready.set()
 
@@ -351,7 +343,7 @@ def create_app(service: PlanService, on_load_failed: Any = None) -> Any:
     from starlette.routing import Route
 
     def error(status: int, message: str) -> Any:
-        return JSONResponse({"error": one_line(message)}, status_code=status)
+        return JSONResponse({"error": one_line(message, 1000)}, status_code=status)
 
     def note(request: Any, **kw: Any) -> None:
         request.scope.setdefault("mgbt.log", {}).update(kw)

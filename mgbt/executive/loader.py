@@ -49,7 +49,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mgbt.errors import TreeError
+from mgbt.errors import TreeError, one_line
 from mgbt.executive import blackboard as bb
 
 MAX_TREE_BYTES = 1 << 20
@@ -142,10 +142,6 @@ class _Fail(Exception):
         self.problem = problem
 
 
-def _one_line(text: str) -> str:
-    return " ".join(str(text).split())
-
-
 # ----------------------------------------------------------------------------- reading
 
 
@@ -168,7 +164,7 @@ def _read_document(path: Path) -> ET.Element:
         root = ET.fromstring(data)
     except ET.ParseError as exc:
         line, col = getattr(exc, "position", (0, 0))
-        msg = _one_line(str(exc)).split(":")[0]
+        msg = one_line(exc).split(":")[0]
         raise TreeError(f"{path}: malformed XML at line {line}, column {col + 1} ({msg})") from None
     return root
 
@@ -517,7 +513,7 @@ def load_tree(path: str | Path, registry: dict[str, type] | None = None) -> Load
     except RecursionError:
         raise TreeError(f"{path}: the tree is nested too deeply") from None
     except Exception as exc:  # the parser's own complaints: still one line, naming the file
-        raise TreeError(f"{path}: cannot build the tree ({_one_line(exc)})") from None
+        raise TreeError(f"{path}: cannot build the tree ({one_line(exc)})") from None
     tree = LoadedTree(path=path, main_id=main_id, root=root)
     _attach_infos(tree, checker.infos)
     _check_data_flow(tree)

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from mgbt.atomic import atomic_open
+from mgbt.errors import one_line
 from mgbt.frame.record import IMAGE_KEYS, KNOWN_KEYS, Frame
 from mgbt.frame.validate import (
     MAX_ELEMENTS,
@@ -27,7 +28,6 @@ from mgbt.frame.validate import (
     as_array,
     check_image_size,
     fail,
-    one_line,
     scene_to_json,
     shape_str,
     validate,

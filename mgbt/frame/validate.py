@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from mgbt.errors import FrameError
+from mgbt.errors import FrameError, one_line
 from mgbt.frame.record import KNOWN_KEYS, Frame
 
 __all__ = ["FOV_RANGE_DEG", "MAX_BOXES", "MAX_SIDE", "MIN_SIDE", "validate_arrays"]
@@ -48,10 +48,6 @@ _MAX_COND_K = 1e12
 
 
 # --------------------------------------------------------------------------- errors
-
-
-def one_line(text: str) -> str:
-    return " ".join(str(text).split())
 
 
 def fail(source: str, key: str | None, problem: str) -> FrameError:

@@ -912,11 +912,11 @@ def _train_epoch(
         except Exception as exc:  # torch.compile fails on the first call (no compiler, ...)
             if net.train_model is net.eager_model:
                 raise
-            from .weights import _one_line
+            from mgbt.errors import one_line
 
             log.warning(
                 "train.compile: the network did not compile (%s); training it uncompiled",
-                _one_line(str(exc)) or type(exc).__name__,
+                one_line(exc, 160) or type(exc).__name__,
             )
             net.train_model = net.eager_model
             outs = forward_at(net.train_model, x, net.precision, dist_.device)

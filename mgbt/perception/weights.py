@@ -22,7 +22,7 @@ from typing import Any
 
 from mgbt.atomic import atomic_open, atomic_write
 from mgbt.config import RESOURCES
-from mgbt.errors import WeightsError
+from mgbt.errors import WeightsError, one_line
 from mgbt.perception.anchors import CELL_MODES
 
 __all__ = [
@@ -80,11 +80,6 @@ def save_weights(path: str | Path, state_dict: dict, meta: dict, half: bool = Tr
     atomic_torch_save({"format": FORMAT, "state_dict": sd, "meta": json.dumps(meta, sort_keys=True)}, path)
 
 
-def _one_line(text: str, limit: int = 160) -> str:
-    t = " ".join(str(text).split())
-    return t if len(t) <= limit else t[: limit - 3] + "..."
-
-
 def load_weights(path: str | Path) -> tuple[dict, dict]:
     """Read a weights file with ``weights_only=True``.
 
@@ -121,7 +116,7 @@ def load_weights(path: str | Path) -> tuple[dict, dict]:
             ) from None
         raise WeightsError(f"{p}: corrupt weights file (cannot be unpickled as plain data)") from None
     except Exception as exc:  # zip errors, EOF, RuntimeError from a truncated archive, ...
-        raise WeightsError(f"{p}: corrupt or truncated weights file ({type(exc).__name__}: {_one_line(exc)})") from None
+        raise WeightsError(f"{p}: corrupt or truncated weights file ({type(exc).__name__}: {one_line(exc, 160)})") from None
     if isinstance(obj, dict) and obj.get("format") == CKPT_FORMAT:  # a run's last.pt: its EMA weights
         obj = {"format": FORMAT, "state_dict": obj.get("ema"), "meta": obj.get("meta")}
     if not isinstance(obj, dict) or obj.get("format") != FORMAT:
