@@ -565,6 +565,24 @@ def _debug() -> bool:
     return _DEBUG or os.environ.get("MGBT_DEBUG", "").strip() not in ("", "0")
 
 
+_TERMINATED = [False]  # a SIGTERM arrived (the exit says so: 143, not Ctrl-C's 130)
+
+
+def _on_sigterm(signum, frame) -> None:
+    """SIGTERM (a process manager, ``timeout``, a batch scheduler) is raised as Ctrl-C is, so
+    every interrupt path runs -- a training run writes its checkpoint, ``mgbt synth`` stops its
+    worker processes -- instead of the process dying mid-write and its workers printing
+    broken-pipe tracebacks."""
+    _TERMINATED[0] = True
+    raise KeyboardInterrupt
+
+
+def _interrupted() -> None:
+    terminated = _TERMINATED[0]
+    typer.echo("mgbt: terminated" if terminated else "mgbt: interrupted", err=True)
+    sys.exit(143 if terminated else 130)  # 128 + the signal, as a shell reports it
+
+
 def main() -> None:
     """Console entry point: every error is one line on stderr.
 
@@ -574,8 +592,13 @@ def main() -> None:
     code 2), or a bug: ``mgbt: internal error (a bug, please report): <type>: <message>``
     and exit code 1. With ``--debug`` or ``MGBT_DEBUG=1`` the traceback comes first.
     """
+    import signal
     import traceback
 
+    try:
+        signal.signal(signal.SIGTERM, _on_sigterm)
+    except (ValueError, OSError):  # not the main thread (an embedding program): its own handling stands
+        pass
     try:
         app()
     except MgbtError as exc:
@@ -583,9 +606,12 @@ def main() -> None:
             traceback.print_exc()
         typer.echo(f"mgbt: error: {_printable(str(exc))}", err=True)
         sys.exit(EXIT_USAGE)
+    except SystemExit as exc:
+        if exc.code == 130:  # typer's answer to a KeyboardInterrupt (Ctrl-C, or SIGTERM above)
+            _interrupted()
+        raise
     except KeyboardInterrupt:
-        typer.echo("mgbt: interrupted", err=True)
-        sys.exit(130)
+        _interrupted()
     except BrokenPipeError:  # `mgbt plan dir | head`: the reader left; nothing to report
         try:
             devnull = os.open(os.devnull, os.O_WRONLY)

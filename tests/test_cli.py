@@ -60,3 +60,27 @@ def test_config_check_accepts_shipped_configs() -> None:
     for name in ("default.yaml", "paper.yaml"):
         r = run("config", "check", str(ROOT / "configs" / name))
         assert r.returncode == 0, r.stderr
+
+
+def test_sigterm_stops_a_run_as_ctrl_c_does_with_one_line_and_exit_143(tmp_path) -> None:
+    """SIGTERM (a process manager, ``timeout``) mid-``mgbt synth`` with worker processes: the
+    workers stop, no traceback or leaked-semaphore warning, no temporary file, whole frames
+    only, one line ``mgbt: terminated``, exit 143 (128 + SIGTERM)."""
+    import signal
+    import time
+
+    out = tmp_path / "synth"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mgbt", "synth", "--n", "300", "--seed", "3", "--workers", "2", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    frames = out / "frames" / "train"
+    t0 = time.time()
+    while time.time() - t0 < 120 and not (frames.is_dir() and any(frames.glob("*.npz"))):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    lines = [ln for ln in err.replace("\r", "\n").splitlines() if ln.strip() and not ln.startswith("synth ")]
+    assert lines == ["mgbt: terminated"], err
+    assert not list(out.rglob(".*.tmp")) and len(list(frames.glob("*.npz"))) < 300
