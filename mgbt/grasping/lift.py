@@ -27,7 +27,11 @@ For one detection (all in table coordinates ``(u, v, h)``):
    point (:func:`_box_centred_range`): a lying can seen at a slant shows its near flank and
    hides its far one, so its points lean toward the camera (13 mm at the training camera,
    22 mm at a stereo one, ground-truth boxes); the cast centre does not (parallax widens both
-   sides of the cast alike);
+   sides of the cast alike). Cylinder classes only (``classes[i].shape``): a box's top face
+   spans its footprint, so its points do not lean, and a 2D box a few millimetres off -- a
+   learned detector's -- would only widen an exact extent by twice its error (a 68.6 mm box
+   read as 77 mm, beyond the gripper with its margins: 3 of 5 closed-loop tables the learned
+   detector left uncleared);
 6. (not in the paper) when fewer than ``lift.min_box_coverage`` of the box's pixels read
    above the table -- a dark or shiny object a stereo camera sees as holes, whose few points
    span part of it -- centre, axis and extents are the 2D box's, cast onto the table
@@ -133,6 +137,11 @@ def _rbox_axis_uv(scene: PlanningScene, box: np.ndarray, height: float) -> np.nd
     if float(np.hypot(*d)) < 1e-9:
         return None
     return canonical_direction2d(d)
+
+
+def _class_shape(cfg: "Config", class_id: int) -> str:
+    """``classes[class_id].shape`` (``box`` for an id the config does not list)."""
+    return cfg.classes[class_id].shape if 0 <= int(class_id) < len(cfg.classes) else "box"
 
 
 def _box_centred_range(
@@ -273,11 +282,12 @@ def lift_detection(
     minor = np.array([-axis[1], axis[0]])
     frame = np.stack([axis, minor])  # rows: main, minor
     lo, hi = _footprint_range(kuv, p1.mean, frame, bin_w, gap_w)
-    # 4b. The points lean to the side the camera sees where the far side is hidden (a lying
-    #     can's far flank, one-sided stereo holes); the 2D box's centre cast at half the
-    #     object's height is unbiased by that parallax. Where the two disagree along an axis,
-    #     centre on the box's and widen the extent so that every point stays inside.
-    if lc.box_centre_tolerance_m is not None:
+    # 4b. A cylinder's points lean to the side the camera sees (a lying can's far flank is
+    #     hidden); the 2D box's centre cast at half the object's height is unbiased by that
+    #     parallax. Where the two disagree along an axis, centre on the box's and widen the
+    #     extent so that every point stays inside. Not for boxes: their top face spans the
+    #     footprint, and a box a few mm off would only widen it.
+    if lc.box_centre_tolerance_m is not None and _class_shape(cfg, class_id) == "cylinder":
         lo, hi = _box_centred_range(scene, rbox, top, p1.mean, frame, lo, hi, lc.box_centre_tolerance_m)
     center_uv = p1.mean + (0.5 * (lo + hi)) @ frame
     length, width = float(hi[0] - lo[0]), float(hi[1] - lo[1])

@@ -197,3 +197,45 @@ def test_a_lying_cans_centre_comes_from_its_box_where_its_points_lean(cfg, camer
     assert cans_after.max() < 0.004 and np.median(cans_after) < np.median(cans_before)  # ... and gone
     every_after = np.abs([e for _, e in after])
     assert np.quantile(every_after, 0.9) < np.quantile(np.abs([e for _, e in before]), 0.9)
+
+
+def test_a_box_whose_2d_box_is_a_few_pixels_off_keeps_its_points_extent(cfg):
+    """A learned detector's box lies a few pixels off (median 2 px, often 4). For a box-shaped
+    class the points' footprint is the object's own (its top face spans it), so the lift
+    keeps it: before the box-centre correction applied to cylinders only, a 4 px shift moved
+    the centre to the box's and widened a 68.6 mm box to 77 mm, past the gripper's opening
+    with its margins, and the closed loop left such boxes on the table."""
+    from mgbt.bench.scenes import synth_options
+    from mgbt.frame import validate_arrays
+    from mgbt.sim.dataset import make_frame
+
+    opts = synth_options(9000, cfg)
+    box_id = cfg.class_names.index("box")
+    # the same boxes, lifted as if their class were a cylinder: the correction widens them
+    classes = [c.model_copy(update={"shape": "cylinder"}) if c.name == "box" else c for c in cfg.classes]
+    as_cylinder = cfg.model_copy(update={"classes": classes})
+    checked, widened = 0, []
+    for i in range(12):
+        fr = validate_arrays(make_frame(i, opts).frame_arrays(), source=f"s{i}")
+        sc = build_planning_scene(fr, cfg)
+        for b, c in zip(fr.gt_rboxes, fr.gt_classes):
+            if int(c) != box_id:
+                continue
+            exact = lift_detections(sc, Detections(b[None], np.array([c]), np.ones(1)), cfg)[0]
+            if not exact.liftable:
+                continue
+            t = np.radians(b[4])
+            for sign in (1.0, -1.0):  # 4 px across the box, either way
+                off = b.copy()
+                off[:2] += sign * 4.0 * np.array([-np.sin(t), np.cos(t)])
+                moved = lift_detections(sc, Detections(off[None], np.array([c]), np.ones(1)), cfg)[0]
+                cyl = lift_detections(sc, Detections(off[None], np.array([c]), np.ones(1)), as_cylinder)[0]
+                assert moved.liftable and moved.width <= cyl.width + 1e-9
+                widened.append(cyl.width - moved.width)
+                if fr.gt_rboxes.shape[0] == 1 or min(
+                    np.hypot(*(o[:2] - b[:2])) for o in fr.gt_rboxes if o is not b and not np.array_equal(o, b)
+                ) > 1.5 * b[2]:  # alone on its part of the table: the points are the box's own
+                    assert moved.width < exact.width + 2.5e-3, (i, moved.width, exact.width)  # (a cut strip: narrower)
+            checked += 1
+    assert checked >= 8
+    assert max(widened) > 5e-3  # how boxes were lifted before: up to twice the shift wider
