@@ -888,7 +888,11 @@ class TableScaleCache:
         v = self.entries.get(key) if key is not None else None
         if not (isinstance(v, list) and len(v) == 3):
             return None
-        return int(v[0]), int(v[1]), (None if v[2] is None else float(v[2]))
+        try:  # an entry edited or damaged by hand is measured again
+            h, w, ppm = int(v[0]), int(v[1]), (None if v[2] is None else float(v[2]))
+        except (TypeError, ValueError):
+            return None
+        return (h, w, ppm) if h > 0 and w > 0 and (ppm is None or math.isfinite(ppm)) else None
 
     def put(self, key: str | None, value: tuple) -> None:
         if key is None or self.path is None:

@@ -214,7 +214,7 @@ class _Run:
     minutes: float | None  # the --minutes budget (the checkpoint's, when resuming without one)
     budget_s: float | None
     threads: int
-    init: tuple | None = None  # --init on a new run: (state_dict, its meta, the record for the card)
+    init: tuple | None = None  # --init on a new run: (state_dict, its meta, the record for the card, its path)
 
 
 @dataclass
@@ -373,7 +373,7 @@ def _read_init(path: Path, cfg) -> tuple:
     weights were trained at (what the detector will hold them to).
 
     Returns:
-        ``(cfg, (state_dict, meta, record))``; ``record`` names the weights in the card.
+        ``(cfg, (state_dict, meta, record, path))``; ``record`` names the weights in the card.
 
     Raises:
         WeightsError: not readable weights. MgbtError: input mode, angle mode or classes
@@ -408,7 +408,7 @@ def _read_init(path: Path, cfg) -> tuple:
         "elapsed_min": meta.get("elapsed_min"),
         "init": (meta.get("init") or None),  # what those weights started from, if anything
     }
-    return cfg, (sd, meta, record)
+    return cfg, (sd, meta, record, path)
 
 
 def _export_finished_run(opts: TrainOptions, out: Path, run: _Run, dist_: Dist) -> TrainResult | None:
@@ -534,7 +534,11 @@ def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist,
         if isinstance(m, torch.nn.BatchNorm2d):
             m.momentum = tc.bn_momentum
     if init is not None and ckpt is None:
-        model.load_state_dict(init[0], strict=True)  # what check_meta passed fits the spec it describes
+        try:
+            model.load_state_dict(init[0], strict=True)  # every tensor is the file's
+        except RuntimeError as exc:
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise MgbtError(f"--init {init[3]}: the tensors do not fit the network in its metadata ({first})") from None
     elif ckpt is None:
         model.init_biases(objects_per_image=max(1.0, data.n_boxes / len(data.train_samples)), image_size=dc.image_size)
     # channels-last: oneDNN's convolutions run 1.1-1.3x faster in that memory order here
