@@ -108,7 +108,8 @@ def test_a_bad_onnx_file_is_one_line(tmp_path: Path, exported: Path) -> None:
         [helper.make_tensor_value_info("y", TensorProto.FLOAT, [1])],
     )
     foreign = tmp_path / "foreign.onnx"
-    onnx.save(helper.make_model(g), str(foreign))
+    # an opset ONNX Runtime supports (onnx 1.24 stamps 29 by default, which it refuses to load)
+    onnx.save(helper.make_model(g, opset_imports=[helper.make_opsetid("", 17)]), str(foreign))
     with pytest.raises(WeightsError, match=r"foreign\.onnx: not an mgbt detector export"):
         load_network(foreign, "onnx")
 
