@@ -27,7 +27,7 @@ lift:                          # §III-C: "2D position information is mapped to 
   box_shrink: 1.0              # scale of the 2D box used to select points
   min_box_coverage: 0.3        # fewer of the box's pixels above the table (stereo holes on a dark or shiny
                                # object): its footprint is the 2D box cast onto the table. null: the points'
-  box_centre_tolerance_m: 0.003 # the 2D box's centre cast at half the object's height further than this from
+  box_centre_tolerance_m: 0.003 # cylinder classes: the 2D box's centre cast at half the object's height further than this from
                                # the points' (a lying can's points lean to the side the camera sees): centre
                                # on the box's, extent grown to hold every point. null: the points'
 
