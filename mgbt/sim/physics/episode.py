@@ -185,6 +185,7 @@ def run_episode(
     if out is not None:
         ep_dir = Path(out) / name
         ep_dir.mkdir(parents=True, exist_ok=True)
+        _clear_steps(ep_dir)
     while True:
         present = [o for o in state.objects if o.id in in_view]
         if not present and not state.towels:
@@ -250,6 +251,18 @@ def run_episode(
 
             write_png(ep_dir / "strip.png", _strip(strip))
     return ep
+
+
+def _clear_steps(ep_dir: Path) -> None:
+    """Remove what an earlier run of this episode wrote (``NN_frame.npz``, ``NN_plan.json``,
+    ``episode.json``, ``strip.png``): a shorter episode written over a longer one would leave
+    its last steps behind, read as this run's."""
+    import re
+
+    step = re.compile(r"^\d{2,}_(frame\.npz|plan\.json)$")
+    for f in ep_dir.iterdir():
+        if f.is_file() and (step.match(f.name) or f.name in ("episode.json", "strip.png")):
+            f.unlink()
 
 
 def _write_step(ep_dir: Path, k: int, sf: Any, plan: dict, outcome: PhysicsOutcome | None) -> None:

@@ -37,6 +37,17 @@ def test_a_clear_table_is_emptied_object_by_object(labels_planner, tmp_path):
     assert (d / "00_frame.npz").exists() and (d / "00_plan.json").exists() and (d / "strip.png").exists()
     s = summarise_episodes([ep])
     assert s["declutter_rate"] == 1.0 and s["attempts"] == len(ep.attempts)
+    # run again into the same folder, after a longer run had left more steps there: what the
+    # folder holds is this run's steps only (a stale 09_frame.npz would read as its own)
+    n = len(ep.attempts)
+    for k in (n + 1, n + 5):
+        (d / f"{k:02d}_frame.npz").write_bytes(b"stale")
+        (d / f"{k:02d}_plan.json").write_text("{}")
+    (d / "notes.txt").write_text("mine")
+    again = run_episode(3, opts, planner, cfg, out=tmp_path, viz=False)
+    steps = sorted(f.name for f in d.iterdir() if f.name[:2].isdigit())
+    assert steps == sorted(f"{k:02d}_{w}" for k in range(len(again.attempts)) for w in ("frame.npz", "plan.json"))
+    assert not (d / "strip.png").exists() and (d / "notes.txt").read_text() == "mine"  # only its own files go
 
 
 def test_a_covered_table_takes_the_towel_first_and_drags_nothing(labels_planner):
