@@ -73,7 +73,6 @@ def test_loss_falls_and_the_detector_finds_the_boxes(overfit_run):
     assert fp <= 1, fp
 
 
-
 def test_init_fine_tunes_from_weights_and_the_card_says_from_what(overfit_run, tmp_path):
     """--init: a new run starts from a weights file (its network, anchors and tensors), and
     its card names them; at a learning rate of ~0 the fine-tuned weights are the ones it
