@@ -23,7 +23,7 @@ from typing import List, Optional
 
 import typer
 
-from mgbt.errors import EXIT_BUG, EXIT_USAGE, MgbtError, one_line
+from mgbt.errors import EXIT_BUG, EXIT_USAGE, MgbtError, one_line, printable
 
 app = typer.Typer(
     name="mgbt",
@@ -553,14 +553,6 @@ def trace_show(
     show_trace(trace_file, tick, frame)
 
 
-def _printable(text: str) -> str:
-    """One line whatever the message holds: control characters (a newline in a --set value,
-    in a YAML key) are shown escaped, as Python writes them."""
-    if text.isprintable():
-        return text
-    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
-
-
 def _debug() -> bool:
     return _DEBUG or os.environ.get("MGBT_DEBUG", "").strip() not in ("", "0")
 
@@ -604,7 +596,7 @@ def main() -> None:
     except MgbtError as exc:
         if _debug():
             traceback.print_exc()
-        typer.echo(f"mgbt: error: {_printable(str(exc))}", err=True)
+        typer.echo(f"mgbt: error: {printable(str(exc))}", err=True)
         sys.exit(EXIT_USAGE)
     except SystemExit as exc:
         if exc.code == 130:  # typer's answer to a KeyboardInterrupt (Ctrl-C, or SIGTERM above)
@@ -626,7 +618,7 @@ def main() -> None:
             what = "out of memory"
         else:
             what = exc.strerror or one_line(exc, 400) or type(exc).__name__
-            where = f"{_printable(str(exc.filename))}" if exc.filename is not None else type(exc).__name__
+            where = f"{printable(str(exc.filename))}" if exc.filename is not None else type(exc).__name__
             what = f"{where}: {what}"
         typer.echo(f"mgbt: error: {what}", err=True)
         sys.exit(EXIT_USAGE)

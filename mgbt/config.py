@@ -421,6 +421,10 @@ class Config(_Section):
     def is_covered_class(self, index: int) -> bool:
         return 0 <= index < len(self.classes) and self.classes[index].covered
 
+    def class_shape(self, index: int) -> str:
+        """``classes[index].shape``; ``box`` for an index the config does not list."""
+        return self.classes[index].shape if 0 <= index < len(self.classes) else "box"
+
 
 _SHORT_REPR = reprlib.Repr()
 _SHORT_REPR.maxlevel, _SHORT_REPR.maxlist, _SHORT_REPR.maxdict, _SHORT_REPR.maxstring = 3, 8, 8, 70

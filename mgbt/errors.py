@@ -27,13 +27,19 @@ class WeightsError(MgbtError):
     """A detector weights file that is missing or corrupt."""
 
 
+def printable(text: str) -> str:
+    """``text`` with its control characters (a newline in a --set value, in a YAML key) shown
+    escaped, as Python writes them: one line whatever the message holds."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 def one_line(text: object, limit: int | None = None) -> str:
     """``text`` (a message, an exception) on one printable line, as every error here is:
     runs of whitespace, newlines included, become one space; other control characters are
-    escaped as Python writes them; past ``limit`` characters it ends in ``...``."""
-    s = " ".join(str(text).split())
-    if not s.isprintable():
-        s = "".join(c if c.isprintable() else repr(c)[1:-1] for c in s)
+    escaped (:func:`printable`); past ``limit`` characters it ends in ``...``."""
+    s = printable(" ".join(str(text).split()))
     if limit is not None and len(s) > limit:
         s = s[: max(limit - 3, 0)] + "..."
     return s

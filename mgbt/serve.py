@@ -59,6 +59,7 @@ _MAX_NAME = 255
 #: still sending, gets the 413 instead of a reset connection; beyond it the connection closes.
 _DRAIN_BYTES = 1 << 30
 ENDPOINTS = "POST /plan, GET /health, GET /config, GET /tree"
+MAX_MESSAGE = 1000  # characters of an error answer (one line)
 
 
 class ServeError(Exception):
@@ -67,7 +68,7 @@ class ServeError(Exception):
     def __init__(self, status: int, message: str) -> None:
         super().__init__(message)
         self.status = int(status)
-        self.message = one_line(message, 1000)
+        self.message = one_line(message, MAX_MESSAGE)
 
 
 def _debug() -> bool:
@@ -140,9 +141,9 @@ class PlanService:
             with self._lock:
                 self._planner(None, ())
         except MgbtError as exc:
-            self.failed = one_line(exc, 1000)
+            self.failed = one_line(exc, MAX_MESSAGE)
         except Exception as exc:  # noqa: BLE001 - reported like the CLI's internal errors
-            self.failed = one_line(f"internal error while loading: {type(exc).__name__}: {exc}", 1000)
+            self.failed = one_line(f"internal error while loading: {type(exc).__name__}: {exc}", MAX_MESSAGE)
         self.load_s = time.perf_counter() - t0
         self.ready.set()
 
@@ -343,7 +344,7 @@ def create_app(service: PlanService, on_load_failed: Any = None) -> Any:
     from starlette.routing import Route
 
     def error(status: int, message: str) -> Any:
-        return JSONResponse({"error": one_line(message, 1000)}, status_code=status)
+        return JSONResponse({"error": one_line(message, MAX_MESSAGE)}, status_code=status)
 
     def note(request: Any, **kw: Any) -> None:
         request.scope.setdefault("mgbt.log", {}).update(kw)

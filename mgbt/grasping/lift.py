@@ -139,11 +139,6 @@ def _rbox_axis_uv(scene: PlanningScene, box: np.ndarray, height: float) -> np.nd
     return canonical_direction2d(d)
 
 
-def _class_shape(cfg: "Config", class_id: int) -> str:
-    """``classes[class_id].shape`` (``box`` for an id the config does not list)."""
-    return cfg.classes[class_id].shape if 0 <= int(class_id) < len(cfg.classes) else "box"
-
-
 def _box_centred_range(
     scene: PlanningScene,
     box: np.ndarray,
@@ -287,7 +282,7 @@ def lift_detection(
     #     parallax. Where the two disagree along an axis, centre on the box's and widen the
     #     extent so that every point stays inside. Not for boxes: their top face spans the
     #     footprint, and a box a few mm off would only widen it.
-    if lc.box_centre_tolerance_m is not None and _class_shape(cfg, class_id) == "cylinder":
+    if lc.box_centre_tolerance_m is not None and cfg.class_shape(int(class_id)) == "cylinder":
         lo, hi = _box_centred_range(scene, rbox, top, p1.mean, frame, lo, hi, lc.box_centre_tolerance_m)
     center_uv = p1.mean + (0.5 * (lo + hi)) @ frame
     length, width = float(hi[0] - lo[0]), float(hi[1] - lo[1])

@@ -205,6 +205,16 @@ def validate(model, dataset, anchors, cfg, batch_size: int = 16, device=None) ->
 
 
 @dataclass
+class _Init:
+    """``--init``: the weights a new run starts from."""
+
+    path: Path
+    state_dict: dict
+    meta: dict  # their metadata (network spec, anchors, ...)
+    record: dict  # what the card's training.init_from says of them
+
+
+@dataclass
 class _Run:
     """The run's config and, when resuming, its checkpoint (step 1)."""
 
@@ -214,7 +224,7 @@ class _Run:
     minutes: float | None  # the --minutes budget (the checkpoint's, when resuming without one)
     budget_s: float | None
     threads: int
-    init: tuple | None = None  # --init on a new run: (state_dict, its meta, the record for the card, its path)
+    init: _Init | None = None  # --init on a new run
 
 
 @dataclass
@@ -365,7 +375,7 @@ def _load_run(opts: TrainOptions, out: Path, ckpt_path: Path) -> _Run:
     return _Run(cfg, ckpt, meta, minutes, budget_s, threads, init)
 
 
-def _read_init(path: Path, cfg) -> tuple:
+def _read_init(path: Path, cfg) -> tuple[object, _Init]:
     """``--init``: the weights a new run starts from (fine-tuning, say the shipped detector on
     your own camera's frames), checked against the config, and the config they train with:
     their network and anchors replace ``detector.*``'s architecture and the k-means of the
@@ -373,7 +383,7 @@ def _read_init(path: Path, cfg) -> tuple:
     weights were trained at (what the detector will hold them to).
 
     Returns:
-        ``(cfg, (state_dict, meta, record, path))``; ``record`` names the weights in the card.
+        ``(cfg, the weights)``.
 
     Raises:
         WeightsError: not readable weights. MgbtError: input mode, angle mode or classes
@@ -408,7 +418,7 @@ def _read_init(path: Path, cfg) -> tuple:
         "elapsed_min": meta.get("elapsed_min"),
         "init": (meta.get("init") or None),  # what those weights started from, if anything
     }
-    return cfg, (sd, meta, record, path)
+    return cfg, _Init(path, sd, meta, record)
 
 
 def _export_finished_run(opts: TrainOptions, out: Path, run: _Run, dist_: Dist) -> TrainResult | None:
@@ -499,7 +509,7 @@ def _read_one(root: Path, cfg, dist_: Dist):
     return ds, train_samples, val_samples, swap_rb
 
 
-def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist, init: tuple | None = None) -> _Net:
+def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist, init: _Init | None = None) -> _Net:
     """Step 3: the anchors (k-means of the training boxes, paper §III-B; or the
     checkpoint's), the network (biases set from the boxes per image on a new run), its EMA
     and the AdamW optimiser, wrapped for DDP under torchrun.
@@ -517,8 +527,8 @@ def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist,
         anchors = AnchorSet.from_json(meta["anchors"])
         spec = ModelSpec.from_json(meta["spec"])
     elif init is not None:  # --init: the weights' own network and anchors
-        anchors = AnchorSet.from_json(init[1]["anchors"])
-        spec = ModelSpec.from_json(init[1]["spec"])
+        anchors = AnchorSet.from_json(init.meta["anchors"])
+        spec = ModelSpec.from_json(init.meta["spec"])
     else:
         ns = len(dc.strides)
         k = dc.anchors_per_scale * ns
@@ -535,10 +545,10 @@ def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist,
             m.momentum = tc.bn_momentum
     if init is not None and ckpt is None:
         try:
-            model.load_state_dict(init[0], strict=True)  # every tensor is the file's
+            model.load_state_dict(init.state_dict, strict=True)  # every tensor is the file's
         except RuntimeError as exc:
             first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            raise MgbtError(f"--init {init[3]}: the tensors do not fit the network in its metadata ({first})") from None
+            raise MgbtError(f"--init {init.path}: the tensors do not fit the network in its metadata ({first})") from None
     elif ckpt is None:
         model.init_biases(objects_per_image=max(1.0, data.n_boxes / len(data.train_samples)), image_size=dc.image_size)
     # channels-last: oneDNN's convolutions run 1.1-1.3x faster in that memory order here
@@ -703,7 +713,7 @@ def _run_meta(cfg, run: _Run, data: _Data, net: _Net) -> dict:
         "data": data_summary,
         "minutes": run.minutes,
         # --init: the weights this run started from (a resumed run keeps its own record)
-        "init": run.init[2] if run.init is not None else run.meta.get("init"),
+        "init": run.init.record if run.init is not None else run.meta.get("init"),
         "started": run.meta.get("started", time.strftime("%Y-%m-%dT%H:%M:%S")),
         "commands": list(run.meta.get("commands", [])) + [command_line()],
     }
