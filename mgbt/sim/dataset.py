@@ -209,6 +209,15 @@ def _work(args: tuple[int, SynthOptions]) -> dict:
     return st
 
 
+def _remove_temporaries(out: Path) -> None:
+    """Remove the temporary files (``.NAME.*.tmp``) an interrupted writer left under ``out``."""
+    for stale in out.rglob(".*.tmp"):
+        try:
+            stale.unlink()
+        except OSError:
+            pass
+
+
 def _pool_init() -> None:  # pragma: no cover - runs in workers
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -311,11 +320,7 @@ def generate_dataset(
     for sub in ("images", "rgb", "depth", "labels", "labelTxt") + (("frames",) if opts.write_frames else ()):
         for split in SPLITS:
             (out / sub / split).mkdir(parents=True, exist_ok=True)
-    for stale in out.rglob(".*.tmp"):
-        try:
-            stale.unlink()
-        except OSError:
-            pass
+    _remove_temporaries(out)
     write_data_yaml(out, opts)
     summary = SynthSummary()
     t0 = time.perf_counter()
@@ -349,9 +354,15 @@ def generate_dataset(
         import multiprocessing as mp
 
         ctx = mp.get_context("spawn")
-        with ctx.Pool(processes=workers, initializer=_pool_init) as pool:
-            for st in pool.imap(_work, jobs, chunksize=1):
-                take(st)
+        try:
+            with ctx.Pool(processes=workers, initializer=_pool_init) as pool:
+                for st in pool.imap(_work, jobs, chunksize=1):
+                    take(st)
+        finally:
+            # Leaving the pool early (Ctrl-C, SIGTERM, an error) terminates the workers, which
+            # can die between creating a frame file's temporary and renaming it; the pool has
+            # joined them by now, so what is left is theirs.
+            _remove_temporaries(out)
     summary.seconds = time.perf_counter() - t0
     write_data_yaml(
         out,
