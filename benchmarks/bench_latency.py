@@ -5,11 +5,14 @@ machine and beside one competing busy process.
     python benchmarks/bench_latency.py                    # 40 frames of seed 9000, idle and --load
     python benchmarks/bench_latency.py --frames 60 --no-load
     python benchmarks/bench_latency.py --variants onnx:2,torch:2
+    python benchmarks/bench_latency.py --variants default,nocrop --no-load   # the object crop
+    python benchmarks/bench_latency.py --variants default,nocrop --no-load --camera wide_640_far
     PYTHONPATH=/old/checkout python benchmarks/bench_latency.py --variants default,labels   # older code
 
 Every variant plans every frame in turn (frame-major), so a slow moment of the machine hits
 all of them alike; each variant first plans 3 frames unmeasured. ``labels`` is the planner
-with ground-truth boxes (the planning alone: scene, lift, tree). Columns, milliseconds:
+with ground-truth boxes (the planning alone: scene, lift, tree); ``nocrop`` the shipped
+config with the network run on the whole frame (``detector.crop_to_objects: false``). Columns, milliseconds:
 
   total p50 / p90   Planner.run wall time, frame in memory to plan
   detect p50        the detector (compose the GBD input, network, decode, NMS)
@@ -53,6 +56,8 @@ def make_planners(variants: list[str]) -> dict:
             cfg = load_config(None, ["detector.kind=labels"])
         elif v == "default":  # the config as shipped (also what older checkouts understand)
             cfg = load_config(None)
+        elif v == "nocrop":  # the shipped config, the network on the whole frame
+            cfg = load_config(None, ["detector.crop_to_objects=false"])
         else:
             rt, threads = v.split(":")
             cfg = load_config(None, [f"detector.runtime={rt}", f"detector.num_threads={threads}"])
@@ -93,9 +98,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--frames", type=int, default=40)
     ap.add_argument("--seed", type=int, default=9000)
+    ap.add_argument("--camera", default=None, help="a camera preset (mgbt synth --camera); default: the default camera")
     ap.add_argument("--variants", default="openvino:1,openvino:2,onnx:1,onnx:2,torch:1,torch:2,labels",
                     help="runtime:threads, comma-separated; 'labels' for planning with ground-truth boxes, "
-                    "'default' for the shipped config")
+                    "'default' for the shipped config, 'nocrop' for it without detector.crop_to_objects")
     ap.add_argument("--no-load", action="store_true", help="skip the run beside a busy process")
     ap.add_argument("--load-only", action="store_true", help="only the run beside a busy process")
     a = ap.parse_args()
@@ -104,9 +110,11 @@ def main() -> None:
     from mgbt.config import load_config
 
     cfg = load_config(None)
-    frames = [s.frame for s in generate_scenes(a.frames, a.seed, cfg)]
+    frames = [s.frame for s in generate_scenes(a.frames, a.seed, cfg, camera=a.camera)]
     planners = make_planners(a.variants.split(","))
-    print(f"{len(frames)} frames of seed {a.seed} (640x480), {os.cpu_count()} CPUs, first 3 unmeasured\n")
+    sizes = sorted({f"{f.depth.shape[1]}x{f.depth.shape[0]}" for f in frames})
+    print(f"{len(frames)} frames of seed {a.seed} ({a.camera or 'the default camera'}, {', '.join(sizes)}), "
+          f"{os.cpu_count()} CPUs, first 3 unmeasured\n")
     if not a.load_only:
         print(table(measure(planners, frames), "quiet machine"), "\n", flush=True)
     if not a.no_load:

@@ -216,6 +216,13 @@ class DetectorConfig(_Section):
     # auto: the range the weights record (their metadata, else their model card); none: off.
     scale_range_px_per_m: Literal["auto"] | tuple[float, float] | None = "auto"
     max_image_size: int = Field(1280, ge=32, le=4096)  # the long side never grows past this
+    # The network sees only the rectangle holding what stands above the table (and sizeable
+    # depth holes), grown by a margin: perception/inputs.py ObjectCrop. Off: the whole frame.
+    crop_to_objects: bool = True
+    crop_min_height_m: float = Field(0.01, gt=0, le=0.5)  # above the table from this height
+    crop_min_size_m: float = Field(0.02, ge=0, le=0.5)  # smaller connected regions are noise
+    crop_min_hole_m: float = Field(0.04, ge=0, le=0.5)  # depth holes count from this size (a dark object)
+    crop_margin_m: float = Field(0.05, ge=0, le=2.0)  # grown this far on every side
 
     @field_validator("scale_range_px_per_m")
     @classmethod

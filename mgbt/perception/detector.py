@@ -42,6 +42,15 @@ def build_model(meta: dict, device: str | None = None):
         return RotatedYolo(spec)
 
 
+def _object_crop(d):
+    """The config's ``detector.crop_*`` as an :class:`~mgbt.perception.inputs.ObjectCrop` (None: off)."""
+    from .inputs import ObjectCrop
+
+    if not d.crop_to_objects:
+        return None
+    return ObjectCrop(d.crop_min_height_m, d.crop_min_size_m, d.crop_min_hole_m, d.crop_margin_m)
+
+
 def _training_scale_range(path: str | Path, meta: dict) -> tuple[float, float] | None:
     """The network pixels per metre of table the weights were trained at: their metadata's
     ``scale_range_px_per_m`` (mgbt train records it), else their model card's (the shipped
@@ -71,7 +80,10 @@ class YoloDetector:
         scale_range: network pixels per metre of table the frames are held to (None: always
             ``image_size``); table_fit: the table plane's fit (the planning scene's);
             fill_holes_px: :func:`~mgbt.perception.inputs.fill_holes` steps.
-        last_timing_ms: ``{"compose", "prepare", "network", "post"}`` of the last call.
+        object_crop: an :class:`~mgbt.perception.inputs.ObjectCrop`: the network sees only
+            the part of a frame where something stands above the table (None: all of it).
+        last_timing_ms: ``{"compose", "prepare", "network", "post"}`` of the last call;
+        last_network_share: the share of the canvases' pixels the network was given.
     """
 
     name = "yolo"
@@ -92,6 +104,7 @@ class YoloDetector:
         max_image_size: int = 1280,
         table_fit=None,
         fill_holes_px: int | None = None,
+        object_crop=None,
         source: str = "",
     ) -> None:
         """``network``: a :class:`~mgbt.perception.runtime.Network`, or a torch
@@ -124,9 +137,11 @@ class YoloDetector:
         # the planning scene's fit (cfg.table): one plane a frame for the depth channel and the scene
         self.table_fit = table_fit if table_fit is not None else TableFit()
         self.fill_holes_px = int(FILL_HOLES_PX if fill_holes_px is None else fill_holes_px)
+        self.object_crop = object_crop
         self.angle_output = bool(meta["spec"]["angle_output"])
         self.network_file = source
         self.last_timing_ms: dict[str, float] = {}
+        self.last_network_share = 1.0
 
     def with_thresholds(self, **kw) -> "YoloDetector":
         """The same network with other settings (``score_threshold=...``, ...): evaluation
@@ -143,6 +158,7 @@ class YoloDetector:
             "max_image_size": self.max_image_size,
             "table_fit": self.table_fit,
             "fill_holes_px": self.fill_holes_px,
+            "object_crop": self.object_crop,
             "source": self.source,
             **kw,
         }
@@ -191,6 +207,7 @@ class YoloDetector:
                 "max_image_size": d.max_image_size,
                 "table_fit": TableFit.of(cfg.table),
                 "fill_holes_px": d.fill_holes_px,
+                "object_crop": _object_crop(d),
                 **kw,
             }
         det = cls(network, meta, source=str(path), **kw)
@@ -227,18 +244,39 @@ class YoloDetector:
 
         return network_long_side(frame, self.image_size, self.scale_range, self.table_fit, self.max_image_size)
 
+    def region(self, frame, image: np.ndarray) -> tuple[int, int, int, int] | None:
+        """The rectangle of ``frame`` the network is given (``object_crop``,
+        :func:`~mgbt.perception.inputs.object_region`), from its composed ``image``'s depth
+        channel; None: the whole frame (no crop set, RGB input, or nothing to cut)."""
+        from .inputs import frame_px_per_m, object_region
+
+        if self.object_crop is None or self.input_mode == "rgb":
+            return None
+        height8 = image[..., 0] if self.input_mode == "gbd" else image[..., 3]
+        px_per_m = frame_px_per_m(frame, self.table_fit)
+        return object_region(height8, ~np.isfinite(frame.depth), px_per_m, self.depth_range_m, self.object_crop)
+
     def detect_batch(self, frames: Sequence) -> list[Detections]:
         t0 = time.perf_counter()
         images = [self.compose(f) for f in frames]
         sizes = [self.network_size(f) for f in frames]
+        regions = [self.region(f, im) for f, im in zip(frames, images)]
         t1 = time.perf_counter()
-        out = self.detect_images(images, sizes)
+        out = self.detect_images(images, sizes, regions)
         self.last_timing_ms["compose"] = (t1 - t0) * 1e3
         return out
 
-    def detect_images(self, images: Sequence[np.ndarray], sizes: Sequence[int] | None = None) -> list[Detections]:
+    def detect_images(
+        self,
+        images: Sequence[np.ndarray],
+        sizes: Sequence[int] | None = None,
+        regions: Sequence[tuple[int, int, int, int] | None] | None = None,
+    ) -> list[Detections]:
         """Detections of already-composed input images ((H, W, C) uint8 each); ``sizes``: the
-        long side of each in the network (default ``image_size``; see :meth:`network_size`)."""
+        long side of each in the network (default ``image_size``; see :meth:`network_size`);
+        ``regions``: per image, the rectangle ``(x0, y0, x1, y1)`` the network needs to see
+        (None: all of it; see :meth:`region`): it runs on the window of the letterboxed
+        canvas that holds it. Boxes are in the whole image's pixels either way."""
         from .encode import decode_candidates, letterbox_image, letterbox_params, postprocess
 
         if len(images) == 0:
@@ -246,14 +284,26 @@ class YoloDetector:
         t0 = time.perf_counter()
         stride = max(self.anchors.strides)
         sizes = list(sizes) if sizes is not None else [self.image_size] * len(images)
+        regions = list(regions) if regions is not None else [None] * len(images)
         lbs = [letterbox_params(im.shape[0], im.shape[1], n, self.rect, stride) for im, n in zip(images, sizes)]
-        ch = max(lb.canvas_h for lb in lbs)
-        cw = max(lb.canvas_w for lb in lbs)
+        # a region runs the network on its window of the whole canvas, cut on the network's
+        # grid (Letterbox.window): the same pixels on the same cells, less the bare table
+        windows = []
+        for im, lb, reg in zip(images, lbs, regions):
+            if reg is None:
+                windows.append((0, 0, lb.canvas_w, lb.canvas_h))
+                continue
+            x0, y0, x1, y1 = (int(v) for v in reg)
+            if not (0 <= x0 < x1 <= im.shape[1] and 0 <= y0 < y1 <= im.shape[0]):
+                raise ValueError(f"detector region {reg} outside the {im.shape[1]}x{im.shape[0]} image")
+            windows.append(lb.window((x0, y0, x1, y1), stride))
+        ch = max(w[3] - w[1] for w in windows)
+        cw = max(w[2] - w[0] for w in windows)
         batch = np.zeros((len(images), ch, cw, images[0].shape[2]), np.uint8)
-        for i, (im, lb) in enumerate(zip(images, lbs)):
+        for i, (im, lb, (cx0, cy0, cx1, cy1)) in enumerate(zip(images, lbs, windows)):
             if im.ndim != 3 or im.shape[2] != self.network.in_channels:
                 raise ValueError(f"detector input: expected (H, W, {self.network.in_channels}) images, got {im.shape}")
-            batch[i, : lb.canvas_h, : lb.canvas_w] = letterbox_image(im, lb)
+            batch[i, : cy1 - cy0, : cx1 - cx0] = letterbox_image(im, lb)[cy0:cy1, cx0:cx1]
         x = np.ascontiguousarray(batch.transpose(0, 3, 1, 2), dtype=np.float32)
         np.divide(x, np.float32(255.0), out=x)
         t1 = time.perf_counter()
@@ -264,9 +314,16 @@ class YoloDetector:
             cands, None, None, self.score_threshold, self.nms_threshold, self.nms_metric, self.max_detections
         )
         out = []
-        for (b, c, s), lb in zip(res, lbs):
+        for (b, c, s), lb, (cx0, cy0, _, _) in zip(res, lbs, windows):
+            if len(b):
+                b = np.array(b, np.float64)
+                b[:, 0] += cx0  # window -> whole canvas
+                b[:, 1] += cy0
             bo = normalize(lb.from_model(b)) if len(b) else np.zeros((0, 5))
             out.append(Detections(bo, c, s))
         t3 = time.perf_counter()
         self.last_timing_ms = {"prepare": (t1 - t0) * 1e3, "network": (t2 - t1) * 1e3, "post": (t3 - t2) * 1e3}
+        self.last_network_share = sum((w[2] - w[0]) * (w[3] - w[1]) for w in windows) / max(
+            sum(lb.canvas_w * lb.canvas_h for lb in lbs), 1
+        )
         return out

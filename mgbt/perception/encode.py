@@ -97,6 +97,18 @@ class Letterbox:
         b[:, 2:4] /= self.r
         return b
 
+    def window(self, region: tuple[int, int, int, int], stride: int = 32) -> tuple[int, int, int, int]:
+        """The canvas cells that hold image ``region`` ``(x0, y0, x1, y1)`` (x1, y1 exclusive):
+        ``(cx0, cy0, cx1, cy1)`` in canvas pixels, on multiples of ``stride`` (clipped to the
+        canvas). A network run on this window of the canvas sees the very pixels, on the very
+        grid, that it sees in the whole canvas; only what lies beyond the window is missing."""
+        x0, y0, x1, y1 = region
+        cx0 = int(math.floor((x0 * self.r + self.ox) / stride)) * stride
+        cy0 = int(math.floor((y0 * self.r + self.oy) / stride)) * stride
+        cx1 = int(math.ceil((x1 * self.r + self.ox) / stride)) * stride
+        cy1 = int(math.ceil((y1 * self.r + self.oy) / stride)) * stride
+        return max(0, cx0), max(0, cy0), min(self.canvas_w, cx1), min(self.canvas_h, cy1)
+
 
 def letterbox_params(h: int, w: int, size: int, rect: bool = False, stride: int = 32) -> Letterbox:
     """Scale the long side to ``size``; pad to ``size x size`` (or, ``rect``, the short side

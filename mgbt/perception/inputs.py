@@ -16,6 +16,7 @@ tensor the network trains on is the one it sees when planning the same frame.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -183,3 +184,116 @@ def frame_px_per_m(frame, fit: TableFit = TableFit()) -> float | None:
     except ValueError:
         return None
     return table_px_per_m(frame.K, plane.normal, plane.offset)
+
+
+# ----------------------------------------------------------------------------- object crop
+
+
+@dataclass(frozen=True)
+class ObjectCrop:
+    """Where the network need not look: the detector runs on the smallest image rectangle
+    that holds everything standing above the table (and every sizeable hole in the depth),
+    grown by a margin -- bare table holds nothing to detect. A wide lens far from the table
+    sees several times the table area the objects cover, and network time is proportional
+    to the pixels it is given. Not in the paper (its camera sees only the bin).
+
+    Attributes:
+        min_height_m: a pixel stands above the table from this height (the detector's
+            classes are all taller; a towel lying flat is not).
+        min_size_m: connected regions above the table smaller than a square of this side
+            are sensor noise (flying pixels, speckle), not objects.
+        min_hole_m: holes in the depth (no reading) count from a square of this side: as
+            large as the smallest object, which a dark or shiny one can be all of; a stereo
+            camera's smaller holes on the table (texture, its projector's shadow) do not.
+        margin_m: the rectangle grows this far on every side (context for the network, and
+            the part of a covered object's outline that rises less than ``min_height_m``).
+        max_share: a rectangle covering more of the image than this is not worth cropping.
+    """
+
+    min_height_m: float = 0.01
+    min_size_m: float = 0.02
+    min_hole_m: float = 0.04
+    margin_m: float = 0.05
+    max_share: float = 0.8
+
+
+def object_region(
+    height8: np.ndarray,
+    no_reading: np.ndarray,
+    px_per_m: float | None,
+    depth_range_m: float,
+    crop: ObjectCrop = ObjectCrop(),
+) -> tuple[int, int, int, int] | None:
+    """The image rectangle the detector needs to see (:class:`ObjectCrop`).
+
+    Pixels at least ``crop.min_height_m`` above the table and pixels with no depth reading
+    (a dark or shiny object can be all hole) form connected regions; those of at least
+    ``(crop.min_size_m * px_per_m)^2`` pixels count (holes: ``crop.min_hole_m``), except holes
+    that touch the image border (a stereo camera's invalid band, the view past the table's edge). Their bounding
+    rectangle, grown by ``crop.margin_m`` (``px_per_m`` at the optical axis: a tilted view's
+    near side gets a little less margin in metres, its far side more), clipped to the image.
+
+    Args:
+        height8: (H, W) uint8, the detector's depth channel
+            (:func:`encode_height`: 0 = table or no reading, 255 = ``depth_range_m``).
+        no_reading: (H, W) bool, pixels without a depth reading.
+        px_per_m: image pixels per metre of table (:func:`frame_px_per_m`); None: no crop.
+        depth_range_m: the height that ``height8`` maps to 255.
+        crop: the thresholds.
+
+    Returns:
+        ``(x0, y0, x1, y1)``, x1 and y1 exclusive; None when the whole image should be seen:
+        no plane scale, nothing found (an empty table: the network may still find what the
+        depth missed), or a rectangle above ``crop.max_share`` of the image.
+    """
+    import cv2
+
+    if px_per_m is None or not np.isfinite(px_per_m) or px_per_m <= 0:
+        return None
+    H, W = height8.shape
+    level = int(np.ceil(crop.min_height_m / depth_range_m * 255.0 - 1e-9))
+    min_side = crop.min_size_m * px_per_m
+    # Connected regions on a grid of f x f pixel blocks (a block is set if any of its
+    # pixels is): a third of the smallest region's side keeps that region 3 blocks wide and
+    # makes a 1280x720 frame cheap. (At most 15: area resampling of 255s then still rounds
+    # one pixel's share of a block up to 1.)
+    f = min(15, max(1, int(min_side / 3.0)))
+    gh, gw = -(-H // f), -(-W // f)
+    boxes = []
+    # 0/255 masks by cv2.threshold (a numpy comparison on a strided channel is 3x slower)
+    above = cv2.threshold(np.ascontiguousarray(height8), max(level, 1) - 1, 255, cv2.THRESH_BINARY)[1]
+    holes = cv2.threshold(np.ascontiguousarray(no_reading).view(np.uint8), 0, 255, cv2.THRESH_BINARY)[1]
+    for mask, side, is_hole in ((above, min_side, False), (holes, crop.min_hole_m * px_per_m, True)):
+        # too few such pixels for one region to count (a hole block is half holes at least)
+        if cv2.countNonZero(mask) < (0.5 if is_hole else 1.0 / f**2) * side**2:
+            continue
+        grid = mask
+        if f > 1:
+            # padded to whole blocks: OpenCV's integer-ratio area resampling is the fast one
+            grid = cv2.copyMakeBorder(mask, 0, gh * f - H, 0, gw * f - W, cv2.BORDER_CONSTANT, value=0)
+            grid = cv2.resize(grid, (gw, gh), interpolation=cv2.INTER_AREA)
+            # above the table: a block with any such pixel (a dark object's slivers between
+            # its holes are thin); holes: half a block at least (a stereo camera's scattered
+            # dropouts would otherwise join into one large hole)
+            grid = cv2.threshold(grid, 127 if is_hole else 0, 255, cv2.THRESH_BINARY)[1]
+        n, _, stats, _ = cv2.connectedComponentsWithStats(grid, connectivity=8)
+        if n <= 1:
+            continue
+        st = stats[1:]  # label 0 is the background
+        x, y, w, h, area = st[:, 0], st[:, 1], st[:, 2], st[:, 3], st[:, 4]
+        keep = area >= (side / f) ** 2
+        if is_hole:
+            keep &= (x > 0) & (y > 0) & (x + w < gw) & (y + h < gh)
+        if keep.any():
+            boxes.append(np.stack([x[keep], y[keep], (x + w)[keep], (y + h)[keep]], axis=1) * f)
+    if not boxes:
+        return None
+    b = np.concatenate(boxes)
+    m = crop.margin_m * px_per_m
+    x0 = max(0, int(np.floor(b[:, 0].min() - m)))
+    y0 = max(0, int(np.floor(b[:, 1].min() - m)))
+    x1 = min(W, int(np.ceil(b[:, 2].max() + m)))
+    y1 = min(H, int(np.ceil(b[:, 3].max() + m)))
+    if (x1 - x0) * (y1 - y0) > crop.max_share * H * W:
+        return None
+    return x0, y0, x1, y1

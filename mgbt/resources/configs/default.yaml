@@ -106,6 +106,12 @@ detector:                      # §III-B, §IV-A
                                # at; auto: the range the weights record (shipped: [330, 520], from fx 600 +-3 %,
                                # 0.6-0.8 m, tilt 0-25 deg at image_size 320) | [lo, hi] | null (off: image_size always)
   max_image_size: 1280         # ... but the long side never grows past this (network time grows with its square)
+  crop_to_objects: true        # the network sees only the rectangle holding what stands above the table (and sizeable
+                               # depth holes), grown by crop_margin_m; bare table holds nothing to find | false: the whole frame
+  crop_min_height_m: 0.01      # ... above the table from this height (every class is taller; a towel lying flat is not)
+  crop_min_size_m: 0.02        # ... connected regions smaller than this square are sensor noise
+  crop_min_hole_m: 0.04        # ... holes in the depth count from this square (a dark or shiny object can be all hole)
+  crop_margin_m: 0.05          # ... grown this far on every side
 
 train:                         # mgbt train (the detector); weights files record the config they were trained with
   epochs: 40

@@ -1,0 +1,130 @@
+"""The object crop (detector.crop_to_objects): the network runs only on the window of the
+canvas that holds what stands above the table, and gives the boxes it gives on the whole canvas."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mgbt.geometry.iou import ariou
+from mgbt.perception.encode import letterbox_params
+from mgbt.perception.inputs import ObjectCrop, encode_height, object_region
+
+ROOT = Path(__file__).resolve().parents[2]
+RANGE_M = 0.15  # the default depth channel's range
+
+
+def _table(H: int = 480, W: int = 640) -> tuple[np.ndarray, np.ndarray]:
+    """An empty table as the detector's depth channel (height 0) and its no-reading mask."""
+    return np.zeros((H, W), np.uint8), np.zeros((H, W), bool)
+
+
+def _stand(height8: np.ndarray, rows: slice, cols: slice, height_m: float) -> None:
+    height8[rows, cols] = encode_height(np.array(height_m), RANGE_M)
+
+
+def test_the_region_holds_what_stands_above_the_table_grown_by_the_margin() -> None:
+    h8, holes = _table()
+    _stand(h8, slice(100, 140), slice(200, 260), 0.05)  # a 5 cm box
+    px_per_m = 500.0  # margin 0.05 m -> 25 px
+    x0, y0, x1, y1 = object_region(h8, holes, px_per_m, RANGE_M)
+    # the box and 25 px around it, give or take the grid the regions are found on (f = 3 px)
+    assert 200 - 25 - 3 <= x0 <= 200 - 25 and 100 - 25 - 3 <= y0 <= 100 - 25
+    assert 260 + 25 <= x1 <= 260 + 25 + 3 and 140 + 25 <= y1 <= 140 + 25 + 3
+    # a second object far away widens it to hold both
+    _stand(h8, slice(400, 430), slice(500, 520), 0.03)
+    x0b, y0b, x1b, y1b = object_region(h8, holes, px_per_m, RANGE_M)
+    assert (x0b, y0b) == (x0, y0) and x1b >= 520 + 25 and y1b >= 430 + 25
+
+
+def test_noise_and_what_lies_flat_do_not_count() -> None:
+    rng = np.random.default_rng(0)
+    h8, holes = _table()
+    _stand(h8, slice(100, 140), slice(200, 260), 0.05)
+    ref = object_region(h8, holes, 500.0, RANGE_M)
+    # speckle: single tall pixels and pixel pairs anywhere (flying pixels), smaller than 1 cm^2
+    ys, xs = rng.integers(0, 480, 300), rng.integers(0, 640, 300)
+    h8[ys, xs] = 255
+    h8[ys, np.minimum(xs + 1, 639)] = 255
+    # a towel lying flat, 4 mm thick, over a large area
+    _stand(h8, slice(300, 460), slice(20, 300), 0.004)
+    assert object_region(h8, holes, 500.0, RANGE_M) == ref
+    # ... but the same area 2 cm high is an object (a wrinkle, a covered box)
+    _stand(h8, slice(300, 460), slice(20, 300), 0.02)
+    x0, y0, x1, y1 = object_region(h8, holes, 500.0, RANGE_M)
+    assert x0 == 0 and y1 >= 460  # 20 px from the edge, less the margin: clipped to the image
+
+
+def test_holes_inside_the_view_count_and_those_at_its_border_do_not() -> None:
+    h8, holes = _table()
+    _stand(h8, slice(100, 140), slice(200, 260), 0.05)
+    ref = object_region(h8, holes, 500.0, RANGE_M)
+    holes[:, :40] = True  # a stereo camera's invalid band at the left edge
+    holes[400:415, 300:315] = True  # a 3 cm hole on the table: smaller than any object
+    rng = np.random.default_rng(1)
+    holes[rng.random(holes.shape) < 0.05] = True  # scattered dropouts, 5 % of the pixels
+    assert object_region(h8, holes, 500.0, RANGE_M) == ref
+    holes[350:400, 500:560] = True  # a dark object with no reading at all
+    x0, y0, x1, y1 = object_region(h8, holes, 500.0, RANGE_M)
+    assert x1 >= 560 + 25 - 3 and y1 >= 400 + 25 - 3 and (x0, y0) == ref[:2]  # give or take a block
+
+
+def test_no_region_when_there_is_nothing_to_cut() -> None:
+    h8, holes = _table()
+    assert object_region(h8, holes, 500.0, RANGE_M) is None  # an empty table: the whole frame
+    _stand(h8, slice(100, 140), slice(200, 260), 0.05)
+    assert object_region(h8, holes, None, RANGE_M) is None  # no plane, no scale
+    assert object_region(h8, holes, float("nan"), RANGE_M) is None
+    _stand(h8, slice(20, 460), slice(20, 620), 0.05)  # objects everywhere
+    assert object_region(h8, holes, 500.0, RANGE_M) is None
+    assert object_region(h8, holes, 500.0, RANGE_M, ObjectCrop(max_share=1.0)) == (0, 0, 640, 480)
+
+
+def test_the_window_is_on_the_network_grid_and_holds_the_region() -> None:
+    lb = letterbox_params(480, 640, 320, rect=True, stride=32)  # r 0.5, canvas 320 x 256, oy 8
+    cx0, cy0, cx1, cy1 = lb.window((200, 100, 260, 140), 32)
+    assert all(v % 32 == 0 for v in (cx0, cy0, cx1, cy1))
+    assert cx0 <= 200 * 0.5 and cx1 >= 260 * 0.5 and cy0 <= 100 * 0.5 + 8 and cy1 >= 140 * 0.5 + 8
+    assert lb.window((0, 0, 640, 480), 32) == (0, 0, lb.canvas_w, lb.canvas_h)
+
+
+@pytest.mark.parametrize("name", ["rigid_apart_three", "rigid_apart_tilt30", "covered_box_can", "push_packed"])
+def test_detections_with_the_crop_are_those_of_the_whole_frame(name) -> None:
+    """The shipped detector on a fixture, crop on and off: the same objects, the same boxes
+    (within the few pixels the missing bare table changes at the window's edge), in the
+    frame's own pixels, for a fraction of the network's pixels."""
+    from mgbt.config import load_config
+    from mgbt.frame import load_frame
+    from mgbt.perception.detector import YoloDetector
+
+    frame = load_frame(ROOT / "fixtures" / f"{name}.npz")
+    crop = YoloDetector.from_config(load_config(None))
+    whole = YoloDetector.from_config(load_config(None, ["detector.crop_to_objects=false"]))
+    assert crop.object_crop is not None and whole.object_crop is None
+    a, b = crop.detect(frame), whole.detect(frame)
+    assert crop.last_network_share < 0.85 and whole.last_network_share == 1.0
+    assert len(a) == len(b) == len(frame.gt_rboxes)
+    assert (ariou(a.rboxes, b.rboxes).max(axis=1) > 0.9).all()
+    # against the truth as good as the whole frame (the packed toothpastes are hard for both)
+    fit_a, fit_b = ariou(a.rboxes, frame.gt_rboxes).max(axis=1), ariou(b.rboxes, frame.gt_rboxes).max(axis=1)
+    assert fit_a.mean() > fit_b.mean() - 0.02 and fit_a.min() > 0.5
+
+
+def test_a_region_given_by_hand_maps_back_to_the_frame() -> None:
+    from mgbt.config import load_config
+    from mgbt.frame import load_frame
+    from mgbt.perception.detector import YoloDetector
+
+    det = YoloDetector.from_config(load_config(None, ["detector.crop_to_objects=false"]))
+    frame = load_frame(ROOT / "fixtures" / "rigid_apart_three.npz")
+    img = det.compose(frame)
+    gt = frame.gt_rboxes
+    x0 = int(max(0, np.floor(gt[:, 0].min() - 120)))
+    x1 = int(min(640, np.ceil(gt[:, 0].max() + 120)))
+    d = det.detect_images([img], [320], [(x0, 0, x1, 480)])[0]
+    assert det.last_network_share < 1.0
+    assert len(d) == 3 and (ariou(d.rboxes, gt).max(axis=1) > 0.6).all()
+    with pytest.raises(ValueError, match="outside"):
+        det.detect_images([img], [320], [(0, 0, 700, 480)])
