@@ -7,6 +7,7 @@ machine and beside one competing busy process.
     python benchmarks/bench_latency.py --variants onnx:2,torch:2
     python benchmarks/bench_latency.py --variants default,nocrop --no-load   # the object crop
     python benchmarks/bench_latency.py --variants default,nocrop --no-load --camera wide_640_far
+    python benchmarks/bench_latency.py --variants default,set:detector.scale_target=nearest --no-load --camera d435_848
     PYTHONPATH=/old/checkout python benchmarks/bench_latency.py --variants default,labels   # older code
 
 Every variant plans every frame in turn (frame-major), so a slow moment of the machine hits
@@ -58,6 +59,8 @@ def make_planners(variants: list[str]) -> dict:
             cfg = load_config(None)
         elif v == "nocrop":  # the shipped config, the network on the whole frame
             cfg = load_config(None, ["detector.crop_to_objects=false"])
+        elif v.startswith("set:"):  # the shipped config with overrides: set:KEY=VALUE+KEY=VALUE
+            cfg = load_config(None, v[4:].split("+"))
         else:
             rt, threads = v.split(":")
             cfg = load_config(None, [f"detector.runtime={rt}", f"detector.num_threads={threads}"])
@@ -101,7 +104,8 @@ def main() -> None:
     ap.add_argument("--camera", default=None, help="a camera preset (mgbt synth --camera); default: the default camera")
     ap.add_argument("--variants", default="openvino:1,openvino:2,onnx:1,onnx:2,torch:1,torch:2,labels",
                     help="runtime:threads, comma-separated; 'labels' for planning with ground-truth boxes, "
-                    "'default' for the shipped config, 'nocrop' for it without detector.crop_to_objects")
+                    "'default' for the shipped config, 'nocrop' for it without detector.crop_to_objects, "
+                    "'set:KEY=VALUE+KEY=VALUE' for it with overrides")
     ap.add_argument("--no-load", action="store_true", help="skip the run beside a busy process")
     ap.add_argument("--load-only", action="store_true", help="only the run beside a busy process")
     a = ap.parse_args()

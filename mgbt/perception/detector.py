@@ -78,7 +78,9 @@ class YoloDetector:
         network_file: the file the network was read from (the ``.onnx`` export of ``source``
             when an export runs it).
         scale_range: network pixels per metre of table the frames are held to (None: always
-            ``image_size``); table_fit: the table plane's fit (the planning scene's);
+            ``image_size``); scale_target: where in ``scale_range`` a frame outside it is
+            brought (``nearest`` | ``middle``, at most ``scale_max_resample`` of the image's
+            own pixels); table_fit: the table plane's fit (the planning scene's);
             fill_holes_px: :func:`~mgbt.perception.inputs.fill_holes` steps.
         object_crop: an :class:`~mgbt.perception.inputs.ObjectCrop`: the network sees only
             the part of a frame where something stands above the table (None: all of it).
@@ -105,6 +107,8 @@ class YoloDetector:
         table_fit=None,
         fill_holes_px: int | None = None,
         object_crop=None,
+        scale_target: str = "nearest",
+        scale_max_resample: float = 0.8,
         source: str = "",
     ) -> None:
         """``network``: a :class:`~mgbt.perception.runtime.Network`, or a torch
@@ -138,6 +142,8 @@ class YoloDetector:
         self.table_fit = table_fit if table_fit is not None else TableFit()
         self.fill_holes_px = int(FILL_HOLES_PX if fill_holes_px is None else fill_holes_px)
         self.object_crop = object_crop
+        self.scale_target = str(scale_target)
+        self.scale_max_resample = float(scale_max_resample)
         self.angle_output = bool(meta["spec"]["angle_output"])
         self.network_file = source
         self.last_timing_ms: dict[str, float] = {}
@@ -159,6 +165,8 @@ class YoloDetector:
             "table_fit": self.table_fit,
             "fill_holes_px": self.fill_holes_px,
             "object_crop": self.object_crop,
+            "scale_target": self.scale_target,
+            "scale_max_resample": self.scale_max_resample,
             "source": self.source,
             **kw,
         }
@@ -208,6 +216,8 @@ class YoloDetector:
                 "table_fit": TableFit.of(cfg.table),
                 "fill_holes_px": d.fill_holes_px,
                 "object_crop": _object_crop(d),
+                "scale_target": d.scale_target,
+                "scale_max_resample": d.scale_max_resample,
                 **kw,
             }
         det = cls(network, meta, source=str(path), **kw)
@@ -242,7 +252,9 @@ class YoloDetector:
         resolution or distance than the training camera's)."""
         from .inputs import network_long_side
 
-        return network_long_side(frame, self.image_size, self.scale_range, self.table_fit, self.max_image_size)
+        return network_long_side(
+            frame, self.image_size, self.scale_range, self.table_fit, self.max_image_size, self.scale_target, self.scale_max_resample
+        )
 
     def region(self, frame, image: np.ndarray) -> tuple[int, int, int, int] | None:
         """The rectangle of ``frame`` the network is given (``object_crop``,

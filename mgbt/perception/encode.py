@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -131,6 +132,8 @@ def metric_size(
     px_per_m: float | None,
     scale_range: tuple[float, float] | None,
     max_size: int = 1280,
+    target: Literal["nearest", "middle"] = "nearest",
+    max_resample: float = 0.8,
 ) -> int:
     """The long side to letterbox a frame to, so that the table reaches the network at a
     scale it was trained on.
@@ -139,9 +142,14 @@ def metric_size(
     ``px_per_m * size / max(h, w)`` network pixels per metre, which for the training camera
     (640x480, fx 600, 0.6-0.8 m) stays in ``scale_range``. For another camera (wider lens,
     higher, finer sensor) the image is resampled instead so that this figure is the nearest
-    end of ``scale_range`` -- the network sees objects at the sizes it learned. Frames already
-    in range, and frames with no usable plane, keep ``size`` (so they are planned exactly as
-    before).
+    end of ``scale_range`` -- the network sees objects at the sizes it learned -- or, with
+    ``target="middle"``, to the range's middle (its geometric mean), but never finer than
+    ``max_resample`` times the image's own pixels (unless that is below the range: then its
+    bottom end, as with ``nearest``): a frame taken to the range's edge is where the model is
+    weakest, and the training frames were all area-downsampled (a frame near its own pixels
+    shows stereo speckle the model never saw sharp; measured: worse than the bottom end). Frames
+    already in range, and frames with no usable plane, keep ``size`` (so they are planned
+    exactly as before).
 
     Args:
         h, w: the image size.
@@ -149,6 +157,8 @@ def metric_size(
         px_per_m: :func:`table_px_per_m` of the frame, or None.
         scale_range: ``(lo, hi)`` network pixels per metre; None: always ``size``.
         max_size: upper bound of the long side (network time grows with its square).
+        target: where in ``scale_range`` a frame outside it is brought: ``nearest`` end or
+            ``middle``; max_resample: with ``middle``, the largest resampling of the image.
 
     Returns:
         The long side in network pixels.
@@ -159,8 +169,14 @@ def metric_size(
     at = px_per_m * size / max(h, w)
     if lo <= at <= hi:
         return int(size)
-    target = lo if at < lo else hi
-    return int(np.clip(round(size * target / at), 32, max_size))
+    if target == "middle":
+        # the image's own scale (long side max(h, w)) is px_per_m
+        to = max(lo, min(math.sqrt(lo * hi), max_resample * float(px_per_m)))
+    elif target == "nearest":
+        to = lo if at < lo else hi
+    else:
+        raise ValueError(f"scale target: expected nearest | middle, got {target!r}")
+    return int(np.clip(round(size * to / at), 32, max_size))
 
 
 def letterbox_image(img: np.ndarray, lb: Letterbox) -> np.ndarray:

@@ -158,21 +158,23 @@ def network_long_side(
     scale_range: tuple[float, float] | None,
     fit: TableFit = TableFit(),
     max_size: int = 1280,
+    target: Literal["nearest", "middle"] = "nearest",
+    max_resample: float = 0.8,
 ) -> int:
     """The long side, in network pixels, to letterbox ``frame`` to: ``image_size``, or with
     ``scale_range`` set, what brings the table (its one plane,
     :func:`~mgbt.frame.derived.frame_table_plane`) to that many network pixels per metre
     (:func:`~mgbt.perception.encode.metric_size`). The detector sizes every frame with it,
     and ``mgbt train`` its training frames when ``train.scale_range_px_per_m`` is set, so both
-    see a camera with another lens, resolution or distance at the same scale. No plane:
-    ``image_size``.
+    see a camera with another lens, resolution or distance at the same scale (``target``:
+    where in the range, :func:`~mgbt.perception.encode.metric_size`). No plane: ``image_size``.
     """
     from .encode import metric_size
 
     if scale_range is None:
         return int(image_size)
     h, w = frame.depth.shape
-    return metric_size(h, w, image_size, frame_px_per_m(frame, fit), scale_range, max_size)
+    return metric_size(h, w, image_size, frame_px_per_m(frame, fit), scale_range, max_size, target, max_resample)
 
 
 def frame_px_per_m(frame, fit: TableFit = TableFit()) -> float | None:

@@ -41,6 +41,28 @@ def test_metric_size_keeps_frames_in_range_and_rescales_the_rest() -> None:
     assert metric_size(480, 640, 320, None, rng) == 320  # no plane
 
 
+
+def test_metric_size_middle_brings_frames_outside_to_the_middle_from_enough_pixels() -> None:
+    rng = (330.0, 520.0)
+    mid = (330.0 * 520.0) ** 0.5  # 414
+    # in range: kept, whatever the target
+    assert metric_size(480, 640, 320, 857.0, rng, target="middle") == 320
+    # a fine sensor seen small at 320 (848 wide, fx 430 at 0.65 m: 662 px/m, 250 at 320):
+    # to the middle, not the bottom end
+    assert metric_size(480, 848, 320, 662.0, rng, target="middle") == round(320 * mid / (662 * 320 / 848))
+    assert metric_size(480, 848, 320, 662.0, rng) == round(320 * 330 / (662 * 320 / 848))
+    # an image that holds 450 px/m: to 0.8 of its own pixels (360), short of the middle
+    assert metric_size(480, 640, 320, 450.0, rng, target="middle") == round(320 * 360 / 225)
+    # a wide lens far away whose image holds only 362 px/m: 0.8 of that is below the range,
+    # so the range's bottom end, as with nearest (never upsampled to the middle)
+    assert metric_size(480, 640, 320, 362.0, rng, target="middle") == round(320 * 330 / 181)
+    # ... and one below the range is upsampled to the range's bottom, as with nearest
+    assert metric_size(480, 640, 320, 300.0, rng, target="middle") == round(320 * 330 / 150)
+    # too fine: down to the middle
+    assert metric_size(480, 640, 320, 1300.0, rng, target="middle") == round(320 * mid / 650)
+    with pytest.raises(ValueError, match="nearest | middle"):
+        metric_size(480, 640, 320, 1300.0, rng, target="centre")
+
 def test_detections_come_back_in_frame_pixels_at_any_network_size() -> None:
     from mgbt.config import load_config
     from mgbt.frame import load_frame

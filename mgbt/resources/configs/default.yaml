@@ -106,6 +106,9 @@ detector:                      # §III-B, §IV-A
                                # at; auto: the range the weights record (shipped: [330, 520], from fx 600 +-3 %,
                                # 0.6-0.8 m, tilt 0-25 deg at image_size 320) | [lo, hi] | null (off: image_size always)
   max_image_size: 1280         # ... but the long side never grows past this (network time grows with its square)
+  scale_target: middle         # ... a frame outside the range goes to its middle (geometric mean), at most
+                               # scale_max_resample x the image's own pixels, else the bottom end | nearest: the nearest end
+  scale_max_resample: 0.8      # ... (the training frames were all downsampled; near its own pixels a frame did worse)
   crop_to_objects: true        # the network sees only the rectangle holding what stands above the table (and sizeable
                                # depth holes), grown by crop_margin_m; bare table holds nothing to find | false: the whole frame
   crop_min_height_m: 0.01      # ... above the table from this height (every class is taller; a towel lying flat is not)
