@@ -216,8 +216,8 @@ class DetectorConfig(_Section):
     # auto: the range the weights record (their metadata, else their model card); none: off.
     scale_range_px_per_m: Literal["auto"] | tuple[float, float] | None = "auto"
     max_image_size: int = Field(1280, ge=32, le=4096)  # the long side never grows past this
-    # where in the range a frame outside it is brought: the nearest end, or the middle (no
-    # finer than the image itself): encode.py metric_size
+    # where in the range a frame outside it is brought: the nearest end, or the middle (at
+    # most scale_max_resample x the image's own pixels, else the bottom end): encode.py metric_size
     scale_target: Literal["nearest", "middle"] = "middle"
     scale_max_resample: float = Field(0.8, gt=0, le=4.0)  # middle: at most this times the image's own pixels
     # The network sees only the rectangle holding what stands above the table (and sizeable
