@@ -42,15 +42,6 @@ def build_model(meta: dict, device: str | None = None):
         return RotatedYolo(spec)
 
 
-def _object_crop(d):
-    """The config's ``detector.crop_*`` as an :class:`~mgbt.perception.inputs.ObjectCrop` (None: off)."""
-    from .inputs import ObjectCrop
-
-    if not d.crop_to_objects:
-        return None
-    return ObjectCrop(d.crop_min_height_m, d.crop_min_size_m, d.crop_min_hole_m, d.crop_margin_m)
-
-
 def _training_scale_range(path: str | Path, meta: dict) -> tuple[float, float] | None:
     """The network pixels per metre of table the weights were trained at: their metadata's
     ``scale_range_px_per_m`` (mgbt train records it), else their model card's (the shipped
@@ -192,6 +183,8 @@ class YoloDetector:
         if d is not None:
             from mgbt.geometry.plane import TableFit
 
+            from .inputs import ObjectCrop
+
             if d.input != meta["input"]:
                 raise WeightsError(f"{path}: trained on input {meta['input']!r}, the config asks for {d.input!r}")
             if list(meta["classes"]) != cfg.class_names:
@@ -215,7 +208,7 @@ class YoloDetector:
                 "max_image_size": d.max_image_size,
                 "table_fit": TableFit.of(cfg.table),
                 "fill_holes_px": d.fill_holes_px,
-                "object_crop": _object_crop(d),
+                "object_crop": ObjectCrop.of(d) if d.crop_to_objects else None,
                 "scale_target": d.scale_target,
                 "scale_max_resample": d.scale_max_resample,
                 **kw,

@@ -218,6 +218,13 @@ class ObjectCrop:
     margin_m: float = 0.05
     max_share: float = 0.8
 
+    @classmethod
+    def of(cls, detector) -> "ObjectCrop":
+        """The crop of a config's ``detector`` section (``crop_*``; :class:`mgbt.config.DetectorConfig`)."""
+        return cls(
+            float(detector.crop_min_height_m), float(detector.crop_min_size_m), float(detector.crop_min_hole_m), float(detector.crop_margin_m)
+        )
+
 
 def object_region(
     height8: np.ndarray,
