@@ -300,6 +300,10 @@ class TrainConfig(_Section):
     # with depth and K only. None: each frame's long side to detector.image_size, and the
     # weights record the range those frames span.
     scale_range_px_per_m: tuple[float, float] | None = None
+    # Beyond the paper: with scale_range_px_per_m set, draw each frame's zoom so that its
+    # table reaches the network at a px/m log-uniform over that range (every camera's frames at
+    # every scale the detector holds frames to) instead of 1 +- scale around where it was held.
+    metric_zoom: bool = False
     # Held-out evaluation each epoch.
     val_max_frames: int = Field(200, ge=0)  # 0: all of the val split
     eval_score_threshold: float = Field(0.01, ge=0, le=1)  # scores kept for the precision-recall curve

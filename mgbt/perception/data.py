@@ -806,19 +806,37 @@ def network_long_sides(
     Raises:
         MgbtError: a frame or depth image that cannot be read (names the file).
     """
+    return [n for n, _ in network_scales(samples, image_size, scale_range, fit, max_size, progress)]
+
+
+def network_scales(
+    samples: Sequence[Sample],
+    image_size: int,
+    scale_range: tuple[float, float] | None,
+    fit=None,
+    max_size: int = 1280,
+    progress=None,
+) -> list[tuple[int, float | None]]:
+    """Per sample ``(long side, network px/m)``: the long side of :func:`network_long_sides`
+    and the pixels per metre of table the network sees at it (None without depth and K, a
+    usable table plane, or ``scale_range``).
+
+    Raises:
+        MgbtError: a frame or depth image that cannot be read (names the file).
+    """
     from mgbt.geometry.plane import TableFit
 
     from .encode import metric_size
     from .inputs import frame_px_per_m
 
     if scale_range is None:
-        return [int(image_size)] * len(samples)
+        return [(int(image_size), None)] * len(samples)
     fit = fit if fit is not None else TableFit()
     cache = TableScaleCache.open(fit)
-    out = []
+    out: list[tuple[int, float | None]] = []
     for i, s in enumerate(samples):
         if not has_geometry(s):
-            out.append(int(image_size))
+            out.append((int(image_size), None))
         else:
             key = cache.key(s)
             known = cache.get(key)
@@ -827,7 +845,9 @@ def network_long_sides(
                 known = (*frame.depth.shape, frame_px_per_m(frame, fit))
                 cache.put(key, known)
             h, w, ppm = known
-            out.append(metric_size(h, w, image_size, ppm, scale_range, max_size))
+            n = metric_size(h, w, image_size, ppm, scale_range, max_size)
+            usable = ppm is not None and math.isfinite(ppm) and ppm > 0
+            out.append((n, float(ppm) * n / max(h, w) if usable else None))
         if progress is not None:
             progress(i + 1, len(samples))
     cache.save()
@@ -1015,13 +1035,14 @@ def augment_affine(
     rot90: bool = True,
     scale: float = 0.15,
     shift: float = 0.08,
+    zoom: float | None = None,
 ) -> np.ndarray:
     """The 2x3 affine map from image pixels into the model canvas.
 
     Centres the image in the ``canvas x canvas`` square; with ``rng``, random flips, a
-    quarter turn, a zoom ``1 +- scale`` and a shift up to ``shift * canvas`` (plus, along a
-    side where the image is larger than the canvas, up to the overhang). Pixel
-    centres map to pixel centres (``cv2.warpAffine``'s convention).
+    quarter turn, a zoom ``1 +- scale`` (or ``zoom``, drawn by the caller) and a shift up to
+    ``shift * canvas`` (plus, along a side where the image is larger than the canvas, up to
+    the overhang). Pixel centres map to pixel centres (``cv2.warpAffine``'s convention).
     """
     h, w = hw
     L = np.eye(2)
@@ -1036,6 +1057,8 @@ def augment_affine(
             R = np.linalg.matrix_power(_QUARTER[1], k)
             L = R @ L
         s = 1.0 + float(rng.uniform(-scale, scale))
+        if zoom is not None:
+            s = float(zoom)
         # an image larger than the canvas (held to a metric scale) is cropped: the shift
         # reaches every part of it over the epochs (the zoom's overhang is not counted, so
         # images that fit keep the shift they always had)
@@ -1094,6 +1117,7 @@ class ObbDataset:
         depth_range_m: float = 0.15,
         fill_holes_px: int | None = None,
         long_sides: Sequence[int] | None = None,
+        px_per_m: Sequence[float | None] | None = None,
     ) -> None:
         self.samples = samples
         self.mode = mode
@@ -1108,6 +1132,8 @@ class ObbDataset:
         self.fill_holes_px = fill_holes_px  # ... and its detector.fill_holes_px
         # each sample's long side before augmentation (network_long_sides); None: image_size
         self.long_sides = list(long_sides) if long_sides is not None else [self.size] * len(samples)
+        # ... and the network px/m at it (network_scales; None: unknown), for train.metric_zoom
+        self.px_per_m = list(px_per_m) if px_per_m is not None else [None] * len(samples)
         self._cache: list[tuple[np.ndarray, np.ndarray]] | None = None
         if cache:
             self._cache = []
@@ -1151,7 +1177,7 @@ class ObbDataset:
         c = self.cfg
         if rng is not None and c is not None:
             img = self._photometric(img, rng)
-            M = augment_affine(img.shape[:2], self.size, rng, c.flip, c.rot90, c.scale, c.shift)
+            M = augment_affine(img.shape[:2], self.size, rng, c.flip, c.rot90, c.scale, c.shift, self._zoom(i))
         else:
             M = augment_affine(img.shape[:2], self.size, None)
         ch = img.shape[2]
@@ -1166,6 +1192,19 @@ class ObbDataset:
         b = warp_boxes(boxes, M)
         keep = _visible(b, self.size, 0.4)
         return out, b[keep], classes[keep]
+
+    def _zoom(self, i: int) -> float | None:
+        """``train.metric_zoom``: the zoom that takes sample ``i`` to a network px/m drawn
+        log-uniform over ``train.scale_range_px_per_m``; None (``1 +- scale``) when it is off or
+        the sample's scale is unknown. Drawn from its own stream, so the other augmentations
+        stay as they were."""
+        c = self.cfg
+        ppm = self.px_per_m[i]
+        if not getattr(c, "metric_zoom", False) or c.scale_range_px_per_m is None or ppm is None:
+            return None
+        lo, hi = (math.log(float(v)) for v in c.scale_range_px_per_m)
+        z = np.random.default_rng([self.seed, self.epoch, i, 1]).uniform(lo, hi)
+        return float(math.exp(z) / ppm)
 
     def _photometric(self, img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         c = self.cfg

@@ -238,6 +238,7 @@ class _Data:
     n_boxes: int
     long_sides: list  # each training frame's long side in the network (train.scale_range_px_per_m)
     val_long_sides: list
+    px_per_m: list  # ... and the network px/m of its table at that long side (None: unknown)
 
 
 @dataclass
@@ -460,7 +461,7 @@ def _read_data(roots: Path | list[Path], cfg, dist_: Dist) -> _Data:
     """
     from mgbt.geometry.plane import TableFit
 
-    from .data import network_long_sides
+    from .data import network_long_sides, network_scales
 
     tc, dc = cfg.train, cfg.detector
     parts = [_read_one(Path(r), cfg, dist_) for r in ([roots] if isinstance(roots, (str, Path)) else roots)]
@@ -480,9 +481,12 @@ def _read_data(roots: Path | list[Path], cfg, dist_: Dist) -> _Data:
     if n_boxes == 0:
         raise MgbtError(f"{', '.join(str(p[0].root) for p in parts)}: the training split has no boxes")
     sized = (dc.image_size, tc.scale_range_px_per_m, TableFit.of(cfg.table), dc.max_image_size)
-    long_sides = network_long_sides(train_samples, *sized, progress=_cache_progress("train", dist_, "sizing"))
+    scales = network_scales(train_samples, *sized, progress=_cache_progress("train", dist_, "sizing"))
     val_long_sides = network_long_sides(val_samples, *sized)
-    return _Data([p[0] for p in parts], train_samples, val_samples, swap_rb, n_boxes, long_sides, val_long_sides)
+    return _Data(
+        [p[0] for p in parts], train_samples, val_samples, swap_rb, n_boxes,
+        [n for n, _ in scales], val_long_sides, [ppm for _, ppm in scales],
+    )
 
 
 def _read_one(root: Path, cfg, dist_: Dist):
@@ -657,6 +661,7 @@ def _make_loaders(cfg, data: _Data, anchors, dist_: Dist) -> _Loaders:
         depth_range_m=dc.depth_range_m,
         fill_holes_px=dc.fill_holes_px,
         long_sides=data.long_sides,
+        px_per_m=data.px_per_m,
     )
     val_ds = None
     if data.val_samples and dist_.main:

@@ -173,6 +173,60 @@ def test_training_holds_frames_to_the_scale_range_as_the_detector_does(tmp_path)
 
 
 
+def test_metric_zoom_spreads_every_frame_over_the_scale_range(tmp_path) -> None:
+    """train.metric_zoom: each frame's zoom brings its table to a network px/m drawn
+    log-uniform over train.scale_range_px_per_m (both ends reached, none outside), and the
+    boxes follow it; off, the zoom is 1 +- scale around where the frame was held."""
+    from mgbt.config import load_config
+    from mgbt.perception.anchors import build_anchors
+    from mgbt.perception.data import ObbDataset, network_scales, open_dataset, read_split
+
+    root = _preset_data(tmp_path, "d415_640")  # 320x240, fx 300 at 0.6-0.8 m: in range at 320
+    rng = (330.0, 520.0)
+    sets = ["train.scale_range_px_per_m=[330,520]", "train.depth_noise=0", "train.colour_jitter=0"]
+    cfg_on = load_config(None, sets + ["train.metric_zoom=true"])
+    cfg_off = load_config(None, sets)
+    samples = read_split(open_dataset(root), "all", cfg_on.class_names, "gbd")
+    scales = network_scales(samples, 320, rng)
+    assert all(ppm is not None and rng[0] <= ppm <= rng[1] for _, ppm in scales)
+    assert network_scales(samples, 320, None) == [(320, None)] * len(samples)
+    anchors = build_anchors(np.array([[20.0, 8], [30, 12], [40, 16]]), cfg_on.detector.anchor_angles_deg, [8, 16, 32])
+    i = int(np.argmax([len(s.boxes) for s in samples]))
+    kw = dict(augment=True, seed=3, long_sides=[n for n, _ in scales], px_per_m=[p for _, p in scales])
+    on = ObbDataset(samples, "gbd", 320, anchors, cfg_on.train, **kw)
+    off = ObbDataset(samples, "gbd", 320, anchors, cfg_off.train, **kw)
+    ppm0 = scales[i][1]
+    reached, zooms_off = [], []
+    for epoch in range(200):
+        on.set_epoch(epoch)
+        off.set_epoch(epoch)
+        z = on._zoom(i)
+        assert z is not None and off._zoom(i) is None
+        reached.append(ppm0 * z)
+        M = augment_affine_of(on, i)
+        assert np.isclose(np.sqrt(abs(np.linalg.det(M[:, :2]))), z)  # the canvas is zoomed by it
+        zooms_off.append(np.sqrt(abs(np.linalg.det(augment_affine_of(off, i)[:, :2]))))
+    reached = np.array(reached)
+    assert reached.min() >= rng[0] - 1e-6 and reached.max() <= rng[1] + 1e-6
+    assert reached.min() < 345 and reached.max() > 500  # both ends, not only near the frame's own scale
+    assert np.median(reached) == pytest.approx((rng[0] * rng[1]) ** 0.5, rel=0.06)  # log-uniform
+    assert min(zooms_off) >= 0.85 - 1e-9 and max(zooms_off) <= 1.15 + 1e-9
+    # no scale known (a stored GBD image without depth and K): the usual zoom
+    blind = ObbDataset(samples, "gbd", 320, anchors, cfg_on.train, augment=True, seed=3)
+    assert blind._zoom(i) is None
+
+
+def augment_affine_of(ds, i: int) -> np.ndarray:
+    """The affine ``ds.item_numpy(i)`` warps sample ``i`` with (the same draws)."""
+    from mgbt.perception.data import augment_affine
+
+    img = ds._load_resized(i)[0]
+    r = np.random.default_rng([ds.seed, ds.epoch, i])
+    img = ds._photometric(img, r)
+    c = ds.cfg
+    return augment_affine(img.shape[:2], ds.size, r, c.flip, c.rot90, c.scale, c.shift, ds._zoom(i))
+
+
 def test_the_sizing_of_training_frames_is_cached_between_runs(tmp_path, monkeypatch) -> None:
     """network_long_sides keeps each frame's table scale in MGBT_CACHE_DIR: a second run
     reads no frame and gives the same sizes; a frame written again is measured again; a

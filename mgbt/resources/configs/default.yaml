@@ -149,6 +149,7 @@ train:                         # mgbt train (the detector); weights files record
   depth_shift: 4.0             # table-plane error: random offset and tilt of the depth channel (levels)
   colour_jitter: 0.2           # gain/offset on the colour channels
   scale_range_px_per_m: null   # [lo, hi]: hold frames of other cameras to this network px/m (as the detector does); null: as they come
+  metric_zoom: false           # beyond the paper: with scale_range_px_per_m, zoom each frame to a px/m log-uniform over it (instead of 1 +- scale)
   val_max_frames: 200          # held-out frames evaluated each epoch (mAP50 by ArIOU, EMA weights)
   eval_score_threshold: 0.01   # lowest score kept for the precision-recall curve
 
