@@ -1200,7 +1200,7 @@ class ObbDataset:
         stay as they were."""
         c = self.cfg
         ppm = self.px_per_m[i]
-        if not getattr(c, "metric_zoom", False) or c.scale_range_px_per_m is None or ppm is None:
+        if not c.metric_zoom or c.scale_range_px_per_m is None or ppm is None:
             return None
         lo, hi = (math.log(float(v)) for v in c.scale_range_px_per_m)
         z = np.random.default_rng([self.seed, self.epoch, i, 1]).uniform(lo, hi)
