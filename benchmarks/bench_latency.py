@@ -8,6 +8,7 @@ machine and beside one competing busy process.
     python benchmarks/bench_latency.py --variants default,nocrop --no-load   # the object crop
     python benchmarks/bench_latency.py --variants default,nocrop --no-load --camera wide_640_far
     python benchmarks/bench_latency.py --variants default,set:detector.scale_target=nearest --no-load --camera d435_848
+    python benchmarks/bench_latency.py --variants "default,set:detector.scale_range_px_per_m=[330,520]" --no-load
     PYTHONPATH=/old/checkout python benchmarks/bench_latency.py --variants default,labels   # older code
 
 Every variant plans every frame in turn (frame-major), so a slow moment of the machine hits
@@ -45,6 +46,20 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def pct(v: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(v), q)) if v else float("nan")
+
+
+def split_variants(text: str) -> list[str]:
+    """``--variants`` split on the commas outside brackets, so a ``set:`` value may be a list
+    (``set:detector.scale_range_px_per_m=[330,520]``)."""
+    out, depth, cur = [], 0, ""
+    for ch in text:
+        depth += {"[": 1, "]": -1}.get(ch, 0)
+        if ch == "," and depth == 0:
+            out.append(cur)
+            cur = ""
+        else:
+            cur += ch
+    return out + [cur]
 
 
 def make_planners(variants: list[str]) -> dict:
@@ -115,7 +130,7 @@ def main() -> None:
 
     cfg = load_config(None)
     frames = [s.frame for s in generate_scenes(a.frames, a.seed, cfg, camera=a.camera)]
-    planners = make_planners(a.variants.split(","))
+    planners = make_planners(split_variants(a.variants))
     sizes = sorted({f"{f.depth.shape[1]}x{f.depth.shape[0]}" for f in frames})
     print(f"{len(frames)} frames of seed {a.seed} ({a.camera or 'the default camera'}, {', '.join(sizes)}), "
           f"{os.cpu_count()} CPUs, first 3 unmeasured\n")

@@ -141,6 +141,9 @@ class RigidConfig(_Section):
     # (w_r, rotated h_r) plus min_clearance_m on each side fits; false = the paper: over the limit
     clamp_opening: bool = True
     min_clearance_m: float = Field(0.005, ge=0, le=0.1)  # per side, for clamp_opening (5 mm: a 75 mm box fits 85 mm)
+    # beyond the paper: a candidate whose 2D box holds two other detections (this share of
+    # each one's area inside it) is two objects under one box, not grasped; null = off
+    straddle_inside: float | None = Field(0.6, gt=0, le=1)
 
 
 class WrinkleConfig(_Section):

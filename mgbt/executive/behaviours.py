@@ -393,7 +393,7 @@ class _RigidSearch(MgbtLeaf, register=False):
         st = self._steps[self._next]
         self._next += 1
         cfg = self._cfg
-        att = rigid_attempt(self._scene, st.obj, st.sample, self.ROTATED, cfg)
+        att = rigid_attempt(self._scene, st.obj, st.sample, self.ROTATED, cfg, st.held)
         self._attempts.append(att)
         label = f"{_class_name(cfg, st.obj.class_id)} #{st.target} sample {st.sample}"
         if att.feasible:

@@ -52,6 +52,7 @@ __all__ = [
     "rigid_candidates",
     "rigid_opening",
     "rigid_plan_steps",
+    "straddled",
     "count_candidates",
     "rigid_attempt",
     "rigid_result",
@@ -125,6 +126,35 @@ def _not_liftable_reason(obj: LiftedObject) -> str:
     return f"not liftable: {obj.reason}"
 
 
+def _straddle_reason(held: Sequence[int]) -> str:
+    return f"its box holds detections {held[0]} and {held[1]}: two objects, not one"
+
+
+def straddled(objects: Sequence[LiftedObject], inside: float | None) -> dict[int, tuple[int, int]]:
+    """Detections whose 2D box holds two others: detection index -> the first two held.
+
+    A box laid across two objects side by side (a detector's false positive that NMS keeps,
+    its overlap with each being small) reads as one object whose points are both: a grasp
+    planned on it closes on two. ``inside``: the share of another box's area that must lie
+    inside it (None: off).
+    """
+    from mgbt.geometry.iou import intersection_area_pairs
+
+    if inside is None or len(objects) < 3:
+        return {}
+    boxes = np.array([o.rbox for o in objects], dtype=np.float64).reshape(-1, 5)
+    n = len(objects)
+    ii, jj = np.nonzero(~np.eye(n, dtype=bool))
+    inter = intersection_area_pairs(boxes[ii], boxes[jj])
+    held = inter >= float(inside) * np.maximum(boxes[jj, 2] * boxes[jj, 3], 1e-12)
+    out: dict[int, tuple[int, int]] = {}
+    for i in range(n):
+        js = [int(objects[j].index) for j in jj[(ii == i) & held]]
+        if len(js) >= 2:
+            out[int(objects[i].index)] = (js[0], js[1])
+    return out
+
+
 @dataclass(frozen=True, eq=False)
 class RigidStep:
     """One step of a rigid search: try ``sample`` of the candidate ``obj``.
@@ -136,12 +166,14 @@ class RigidStep:
             their own, else why this step is the candidate's only attempt (it could not
             be lifted, or its opening is over the limit, which the samples share).
         skipped: the samples not tried because of ``skip``.
+        held: the two detections the candidate's box holds (:func:`straddled`); not grasped.
     """
 
     obj: LiftedObject
     sample: int
     skip: str = ""
     skipped: tuple[int, ...] = ()
+    held: tuple[int, ...] = ()
 
     @property
     def target(self) -> int:
@@ -161,9 +193,13 @@ def rigid_plan_steps(objects: Sequence[LiftedObject], cfg: "Config", rotated: bo
     n = sample_count(rotated, cfg)
     rest = tuple(range(1, n))
     steps: list[RigidStep] = []
+    two = straddled(objects, cfg.rigid.straddle_inside)
     for obj in rigid_candidates(objects):
         if not obj.liftable:
             steps.append(RigidStep(obj, 0, _not_liftable_reason(obj), rest))
+            continue
+        if obj.index in two:
+            steps.append(RigidStep(obj, 0, _straddle_reason(two[obj.index]), rest, two[obj.index]))
             continue
         opening, _ = rigid_opening(obj, rotated, cfg)
         if not _within_limit(opening, cfg.gripper):
@@ -178,7 +214,9 @@ def count_candidates(steps: Sequence[RigidStep]) -> int:
     return len({st.target for st in steps})
 
 
-def rigid_attempt(scene: PlanningScene, obj: LiftedObject, sample: int, rotated: bool, cfg: "Config") -> Attempt:
+def rigid_attempt(
+    scene: PlanningScene, obj: LiftedObject, sample: int, rotated: bool, cfg: "Config", held: Sequence[int] = ()
+) -> Attempt:
     """One grasp sample of one object, with the opening-limit and collision tests.
 
     Args:
@@ -189,6 +227,7 @@ def rigid_attempt(scene: PlanningScene, obj: LiftedObject, sample: int, rotated:
             ``sample_offset * w_r`` along the width axis.
         rotated: the rotate-90 fallback (closing along the main axis, opening 1.2 h_r).
         cfg: reads ``cfg.rigid`` and ``cfg.gripper``.
+        held: the detections the object's box holds (:attr:`RigidStep.held`): not grasped.
 
     Returns:
         An :class:`Attempt`; ``attempt.feasible`` when within the limit and free.
@@ -198,6 +237,8 @@ def rigid_attempt(scene: PlanningScene, obj: LiftedObject, sample: int, rotated:
     rc, gc = cfg.rigid, cfg.gripper
     if not obj.liftable:
         return Attempt(obj.index, sample, rotated, -1, -1, False, 0.0, False, _not_liftable_reason(obj))
+    if held:
+        return Attempt(obj.index, sample, rotated, -1, -1, False, 0.0, False, _straddle_reason(held))
     main = scene.direction(obj.axis_uv)
     minor = scene.direction(obj.minor_uv)
     opening, clamped = rigid_opening(obj, rotated, cfg)
@@ -283,7 +324,7 @@ def rigid_search(
     steps = rigid_plan_steps(objects, cfg, rotated)
     attempts: list[Attempt] = []
     for st in steps:
-        att = rigid_attempt(scene, st.obj, st.sample, rotated, cfg)
+        att = rigid_attempt(scene, st.obj, st.sample, rotated, cfg, st.held)
         attempts.append(att)
         if att.feasible:
             break

@@ -197,3 +197,19 @@ def narrow_between(tilt: float):
     for sign in (-1.0, 1.0):
         boxes.append(BoxSpec(sign * (0.008 + 0.002 + 0.02), 0.0, 0.10, 0.04, 0.04, 90.0, cls=1, score=0.5))
     return _scene(tilt, boxes)
+
+
+@lru_cache(maxsize=None)
+def straddled_pair(tilt: float):
+    """A and B side by side, touching, and a third detection laid across both (a false
+    positive of a detector, lower score): only it has room for the fingers."""
+    cam = Camera(tilt_deg=tilt)
+    across = detections_for(cam, [BoxSpec(0.0, 0.015, 0.06, 0.062, 0.04, 0.0, cls=1, score=0.4)])
+    return _scene(
+        tilt,
+        [
+            BoxSpec(0.0, 0.0, 0.06, 0.03, 0.04, 0.0, cls=1, score=0.9),
+            BoxSpec(0.0, 0.03, 0.06, 0.03, 0.04, 0.0, cls=1, score=0.8),
+        ],
+        extra=across,
+    )

@@ -17,6 +17,7 @@ from mgbt.grasping.rigid import (
     rigid_plan_steps,
     rigid_result,
     rigid_search,
+    straddled,
 )
 from mgbt.grasping.scene import build_planning_scene, count_points_in_boxes
 
@@ -256,3 +257,22 @@ def test_finger_counts_match_the_counter(cfg):
     assert count_points_in_boxes(sc, a.finger_boxes).tolist() == [a.n_left, a.n_right]
     with pytest.raises(ValueError):
         rigid_attempt(sc, objs[0], 3, False, cfg)
+
+
+def test_a_box_laid_across_two_detections_is_not_grasped(cfg):
+    """The straddler's own grasp is free (nothing around the pair), and closes on two boxes:
+    rigid.straddle_inside skips it, so the plain search fails and rotate-90 takes A. (Seen
+    from above: at 35 degrees B's own box, cast from its corners, takes A's near face too.)"""
+    cam, sc, objs, boxes = _setup(cfg, "straddled_pair", 0.0)
+    assert straddled(objs, cfg.rigid.straddle_inside) == {2: (0, 1)}
+    res = rigid_search(sc, objs, cfg)
+    assert not res.found
+    last = res.attempts[-1]
+    assert last.target == 2 and "holds detections 0 and 1" in last.reason
+    steps = rigid_plan_steps(objs, cfg)
+    assert [st.held for st in steps if st.target == 2] == [(0, 1)]
+    assert rigid_search(sc, objs, cfg, rotated=True).target == 0
+    off = cfg.model_copy(update={"rigid": cfg.rigid.model_copy(update={"straddle_inside": None})})
+    assert straddled(objs, None) == {}
+    res = rigid_search(sc, objs, off)
+    assert res.found and res.target == 2  # the paper's search takes it

@@ -108,10 +108,10 @@ def test_the_scale_range_is_the_weights_own(tmp_path) -> None:
     from mgbt.perception.detector import YoloDetector
     from mgbt.perception.weights import load_weights, save_weights, shipped_weights_path
 
-    assert YoloDetector.from_config(load_config(None)).scale_range == (330.0, 520.0)
+    assert YoloDetector.from_config(load_config(None)).scale_range == (414.0, 520.0)
     copy = tmp_path / "copy.pt"
     shutil.copy(shipped_weights_path("gbd", "regress"), copy)  # no card beside it: the metadata says
-    assert YoloDetector.from_config(load_config(None, [f"detector.weights={copy}"])).scale_range == (330.0, 520.0)
+    assert YoloDetector.from_config(load_config(None, [f"detector.weights={copy}"])).scale_range == (414.0, 520.0)
     sd, meta = load_weights(copy)
     meta.pop("scale_range_px_per_m")
     mine = tmp_path / "mine.pt"

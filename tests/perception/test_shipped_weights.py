@@ -25,6 +25,16 @@ SHIPPED = {
 PRESENT = [name for name in SHIPPED if (WEIGHTS_DIR / name).is_file()]
 
 
+def _lineage(training: dict) -> list:
+    """The weights a run was fine-tuned from, and theirs, ... (the card's ``init_from`` chain)."""
+    line = []
+    init = training.get("init_from")
+    while init:
+        line.append(init.get("weights"))
+        init = init.get("init")
+    return line
+
+
 def test_the_default_weights_ship() -> None:
     assert "yolo_gbd_regress.pt" in PRESENT
 
@@ -46,6 +56,10 @@ def test_card_describes_the_file(name: str) -> None:
         assert tr["steps"] == default["training"]["steps"]
         assert [d["root"] for d in card["data"]["sets"]] == [d["root"] for d in default["data"]["sets"]]
         assert card["data"]["train_frames"] == default["data"]["train_frames"]
+        # a fine-tune is comparable only to a fine-tune: the same number of runs down the line
+        # (--init records each one's start; a start is the best epoch of its run, which may
+        # differ between models trained alike)
+        assert len(_lineage(tr)) == len(_lineage(default["training"]))
     test = card["test_metrics"]
     assert test["frames"] >= 300 and test["split"] == "all"
     # every shipped model detects well on the held-out seed (the default: the issue's bar)

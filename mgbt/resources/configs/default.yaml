@@ -55,6 +55,9 @@ rigid:                         # §III-C "Grasping pose of rigid objects", §IV-
                                # when w_r (h_r) + 2 min_clearance_m fits (a 60 mm can in an 85 mm gripper); false = the paper
   min_clearance_m: 0.005       # clamp_opening: the object needs this much room on each side (in MuJoCo a 69 mm box
                                # is lifted at 85 mm with 8 mm a side; 10 mm left 65-70 mm boxes to no grasp and no push)
+  straddle_inside: 0.6         # beyond the paper: a candidate whose 2D box holds two other detections (this share of
+                               # each one's area inside it) is two objects under one box (a detector's false positive
+                               # laid across two side by side): not grasped | null: off
 
 towel:                         # §III-C "Grasping pose of towels", §IV-B
   opening_m: 0.030             # g_w = 30 mm (§IV-B)
@@ -103,8 +106,8 @@ detector:                      # §III-B, §IV-A
   max_detections: 100          # per frame, after NMS
   rect: true                   # inference: pad only to a multiple of 32 (640x480 -> 320x256), not a square
   scale_range_px_per_m: auto   # other cameras: letterbox so the table reaches the network at the px/m it was trained
-                               # at; auto: the range the weights record (shipped: [330, 520], from fx 600 +-3 %,
-                               # 0.6-0.8 m, tilt 0-25 deg at image_size 320) | [lo, hi] | null (off: image_size always)
+                               # at; auto: the range the weights record (shipped: [414, 520], the range of their last
+                               # 1,124 steps; before, [330, 520]) | [lo, hi] | null (off: image_size always)
   max_image_size: 1280         # ... but the long side never grows past this (network time grows with its square)
   scale_target: middle         # ... a frame outside the range goes to its middle (geometric mean), at most
                                # scale_max_resample x the image's own pixels, else the bottom end | nearest: the nearest end
