@@ -261,8 +261,9 @@ def test_finger_counts_match_the_counter(cfg):
 
 def test_a_box_laid_across_two_detections_is_not_grasped(cfg):
     """The straddler's own grasp is free (nothing around the pair), and closes on two boxes:
-    rigid.straddle_inside skips it, so the plain search fails and rotate-90 takes A. (Seen
-    from above: at 35 degrees B's own box, cast from its corners, takes A's near face too.)"""
+    rigid.straddle_inside skips it, so the plain search fails and rotate-90 takes A. (Untilted
+    only: at 35 degrees B's own box, from its projected corners, covers A's near face too, so
+    B itself lifts as both boxes: a case of the lift's, not of this rule's.)"""
     cam, sc, objs, boxes = _setup(cfg, "straddled_pair", 0.0)
     assert straddled(objs, cfg.rigid.straddle_inside) == {2: (0, 1)}
     res = rigid_search(sc, objs, cfg)
