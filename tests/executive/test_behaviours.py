@@ -183,10 +183,10 @@ def test_push_with_no_free_direction_gives_up(monkeypatch):
 
 def _rigid_stubs(monkeypatch, feasible: list[bool]):
     """Two candidate x sample steps; attempt k is feasible when ``feasible[k]``."""
-    steps = [SimpleNamespace(obj=SimpleNamespace(class_id=1), target=k, sample=0) for k in range(len(feasible))]
+    steps = [SimpleNamespace(obj=SimpleNamespace(class_id=1), target=k, sample=0, held=()) for k in range(len(feasible))]
     calls = []
 
-    def attempt(scene, obj, sample, rotated, cfg):
+    def attempt(scene, obj, sample, rotated, cfg, held=()):
         k = len(calls)
         calls.append(rotated)
         return SimpleNamespace(
