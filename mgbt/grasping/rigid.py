@@ -144,14 +144,14 @@ def straddled(objects: Sequence[LiftedObject], inside: float | None) -> dict[int
         return {}
     boxes = np.array([o.rbox for o in objects], dtype=np.float64).reshape(-1, 5)
     n = len(objects)
-    ii, jj = np.nonzero(~np.eye(n, dtype=bool))
-    inter = intersection_area_pairs(boxes[ii], boxes[jj])
-    held = inter >= float(inside) * np.maximum(boxes[jj, 2] * boxes[jj, 3], 1e-12)
+    ii, jj = np.divmod(np.arange(n * n), n)  # every ordered pair (i holds j?), row-major
+    inter = intersection_area_pairs(boxes[ii], boxes[jj]).reshape(n, n)
+    held = inter >= float(inside) * np.maximum(boxes[:, 2] * boxes[:, 3], 1e-12)[None, :]
+    np.fill_diagonal(held, False)
     out: dict[int, tuple[int, int]] = {}
-    for i in range(n):
-        js = [int(objects[j].index) for j in jj[(ii == i) & held]]
-        if len(js) >= 2:
-            out[int(objects[i].index)] = (js[0], js[1])
+    for i in np.flatnonzero(held.sum(axis=1) >= 2):
+        a, b = np.flatnonzero(held[i])[:2]
+        out[int(objects[i].index)] = (int(objects[a].index), int(objects[b].index))
     return out
 
 
