@@ -106,6 +106,12 @@ class LiftConfig(_Section):
     # the box's is the centre there and the extent grows to keep every point inside (the points
     # of a lying can lean to the side the camera sees); None: always the points' (the paper)
     box_centre_tolerance_m: float | None = Field(0.003, ge=0, le=1)
+    # (not in the paper) uncovered classes: points whose (u, v) lie outside the 2D box cast onto
+    # the table and the object's top plane (a cylinder: its axis height), grown by this plus one
+    # pixel at the object's depth, are a touching neighbour's (a slanted view's box holds a strip
+    # of it); assumes the box outlines the whole object, as mgbt's labels and detector do.
+    # None: keep every point in the box (the paper; the default: README, *A touching neighbour*)
+    box_cast_tolerance_m: float | None = Field(None, ge=0, le=1)
 
 
 class GripperConfig(_Section):

@@ -22,6 +22,7 @@ __all__ = [
     "sat_penetration",
     "polygon_distance",
     "points_polygon_distance",
+    "points_in_convex",
     "point_segment_distances",
     "rectangle",
 ]
@@ -152,6 +153,23 @@ def points_polygon_distance(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
     cross = e[None, :, 0] * r[..., 1] - e[None, :, 1] * r[..., 0]
     inside = np.all(cross >= 0, axis=1)  # the hull is counter-clockwise
     return np.where(inside, -d, d)
+
+
+def points_in_convex(points: np.ndarray, poly: np.ndarray, margin: float = 0.0) -> np.ndarray:
+    """(n,) bool: which points (n, 2) lie in the convex polygon (k >= 3, 2) grown by ``margin``
+    (every edge's line moved out by it: a mitred offset, a little more than ``margin`` near
+    sharp corners). A polygon of fewer than three distinct vertices holds nothing."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    poly = convex_hull(poly)
+    if len(poly) < 3:
+        return np.zeros(len(p), bool)
+    e = np.roll(poly, -1, axis=0) - poly
+    ln = np.hypot(e[:, 0], e[:, 1])
+    keep = ln > _EPS
+    poly, e, ln = poly[keep], e[keep], ln[keep]
+    r = p[:, None, :] - poly[None]
+    left = (e[None, :, 0] * r[..., 1] - e[None, :, 1] * r[..., 0]) / ln[None]  # the hull is counter-clockwise
+    return np.all(left >= -float(margin), axis=1)
 
 
 def rectangle(center: np.ndarray, u: np.ndarray, half_u: float, half_v: float) -> np.ndarray:

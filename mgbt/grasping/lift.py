@@ -6,7 +6,9 @@ rotated boundary box of the target also helps to isolate it from the background.
 For one detection (all in table coordinates ``(u, v, h)``):
 
 1. the points whose pixel centres lie in its rotated box (only the box's bounding
-   rectangle is rasterised) and that stand above the table;
+   rectangle is rasterised) and that stand above the table; (not in the paper, off by
+   default: ``lift.box_cast_tolerance_m``) of an uncovered class, only those whose ``(u, v)``
+   lie where the object the box outlines can stand (:func:`box_cast_mask`);
 2. isolation: the occupied ``(u, v)`` cells (about two point spacings) split into
    8-connected parts; a neighbour's points beyond a strip of bare table fall apart
    from the object. The biggest part is kept, with any part at least a quarter its
@@ -53,7 +55,7 @@ from mgbt.geometry import rbox as rb
 from mgbt.geometry.box3d import box_from_table_frame
 from mgbt.geometry.components import label8
 from mgbt.geometry.pca import canonical_direction2d, pca2d
-from mgbt.geometry.polygon import clip_convex
+from mgbt.geometry.polygon import clip_convex, points_in_convex
 from mgbt.geometry.stats import median, quantile
 from mgbt.grasping.records import LiftedObject
 from mgbt.grasping.scene import PlanningScene
@@ -62,7 +64,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from mgbt.config import Config
     from mgbt.detections import Detections
 
-__all__ = ["box_point_indices", "lift_detection", "lift_detections", "rbox_footprint_uv", "SQUARE_ELONGATION"]
+__all__ = ["box_cast_mask", "box_point_indices", "lift_detection", "lift_detections", "rbox_footprint_uv", "SQUARE_ELONGATION"]
 
 #: Below this sqrt(lambda1 / lambda2) the footprint counts as square and the main axis
 #: comes from the 2D box's angle instead of PCA.
@@ -175,6 +177,74 @@ def _box_centred_range(
     return np.where(move, cb - half, lo), np.where(move, cb + half, hi)
 
 
+def _top_height(hgt: np.ndarray, trim_quantile: float) -> float:
+    """The object's top from its points' heights (M,) (lift step 2)."""
+    return quantile(hgt, 1.0 - trim_quantile) if trim_quantile > 0 else float(hgt.max())
+
+
+def box_cast_mask(
+    scene: PlanningScene,
+    box: np.ndarray,
+    uv: np.ndarray,
+    hgt: np.ndarray,
+    trim_quantile: float,
+    tolerance: float,
+    levels: tuple[float, ...] = (0.0, 1.0),
+) -> np.ndarray:
+    """Which points can belong to the object the 2D box outlines (lift step 0; not in the paper).
+
+    The box holds the image of the whole object (its projected outline, as mgbt's labels and
+    detector draw it), so every point of the object, seen or hidden, images inside it. Under
+    any point of a box's footprint the object spans the table to its top: ``(u, v)`` lies in
+    the box cast onto the table and in the box cast onto the plane ``h = top`` (``levels``
+    (0, 1), :func:`rbox_footprint_uv`'s two casts). A lying cylinder's every vertical chord
+    holds its axis height: the cast onto ``h = top / 2`` (``levels`` (0.5,); its footprint's
+    edge under the widest line images outside its outline). A slanted view's box also holds a
+    strip of a touching neighbour (its top seen past the object's near side face, or its side
+    face past the far edge); those points fail a cast. ``top`` comes from the points that pass
+    the table's cast (or all), then from those passing every cast (a taller neighbour beyond
+    the far edge would raise it).
+
+    Args:
+        box: (5,) rotated box, pixels.
+        uv, hgt: (M, 2), (M,) the box's points above the table, table coordinates.
+        trim_quantile: ``lift.trim_quantile`` (the top is the ``1 - q`` quantile).
+        tolerance: metres each cast grows by (the box's own error).
+        levels: the casts' heights, shares of the top.
+
+    Returns:
+        (M,) bool; all True where a corner's ray misses a plane (nothing is cut).
+    """
+    px = rb.corners(np.asarray(box, dtype=np.float64).reshape(5))
+    everything = np.ones(len(uv), bool)
+
+    def cast(height: float) -> np.ndarray | None:
+        c = scene.pixel_rays_on_plane(px, height)
+        return points_in_convex(uv, c[:, :2], tolerance) if np.all(np.isfinite(c)) else None
+
+    base = everything
+    if 0.0 in levels:
+        base = cast(0.0)
+        if base is None:
+            return everything
+        if not base.any():
+            return base
+    raised = [f for f in levels if f > 0.0]
+    keep = base
+    for _ in range(2 if raised else 0):
+        top = max(_top_height(hgt[keep], trim_quantile), 0.0)
+        new = base
+        for f in raised:
+            m = cast(f * top)
+            if m is None:
+                return keep
+            new = new & m
+        if not new.any() or np.array_equal(new, keep):
+            break
+        keep = new
+    return keep
+
+
 def rbox_footprint_uv(scene: PlanningScene, box: np.ndarray, top: float) -> tuple[np.ndarray, np.ndarray, float, float] | None:
     """The footprint on the table of an upright object ``top`` metres high whose image lies in
     the 2D box (5,).
@@ -250,6 +320,13 @@ def lift_detection(
     q = float(lc.trim_quantile)
     # Point spacing on the table (one pixel at the object's depth): sets the bin widths.
     spacing = median(scene.z[scene.pixels[idx]]) / float(scene.K[0, 0])
+    # 0. Where the object can stand: a neighbour seen through the box (a slanted view's box
+    #    holds a strip of whatever touches the object) is cut before it can join the footprint.
+    if lc.box_cast_tolerance_m is not None and not covered:
+        levels = (0.5,) if cfg.class_shape(int(class_id)) == "cylinder" else (0.0, 1.0)
+        inside = box_cast_mask(scene, rbox, uv, hgt, q, float(lc.box_cast_tolerance_m) + spacing, levels)
+        if inside.sum() >= min_points and not inside.all():
+            idx, uv, hgt = idx[inside], uv[inside], hgt[inside]
     bin_w = max(1e-3, 1.2 * spacing)
     gap_w = max(3e-3, 3.0 * spacing)
 
@@ -261,7 +338,7 @@ def lift_detection(
     comp = _main_component(uv, hgt, cell)
     # 2. Height: the top is the 1 - q quantile (flying pixels, strays of a taller neighbour).
     ch = hgt[comp]
-    top = quantile(ch, 1.0 - q) if q > 0 else float(ch.max())
+    top = _top_height(ch, q)
     hkeep = comp & (hgt <= top + 1e-9)
     kuv = uv[hkeep]
     # 3. Main axis by PCA of the occupied cells (not of the raw points: a tilted camera

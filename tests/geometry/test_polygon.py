@@ -1,4 +1,4 @@
-"""Convex polygon intersection (the footprint of an object whose depth is mostly holes)."""
+"""Convex polygons: intersection (the footprint of an object whose depth is mostly holes), points inside."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mgbt.geometry.iou import polygon_area, rotated_iou
-from mgbt.geometry.polygon import clip_convex
+from mgbt.geometry.polygon import clip_convex, points_in_convex
 from mgbt.geometry.rbox import corners
 
 
@@ -35,3 +35,12 @@ def test_area_matches_the_rotated_iou_kernel():
         a1, a2 = b[0, 2] * b[0, 3], b[1, 2] * b[1, 3]
         iou = float(rotated_iou(b[:1], b[1:])[0, 0])
         assert inter / (a1 + a2 - inter) == pytest.approx(iou, abs=1e-6)
+
+
+def test_points_in_convex_grows_by_the_margin():
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    pts = np.array([[0.5, 0.5], [1.05, 0.5], [0.5, -0.15], [1.05, 1.05], [2.0, 0.5]])
+    assert points_in_convex(pts, square).tolist() == [True, False, False, False, False]
+    assert points_in_convex(pts, square, 0.1).tolist() == [True, True, False, True, False]
+    assert points_in_convex(pts, square[::-1], 0.1).tolist() == [True, True, False, True, False]  # either order
+    assert not points_in_convex(pts, square[:2]).any()  # a segment holds nothing

@@ -239,3 +239,61 @@ def test_a_box_whose_2d_box_is_a_few_pixels_off_keeps_its_points_extent(cfg):
             checked += 1
     assert checked >= 8
     assert max(widened) > 5e-3  # how boxes were lifted before: up to twice the shift wider
+
+
+def _with_cast(cfg, tolerance):
+    return cfg.model_copy(update={"lift": cfg.lift.model_copy(update={"box_cast_tolerance_m": tolerance})})
+
+
+@pytest.mark.parametrize("height", [0.05, 0.03])
+def test_a_touching_neighbour_seen_through_a_slanted_box_is_cut_by_its_casts(cfg, height):
+    """At 35 degrees a box's 2D box also holds a strip of a touching neighbour on the camera's
+    side (its top, seen where the target's near side face would be), and the lift merges the
+    two; with ``lift.box_cast_tolerance_m`` the points whose (u, v) lie outside the box cast
+    onto the table and onto its top are cut, and the footprint is the target's."""
+    target = BoxSpec(0.0, 0.0, 0.10, 0.05, 0.05, 0.0, cls=1)
+    nb = BoxSpec(0.0, -0.05, 0.10, 0.05, height, 0.0, cls=1)  # touching it on the camera's side
+    cam = Camera(tilt_deg=35.0)
+    depth = render(cam, [target, nb])
+    det = detections_for(cam, [target, nb])
+    one = Detections(det.rboxes[:1], [1], [1.0])
+    _, merged = _lift(_with_cast(cfg, None), depth, cam, one)
+    sc, cut = _lift(_with_cast(cfg, 0.002), depth, cam, one)
+    assert merged[0].width > target.width + 0.01  # the paper's lift takes in the neighbour
+    _check(sc, cam, cut[0], target, tol=0.003, ang_tol=0.02)
+    assert cut[0].n_points < merged[0].n_points
+
+
+def test_the_casts_tighten_footprints_at_a_far_slanted_camera(cfg):
+    """Ground-truth boxes of bench scenes at ``wide_640_far`` (a metre off, tilted up to 35
+    degrees, stereo depth): objects lifted more than 1 cm too wide or 1.5 cm too long, with and
+    without the casts; lying cans keep their width (their cast is at the axis height: the table
+    under a can's widest line images outside its outline, so a cast onto the table would cut it)."""
+    from mgbt.bench.scenes import synth_options
+    from mgbt.frame import validate_arrays
+    from mgbt.sim.dataset import make_frame
+
+    opts = synth_options(9000, cfg, camera="wide_640_far")
+    paper, cast = _with_cast(cfg, None), _with_cast(cfg, 0.002)
+    off = {"paper": [], "cast": []}
+    can_widths = []
+    for i in range(16):
+        sf = make_frame(i, opts)
+        fr = validate_arrays(sf.frame_arrays(), source=f"s{i}")
+        if fr.gt_rboxes is None or not len(fr.gt_rboxes):
+            continue
+        det = Detections(fr.gt_rboxes, fr.gt_classes, np.ones(len(fr.gt_classes)))
+        sc = build_planning_scene(fr, cfg)
+        for name, c in (("paper", paper), ("cast", cast)):
+            for o, g in zip(lift_detections(sc, det, c), sf.scene_json["objects"]):
+                if g["covered"] or not o.liftable:
+                    continue
+                length, width, _ = g["size"]
+                off[name].append(o.width - width > 0.01 or o.length - length > 0.015)
+                if name == "cast" and g["class"] == "can":
+                    can_widths.append(o.width - width)
+    assert len(off["cast"]) == len(off["paper"]) >= 40
+    assert np.mean(off["paper"]) > 0.15
+    assert np.mean(off["cast"]) < 0.6 * np.mean(off["paper"])
+    # (one can of these 24, hidden behind a taller neighbour but for a 24 mm sliver, is cut to it)
+    assert len(can_widths) >= 8 and np.quantile(can_widths, 0.1) > -0.006 and abs(np.median(can_widths)) < 0.004

@@ -30,6 +30,9 @@ lift:                          # §III-C: "2D position information is mapped to 
   box_centre_tolerance_m: 0.003 # cylinder classes: the 2D box's centre cast at half the object's height further than this from
                                # the points' (a lying can's points lean to the side the camera sees): centre
                                # on the box's, extent grown to hold every point. null: the points'
+  box_cast_tolerance_m: null   # e.g. 0.002: points whose (u, v) lie outside the 2D box cast onto the table and the
+                               # top plane (a cylinder: its axis height), grown by this + 1 px, are a touching
+                               # neighbour's; truer footprints, no better grasps yet (README). null: every point
 
 gripper:                       # two-finger parallel gripper
   max_opening_m: 0.085         # the opening limit tested in the rotate-90 fallback (§IV-C)

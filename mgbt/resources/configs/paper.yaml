@@ -27,6 +27,7 @@ lift:                          # §III-C: "2D position information is mapped to 
   box_shrink: 1.0              # scale of the 2D box used to select points
   min_box_coverage: null       # (default.yaml 0.3: a box mostly holes takes its footprint from the 2D box; the paper: the points')
   box_centre_tolerance_m: null # (default.yaml 0.003: the centre from the 2D box where the points' lean away; the paper: the points')
+  box_cast_tolerance_m: null   # (as default.yaml; set: points outside the box's casts onto the table and the top plane are a neighbour's; the paper: every point in the box)
 
 gripper:                       # two-finger parallel gripper
   max_opening_m: 0.085         # the opening limit tested in the rotate-90 fallback (§IV-C)
