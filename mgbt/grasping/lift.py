@@ -191,7 +191,7 @@ def box_cast_mask(
     tolerance: float,
     levels: tuple[float, ...] = (0.0, 1.0),
 ) -> np.ndarray:
-    """Which points can belong to the object the 2D box outlines (lift step 0; not in the paper).
+    """Which points can belong to the object the 2D box outlines (lift step 1; not in the paper).
 
     The box holds the image of the whole object (its projected outline, as mgbt's labels and
     detector draw it), so every point of the object, seen or hidden, images inside it. Under
@@ -320,7 +320,7 @@ def lift_detection(
     q = float(lc.trim_quantile)
     # Point spacing on the table (one pixel at the object's depth): sets the bin widths.
     spacing = median(scene.z[scene.pixels[idx]]) / float(scene.K[0, 0])
-    # 0. Where the object can stand: a neighbour seen through the box (a slanted view's box
+    # 1b. Where the object can stand: a neighbour seen through the box (a slanted view's box
     #    holds a strip of whatever touches the object) is cut before it can join the footprint.
     if lc.box_cast_tolerance_m is not None and not covered:
         levels = (0.5,) if cfg.class_shape(int(class_id)) == "cylinder" else (0.0, 1.0)
