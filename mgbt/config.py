@@ -133,6 +133,9 @@ class RigidConfig(_Section):
     """Rigid grasps by PCA with finger-box collision counting (paper §III-C, §IV-C)."""
 
     collision_threshold: int = Field(60, ge=0)  # C_T: a finger box with <= C_T points is free
+    # (not in the paper) N(.) also counts this per pixel without a depth reading whose ray
+    # crosses the finger box (a stereo camera's holes along objects' edges); 0: points only
+    hole_weight: float = Field(0.5, ge=0, le=10)
     opening_factor: float = Field(1.5, gt=0)  # opening = 1.5 w_r
     sample_offset: float = Field(0.3, ge=0, le=0.5)  # samples at P_c and P_c +- 0.3 h_r
     rotated_opening_factor: float = Field(1.2, gt=0)  # rotate-90: opening = 1.2 h_r

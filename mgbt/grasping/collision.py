@@ -10,25 +10,39 @@ at 640x480 from 0.7 m); the padding makes a near miss count as a collision.
 
 The counter itself is :func:`mgbt.grasping.scene.count_points_in_boxes` (a grid index
 over the above-table points).
+
+(not in the paper) A pixel with no depth reading shows nothing, not nothing there: a stereo
+camera's holes lie along objects' edges (the projector's shadow, flying-pixel filtering,
+dark or shiny surfaces), exactly where a finger goes down beside an object. With
+``rigid.hole_weight`` w > 0, N(.) also counts w for each such pixel whose ray crosses the finger
+box (:func:`holes_in_box_image`), so a finger box seen mostly as holes is not free for want of
+points (README, *Holes in a finger box*).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from mgbt.geometry.box3d import Box3D
+from mgbt.geometry.polygon import convex_hull, points_in_convex
 from mgbt.grasping.scene import PlanningScene, count_points_in_boxes
 
-__all__ = ["CollisionResult", "finger_collision", "is_collision"]
+__all__ = ["CollisionResult", "finger_collision", "holes_in_box_image", "is_collision"]
 
 
 @dataclass(frozen=True)
 class CollisionResult:
-    """``n_left``, ``n_right`` = N(L), N(R); ``collision`` = either above the threshold."""
+    """``n_left``, ``n_right`` = N(L), N(R) (points, plus the weighted holes); ``collision`` =
+    either above the threshold; ``holes_left``, ``holes_right``: the pixels without a reading
+    whose rays cross each box (0 when not counted)."""
 
     n_left: int
     n_right: int
     collision: bool
+    holes_left: int = 0
+    holes_right: int = 0
 
 
 def is_collision(n_left: int, n_right: int, threshold: int) -> bool:
@@ -36,8 +50,36 @@ def is_collision(n_left: int, n_right: int, threshold: int) -> bool:
     return n_left > threshold or n_right > threshold
 
 
-def finger_collision(scene: PlanningScene, boxes: tuple[Box3D, Box3D], threshold: int) -> CollisionResult:
-    """Count the points in V(L), V(R) and apply the threshold ``C_T``."""
+def holes_in_box_image(scene: PlanningScene, box: Box3D) -> int:
+    """How many pixels without a depth reading have a ray that crosses ``box`` (camera frame):
+    those whose centre lies in the convex hull of its eight corners' images. 0 when a corner
+    lies at or behind the camera, or the box images outside the frame."""
+    c = box.corners()
+    if not np.all(c[:, 2] > 1e-3):
+        return 0
+    q = c @ np.asarray(scene.K, dtype=np.float64).T
+    uv = q[:, :2] / q[:, 2:3]
+    hull = convex_hull(uv)
+    h, w = scene.shape
+    x0, y0 = np.maximum(np.ceil(hull.min(0)).astype(np.int64), 0)
+    x1, y1 = np.minimum(np.floor(hull.max(0)).astype(np.int64), [w - 1, h - 1])
+    if x1 < x0 or y1 < y0:
+        return 0
+    xs, ys = np.meshgrid(np.arange(x0, x1 + 1), np.arange(y0, y1 + 1))
+    inside = points_in_convex(np.stack([xs.ravel(), ys.ravel()], axis=1), hull).reshape(xs.shape)
+    return int(((scene.index_map[y0 : y1 + 1, x0 : x1 + 1] < 0) & inside).sum())
+
+
+def finger_collision(
+    scene: PlanningScene, boxes: tuple[Box3D, Box3D], threshold: int, hole_weight: float = 0.0
+) -> CollisionResult:
+    """Count the points in V(L), V(R), plus ``hole_weight`` per pixel without a reading whose
+    ray crosses the box (rounded), and apply the threshold ``C_T``."""
     n = count_points_in_boxes(scene, boxes)
     nl, nr = int(n[0]), int(n[1])
-    return CollisionResult(nl, nr, is_collision(nl, nr, threshold))
+    hl = hr = 0
+    if hole_weight > 0.0:
+        hl, hr = holes_in_box_image(scene, boxes[0]), holes_in_box_image(scene, boxes[1])
+        nl += int(round(hole_weight * hl))
+        nr += int(round(hole_weight * hr))
+    return CollisionResult(nl, nr, is_collision(nl, nr, threshold), hl, hr)

@@ -256,7 +256,7 @@ def rigid_attempt(
     within = _within_limit(opening, gc)
     ct = scene.scaled_count(rc.collision_threshold)
     if rc.collision_test:
-        col = finger_collision(scene, boxes, ct)
+        col = finger_collision(scene, boxes, ct, float(rc.hole_weight))
         nl, nr, collision = col.n_left, col.n_right, col.collision
     else:
         nl, nr, collision = -1, -1, False
@@ -264,7 +264,8 @@ def rigid_attempt(
     if not within:
         reasons.append(_over_limit_reason(opening, gc))
     if collision:
-        reasons.append(f"collision: N(L)={nl}, N(R)={nr}, C_T={ct}")
+        holes = f" (holes {col.holes_left}, {col.holes_right} x {rc.hole_weight:g})" if rc.hole_weight > 0 else ""
+        reasons.append(f"collision: N(L)={nl}, N(R)={nr}{holes}, C_T={ct}")
     return Attempt(
         target=obj.index,
         sample=sample,

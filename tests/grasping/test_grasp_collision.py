@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mgbt.grasping.collision import CollisionResult, finger_collision, is_collision
+from mgbt.grasping.collision import CollisionResult, finger_collision, holes_in_box_image, is_collision
 from mgbt.grasping.gripper import finger_boxes
 from mgbt.grasping.scene import build_planning_scene
 from tests.grasping import grasp_scenes as gs
@@ -51,3 +51,35 @@ def test_a_finger_on_the_box_counts_its_points_as_brute_force_does(scene, cfg):
     assert res.n_left > cfg.rigid.collision_threshold and res.collision
     # the threshold is the caller's: high enough, the same counts are no collision
     assert not finger_collision(sc, boxes, 10**6).collision
+
+
+def test_holes_where_a_finger_goes_down_count_with_the_hole_weight(cfg):
+    """A stereo camera reads no depth along objects' edges (its projector's shadow): a finger
+    box there holds no points, only holes. With ``rigid.hole_weight`` each pixel without a
+    reading whose ray crosses the box counts as that share of a point."""
+    cam, depth, _, _ = gs.isolated(0.0)
+    xy = (-0.12, -0.08)  # bare table, well away from the box
+    p = cam.world_to_camera([xy[0], xy[1], 0.02])
+    u, v = (cam.K @ p)[:2] / p[2]
+    d = depth.copy()
+    d[int(v) - 30 : int(v) + 30, int(u) - 60 : int(u) + 60] = np.nan  # a hole under both fingers
+    sc = build_planning_scene((d, cam.K), cfg)
+    boxes = _boxes_at(sc, cam, xy, cfg)
+    points_only = finger_collision(sc, boxes, cfg.rigid.collision_threshold)
+    assert points_only == CollisionResult(0, 0, False)  # the paper: nothing seen, nothing there
+    holes = [holes_in_box_image(sc, b) for b in boxes]
+    assert min(holes) > 2 * cfg.rigid.collision_threshold
+    weighted = finger_collision(sc, boxes, cfg.rigid.collision_threshold, 0.5)
+    assert (weighted.n_left, weighted.n_right) == tuple(int(round(0.5 * h)) for h in holes)
+    assert (weighted.holes_left, weighted.holes_right) == tuple(holes) and weighted.collision
+    # the same boxes over the unbroken table: no holes in their image
+    whole = build_planning_scene((depth, cam.K), cfg)
+    assert [holes_in_box_image(whole, b) for b in boxes] == [0, 0]
+    assert finger_collision(whole, boxes, cfg.rigid.collision_threshold, 0.5) == CollisionResult(0, 0, False)
+
+
+def test_a_box_behind_the_camera_images_no_holes(scene, cfg):
+    sc, cam, _ = scene
+    left, _ = _boxes_at(sc, cam, (-0.12, -0.08), cfg)
+    behind = type(left)(np.array([0.0, 0.0, -0.5]), left.rotation, left.extents)
+    assert holes_in_box_image(sc, behind) == 0
