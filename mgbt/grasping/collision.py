@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mgbt.geometry.box3d import Box3D
+from mgbt.geometry.cloud import project
 from mgbt.geometry.polygon import convex_hull, points_in_convex
 from mgbt.grasping.scene import PlanningScene, count_points_in_boxes
 
@@ -57,9 +58,7 @@ def holes_in_box_image(scene: PlanningScene, box: Box3D) -> int:
     c = box.corners()
     if not np.all(c[:, 2] > 1e-3):
         return 0
-    q = c @ np.asarray(scene.K, dtype=np.float64).T
-    uv = q[:, :2] / q[:, 2:3]
-    hull = convex_hull(uv)
+    hull = convex_hull(project(c, scene.K))
     h, w = scene.shape
     x0, y0 = np.maximum(np.ceil(hull.min(0)).astype(np.int64), 0)
     x1, y1 = np.minimum(np.floor(hull.max(0)).astype(np.int64), [w - 1, h - 1])

@@ -177,6 +177,13 @@ def _box_centred_range(
     return np.where(move, cb - half, lo), np.where(move, cb + half, hi)
 
 
+def _box_cast(scene: PlanningScene, corners_px: np.ndarray, height: float) -> np.ndarray | None:
+    """The 2D box's corners (4, 2) px cast onto the plane ``h = height``: (4, 2) ``(u, v)``,
+    or None where a corner's ray misses the plane."""
+    q = scene.pixel_rays_on_plane(corners_px, height)
+    return q[:, :2] if np.all(np.isfinite(q)) else None
+
+
 def _top_height(hgt: np.ndarray, trim_quantile: float) -> float:
     """The object's top from its points' heights (M,) (lift step 2)."""
     return quantile(hgt, 1.0 - trim_quantile) if trim_quantile > 0 else float(hgt.max())
@@ -219,8 +226,8 @@ def box_cast_mask(
     everything = np.ones(len(uv), bool)
 
     def cast(height: float) -> np.ndarray | None:
-        c = scene.pixel_rays_on_plane(px, height)
-        return points_in_convex(uv, c[:, :2], tolerance) if np.all(np.isfinite(c)) else None
+        c = _box_cast(scene, px, height)
+        return None if c is None else points_in_convex(uv, c, tolerance)
 
     base = everything
     if 0.0 in levels:
@@ -261,11 +268,11 @@ def rbox_footprint_uv(scene: PlanningScene, box: np.ndarray, top: float) -> tupl
         (a ray misses the plane, or the casts do not overlap).
     """
     px = rb.corners(np.asarray(box, dtype=np.float64).reshape(5))
-    low = scene.pixel_rays_on_plane(px, 0.0)
-    high = scene.pixel_rays_on_plane(px, max(float(top), 0.0))
-    if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
+    low = _box_cast(scene, px, 0.0)
+    high = _box_cast(scene, px, max(float(top), 0.0))
+    if low is None or high is None:
         return None
-    poly = clip_convex(low[:, :2], high[:, :2])
+    poly = clip_convex(low, high)
     if len(poly) < 3:
         return None
     r = rb.min_area_box(poly)
