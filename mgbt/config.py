@@ -232,6 +232,11 @@ class DetectorConfig(_Section):
     # most scale_max_resample x the image's own pixels, else the bottom end): encode.py metric_size
     scale_target: Literal["nearest", "middle"] = "middle"
     scale_max_resample: float = Field(0.8, gt=0, le=4.0)  # middle: at most this times the image's own pixels
+    # Where a frame's table scale is measured: where the optical axis meets the table, or at
+    # the centre of the rectangle holding the objects (crop_* thresholds; a tilted wide view's
+    # objects can sit where the table is half the axis's px/m). auto: what the weights record
+    # (mgbt train records it; weights that do not say: axis). Training sizes its frames the same way.
+    scale_at: Literal["auto", "axis", "objects"] = "auto"
     # The network sees only the rectangle holding what stands above the table (and sizeable
     # depth holes), grown by a margin: perception/inputs.py ObjectCrop. Off: the whole frame.
     crop_to_objects: bool = True
@@ -239,6 +244,9 @@ class DetectorConfig(_Section):
     crop_min_size_m: float = Field(0.02, ge=0, le=0.5)  # smaller connected regions are noise
     crop_min_hole_m: float = Field(0.04, ge=0, le=0.5)  # depth holes count from this size (a dark object)
     crop_margin_m: float = Field(0.05, ge=0, le=2.0)  # grown this far on every side
+    # rectangles apart run the network one window each, unless together they cover more than
+    # this share of their bounding window (then that window, one call); 0: always one window
+    crop_split_share: float = Field(0.8, ge=0, le=1.0)
 
     @field_validator("scale_range_px_per_m")
     @classmethod

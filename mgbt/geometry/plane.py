@@ -256,6 +256,33 @@ def table_px_per_m(K: np.ndarray, normal: np.ndarray, offset: float) -> float | 
     return 0.5 * (float(K[0, 0]) + float(K[1, 1])) / t
 
 
+def table_px_per_m_at(K: np.ndarray, normal: np.ndarray, offset: float, uv: tuple[float, float]) -> float | None:
+    """Image pixels per metre of table at the table point imaged at pixel ``uv``.
+
+    A small patch at camera depth ``z`` images at ``f / z`` pixels per metre across the
+    line of sight; a tilted wide view's far side is several times coarser than where its
+    optical axis meets the table (:func:`table_px_per_m`, which is this at the principal point).
+
+    Args:
+        K: (3, 3) intrinsics.
+        normal, offset: the table plane ``normal . x + offset = 0`` in the camera frame.
+        uv: (2,) the pixel, ``(u, v)``.
+
+    Returns:
+        ``mean(fx, fy) / z`` with ``z`` the camera-frame depth of the ray's table point;
+        None where the ray misses the table (parallel, or the table behind the camera).
+    """
+    K = np.asarray(K, np.float64)
+    ray = np.linalg.solve(K, np.array([float(uv[0]), float(uv[1]), 1.0]))  # z component 1
+    den = float(np.asarray(normal, np.float64) @ ray)
+    if abs(den) < 1e-9:
+        return None
+    z = -float(offset) / den
+    if not np.isfinite(z) or z <= 1e-3:
+        return None
+    return 0.5 * (float(K[0, 0]) + float(K[1, 1])) / z
+
+
 def table_noise_sigma(height: np.ndarray, window_m: float = 0.03, min_points: int = 200) -> float | None:
     """The standard deviation of the table's depth noise, from the heights below its plane.
 

@@ -790,6 +790,41 @@ def sample_frame(sample: Sample):
     return validate_arrays(arrays, str(sample.depth))
 
 
+@dataclass(frozen=True)
+class ObjectsScale:
+    """How a frame's objects are found to measure its table scale there
+    (``detector.scale_at: objects``), as :meth:`YoloDetector.objects
+    <mgbt.perception.detector.YoloDetector.objects>` finds them: the frame's composed
+    input (``mode``, ``depth_range_m``, ``fill_holes_px``) and the crop's thresholds."""
+
+    mode: str
+    depth_range_m: float
+    fill_holes_px: int
+    crop: object  # mgbt.perception.inputs.ObjectCrop
+
+    @classmethod
+    def of(cls, detector) -> "ObjectsScale | None":
+        """From a config's ``detector`` section; None for RGB input (no height channel: the
+        detector measures at the axis then too)."""
+        from .inputs import ObjectCrop
+
+        if detector.input == "rgb":
+            return None
+        return cls(str(detector.input), float(detector.depth_range_m), int(detector.fill_holes_px), ObjectCrop.of(detector))
+
+    def px_per_m(self, frame, fit) -> float | None:
+        """:func:`~mgbt.perception.inputs.frame_px_per_m` at the centre of the frame's
+        objects (:func:`~mgbt.perception.inputs.frame_object_rect`); the axis's when none stand out."""
+        from .inputs import frame_input, frame_object_rect, frame_px_per_m
+
+        try:
+            image = frame_input(frame, self.mode, self.depth_range_m, fit, self.fill_holes_px)  # type: ignore[arg-type]
+        except MgbtError:  # no table plane: no scale either
+            return None
+        rect = frame_object_rect(frame, image, self.mode, self.depth_range_m, fit, self.crop)  # type: ignore[arg-type]
+        return frame_px_per_m(frame, fit, rect)
+
+
 def network_long_sides(
     samples: Sequence[Sample],
     image_size: int,
@@ -797,16 +832,18 @@ def network_long_sides(
     fit=None,
     max_size: int = 1280,
     progress=None,
+    objects: ObjectsScale | None = None,
 ) -> list[int]:
     """The long side each sample is letterboxed to for the network:
     :func:`~mgbt.perception.inputs.network_long_side` of its frame (``train.scale_range_px_per_m``:
-    the detector's own sizing), ``image_size`` for samples without depth and K (stored GBD
-    images alone) or with ``scale_range`` None.
+    the detector's own sizing; ``objects``: measured at the frame's objects, else at its
+    optical axis), ``image_size`` for samples without depth and K (stored GBD images alone)
+    or with ``scale_range`` None.
 
     Raises:
         MgbtError: a frame or depth image that cannot be read (names the file).
     """
-    return [n for n, _ in network_scales(samples, image_size, scale_range, fit, max_size, progress)]
+    return [n for n, _ in network_scales(samples, image_size, scale_range, fit, max_size, progress, objects)]
 
 
 def network_scales(
@@ -816,6 +853,7 @@ def network_scales(
     fit=None,
     max_size: int = 1280,
     progress=None,
+    objects: ObjectsScale | None = None,
 ) -> list[tuple[int, float | None]]:
     """Per sample ``(long side, network px/m)``: the long side of :func:`network_long_sides`
     and the pixels per metre of table the network sees at it (None without depth and K, a
@@ -832,7 +870,7 @@ def network_scales(
     if scale_range is None:
         return [(int(image_size), None)] * len(samples)
     fit = fit if fit is not None else TableFit()
-    cache = TableScaleCache.open(fit)
+    cache = TableScaleCache.open(fit, objects)
     out: list[tuple[int, float | None]] = []
     for i, s in enumerate(samples):
         if not has_geometry(s):
@@ -842,7 +880,8 @@ def network_scales(
             known = cache.get(key)
             if known is None:
                 frame = sample_frame(s)
-                known = (*frame.depth.shape, frame_px_per_m(frame, fit))
+                ppm = objects.px_per_m(frame, fit) if objects is not None else frame_px_per_m(frame, fit)
+                known = (*frame.depth.shape, ppm)
                 cache.put(key, known)
             h, w, ppm = known
             n = metric_size(h, w, image_size, ppm, scale_range, max_size)
@@ -868,20 +907,21 @@ class TableScaleCache:
 
     MAX_ENTRIES = 200_000  # about 20 MB; beyond it the oldest entries go
 
-    def __init__(self, path: Path | None, fit, entries: dict) -> None:
+    def __init__(self, path: Path | None, fit, entries: dict, objects=None) -> None:
         self.path = path
-        self.fit = repr(fit)
+        # what the scale depends on besides the file: the fit, and where it is measured
+        self.fit = repr(fit) if objects is None else f"{fit!r}|{objects!r}"
         self.entries = entries
         self.dirty = False
 
     @classmethod
-    def open(cls, fit) -> "TableScaleCache":
+    def open(cls, fit, objects=None) -> "TableScaleCache":
         import json
         import os
 
         env = os.environ.get("MGBT_CACHE_DIR", "")
         if env.strip().lower() == "off":
-            return cls(None, fit, {})
+            return cls(None, fit, {}, objects)
         base = Path(env) if env else Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "mgbt"
         path = base / "table-scale.json"
         try:
@@ -890,7 +930,7 @@ class TableScaleCache:
                 entries = {}
         except (OSError, ValueError):
             entries = {}
-        return cls(path, fit, entries)
+        return cls(path, fit, entries, objects)
 
     def key(self, sample: "Sample") -> str | None:
         import hashlib

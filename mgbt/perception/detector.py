@@ -42,6 +42,18 @@ def build_model(meta: dict, device: str | None = None):
         return RotatedYolo(spec)
 
 
+def _area(r) -> int:
+    return int((r[2] - r[0]) * (r[3] - r[1]))
+
+
+def weights_scale_at(meta: dict) -> str:
+    """Where the weights' training frames had their table scale measured (``scale_at`` in
+    their metadata, which ``mgbt train`` records): ``axis`` for weights that say nothing (all
+    weights before it could be anything else)."""
+    v = meta.get("scale_at", "axis")
+    return v if v in ("axis", "objects") else "axis"
+
+
 def _training_scale_range(path: str | Path, meta: dict) -> tuple[float, float] | None:
     """The network pixels per metre of table the weights were trained at: their metadata's
     ``scale_range_px_per_m`` (mgbt train records it), else their model card's (the shipped
@@ -75,6 +87,11 @@ class YoloDetector:
             fill_holes_px: :func:`~mgbt.perception.inputs.fill_holes` steps.
         object_crop: an :class:`~mgbt.perception.inputs.ObjectCrop`: the network sees only
             the part of a frame where something stands above the table (None: all of it).
+        scale_at: where a frame's table scale is measured for ``scale_range``: ``axis``
+            (where the optical axis meets the table) or ``objects`` (at the centre of the
+            rectangle holding what stands on it, found with ``object_finder``'s thresholds,
+            default ``object_crop``'s): a tilted wide view's objects can lie where the table
+            is half as many pixels per metre as at its axis.
         last_timing_ms: ``{"compose", "prepare", "network", "post"}`` of the last call;
         last_network_share: the share of the canvases' pixels the network was given.
     """
@@ -100,6 +117,8 @@ class YoloDetector:
         object_crop=None,
         scale_target: str = "nearest",
         scale_max_resample: float = 0.8,
+        scale_at: str = "axis",
+        object_finder=None,
         source: str = "",
     ) -> None:
         """``network``: a :class:`~mgbt.perception.runtime.Network`, or a torch
@@ -107,7 +126,7 @@ class YoloDetector:
         from mgbt.geometry.plane import TableFit
 
         from .anchors import AnchorSet
-        from .inputs import FILL_HOLES_PX
+        from .inputs import FILL_HOLES_PX, ObjectCrop
 
         if not isinstance(getattr(network, "runtime", None), str):  # a torch module
             from .runtime import TorchNetwork
@@ -135,10 +154,15 @@ class YoloDetector:
         self.object_crop = object_crop
         self.scale_target = str(scale_target)
         self.scale_max_resample = float(scale_max_resample)
+        if scale_at not in ("axis", "objects"):
+            raise ValueError(f"scale_at: expected axis | objects, got {scale_at!r}")
+        self.scale_at = str(scale_at)
+        self.object_finder = object_finder if object_finder is not None else (object_crop or ObjectCrop())
         self.angle_output = bool(meta["spec"]["angle_output"])
         self.network_file = source
         self.last_timing_ms: dict[str, float] = {}
         self.last_network_share = 1.0
+        self.last_windows = 1
 
     def with_thresholds(self, **kw) -> "YoloDetector":
         """The same network with other settings (``score_threshold=...``, ...): evaluation
@@ -158,6 +182,8 @@ class YoloDetector:
             "object_crop": self.object_crop,
             "scale_target": self.scale_target,
             "scale_max_resample": self.scale_max_resample,
+            "scale_at": self.scale_at,
+            "object_finder": self.object_finder,
             "source": self.source,
             **kw,
         }
@@ -211,6 +237,8 @@ class YoloDetector:
                 "object_crop": ObjectCrop.of(d) if d.crop_to_objects else None,
                 "scale_target": d.scale_target,
                 "scale_max_resample": d.scale_max_resample,
+                "scale_at": weights_scale_at(meta) if d.scale_at == "auto" else d.scale_at,
+                "object_finder": ObjectCrop.of(d),
                 **kw,
             }
         det = cls(network, meta, source=str(path), **kw)
@@ -238,34 +266,56 @@ class YoloDetector:
         """Detections of one frame (``mgbt.frame.Frame``), original pixels, best first."""
         return self.detect_batch([frame])[0]
 
-    def network_size(self, frame) -> int:
+    def network_size(self, frame, image: np.ndarray | None = None, objects=None) -> int:
         """The long side, in network pixels, to letterbox ``frame`` to: ``image_size``, or
         with ``scale_range`` set, what brings the table to a scale the network was trained
         on (:func:`~mgbt.perception.encode.metric_size`; a camera with another lens,
-        resolution or distance than the training camera's)."""
-        from .inputs import network_long_side
+        resolution or distance than the training camera's), measured where ``scale_at``
+        says (``objects``: at the centre of the bounding rectangle of :meth:`objects` of the
+        composed ``image``, composed here when not given; ``objects`` may pass them, found already)."""
+        from .inputs import bounding_rect, network_long_side
 
+        rect = None
+        if self.scale_range is not None and self.scale_at == "objects":
+            if objects is None:
+                objects = self.objects(frame, self.compose(frame) if image is None else image)
+            rect = bounding_rect(objects)
         return network_long_side(
-            frame, self.image_size, self.scale_range, self.table_fit, self.max_image_size, self.scale_target, self.scale_max_resample
+            frame, self.image_size, self.scale_range, self.table_fit, self.max_image_size, self.scale_target,
+            self.scale_max_resample, rect,
         )
 
-    def region(self, frame, image: np.ndarray) -> tuple[int, int, int, int] | None:
-        """The rectangle of ``frame`` the network is given (``object_crop``,
-        :func:`~mgbt.perception.inputs.object_region`), from its composed ``image``'s depth
-        channel; None: the whole frame (no crop set, RGB input, or nothing to cut)."""
-        from .inputs import frame_px_per_m, object_region
+    def objects(self, frame, image: np.ndarray) -> list[tuple[int, int, int, int]]:
+        """The rectangles of ``frame`` holding what stands on the table
+        (:func:`~mgbt.perception.inputs.frame_object_rects` with ``object_finder``), from its
+        composed ``image``'s depth channel; empty: RGB input, or nothing found."""
+        from .inputs import frame_object_rects
+
+        return frame_object_rects(frame, image, self.input_mode, self.depth_range_m, self.table_fit, self.object_finder)
+
+    def region(self, frame, image: np.ndarray, objects=None) -> list[tuple[int, int, int, int]] | None:
+        """The rectangles of ``frame`` the network is given (``object_crop``,
+        :func:`~mgbt.perception.inputs.object_rects`), from its composed ``image``'s depth
+        channel (``objects``: :meth:`objects`, found already); None: the whole frame (no crop
+        set, RGB input, or nothing to cut). :meth:`detect_images` runs the whole frame too
+        where they cover more than ``object_crop.max_share`` of it."""
+        from .inputs import frame_object_rects
 
         if self.object_crop is None or self.input_mode == "rgb":
             return None
-        height8 = image[..., 0] if self.input_mode == "gbd" else image[..., 3]
-        px_per_m = frame_px_per_m(frame, self.table_fit)
-        return object_region(height8, ~np.isfinite(frame.depth), px_per_m, self.depth_range_m, self.object_crop)
+        if objects is None or self.object_crop != self.object_finder:
+            objects = frame_object_rects(frame, image, self.input_mode, self.depth_range_m, self.table_fit, self.object_crop)
+        return list(objects) or None
 
     def detect_batch(self, frames: Sequence) -> list[Detections]:
         t0 = time.perf_counter()
         images = [self.compose(f) for f in frames]
-        sizes = [self.network_size(f) for f in frames]
-        regions = [self.region(f, im) for f, im in zip(frames, images)]
+        # the objects' rectangles, found once a frame for the scale and the crop
+        need = self.scale_at == "objects" and self.scale_range is not None
+        need = need or (self.object_crop is not None and self.object_crop == self.object_finder)
+        rects = [self.objects(f, im) if need else None for f, im in zip(frames, images)]
+        sizes = [self.network_size(f, im, r) for f, im, r in zip(frames, images, rects)]
+        regions = [self.region(f, im, r) for f, im, r in zip(frames, images, rects)]
         t1 = time.perf_counter()
         out = self.detect_images(images, sizes, regions)
         self.last_timing_ms["compose"] = (t1 - t0) * 1e3
@@ -275,14 +325,20 @@ class YoloDetector:
         self,
         images: Sequence[np.ndarray],
         sizes: Sequence[int] | None = None,
-        regions: Sequence[tuple[int, int, int, int] | None] | None = None,
+        regions: Sequence | None = None,
     ) -> list[Detections]:
         """Detections of already-composed input images ((H, W, C) uint8 each); ``sizes``: the
         long side of each in the network (default ``image_size``; see :meth:`network_size`);
-        ``regions``: per image, the rectangle ``(x0, y0, x1, y1)`` the network needs to see
-        (None: all of it; see :meth:`region`): it runs on the window of the letterboxed
-        canvas that holds it. Boxes are in the whole image's pixels either way."""
+        ``regions``: per image, the rectangle ``(x0, y0, x1, y1)``, or a list of them, that the
+        network needs to see (None: all of it; see :meth:`region`): it runs on the window of
+        the letterboxed canvas that holds each, cut on the network's grid, and one NMS takes
+        the boxes of an image's windows together. Windows that overlap are merged, and an
+        image's windows become their bounding window where they would cover more than
+        ``object_crop.split_share`` of it (one network call is cheaper than several of nearly
+        the same pixels); rectangles covering more than ``object_crop.max_share`` of the
+        image run the whole canvas. Boxes are in the whole image's pixels either way."""
         from .encode import decode_candidates, letterbox_image, letterbox_params, postprocess
+        from .inputs import bounding_rect, merge_overlapping
 
         if len(images) == 0:
             return []
@@ -291,44 +347,79 @@ class YoloDetector:
         sizes = list(sizes) if sizes is not None else [self.image_size] * len(images)
         regions = list(regions) if regions is not None else [None] * len(images)
         lbs = [letterbox_params(im.shape[0], im.shape[1], n, self.rect, stride) for im, n in zip(images, sizes)]
+        split = self.object_crop.split_share if self.object_crop is not None else 1.0
+        whole = self.object_crop.max_share if self.object_crop is not None else 1.0
         # a region runs the network on its window of the whole canvas, cut on the network's
         # grid (Letterbox.window): the same pixels on the same cells, less the bare table
-        windows = []
-        for im, lb, reg in zip(images, lbs, regions):
-            if reg is None:
-                windows.append((0, 0, lb.canvas_w, lb.canvas_h))
-                continue
-            x0, y0, x1, y1 = (int(v) for v in reg)
-            if not (0 <= x0 < x1 <= im.shape[1] and 0 <= y0 < y1 <= im.shape[0]):
-                raise ValueError(f"detector region {reg} outside the {im.shape[1]}x{im.shape[0]} image")
-            windows.append(lb.window((x0, y0, x1, y1), stride))
-        ch = max(w[3] - w[1] for w in windows)
-        cw = max(w[2] - w[0] for w in windows)
-        batch = np.zeros((len(images), ch, cw, images[0].shape[2]), np.uint8)
-        for i, (im, lb, (cx0, cy0, cx1, cy1)) in enumerate(zip(images, lbs, windows)):
+        jobs: list[tuple[int, tuple[int, int, int, int]]] = []  # (image, canvas window)
+        for k, (im, lb, reg) in enumerate(zip(images, lbs, regions)):
             if im.ndim != 3 or im.shape[2] != self.network.in_channels:
                 raise ValueError(f"detector input: expected (H, W, {self.network.in_channels}) images, got {im.shape}")
-            batch[i, : cy1 - cy0, : cx1 - cx0] = letterbox_image(im, lb)[cy0:cy1, cx0:cx1]
-        x = np.ascontiguousarray(batch.transpose(0, 3, 1, 2), dtype=np.float32)
-        np.divide(x, np.float32(255.0), out=x)
-        t1 = time.perf_counter()
-        raw = self.network(x)
-        cands = decode_candidates(raw, self.anchors, self.angle_output, self.score_threshold)
+            if reg is None:
+                jobs.append((k, (0, 0, lb.canvas_w, lb.canvas_h)))
+                continue
+            rects = [reg] if len(reg) == 4 and np.isscalar(reg[0]) else list(reg)
+            if not rects:
+                raise ValueError("detector region: an empty list (None runs the whole image)")
+            wins = []
+            for r in rects:
+                x0, y0, x1, y1 = (int(v) for v in r)
+                if not (0 <= x0 < x1 <= im.shape[1] and 0 <= y0 < y1 <= im.shape[0]):
+                    raise ValueError(f"detector region {tuple(r)} outside the {im.shape[1]}x{im.shape[0]} image")
+                wins.append(lb.window((x0, y0, x1, y1), stride))
+            wins = merge_overlapping(wins)
+            union = bounding_rect(wins)
+            seen = merge_overlapping([tuple(int(v) for v in r) for r in rects])  # image pixels
+            if len(wins) > 1 and sum(_area(w) for w in wins) > split * _area(union):
+                wins, seen = [union], [bounding_rect(seen)]
+            if sum(_area(r) for r in seen) > whole * im.shape[0] * im.shape[1]:  # not worth cutting
+                wins = [(0, 0, lb.canvas_w, lb.canvas_h)]
+            jobs.extend((k, w) for w in wins)
+        canvases = {}
+        if len(jobs) == len(images):  # one window an image: one batch, padded to the largest
+            ch = max(w[3] - w[1] for _, w in jobs)
+            cw = max(w[2] - w[0] for _, w in jobs)
+            groups = [list(range(len(jobs)))]
+        else:  # several: each window its own call (padding them to one size would cost more)
+            groups = [[j] for j in range(len(jobs))]
+        cands: list = [None] * len(jobs)
+        t_net = 0.0
+        for group in groups:
+            if len(groups) > 1:
+                w = jobs[group[0]][1]
+                ch, cw = w[3] - w[1], w[2] - w[0]
+            batch = np.zeros((len(group), ch, cw, images[0].shape[2]), np.uint8)
+            for i, j in enumerate(group):
+                k, (cx0, cy0, cx1, cy1) = jobs[j]
+                if k not in canvases:
+                    canvases[k] = letterbox_image(images[k], lbs[k])
+                batch[i, : cy1 - cy0, : cx1 - cx0] = canvases[k][cy0:cy1, cx0:cx1]
+            x = np.ascontiguousarray(batch.transpose(0, 3, 1, 2), dtype=np.float32)
+            np.divide(x, np.float32(255.0), out=x)
+            tn = time.perf_counter()
+            raw = self.network(x)
+            for j, (b, o, c) in zip(group, decode_candidates(raw, self.anchors, self.angle_output, self.score_threshold)):
+                if len(b):
+                    b = np.array(b, np.float32)
+                    b[:, 0] += jobs[j][1][0]  # window -> whole canvas
+                    b[:, 1] += jobs[j][1][1]
+                cands[j] = (b, o, c)
+            t_net += time.perf_counter() - tn
+        per_image = []
+        for k in range(len(images)):
+            mine = [cands[j] for j in range(len(jobs)) if jobs[j][0] == k]
+            per_image.append(tuple(np.concatenate([m[i] for m in mine]) for i in range(3)) if len(mine) > 1 else mine[0])
         t2 = time.perf_counter()
         res = postprocess(
-            cands, None, None, self.score_threshold, self.nms_threshold, self.nms_metric, self.max_detections
+            per_image, None, None, self.score_threshold, self.nms_threshold, self.nms_metric, self.max_detections
         )
         out = []
-        for (b, c, s), lb, (cx0, cy0, _, _) in zip(res, lbs, windows):
-            if len(b):
-                b = np.array(b, np.float64)
-                b[:, 0] += cx0  # window -> whole canvas
-                b[:, 1] += cy0
-            bo = normalize(lb.from_model(b)) if len(b) else np.zeros((0, 5))
+        for (b, c, s), lb in zip(res, lbs):
+            bo = normalize(lb.from_model(np.array(b, np.float64))) if len(b) else np.zeros((0, 5))
             out.append(Detections(bo, c, s))
         t3 = time.perf_counter()
-        self.last_timing_ms = {"prepare": (t1 - t0) * 1e3, "network": (t2 - t1) * 1e3, "post": (t3 - t2) * 1e3}
-        self.last_network_share = sum((w[2] - w[0]) * (w[3] - w[1]) for w in windows) / max(
-            sum(lb.canvas_w * lb.canvas_h for lb in lbs), 1
-        )
+        prepare = (t2 - t0) - t_net
+        self.last_timing_ms = {"prepare": prepare * 1e3, "network": t_net * 1e3, "post": (t3 - t2) * 1e3}
+        self.last_network_share = sum(_area(w) for _, w in jobs) / max(sum(lb.canvas_w * lb.canvas_h for lb in lbs), 1)
+        self.last_windows = len(jobs)
         return out

@@ -23,9 +23,13 @@ import numpy as np
 
 from mgbt.errors import FrameError
 from mgbt.frame.derived import frame_table_plane
-from mgbt.geometry.plane import Plane, TableFit, height_map, table_plane, table_px_per_m
+from mgbt.geometry.plane import Plane, TableFit, height_map, table_plane, table_px_per_m, table_px_per_m_at
 
 InputMode = Literal["gbd", "rgb", "rgbd"]
+#: Where a frame's table scale is measured for the network (``detector.scale_at``): where the
+#: optical axis meets the table, or at the centre of the rectangle holding the objects
+#: (:func:`object_rect`).
+ScaleAt = Literal["axis", "objects"]
 
 #: Holes in the depth channel -- connected pixels with no reading -- whose rim lies on
 #: objects (at least :data:`FILL_RIM_ON_OBJECTS` of the rim's pixels above the table) can take
@@ -160,32 +164,61 @@ def network_long_side(
     max_size: int = 1280,
     target: Literal["nearest", "middle"] = "nearest",
     max_resample: float = 0.8,
+    rect: tuple[int, int, int, int] | None = None,
 ) -> int:
     """The long side, in network pixels, to letterbox ``frame`` to: ``image_size``, or with
     ``scale_range`` set, what brings the table (its one plane,
     :func:`~mgbt.frame.derived.frame_table_plane`) to that many network pixels per metre
-    (:func:`~mgbt.perception.encode.metric_size`). The detector sizes every frame with it,
-    and ``mgbt train`` its training frames when ``train.scale_range_px_per_m`` is set, so both
-    see a camera with another lens, resolution or distance at the same scale (``target``:
-    where in the range, :func:`~mgbt.perception.encode.metric_size`). No plane: ``image_size``.
+    (:func:`~mgbt.perception.encode.metric_size`) where the optical axis meets it, or with
+    ``rect`` (``detector.scale_at: objects``: :func:`object_rect`) at that rectangle's centre.
+    The detector sizes every frame with it, and ``mgbt train`` its training frames when
+    ``train.scale_range_px_per_m`` is set, so both see a camera with another lens, resolution
+    or distance at the same scale (``target``: where in the range,
+    :func:`~mgbt.perception.encode.metric_size`). No plane: ``image_size``.
     """
     from .encode import metric_size
 
     if scale_range is None:
         return int(image_size)
     h, w = frame.depth.shape
-    return metric_size(h, w, image_size, frame_px_per_m(frame, fit), scale_range, max_size, target, max_resample)
+    return metric_size(h, w, image_size, frame_px_per_m(frame, fit, rect), scale_range, max_size, target, max_resample)
 
 
-def frame_px_per_m(frame, fit: TableFit = TableFit()) -> float | None:
+def frame_px_per_m(frame, fit: TableFit = TableFit(), rect: tuple[int, int, int, int] | None = None) -> float | None:
     """Image pixels per metre of the frame's table (its one plane,
     :func:`~mgbt.frame.derived.frame_table_plane`) where the optical axis meets it
-    (:func:`~mgbt.geometry.plane.table_px_per_m`); None: no plane, or the axis misses it."""
+    (:func:`~mgbt.geometry.plane.table_px_per_m`), or with ``rect`` ``(x0, y0, x1, y1)`` at
+    the table point imaged at its centre (:func:`~mgbt.geometry.plane.table_px_per_m_at`;
+    where that ray misses the table, the axis's); None: no plane, or the axis misses it."""
     try:
         plane = frame_table_plane(frame, fit)
     except ValueError:
         return None
+    if rect is not None:
+        uv = (0.5 * (rect[0] + rect[2]) - 0.5, 0.5 * (rect[1] + rect[3]) - 0.5)  # pixel centres at integers
+        at = table_px_per_m_at(frame.K, plane.normal, plane.offset, uv)
+        if at is not None:
+            return at
     return table_px_per_m(frame.K, plane.normal, plane.offset)
+
+
+def frame_object_rects(
+    frame, image: np.ndarray, mode: InputMode, depth_range_m: float, fit: TableFit = TableFit(), crop: "ObjectCrop | None" = None
+) -> list[tuple[int, int, int, int]]:
+    """:func:`object_rects` of a frame from its composed ``image`` (:func:`frame_input`: the
+    height channel is channel 0 of GBD, 3 of RGB-D); empty for RGB input (no height channel)
+    or no table plane."""
+    if mode == "rgb":
+        return []
+    height8 = image[..., 0] if mode == "gbd" else image[..., 3]
+    return object_rects(height8, ~np.isfinite(frame.depth), frame_px_per_m(frame, fit), depth_range_m, crop or ObjectCrop())
+
+
+def frame_object_rect(
+    frame, image: np.ndarray, mode: InputMode, depth_range_m: float, fit: TableFit = TableFit(), crop: "ObjectCrop | None" = None
+) -> tuple[int, int, int, int] | None:
+    """The bounding rectangle of :func:`frame_object_rects`; None when there are none."""
+    return bounding_rect(frame_object_rects(frame, image, mode, depth_range_m, fit, crop))
 
 
 # ----------------------------------------------------------------------------- object crop
@@ -209,7 +242,10 @@ class ObjectCrop:
             camera's smaller holes on the table (texture, its projector's shadow) do not.
         margin_m: the rectangle grows this far on every side (context for the network, and
             the part of a covered object's outline that rises less than ``min_height_m``).
-        max_share: a rectangle covering more of the image than this is not worth cropping.
+        max_share: rectangles covering more of the image than this are not worth cropping.
+        split_share: rectangles apart (objects in two corners of a wide view) run the network
+            apart, one window each, unless their windows cover more than this share of their
+            bounding window (then that one window: nearly the same pixels in one call).
     """
 
     min_height_m: float = 0.01
@@ -217,12 +253,17 @@ class ObjectCrop:
     min_hole_m: float = 0.04
     margin_m: float = 0.05
     max_share: float = 0.8
+    split_share: float = 0.8
 
     @classmethod
     def of(cls, detector) -> "ObjectCrop":
         """The crop of a config's ``detector`` section (``crop_*``; :class:`mgbt.config.DetectorConfig`)."""
         return cls(
-            float(detector.crop_min_height_m), float(detector.crop_min_size_m), float(detector.crop_min_hole_m), float(detector.crop_margin_m)
+            float(detector.crop_min_height_m),
+            float(detector.crop_min_size_m),
+            float(detector.crop_min_hole_m),
+            float(detector.crop_margin_m),
+            split_share=float(detector.crop_split_share),
         )
 
 
@@ -233,14 +274,49 @@ def object_region(
     depth_range_m: float,
     crop: ObjectCrop = ObjectCrop(),
 ) -> tuple[int, int, int, int] | None:
-    """The image rectangle the detector needs to see (:class:`ObjectCrop`).
+    """The image rectangle the detector needs to see (:class:`ObjectCrop`): :func:`object_rect`,
+    None when that covers more than ``crop.max_share`` of the image."""
+    r = object_rect(height8, no_reading, px_per_m, depth_range_m, crop)
+    return None if r is None else crop_or_whole(r, height8.shape, crop)
+
+
+def crop_or_whole(rect: tuple[int, int, int, int], shape: tuple[int, ...], crop: ObjectCrop) -> tuple[int, int, int, int] | None:
+    """``rect``, or None (the whole image) when it covers more than ``crop.max_share`` of ``shape[:2]``."""
+    x0, y0, x1, y1 = rect
+    return None if (x1 - x0) * (y1 - y0) > crop.max_share * shape[0] * shape[1] else rect
+
+
+def object_rect(
+    height8: np.ndarray,
+    no_reading: np.ndarray,
+    px_per_m: float | None,
+    depth_range_m: float,
+    crop: ObjectCrop = ObjectCrop(),
+) -> tuple[int, int, int, int] | None:
+    """The image rectangle holding what stands on the table (:class:`ObjectCrop`, whatever
+    share of the image it covers): the bounding rectangle of :func:`object_rects`; None when
+    there is none (no plane scale, or nothing found)."""
+    return bounding_rect(object_rects(height8, no_reading, px_per_m, depth_range_m, crop))
+
+
+def object_rects(
+    height8: np.ndarray,
+    no_reading: np.ndarray,
+    px_per_m: float | None,
+    depth_range_m: float,
+    crop: ObjectCrop = ObjectCrop(),
+) -> list[tuple[int, int, int, int]]:
+    """The image rectangles holding what stands on the table (:class:`ObjectCrop`): each
+    region's bounding rectangle grown by the margin, those that overlap merged.
 
     Pixels at least ``crop.min_height_m`` above the table and pixels with no depth reading
     (a dark or shiny object can be all hole) form connected regions; those of at least
     ``(crop.min_size_m * px_per_m)^2`` pixels count (holes: ``crop.min_hole_m``), except holes
-    that touch the image border (a stereo camera's invalid band, the view past the table's edge). Their bounding
-    rectangle, grown by ``crop.margin_m`` (``px_per_m`` at the optical axis: a tilted view's
-    near side gets a little less margin in metres, its far side more), clipped to the image.
+    that touch the image border (a stereo camera's invalid band, the view past the table's edge). Each one's
+    bounding rectangle, grown by ``crop.margin_m`` (``px_per_m`` at the optical axis: a tilted
+    view's near side gets a little less margin in metres, its far side more) and clipped to
+    the image; rectangles that overlap are merged (:func:`merge_overlapping`), so every
+    object lies whole, with its margin, inside one of them.
 
     Args:
         height8: (H, W) uint8, the detector's depth channel
@@ -251,14 +327,14 @@ def object_region(
         crop: the thresholds.
 
     Returns:
-        ``(x0, y0, x1, y1)``, x1 and y1 exclusive; None when the whole image should be seen:
-        no plane scale, nothing found (an empty table: the network may still find what the
-        depth missed), or a rectangle above ``crop.max_share`` of the image.
+        ``[(x0, y0, x1, y1), ...]``, x1 and y1 exclusive, sorted by ``(y0, x0)``; empty when
+        there are none: no plane scale, or nothing found (an empty table: the network may
+        still find what the depth missed).
     """
     import cv2
 
     if px_per_m is None or not np.isfinite(px_per_m) or px_per_m <= 0:
-        return None
+        return []
     H, W = height8.shape
     level = int(np.ceil(crop.min_height_m / depth_range_m * 255.0 - 1e-9))
     min_side = crop.min_size_m * px_per_m
@@ -296,13 +372,38 @@ def object_region(
         if keep.any():
             boxes.append(np.stack([x[keep], y[keep], (x + w)[keep], (y + h)[keep]], axis=1) * f)
     if not boxes:
-        return None
+        return []
     b = np.concatenate(boxes)
     m = crop.margin_m * px_per_m
-    x0 = max(0, int(np.floor(b[:, 0].min() - m)))
-    y0 = max(0, int(np.floor(b[:, 1].min() - m)))
-    x1 = min(W, int(np.ceil(b[:, 2].max() + m)))
-    y1 = min(H, int(np.ceil(b[:, 3].max() + m)))
-    if (x1 - x0) * (y1 - y0) > crop.max_share * H * W:
+    grown = [
+        (max(0, int(np.floor(r[0] - m))), max(0, int(np.floor(r[1] - m))), min(W, int(np.ceil(r[2] + m))), min(H, int(np.ceil(r[3] + m))))
+        for r in b
+    ]
+    return merge_overlapping(grown)
+
+
+def merge_overlapping(rects: list[tuple[int, int, int, int]]) -> list[tuple[int, int, int, int]]:
+    """Rectangles ``(x0, y0, x1, y1)`` (x1, y1 exclusive) merged into their bounding
+    rectangle wherever two overlap, until none do; sorted by ``(y0, x0)``."""
+    out = [tuple(int(v) for v in r) for r in rects]
+    merged = True
+    while merged:
+        merged = False
+        for i in range(len(out)):
+            for j in range(i + 1, len(out)):
+                a, c = out[i], out[j]
+                if a[0] < c[2] and c[0] < a[2] and a[1] < c[3] and c[1] < a[3]:
+                    out[i] = (min(a[0], c[0]), min(a[1], c[1]), max(a[2], c[2]), max(a[3], c[3]))
+                    del out[j]
+                    merged = True
+                    break
+            if merged:
+                break
+    return sorted(out, key=lambda r: (r[1], r[0]))  # type: ignore[return-value]
+
+
+def bounding_rect(rects: list[tuple[int, int, int, int]]) -> tuple[int, int, int, int] | None:
+    """The bounding rectangle of ``rects``; None when there are none."""
+    if not rects:
         return None
-    return x0, y0, x1, y1
+    return min(r[0] for r in rects), min(r[1] for r in rects), max(r[2] for r in rects), max(r[3] for r in rects)

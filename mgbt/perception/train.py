@@ -370,6 +370,13 @@ def _load_run(opts: TrainOptions, out: Path, ckpt_path: Path) -> _Run:
             log.warning("--resume: the run continues from its checkpoint; --init is ignored")
         else:
             cfg, init = _read_init(Path(opts.init), cfg)
+    if cfg.detector.scale_at == "auto":
+        # where the frames' table scale is measured: as the --init weights were trained
+        # (what the detector will do with the result), else at the optical axis
+        from .detector import weights_scale_at
+
+        at = weights_scale_at(init.meta) if init is not None else "axis"
+        cfg = cfg.model_copy(update={"detector": cfg.detector.model_copy(update={"scale_at": at})})
     minutes = opts.minutes if opts.minutes is not None else meta.get("minutes")
     budget_s = float(minutes) * 60.0 if minutes else None
     threads = cfg.train.num_threads or cfg.detector.num_threads
@@ -481,12 +488,22 @@ def _read_data(roots: Path | list[Path], cfg, dist_: Dist) -> _Data:
     if n_boxes == 0:
         raise MgbtError(f"{', '.join(str(p[0].root) for p in parts)}: the training split has no boxes")
     sized = (dc.image_size, tc.scale_range_px_per_m, TableFit.of(cfg.table), dc.max_image_size)
-    scales = network_scales(train_samples, *sized, progress=_cache_progress("train", dist_, "sizing"))
-    val_long_sides = network_long_sides(val_samples, *sized)
+    objects = _objects_finder(cfg)
+    scales = network_scales(train_samples, *sized, progress=_cache_progress("train", dist_, "sizing"), objects=objects)
+    val_long_sides = network_long_sides(val_samples, *sized, objects=objects)
     return _Data(
         [p[0] for p in parts], train_samples, val_samples, swap_rb, n_boxes,
         [n for n, _ in scales], val_long_sides, [ppm for _, ppm in scales],
     )
+
+
+def _objects_finder(cfg):
+    """What :func:`~mgbt.perception.data.network_scales` needs to measure a frame's table
+    scale at its objects (``detector.scale_at: objects``), as the detector does; None: at the axis."""
+    from .data import ObjectsScale
+
+    dc = cfg.detector
+    return ObjectsScale.of(dc) if dc.scale_at == "objects" else None
 
 
 def _read_one(root: Path, cfg, dist_: Dist):
@@ -715,6 +732,7 @@ def _run_meta(cfg, run: _Run, data: _Data, net: _Net) -> dict:
         "params": net.n_params,
         # the network scale of the training frames: the detector letterboxes other cameras to it
         "scale_range_px_per_m": training_scale_range(train_samples, cfg),
+        "scale_at": cfg.detector.scale_at if cfg.detector.scale_at != "auto" else "axis",
         "data": data_summary,
         "minutes": run.minutes,
         # --init: the weights this run started from (a resumed run keeps its own record)
@@ -725,7 +743,8 @@ def _run_meta(cfg, run: _Run, data: _Data, net: _Net) -> dict:
 
 
 def training_scale_range(samples, cfg, max_samples: int = 200, seed: int = 0) -> list[float] | None:
-    """Network pixels per metre of table where the optical axis meets it (the figure
+    """Network pixels per metre of table where the optical axis meets it, or at the frame's
+    objects with ``detector.scale_at: objects`` (the figure
     :meth:`~mgbt.perception.detector.YoloDetector.network_size` holds frames to), 2nd to 98th
     percentile over up to ``max_samples`` training frames (seeded choice); None when no sample
     has depth and K (stored GBD images only) or no table plane is found.
@@ -749,6 +768,7 @@ def training_scale_range(samples, cfg, max_samples: int = 200, seed: int = 0) ->
     rng = np.random.default_rng(seed)
     pick = sorted(rng.choice(len(usable), size=min(max_samples, len(usable)), replace=False))
     fit = TableFit.of(cfg.table)
+    objects = _objects_finder(cfg)
     values = []
     for i in pick:
         try:
@@ -756,7 +776,8 @@ def training_scale_range(samples, cfg, max_samples: int = 200, seed: int = 0) ->
             plane = frame_table_plane(frame, fit)
         except (MgbtError, ValueError):
             continue
-        ppm = table_px_per_m(frame.K, plane.normal, plane.offset)
+        # measured where the detector will measure it (detector.scale_at)
+        ppm = objects.px_per_m(frame, fit) if objects is not None else table_px_per_m(frame.K, plane.normal, plane.offset)
         if ppm is not None:
             values.append(ppm * cfg.detector.image_size / max(frame.depth.shape))
     if not values:
@@ -832,6 +853,7 @@ class _Checkpoint:
         m.update(
             depth_range_m=rm["depth_range_m"],
             scale_range_px_per_m=rm["scale_range_px_per_m"],
+            scale_at=rm.get("scale_at", "axis"),  # a run begun before it was recorded: the axis
             config=rm["config"],
             params=rm["params"],
             data=rm["data"],

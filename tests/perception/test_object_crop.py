@@ -129,3 +129,39 @@ def test_a_region_given_by_hand_maps_back_to_the_frame() -> None:
     assert len(d) == 3 and (ariou(d.rboxes, gt).max(axis=1) > 0.6).all()
     with pytest.raises(ValueError, match="outside"):
         det.detect_images([img], [320], [(0, 0, 700, 480)])
+
+
+def test_objects_apart_run_the_network_one_window_each() -> None:
+    """detector.crop_split_share: objects in opposite corners of a wide view run the network
+    on one window each instead of the rectangle spanning them (or, past max_share, the whole
+    frame): a fraction of the pixels, the same boxes (one NMS over the windows)."""
+    from mgbt.config import load_config
+    from mgbt.frame import validate_arrays
+    from mgbt.perception.detector import YoloDetector
+    from mgbt.perception.evaluate import camera_synth_options
+    from mgbt.sim.dataset import make_frame
+
+    cfg = load_config(None)
+    split = YoloDetector.from_config(cfg)
+    one = YoloDetector.from_config(load_config(None, ["detector.crop_split_share=0"]))
+    opts = camera_synth_options(cfg, "wide_640_far", 4242)
+    for i in (1, 3, 4):  # scenes of seed 4242 whose objects lie apart
+        frame = validate_arrays(make_frame(i, opts).frame_arrays(), source=f"wide{i}")
+        a, b = split.detect(frame), one.detect(frame)
+        assert split.last_windows >= 2 and one.last_windows == 1
+        assert split.last_network_share < 0.6 * one.last_network_share
+        assert len(a) == len(b) >= len(frame.gt_rboxes)
+        # the same boxes within what the missing table between the windows changes (0.84 at the least)
+        assert (ariou(a.rboxes, b.rboxes).max(axis=1) > 0.8).all()
+        assert set(a.classes.tolist()) == set(b.classes.tolist())
+        assert (ariou(frame.gt_rboxes, a.rboxes).max(axis=1) > 0.7).all()
+
+
+def test_rectangles_that_overlap_merge() -> None:
+    from mgbt.perception.inputs import bounding_rect, merge_overlapping
+
+    assert merge_overlapping([(0, 0, 10, 10), (5, 5, 20, 20), (30, 0, 40, 10)]) == [(0, 0, 20, 20), (30, 0, 40, 10)]
+    # a chain: the third overlaps only what the first two became
+    assert merge_overlapping([(0, 0, 10, 10), (20, 0, 30, 10), (8, 0, 22, 5)]) == [(0, 0, 30, 10)]
+    assert merge_overlapping([(0, 0, 10, 10), (10, 0, 20, 10)]) == [(0, 0, 10, 10), (10, 0, 20, 10)]  # touching is apart
+    assert bounding_rect([(0, 5, 10, 10), (30, 0, 40, 8)]) == (0, 0, 40, 10) and bounding_rect([]) is None

@@ -240,6 +240,7 @@ def test_resume_mid_epoch_gives_the_same_weights(tmp_path, monkeypatch):
     # the training frames' network scale, which the detector holds other cameras to
     lo, hi = det.meta["scale_range_px_per_m"]
     assert 0 < lo <= hi
+    assert det.meta["scale_at"] == "axis" and det.scale_at == "axis"  # where it was measured (no --init: axis)
     cfg = load_config(None, TINY + [f"detector.weights={exp}"])
     assert YoloDetector.from_config(cfg).scale_range == (lo, hi)
 

@@ -117,12 +117,17 @@ detector:                      # §III-B, §IV-A
   scale_target: middle         # ... a frame outside the range goes to its middle (geometric mean), at most
                                # scale_max_resample x the image's own pixels, else the bottom end | nearest: the nearest end
   scale_max_resample: 0.8      # ... (the training frames were all downsampled; near its own pixels a frame did worse)
+  scale_at: auto               # ... the table's px/m measured where the optical axis meets it (axis) or at the centre of
+                               # the rectangle holding the objects (objects: a tilted wide view's far side is half the
+                               # axis's); auto: what the weights record (weights that do not say: axis)
   crop_to_objects: true        # the network sees only the rectangle holding what stands above the table (and sizeable
                                # depth holes), grown by crop_margin_m; bare table holds nothing to find | false: the whole frame
   crop_min_height_m: 0.01      # ... above the table from this height (every class is taller; a towel lying flat is not)
   crop_min_size_m: 0.02        # ... connected regions smaller than this square are sensor noise
   crop_min_hole_m: 0.04        # ... holes in the depth count from this square (a dark or shiny object can be all hole)
   crop_margin_m: 0.05          # ... grown this far on every side
+  crop_split_share: 0.8        # ... rectangles apart run one network window each, unless together they cover more
+                               # than this share of their bounding window (then that one window) | 0: always one window
 
 train:                         # mgbt train (the detector); weights files record the config they were trained with
   epochs: 40
