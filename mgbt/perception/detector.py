@@ -93,7 +93,8 @@ class YoloDetector:
             default ``object_crop``'s): a tilted wide view's objects can lie where the table
             is half as many pixels per metre as at its axis.
         last_timing_ms: ``{"compose", "prepare", "network", "post"}`` of the last call;
-        last_network_share: the share of the canvases' pixels the network was given.
+        last_network_share: the share of the canvases' pixels the network was given;
+        last_windows: how many windows it ran on (:meth:`detect_images`).
     """
 
     name = "yolo"
@@ -370,8 +371,8 @@ class YoloDetector:
             wins = merge_overlapping(wins)
             union = bounding_rect(wins)
             seen = merge_overlapping([tuple(int(v) for v in r) for r in rects])  # image pixels
-            if len(wins) > 1 and sum(_area(w) for w in wins) > split * _area(union):
-                wins, seen = [union], [bounding_rect(seen)]
+            if len(wins) == 1 or sum(_area(w) for w in wins) > split * _area(union):
+                wins, seen = [union], [bounding_rect(seen)]  # one window: it sees all between
             if sum(_area(r) for r in seen) > whole * im.shape[0] * im.shape[1]:  # not worth cutting
                 wins = [(0, 0, lb.canvas_w, lb.canvas_h)]
             jobs.extend((k, w) for w in wins)
