@@ -247,13 +247,20 @@ def table_px_per_m(K: np.ndarray, normal: np.ndarray, offset: float) -> float | 
         ``mean(fx, fy) / t`` with ``t`` the distance along the optical axis to the plane;
         None where the axis misses the table (parallel, or the table behind the camera).
     """
-    nz = float(np.asarray(normal, np.float64)[2])
-    if abs(nz) < 1e-6:
+    return _px_per_m_along(K, normal, offset, np.array([0.0, 0.0, 1.0]), 1e-6)
+
+
+def _px_per_m_along(K: np.ndarray, normal: np.ndarray, offset: float, ray: np.ndarray, eps: float) -> float | None:
+    """``mean(fx, fy) / z`` at the table point of ``ray`` (3,), z component 1 (so its
+    parameter is the camera-frame depth); None where ``|n . ray| < eps`` or the point lies
+    behind the camera."""
+    den = float(np.asarray(normal, np.float64) @ ray)
+    if abs(den) < eps:
         return None
-    t = -float(offset) / nz
-    if not np.isfinite(t) or t <= 1e-3:
+    z = -float(offset) / den
+    if not np.isfinite(z) or z <= 1e-3:
         return None
-    return 0.5 * (float(K[0, 0]) + float(K[1, 1])) / t
+    return 0.5 * (float(K[0, 0]) + float(K[1, 1])) / z
 
 
 def table_px_per_m_at(K: np.ndarray, normal: np.ndarray, offset: float, uv: tuple[float, float]) -> float | None:
@@ -274,13 +281,7 @@ def table_px_per_m_at(K: np.ndarray, normal: np.ndarray, offset: float, uv: tupl
     """
     K = np.asarray(K, np.float64)
     ray = np.linalg.solve(K, np.array([float(uv[0]), float(uv[1]), 1.0]))  # z component 1
-    den = float(np.asarray(normal, np.float64) @ ray)
-    if abs(den) < 1e-9:
-        return None
-    z = -float(offset) / den
-    if not np.isfinite(z) or z <= 1e-3:
-        return None
-    return 0.5 * (float(K[0, 0]) + float(K[1, 1])) / z
+    return _px_per_m_along(K, normal, offset, ray, 1e-9)
 
 
 def table_noise_sigma(height: np.ndarray, window_m: float = 0.03, min_points: int = 200) -> float | None:

@@ -28,7 +28,7 @@ from mgbt.geometry.plane import Plane, TableFit, height_map, table_plane, table_
 InputMode = Literal["gbd", "rgb", "rgbd"]
 #: Where a frame's table scale is measured for the network (``detector.scale_at``): where the
 #: optical axis meets the table, or at the centre of the rectangle holding the objects
-#: (:func:`object_rect`).
+#: (:func:`frame_object_rect`).
 ScaleAt = Literal["axis", "objects"]
 
 #: Holes in the depth channel -- connected pixels with no reading -- whose rim lies on
@@ -170,7 +170,7 @@ def network_long_side(
     ``scale_range`` set, what brings the table (its one plane,
     :func:`~mgbt.frame.derived.frame_table_plane`) to that many network pixels per metre
     (:func:`~mgbt.perception.encode.metric_size`) where the optical axis meets it, or with
-    ``rect`` (``detector.scale_at: objects``: :func:`object_rect`) at that rectangle's centre.
+    ``rect`` (``detector.scale_at: objects``: :func:`frame_object_rect`) at that rectangle's centre.
     The detector sizes every frame with it, and ``mgbt train`` its training frames when
     ``train.scale_range_px_per_m`` is set, so both see a camera with another lens, resolution
     or distance at the same scale (``target``: where in the range,
@@ -274,29 +274,14 @@ def object_region(
     depth_range_m: float,
     crop: ObjectCrop = ObjectCrop(),
 ) -> tuple[int, int, int, int] | None:
-    """The image rectangle the detector needs to see (:class:`ObjectCrop`): :func:`object_rect`,
-    None when that covers more than ``crop.max_share`` of the image."""
-    r = object_rect(height8, no_reading, px_per_m, depth_range_m, crop)
-    return None if r is None else crop_or_whole(r, height8.shape, crop)
-
-
-def crop_or_whole(rect: tuple[int, int, int, int], shape: tuple[int, ...], crop: ObjectCrop) -> tuple[int, int, int, int] | None:
-    """``rect``, or None (the whole image) when it covers more than ``crop.max_share`` of ``shape[:2]``."""
-    x0, y0, x1, y1 = rect
-    return None if (x1 - x0) * (y1 - y0) > crop.max_share * shape[0] * shape[1] else rect
-
-
-def object_rect(
-    height8: np.ndarray,
-    no_reading: np.ndarray,
-    px_per_m: float | None,
-    depth_range_m: float,
-    crop: ObjectCrop = ObjectCrop(),
-) -> tuple[int, int, int, int] | None:
-    """The image rectangle holding what stands on the table (:class:`ObjectCrop`, whatever
-    share of the image it covers): the bounding rectangle of :func:`object_rects`; None when
-    there is none (no plane scale, or nothing found)."""
-    return bounding_rect(object_rects(height8, no_reading, px_per_m, depth_range_m, crop))
+    """The one image rectangle spanning :func:`object_rects` (the detector runs their windows
+    apart, :meth:`~mgbt.perception.detector.YoloDetector.detect_images`); None when there
+    are none, or when it covers more than ``crop.max_share`` of the image (the whole image
+    is then worth seeing)."""
+    r = bounding_rect(object_rects(height8, no_reading, px_per_m, depth_range_m, crop))
+    if r is None or (r[2] - r[0]) * (r[3] - r[1]) > crop.max_share * height8.shape[0] * height8.shape[1]:
+        return None
+    return r
 
 
 def object_rects(
