@@ -49,9 +49,9 @@ def _area(r) -> int:
 def weights_scale_at(meta: dict) -> str:
     """Where the weights' training frames had their table scale measured (``scale_at`` in
     their metadata, which ``mgbt train`` records): ``axis`` for weights that say nothing (all
-    weights before it could be anything else)."""
-    v = meta.get("scale_at", "axis")
-    return v if v in ("axis", "objects") else "axis"
+    weights before it could be anything else; :func:`~mgbt.perception.weights.load_weights`
+    rejects any other value)."""
+    return str(meta.get("scale_at", "axis"))
 
 
 def _training_scale_range(path: str | Path, meta: dict) -> tuple[float, float] | None:
@@ -127,7 +127,7 @@ class YoloDetector:
         from mgbt.geometry.plane import TableFit
 
         from .anchors import AnchorSet
-        from .inputs import FILL_HOLES_PX, ObjectCrop
+        from .inputs import FILL_HOLES_PX, SCALE_AT, ObjectCrop
 
         if not isinstance(getattr(network, "runtime", None), str):  # a torch module
             from .runtime import TorchNetwork
@@ -155,7 +155,7 @@ class YoloDetector:
         self.object_crop = object_crop
         self.scale_target = str(scale_target)
         self.scale_max_resample = float(scale_max_resample)
-        if scale_at not in ("axis", "objects"):
+        if scale_at not in SCALE_AT:
             raise ValueError(f"scale_at: expected axis | objects, got {scale_at!r}")
         self.scale_at = str(scale_at)
         self.object_finder = object_finder if object_finder is not None else (object_crop or ObjectCrop())

@@ -29,7 +29,7 @@ InputMode = Literal["gbd", "rgb", "rgbd"]
 #: Where a frame's table scale is measured for the network (``detector.scale_at``): where the
 #: optical axis meets the table, or at the centre of the rectangle holding the objects
 #: (:func:`frame_object_rect`).
-ScaleAt = Literal["axis", "objects"]
+SCALE_AT = ("axis", "objects")
 
 #: Holes in the depth channel -- connected pixels with no reading -- whose rim lies on
 #: objects (at least :data:`FILL_RIM_ON_OBJECTS` of the rim's pixels above the table) can take

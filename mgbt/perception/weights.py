@@ -24,6 +24,7 @@ from mgbt.atomic import atomic_open, atomic_write
 from mgbt.config import RESOURCES
 from mgbt.errors import WeightsError, one_line
 from mgbt.perception.anchors import CELL_MODES
+from mgbt.perception.inputs import SCALE_AT
 
 __all__ = [
     "FORMAT",
@@ -204,7 +205,7 @@ def check_meta(path: str | Path, meta: Any) -> None:
     sr = meta.get("scale_range_px_per_m")
     if sr is not None and not (isinstance(sr, list) and len(sr) == 2 and all(_is_num(v) for v in sr) and 0 < sr[0] <= sr[1]):
         raise bad("scale_range_px_per_m", "expected null or [lo, hi] pixels per metre, 0 < lo <= hi")
-    if meta.get("scale_at", "axis") not in ("axis", "objects"):
+    if meta.get("scale_at", "axis") not in SCALE_AT:
         raise bad("scale_at", "expected axis or objects")
     anchors = meta["anchors"]
     if not isinstance(anchors, dict):
