@@ -286,6 +286,17 @@ class YoloDetector:
             self.scale_max_resample, rect,
         )
 
+    def window_size(self, frame, rect: tuple[int, int, int, int]) -> int:
+        """The long side to letterbox ``frame`` to for its window ``rect`` alone: what brings
+        the table where the window's centre lies to the scale the network was trained on
+        (``object_crop.window_scale``); without ``scale_range``, ``image_size``."""
+        from .inputs import network_long_side
+
+        return network_long_side(
+            frame, self.image_size, self.scale_range, self.table_fit, self.max_image_size, self.scale_target,
+            self.scale_max_resample, rect,
+        )
+
     def objects(self, frame, image: np.ndarray) -> list[tuple[int, int, int, int]]:
         """The rectangles of ``frame`` holding what stands on the table
         (:func:`~mgbt.perception.inputs.frame_object_rects` with ``object_finder``), from its
@@ -315,8 +326,15 @@ class YoloDetector:
         need = self.scale_at == "objects" and self.scale_range is not None
         need = need or (self.object_crop is not None and self.object_crop == self.object_finder)
         rects = [self.objects(f, im) if need else None for f, im in zip(frames, images)]
-        sizes = [self.network_size(f, im, r) for f, im, r in zip(frames, images, rects)]
-        regions = [self.region(f, im, r) for f, im, r in zip(frames, images, rects)]
+        sizes: list = [self.network_size(f, im, r) for f, im, r in zip(frames, images, rects)]
+        regions: list = [self.region(f, im, r) for f, im, r in zip(frames, images, rects)]
+        if self.object_crop is not None and self.object_crop.window_scale and self.scale_range is not None:
+            from .inputs import windows_apart
+
+            for k, (f, im, reg) in enumerate(zip(frames, images, regions)):
+                apart = windows_apart(reg, im.shape[:2], self.object_crop) if reg else None
+                if apart is not None:  # each window at the scale of the table under it
+                    regions[k], sizes[k] = apart, [self.window_size(f, r) for r in apart]
         t1 = time.perf_counter()
         out = self.detect_images(images, sizes, regions)
         self.last_timing_ms["compose"] = (t1 - t0) * 1e3
@@ -337,7 +355,10 @@ class YoloDetector:
         image's windows become their bounding window where they would cover more than
         ``object_crop.split_share`` of it (one network call is cheaper than several of nearly
         the same pixels); rectangles covering more than ``object_crop.max_share`` of the
-        image run the whole canvas. Boxes are in the whole image's pixels either way."""
+        image run the whole canvas. An image's size may instead be a list, one long side per
+        rectangle of its list (:meth:`window_size`): then each rectangle runs alone, on its
+        window of the canvas letterboxed to its own size, as given. Boxes are in the whole
+        image's pixels either way."""
         from .encode import decode_candidates, letterbox_image, letterbox_params, postprocess
         from .inputs import bounding_rect, merge_overlapping
 
@@ -347,28 +368,43 @@ class YoloDetector:
         stride = max(self.anchors.strides)
         sizes = list(sizes) if sizes is not None else [self.image_size] * len(images)
         regions = list(regions) if regions is not None else [None] * len(images)
-        lbs = [letterbox_params(im.shape[0], im.shape[1], n, self.rect, stride) for im, n in zip(images, sizes)]
+        own = [np.ndim(n) > 0 for n in sizes]  # a long side per rectangle
+        # an image's own letterbox (the smallest of its windows' where each has its own)
+        lbs = [
+            letterbox_params(im.shape[0], im.shape[1], int(min(n) if o else n), self.rect, stride)
+            for im, n, o in zip(images, sizes, own)
+        ]
         split = self.object_crop.split_share if self.object_crop is not None else 1.0
         whole = self.object_crop.max_share if self.object_crop is not None else 1.0
         # a region runs the network on its window of the whole canvas, cut on the network's
         # grid (Letterbox.window): the same pixels on the same cells, less the bare table
         jobs: list[tuple[int, tuple[int, int, int, int]]] = []  # (image, canvas window)
+        job_lbs: list = []  # the letterbox of each job's canvas
         for k, (im, lb, reg) in enumerate(zip(images, lbs, regions)):
             if im.ndim != 3 or im.shape[2] != self.network.in_channels:
                 raise ValueError(f"detector input: expected (H, W, {self.network.in_channels}) images, got {im.shape}")
             if reg is None:
+                if own[k]:
+                    raise ValueError("detector sizes: a list of long sides needs a list of regions")
                 jobs.append((k, (0, 0, lb.canvas_w, lb.canvas_h)))
+                job_lbs.append(lb)
                 continue
             rects = [reg] if len(reg) == 4 and np.isscalar(reg[0]) else list(reg)
             if not rects:
                 raise ValueError("detector region: an empty list (None runs the whole image)")
-            wins = []
             for r in rects:
                 x0, y0, x1, y1 = (int(v) for v in r)
                 if not (0 <= x0 < x1 <= im.shape[1] and 0 <= y0 < y1 <= im.shape[0]):
                     raise ValueError(f"detector region {tuple(r)} outside the {im.shape[1]}x{im.shape[0]} image")
-                wins.append(lb.window((x0, y0, x1, y1), stride))
-            wins = merge_overlapping(wins)
+            if own[k]:
+                if len(sizes[k]) != len(rects):
+                    raise ValueError(f"detector sizes: {len(sizes[k])} long sides for {len(rects)} regions")
+                for r, n in zip(rects, sizes[k]):
+                    lb_r = letterbox_params(im.shape[0], im.shape[1], int(n), self.rect, stride)
+                    jobs.append((k, lb_r.window(tuple(int(v) for v in r), stride)))
+                    job_lbs.append(lb_r)
+                continue
+            wins = merge_overlapping([lb.window(tuple(int(v) for v in r), stride) for r in rects])
             union = bounding_rect(wins)
             seen = merge_overlapping([tuple(int(v) for v in r) for r in rects])  # image pixels
             if len(wins) == 1 or sum(_area(w) for w in wins) > split * _area(union):
@@ -376,7 +412,8 @@ class YoloDetector:
             if sum(_area(r) for r in seen) > whole * im.shape[0] * im.shape[1]:  # not worth cutting
                 wins = [(0, 0, lb.canvas_w, lb.canvas_h)]
             jobs.extend((k, w) for w in wins)
-        canvases = {}
+            job_lbs.extend(lb for _ in wins)
+        canvases: dict = {}
         if len(jobs) == len(images):  # one window an image: one batch, padded to the largest
             ch = max(w[3] - w[1] for _, w in jobs)
             cw = max(w[2] - w[0] for _, w in jobs)
@@ -392,9 +429,10 @@ class YoloDetector:
             batch = np.zeros((len(group), ch, cw, images[0].shape[2]), np.uint8)
             for i, j in enumerate(group):
                 k, (cx0, cy0, cx1, cy1) = jobs[j]
-                if k not in canvases:
-                    canvases[k] = letterbox_image(images[k], lbs[k])
-                batch[i, : cy1 - cy0, : cx1 - cx0] = canvases[k][cy0:cy1, cx0:cx1]
+                key = (k, job_lbs[j])
+                if key not in canvases:
+                    canvases[key] = letterbox_image(images[k], job_lbs[j])
+                batch[i, : cy1 - cy0, : cx1 - cx0] = canvases[key][cy0:cy1, cx0:cx1]
             x = np.ascontiguousarray(batch.transpose(0, 3, 1, 2), dtype=np.float32)
             np.divide(x, np.float32(255.0), out=x)
             tn = time.perf_counter()
@@ -404,6 +442,9 @@ class YoloDetector:
                     b = np.array(b, np.float32)
                     b[:, 0] += jobs[j][1][0]  # window -> whole canvas
                     b[:, 1] += jobs[j][1][1]
+                    k = jobs[j][0]
+                    if job_lbs[j] != lbs[k]:  # a window of its own scale -> the image's canvas
+                        b = lbs[k].to_model(job_lbs[j].from_model(b)).astype(np.float32)
                 cands[j] = (b, o, c)
             t_net += time.perf_counter() - tn
         per_image = []

@@ -246,6 +246,9 @@ class ObjectCrop:
         split_share: rectangles apart (objects in two corners of a wide view) run the network
             apart, one window each, unless their windows cover more than this share of their
             bounding window (then that one window: nearly the same pixels in one call).
+        window_scale: windows apart are each letterboxed at the table's px/m where their own
+            centre lies (:func:`windows_apart`), not at the frame's one scale: a tilted wide
+            view's far side holds the table at half the axis's px/m.
     """
 
     min_height_m: float = 0.01
@@ -254,6 +257,7 @@ class ObjectCrop:
     margin_m: float = 0.05
     max_share: float = 0.8
     split_share: float = 0.8
+    window_scale: bool = True
 
     @classmethod
     def of(cls, detector) -> "ObjectCrop":
@@ -264,6 +268,7 @@ class ObjectCrop:
             float(detector.crop_min_hole_m),
             float(detector.crop_margin_m),
             split_share=float(detector.crop_split_share),
+            window_scale=bool(detector.crop_window_scale),
         )
 
 
@@ -385,6 +390,34 @@ def merge_overlapping(rects: list[tuple[int, int, int, int]]) -> list[tuple[int,
             if merged:
                 break
     return sorted(out, key=lambda r: (r[1], r[0]))  # type: ignore[return-value]
+
+
+def windows_apart(
+    rects: list[tuple[int, int, int, int]],
+    hw: tuple[int, int],
+    crop: ObjectCrop = ObjectCrop(),
+) -> list[tuple[int, int, int, int]] | None:
+    """The rectangles of a frame that run the network apart, judged in image pixels.
+
+    Args:
+        rects: ``(x0, y0, x1, y1)`` image rectangles (:func:`object_rects`).
+        hw: the image's ``(H, W)``.
+        crop: ``split_share`` and ``max_share``.
+
+    Returns:
+        ``rects`` merged where they overlap, when two or more remain and together they cover
+        at most ``crop.split_share`` of their bounding rectangle and ``crop.max_share`` of
+        the image; None when they run as one window (or the whole frame).
+    """
+    apart = merge_overlapping(list(rects))
+    if len(apart) < 2:
+        return None
+    area = sum((r[2] - r[0]) * (r[3] - r[1]) for r in apart)
+    u = bounding_rect(apart)
+    assert u is not None
+    if area > crop.split_share * (u[2] - u[0]) * (u[3] - u[1]) or area > crop.max_share * hw[0] * hw[1]:
+        return None
+    return apart
 
 
 def bounding_rect(rects: list[tuple[int, int, int, int]]) -> tuple[int, int, int, int] | None:

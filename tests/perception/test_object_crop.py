@@ -141,7 +141,7 @@ def test_objects_apart_run_the_network_one_window_each() -> None:
     from mgbt.perception.evaluate import camera_synth_options
     from mgbt.sim.dataset import make_frame
 
-    cfg = load_config(None)
+    cfg = load_config(None, ["detector.crop_window_scale=false"])  # every window at the frame's scale
     split = YoloDetector.from_config(cfg)
     one = YoloDetector.from_config(load_config(None, ["detector.crop_split_share=0"]))
     opts = camera_synth_options(cfg, "wide_640_far", 4242)
@@ -155,6 +155,73 @@ def test_objects_apart_run_the_network_one_window_each() -> None:
         assert (ariou(a.rboxes, b.rboxes).max(axis=1) > 0.8).all()
         assert set(a.classes.tolist()) == set(b.classes.tolist())
         assert (ariou(frame.gt_rboxes, a.rboxes).max(axis=1) > 0.7).all()
+
+
+def test_windows_apart_each_reach_the_network_at_the_scale_it_learned() -> None:
+    """detector.crop_window_scale: on a tilted wide view the windows apart are letterboxed
+    each at the table's px/m under its own centre, so every one reaches the network inside
+    the weights' training range (the frame's one scale leaves the far side below it); boxes
+    still land on the objects, in the frame's pixels."""
+    from mgbt.config import load_config
+    from mgbt.frame import validate_arrays
+    from mgbt.perception.detector import YoloDetector
+    from mgbt.perception.evaluate import camera_synth_options
+    from mgbt.perception.inputs import frame_px_per_m, windows_apart
+    from mgbt.sim.dataset import make_frame
+
+    cfg = load_config(None)
+    det = YoloDetector.from_config(cfg)
+    flat = YoloDetector.from_config(load_config(None, ["detector.crop_window_scale=false"]))
+    assert det.object_crop.window_scale and not flat.object_crop.window_scale
+    lo, hi = det.scale_range
+    opts = camera_synth_options(cfg, "wide_640_far", 4242)
+    spreads = []
+    for i in (1, 3, 4):  # scenes of seed 4242 whose objects lie apart
+        frame = validate_arrays(make_frame(i, opts).frame_arrays(), source=f"wide{i}")
+        img = det.compose(frame)
+        wins = windows_apart(det.region(frame, img), img.shape[:2], det.object_crop)
+        assert wins is not None and len(wins) >= 2
+        long_side = max(img.shape[:2])
+        at = [frame_px_per_m(frame, det.table_fit, w) * det.window_size(frame, w) / long_side for w in wins]
+        assert all(lo - 2 <= a <= hi + 2 for a in at), at  # network px/m of each window, within rounding
+        frame_at = frame_px_per_m(frame, det.table_fit, wins[0]) * det.network_size(frame, img) / long_side
+        spreads.append(frame_at)
+        d = det.detect(frame)
+        assert det.last_windows == len(wins)
+        assert (ariou(frame.gt_rboxes, d.rboxes).max(axis=1) > 0.7).all()
+    # the top (far) window of at least one view lay below the range at the frame's one scale
+    assert min(spreads) < lo
+
+
+def test_windows_apart_are_judged_in_image_pixels() -> None:
+    from mgbt.perception.inputs import ObjectCrop, windows_apart
+
+    crop = ObjectCrop()
+    hw = (480, 640)
+    assert windows_apart([(0, 0, 50, 50)], hw, crop) is None  # one: the frame's scale
+    assert windows_apart([(0, 0, 50, 50), (40, 40, 90, 90)], hw, crop) is None  # they overlap: one
+    assert windows_apart([(0, 0, 50, 50), (500, 400, 600, 470)], hw, crop) == [(0, 0, 50, 50), (500, 400, 600, 470)]
+    # together nearly all of their bounding rectangle: one window
+    assert windows_apart([(0, 0, 100, 50), (102, 0, 200, 50)], hw, crop) is None
+    assert windows_apart([(0, 0, 100, 50), (102, 0, 200, 50)], hw, ObjectCrop(split_share=1.0)) is not None
+    # most of the image: the whole frame
+    assert windows_apart([(0, 0, 320, 480), (330, 0, 640, 480)], hw, ObjectCrop(split_share=1.0)) is None
+
+
+def test_a_long_side_per_region_needs_as_many_regions() -> None:
+    from mgbt.config import load_config
+    from mgbt.frame import load_frame
+    from mgbt.perception.detector import YoloDetector
+
+    det = YoloDetector.from_config(load_config(None))
+    frame = load_frame(ROOT / "fixtures" / "rigid_apart_three.npz")
+    img = det.compose(frame)
+    d = det.detect_images([img], [[320, 480]], [[(0, 0, 320, 480), (320, 0, 640, 480)]])[0]
+    assert len(d) >= 3 and det.last_windows == 2
+    with pytest.raises(ValueError, match="2 long sides for 1 regions"):
+        det.detect_images([img], [[320, 480]], [[(0, 0, 320, 480)]])
+    with pytest.raises(ValueError, match="needs a list of regions"):
+        det.detect_images([img], [[320]], [None])
 
 
 def test_rectangles_that_overlap_merge() -> None:
