@@ -327,6 +327,10 @@ class TrainConfig(_Section):
     # table reaches the network at a px/m log-uniform over that range (every camera's frames at
     # every scale the detector holds frames to) instead of 1 +- scale around where it was held.
     metric_zoom: bool = False
+    # share of training samples shown as the detector shows a magnified window apart
+    # (detector.crop_window_scale): area-downsampled by up to magnify_blur_max, linearly upsampled back
+    magnify_blur: float = Field(0.0, ge=0, le=1)
+    magnify_blur_max: float = Field(2.5, ge=1, le=8)
     # Held-out evaluation each epoch.
     val_max_frames: int = Field(200, ge=0)  # 0: all of the val split
     eval_score_threshold: float = Field(0.01, ge=0, le=1)  # scores kept for the precision-recall curve

@@ -1217,6 +1217,7 @@ class ObbDataset:
         c = self.cfg
         if rng is not None and c is not None:
             img = self._photometric(img, rng)
+            img = self._magnify_blur(img, i)
             M = augment_affine(img.shape[:2], self.size, rng, c.flip, c.rot90, c.scale, c.shift, self._zoom(i))
         else:
             M = augment_affine(img.shape[:2], self.size, None)
@@ -1245,6 +1246,30 @@ class ObbDataset:
         lo, hi = (math.log(float(v)) for v in c.scale_range_px_per_m)
         z = np.random.default_rng([self.seed, self.epoch, i, 1]).uniform(lo, hi)
         return float(math.exp(z) / ppm)
+
+    def _magnify_blur(self, img: np.ndarray, i: int) -> np.ndarray:
+        """``train.magnify_blur``: with that probability, the image area-downsampled by a factor
+        log-uniform in ``[1, magnify_blur_max]`` and linearly upsampled back to its size -- what
+        a window of a far table looks like once the detector magnifies it to the scale it was
+        trained on (objects at their usual size, their detail that of fewer pixels). Drawn from
+        its own stream, so the other augmentations stay as they were."""
+        import cv2
+
+        from .encode import resize_image
+
+        c = self.cfg
+        if c is None or getattr(c, "magnify_blur", 0.0) <= 0:
+            return img
+        rng = np.random.default_rng([self.seed, self.epoch, i, 2])
+        if rng.random() >= c.magnify_blur:
+            return img
+        z = float(math.exp(rng.uniform(0.0, math.log(c.magnify_blur_max))))
+        h, w = img.shape[:2]
+        sw, sh = max(1, int(round(w / z))), max(1, int(round(h / z)))
+        if (sw, sh) == (w, h):
+            return img
+        small = resize_image(img, sw, sh, cv2.INTER_AREA)
+        return np.ascontiguousarray(resize_image(small, w, h, cv2.INTER_LINEAR))
 
     def _photometric(self, img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         c = self.cfg

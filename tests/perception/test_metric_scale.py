@@ -292,3 +292,35 @@ def test_a_held_range_is_what_the_weights_record() -> None:
     assert training_scale_range([], cfg) == [300.0, 500.0]  # no frame read
     with pytest.raises(Exception, match="lo <= hi"):
         load_config(None, ["train.scale_range_px_per_m=[500,300]"])
+
+
+def test_magnify_blur_shows_samples_as_a_magnified_far_window(tmp_path) -> None:
+    """train.magnify_blur: a sample drawn for it is area-downsampled and upsampled back (the
+    same size, less fine detail: what the detector's magnified far window looks like), its
+    boxes unchanged; 0 leaves every sample exactly as before, the other draws untouched."""
+    import cv2
+
+    from mgbt.config import load_config
+    from mgbt.perception.anchors import build_anchors
+    from mgbt.perception.data import ObbDataset, open_dataset, read_split
+
+    root = _preset_data(tmp_path, "d415_640")
+    base = ["train.depth_noise=0", "train.colour_jitter=0"]
+    cfg_on = load_config(None, base + ["train.magnify_blur=1.0", "train.magnify_blur_max=3"])
+    cfg_off = load_config(None, base)
+    samples = read_split(open_dataset(root), "all", cfg_on.class_names, "gbd")
+    anchors = build_anchors(np.array([[20.0, 8], [30, 12], [40, 16]]), cfg_on.detector.anchor_angles_deg, [8, 16, 32])
+    on = ObbDataset(samples, "gbd", 320, anchors, cfg_on.train, augment=True, seed=5)
+    off = ObbDataset(samples, "gbd", 320, anchors, cfg_off.train, augment=True, seed=5)
+    plain = ObbDataset(samples, "gbd", 320, anchors, cfg_off.train, augment=True, seed=5, cache=False)
+    sharp = lambda im: float(np.abs(cv2.Laplacian(im[..., 1].astype(np.float32), cv2.CV_32F)).mean())
+    for epoch in range(3):
+        for ds in (on, off, plain):
+            ds.set_epoch(epoch)
+        a, ba, ca = on.item_numpy(0)
+        b, bb, cb = off.item_numpy(0)
+        assert a.shape == b.shape and np.array_equal(ba, bb) and np.array_equal(ca, cb)
+        assert sharp(a) < sharp(b)  # the same view, its detail from fewer pixels
+        assert np.array_equal(b, plain.item_numpy(0)[0])  # off: as before (and cache or not)
+    img = off._load_resized(0)[0]
+    assert np.array_equal(off._magnify_blur(img, 0), img)

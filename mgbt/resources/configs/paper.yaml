@@ -156,6 +156,8 @@ train:                         # mgbt train (the detector); weights files record
   colour_jitter: 0.2           # gain/offset on the colour channels
   scale_range_px_per_m: null   # [lo, hi]: hold frames of other cameras to this network px/m (as the detector does); null: as they come
   metric_zoom: false           # beyond the paper: with scale_range_px_per_m, zoom each frame to a px/m log-uniform over it (instead of 1 +- scale)
+  magnify_blur: 0.0            # beyond the paper: this share of samples area-downsampled by up to magnify_blur_max and
+  magnify_blur_max: 2.5        # ... upsampled back: how a far window looks magnified (detector.crop_window_scale)
   val_max_frames: 200          # held-out frames evaluated each epoch (mAP50 by ArIOU, EMA weights)
   eval_score_threshold: 0.01   # lowest score kept for the precision-recall curve
 
