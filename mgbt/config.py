@@ -247,9 +247,10 @@ class DetectorConfig(_Section):
     # rectangles apart run the network one window each, unless together they cover more than
     # this share of their bounding window (then that window, one call); 0: always one window
     crop_split_share: float = Field(0.8, ge=0, le=1.0)
-    # windows apart are each letterboxed at the table's px/m at their own centre (a tilted wide
-    # view's far objects reach the network at the scale it learned); false: the frame's one scale
-    crop_window_scale: bool = True
+    # windows apart each letterboxed at the table's px/m at their own centre (a tilted wide view's
+    # far objects reach the network at the scale it learned); false: the frame's one scale.
+    # Measured (300 scenes a preset): mAP50 +0.002 on average for ~5 ms, so off.
+    crop_window_scale: bool = False
 
     @field_validator("scale_range_px_per_m")
     @classmethod

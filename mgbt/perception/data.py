@@ -1258,7 +1258,7 @@ class ObbDataset:
         from .encode import resize_image
 
         c = self.cfg
-        if c is None or getattr(c, "magnify_blur", 0.0) <= 0:
+        if c is None or c.magnify_blur <= 0:
             return img
         rng = np.random.default_rng([self.seed, self.epoch, i, 2])
         if rng.random() >= c.magnify_blur:

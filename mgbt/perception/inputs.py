@@ -257,7 +257,7 @@ class ObjectCrop:
     margin_m: float = 0.05
     max_share: float = 0.8
     split_share: float = 0.8
-    window_scale: bool = True
+    window_scale: bool = False
 
     @classmethod
     def of(cls, detector) -> "ObjectCrop":

@@ -141,7 +141,7 @@ def test_objects_apart_run_the_network_one_window_each() -> None:
     from mgbt.perception.evaluate import camera_synth_options
     from mgbt.sim.dataset import make_frame
 
-    cfg = load_config(None, ["detector.crop_window_scale=false"])  # every window at the frame's scale
+    cfg = load_config(None)  # every window at the frame's scale (crop_window_scale off)
     split = YoloDetector.from_config(cfg)
     one = YoloDetector.from_config(load_config(None, ["detector.crop_split_share=0"]))
     opts = camera_synth_options(cfg, "wide_640_far", 4242)
@@ -169,9 +169,9 @@ def test_windows_apart_each_reach_the_network_at_the_scale_it_learned() -> None:
     from mgbt.perception.inputs import frame_px_per_m, windows_apart
     from mgbt.sim.dataset import make_frame
 
-    cfg = load_config(None)
+    cfg = load_config(None, ["detector.crop_window_scale=true"])
     det = YoloDetector.from_config(cfg)
-    flat = YoloDetector.from_config(load_config(None, ["detector.crop_window_scale=false"]))
+    flat = YoloDetector.from_config(load_config(None))
     assert det.object_crop.window_scale and not flat.object_crop.window_scale
     lo, hi = det.scale_range
     opts = camera_synth_options(cfg, "wide_640_far", 4242)

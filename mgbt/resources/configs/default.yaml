@@ -128,8 +128,8 @@ detector:                      # §III-B, §IV-A
   crop_margin_m: 0.05          # ... grown this far on every side
   crop_split_share: 0.8        # ... rectangles apart run one network window each, unless together they cover more
                                # than this share of their bounding window (then that one window) | 0: always one window
-  crop_window_scale: true      # ... windows apart each letterboxed at the table's px/m at their own centre (a tilted
-                               # wide view's far side reaches the network at the scale it learned) | false: the frame's one scale
+  crop_window_scale: false     # ... true: windows apart each letterboxed at the table's px/m at their own centre (a
+                               # tilted wide view's far side at the scale the network learned; measured: +0.002 mAP50, ~5 ms)
 
 train:                         # mgbt train (the detector); weights files record the config they were trained with
   epochs: 40
