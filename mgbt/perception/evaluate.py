@@ -28,7 +28,7 @@ from .detections import Detections
 
 log = logging.getLogger(__name__)
 
-__all__ = ["average_precision", "evaluate_detections", "evaluate_dataset", "evaluate_cameras", "format_cameras", "angle_difference"]
+__all__ = ["average_precision", "bootstrap_map_se", "evaluate_detections", "evaluate_dataset", "evaluate_cameras", "format_cameras", "angle_difference"]
 
 
 def angle_difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -63,8 +63,9 @@ def average_precision(tp: np.ndarray, n_gt: int) -> float:
     return float(np.sum((mrec[i + 1] - mrec[i]) * mpre[i + 1]))
 
 
-def _match_class(dets, gts, c: int, overlap_fn, thr: float) -> tuple[np.ndarray, np.ndarray, int]:
-    """Greedy VOC matching of one class. Returns (scores, tp flags) in score order and #gt."""
+def _match_class(dets, gts, c: int, overlap_fn, thr: float) -> tuple[np.ndarray, np.ndarray, int, np.ndarray]:
+    """Greedy VOC matching of one class. Returns (scores, tp flags, frame of each) in score
+    order and #gt, as ``(scores, tp, n_gt, frames)``."""
     items = []  # (score, frame, det index)
     for f, d in enumerate(dets):
         for k in np.nonzero(d.classes == c)[0]:
@@ -88,7 +89,55 @@ def _match_class(dets, gts, c: int, overlap_fn, thr: float) -> tuple[np.ndarray,
         if row[j] >= thr and not used[f][j]:
             used[f][j] = True
             tp[n] = True
-    return np.array([-s for s, _, _ in items]), tp, n_gt
+    return np.array([-s for s, _, _ in items]), tp, n_gt, np.array([f for _, f, _ in items], np.int64)
+
+
+def bootstrap_map_se(
+    matches: Sequence[tuple[np.ndarray, np.ndarray]],
+    gt_per_frame: np.ndarray,
+    resamples: int = 200,
+    seed: int = 0,
+) -> float | None:
+    """The standard error of mAP50 from the frames it was measured on: the spread of mAP over
+    ``resamples`` draws of as many frames, with replacement (a frame drawn twice counts its
+    detections and ground truth twice). A frame's true positives depend only on its own
+    detections, so the matching is done once.
+
+    Args:
+        matches: per class, ``(tp (D,) bool, frame (D,) int)`` of its detections in score
+            order (:func:`_match_class`).
+        gt_per_frame: (F, C) ground-truth boxes of each class in each frame.
+        resamples: bootstrap draws; seed: their seed.
+
+    Returns:
+        The standard deviation of mAP (over the classes with ground truth in each draw);
+        None with fewer than two frames or no ground truth.
+    """
+    F, C = gt_per_frame.shape
+    if F < 2 or gt_per_frame.sum() == 0:
+        return None
+    rng = np.random.default_rng(seed)
+    w = np.stack([np.bincount(rng.integers(F, size=F), minlength=F) for _ in range(int(resamples))]).astype(np.float64)
+    aps = np.full((len(w), C), np.nan)
+    for c, (tp, frames) in enumerate(matches):
+        n_gt = w @ gt_per_frame[:, c]  # (R,)
+        has = n_gt > 0
+        if not has.any():
+            continue
+        if len(tp) == 0:
+            aps[has, c] = 0.0
+            continue
+        wt = w[:, frames]  # (R, D): each detection counted as often as its frame was drawn
+        ctp = np.cumsum(wt * tp, axis=1)
+        cfp = np.cumsum(wt * ~tp, axis=1)
+        rec = ctp / np.maximum(n_gt, 1e-12)[:, None]
+        prec = ctp / np.maximum(ctp + cfp, 1e-12)
+        # VOC all-points AP, as average_precision: area under the precision envelope
+        env = np.maximum.accumulate(prec[:, ::-1], axis=1)[:, ::-1]
+        drec = np.diff(np.concatenate([np.zeros((len(w), 1)), rec], axis=1), axis=1)
+        aps[has, c] = np.sum(drec * env, axis=1)[has]
+    m = np.nanmean(np.where(np.isnan(aps).all(axis=1, keepdims=True), 0.0, aps), axis=1)
+    return float(np.std(m, ddof=1))
 
 
 def evaluate_detections(
@@ -118,14 +167,19 @@ def evaluate_detections(
     nc = len(class_names)
     res: dict = {"frames": len(dets), "gt_boxes": int(sum(len(g[1]) for g in gts))}
     res["detections"] = int(sum(len(d) for d in dets))
+    gt_per_frame = np.array([[int(np.sum(g[1] == c)) for c in range(nc)] for g in gts], np.float64).reshape(-1, nc)
     for metric, fn in (("ariou", ariou), ("iou", rotated_iou)):
         per = {}
+        matches = []
         for c in range(nc):
-            _, tp, n_gt = _match_class(dets, gts, c, fn, iou_threshold)
+            _, tp, n_gt, frames = _match_class(dets, gts, c, fn, iou_threshold)
             per[class_names[c]] = average_precision(tp, n_gt) if n_gt > 0 else None
+            matches.append((tp, frames))
         vals = [v for v in per.values() if v is not None]
         res[f"map50_{metric}"] = float(np.mean(vals)) if vals else None
         res[f"ap50_{metric}_per_class"] = per
+        if metric == "ariou":  # how far another draw of as many frames would move it
+            res["map50_ariou_se"] = bootstrap_map_se(matches, gt_per_frame)
     if covered is not None:
         cov = [res["ap50_ariou_per_class"][class_names[c]] for c in range(nc) if covered[c]]
         cov = [v for v in cov if v is not None]
@@ -439,7 +493,7 @@ def format_cameras(rep: dict, cfg) -> str:
         return "–" if v is None else fmt.format(v)
 
     names = list(cfg.class_names)
-    head = ["camera", "frames", "boxes", "mAP50 ArIOU", "rigid", "covered", "mAP50 IoU", "vs d415_640"]
+    head = ["camera", "frames", "boxes", "mAP50 ArIOU (± s.e.)", "rigid", "covered", "mAP50 IoU", "vs d415_640"]
     head += [f"AP {n}" for n in names] + ["angle err", "latency"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rep["cameras"]:
@@ -448,7 +502,7 @@ def format_cameras(rep: dict, cfg) -> str:
             f"`{r['camera']}`",
             str(r["frames"]),
             str(r["gt_boxes"]),
-            f"**{f(r.get('map50_ariou'))}**",
+            f"**{f(r.get('map50_ariou'))}**" + (f" ± {r['map50_ariou_se']:.3f}" if r.get("map50_ariou_se") is not None else ""),
             f(r.get("map50_ariou_rigid")),
             f(r.get("map50_ariou_covered")),
             f(r.get("map50_iou")),

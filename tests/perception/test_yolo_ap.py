@@ -81,3 +81,51 @@ def test_duplicates_are_false_positives():
     r = evaluate_detections(dets, gts, NAMES, COVERED, 0.3)
     assert r["map50_ariou"] == pytest.approx(1.0)  # the duplicate ranks below the match
     assert r["precision_ariou"] == pytest.approx(0.5)
+
+
+def _noisy_frames(n: int, seed: int):
+    """``n`` frames of random boxes and detections of them: jittered, some missed, some false."""
+    rng = np.random.default_rng(seed)
+    dets, gts = [], []
+    for _ in range(n):
+        k = int(rng.integers(1, 5))
+        gb = np.column_stack([rng.uniform(50, 500, (k, 2)), rng.uniform(30, 60, k), rng.uniform(10, 25, k), rng.uniform(0, 180, k)])
+        gc = rng.integers(0, 3, k)
+        keep = rng.random(k) > 0.2
+        db = gb[keep] + np.column_stack([rng.normal(0, 4, (keep.sum(), 2)), np.zeros((keep.sum(), 3))])
+        dc = gc[keep].copy()
+        false = rng.random() < 0.5
+        if false:
+            db = np.vstack([db, [[rng.uniform(50, 500), rng.uniform(50, 500), 40, 15, 10]]])
+            dc = np.append(dc, rng.integers(0, 3))
+        dets.append(Detections(db.reshape(-1, 5), dc.astype(np.int64), rng.uniform(0.05, 1.0, len(dc))))
+        gts.append((gb, gc))
+    return dets, gts
+
+
+def test_the_bootstrap_standard_error_is_the_spread_over_redrawn_frames():
+    """map50_ariou_se: the standard deviation of mAP over draws of as many frames with
+    replacement, computed from one matching; the same as scoring each redrawn list of frames
+    from scratch. Identical frames have none; one frame: None."""
+    from mgbt.perception.evaluate import bootstrap_map_se
+
+    dets, gts = _noisy_frames(24, 1)
+    r = evaluate_detections(dets, gts, NAMES, COVERED, 0.3)
+    assert r["map50_ariou_se"] is not None and 0.0 < r["map50_ariou_se"] < 0.2
+    # from scratch, the same 20 draws as bootstrap_map_se(..., resamples=20, seed=0)
+    rng = np.random.default_rng(0)
+    draws = [rng.integers(len(dets), size=len(dets)) for _ in range(20)]
+    brute = [evaluate_detections([dets[i] for i in d], [gts[i] for i in d], NAMES)["map50_ariou"] for d in draws]
+    from mgbt.geometry.iou import ariou
+    from mgbt.perception.evaluate import _match_class
+
+    matches = [_match_class(dets, gts, c, ariou, 0.5) for c in range(len(NAMES))]
+    gt_per_frame = np.array([[np.sum(g[1] == c) for c in range(len(NAMES))] for g in gts], float)
+    se = bootstrap_map_se([(m[1], m[3]) for m in matches], gt_per_frame, resamples=20, seed=0)
+    assert se == pytest.approx(float(np.std(brute, ddof=1)), abs=1e-9)
+    # more frames, less spread (about 1 / sqrt(n))
+    many = evaluate_detections(*_noisy_frames(400, 2), NAMES, COVERED, 0.3)["map50_ariou_se"]
+    assert many < 0.5 * r["map50_ariou_se"]
+    same = evaluate_detections([dets[0]] * 10, [gts[0]] * 10, NAMES, COVERED, 0.3)
+    assert same["map50_ariou_se"] == pytest.approx(0.0, abs=1e-12)
+    assert evaluate_detections(dets[:1], gts[:1], NAMES)["map50_ariou_se"] is None
