@@ -248,7 +248,8 @@ class ObjectCrop:
             bounding window (then that one window: nearly the same pixels in one call).
         window_scale: windows apart are each letterboxed at the table's px/m where their own
             centre lies (:func:`windows_apart`), not at the frame's one scale: a tilted wide
-            view's far side holds the table at half the axis's px/m.
+            view's far side holds the table at half the axis's px/m (off by default: over
+            300 scenes a preset it moved mAP50 by +0.002, README *Detector*).
     """
 
     min_height_m: float = 0.01
