@@ -42,10 +42,6 @@ def build_model(meta: dict, device: str | None = None):
         return RotatedYolo(spec)
 
 
-def _area(r) -> int:
-    return int((r[2] - r[0]) * (r[3] - r[1]))
-
-
 def weights_scale_at(meta: dict) -> str:
     """Where the weights' training frames had their table scale measured (``scale_at`` in
     their metadata, which ``mgbt train`` records): ``axis`` for weights that say nothing (all
@@ -274,22 +270,20 @@ class YoloDetector:
         resolution or distance than the training camera's), measured where ``scale_at``
         says (``objects``: at the centre of the bounding rectangle of :meth:`objects` of the
         composed ``image``, composed here when not given; ``objects`` may pass them, found already)."""
-        from .inputs import bounding_rect, network_long_side
+        from .inputs import bounding_rect
 
         rect = None
         if self.scale_range is not None and self.scale_at == "objects":
             if objects is None:
                 objects = self.objects(frame, self.compose(frame) if image is None else image)
             rect = bounding_rect(objects)
-        return network_long_side(
-            frame, self.image_size, self.scale_range, self.table_fit, self.max_image_size, self.scale_target,
-            self.scale_max_resample, rect,
-        )
+        return self.window_size(frame, rect)
 
-    def window_size(self, frame, rect: tuple[int, int, int, int]) -> int:
+    def window_size(self, frame, rect: tuple[int, int, int, int] | None) -> int:
         """The long side to letterbox ``frame`` to for its window ``rect`` alone: what brings
-        the table where the window's centre lies to the scale the network was trained on
-        (``object_crop.window_scale``); without ``scale_range``, ``image_size``."""
+        the table where the window's centre lies (None: where the optical axis meets it) to
+        the scale the network was trained on (``object_crop.window_scale``); without
+        ``scale_range``, ``image_size``."""
         from .inputs import network_long_side
 
         return network_long_side(
@@ -360,7 +354,7 @@ class YoloDetector:
         window of the canvas letterboxed to its own size, as given. Boxes are in the whole
         image's pixels either way."""
         from .encode import decode_candidates, letterbox_image, letterbox_params, postprocess
-        from .inputs import bounding_rect, merge_overlapping
+        from .inputs import bounding_rect, covers_most, merge_overlapping, rect_area
 
         if len(images) == 0:
             return []
@@ -407,9 +401,9 @@ class YoloDetector:
             wins = merge_overlapping([lb.window(tuple(int(v) for v in r), stride) for r in rects])
             union = bounding_rect(wins)
             seen = merge_overlapping([tuple(int(v) for v in r) for r in rects])  # image pixels
-            if len(wins) == 1 or sum(_area(w) for w in wins) > split * _area(union):
+            if len(wins) == 1 or covers_most(wins, split):
                 wins, seen = [union], [bounding_rect(seen)]  # one window: it sees all between
-            if sum(_area(r) for r in seen) > whole * im.shape[0] * im.shape[1]:  # not worth cutting
+            if sum(rect_area(r) for r in seen) > whole * im.shape[0] * im.shape[1]:  # not worth cutting
                 wins = [(0, 0, lb.canvas_w, lb.canvas_h)]
             jobs.extend((k, w) for w in wins)
             job_lbs.extend(lb for _ in wins)
@@ -462,6 +456,6 @@ class YoloDetector:
         t3 = time.perf_counter()
         prepare = (t2 - t0) - t_net
         self.last_timing_ms = {"prepare": prepare * 1e3, "network": t_net * 1e3, "post": (t3 - t2) * 1e3}
-        self.last_network_share = sum(_area(w) for _, w in jobs) / max(sum(lb.canvas_w * lb.canvas_h for lb in lbs), 1)
+        self.last_network_share = sum(rect_area(w) for _, w in jobs) / max(sum(lb.canvas_w * lb.canvas_h for lb in lbs), 1)
         self.last_windows = len(jobs)
         return out

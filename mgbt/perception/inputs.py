@@ -411,14 +411,23 @@ def windows_apart(
         the image; None when they run as one window (or the whole frame).
     """
     apart = merge_overlapping(list(rects))
-    if len(apart) < 2:
+    if len(apart) < 2 or covers_most(apart, crop.split_share):
         return None
-    area = sum((r[2] - r[0]) * (r[3] - r[1]) for r in apart)
-    u = bounding_rect(apart)
-    assert u is not None
-    if area > crop.split_share * (u[2] - u[0]) * (u[3] - u[1]) or area > crop.max_share * hw[0] * hw[1]:
+    if sum(rect_area(r) for r in apart) > crop.max_share * hw[0] * hw[1]:
         return None
     return apart
+
+
+def rect_area(r: tuple[int, int, int, int]) -> int:
+    """The pixels of rectangle ``(x0, y0, x1, y1)`` (x1, y1 exclusive)."""
+    return int((r[2] - r[0]) * (r[3] - r[1]))
+
+
+def covers_most(rects: list[tuple[int, int, int, int]], share: float) -> bool:
+    """Whether non-overlapping ``rects`` together cover more than ``share`` of their bounding
+    rectangle (then one window over all of them costs about what they would apart)."""
+    u = bounding_rect(rects)
+    return u is not None and sum(rect_area(r) for r in rects) > share * rect_area(u)
 
 
 def bounding_rect(rects: list[tuple[int, int, int, int]]) -> tuple[int, int, int, int] | None:
