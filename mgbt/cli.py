@@ -403,7 +403,9 @@ def _print_eval(res: dict, cfg) -> None:
     con = Console()
     con.print(t)
     con.print(
-        f"mAP50 (ArIOU) {f(res['map50_ariou'])} ± {f(res.get('map50_ariou_se'))} (bootstrap s.e. over the frames); "
+        f"mAP50 (ArIOU) {f(res['map50_ariou'])} ± {f(res.get('map50_ariou_se'))} (bootstrap s.e. over the frames"
+        + ("; every class a candidate reaches" if res.get("labels") == "every" else "")
+        + "); "
         f"covered mAP50 (ArIOU) {f(res.get('map50_ariou_covered'))}; at score >= {res['operating_threshold']}: "
         f"precision {f(res['precision_ariou'])}, recall {f(res['recall_ariou'])}, "
         f"median angle error {f(res['angle_error_deg_median'], '{:.2f}')} deg, "

@@ -222,6 +222,8 @@ class DetectorConfig(_Section):
     # the centre); neighbours = also the two nearest neighbouring cells (YOLOv5's assignment).
     cells: Literal["centre", "neighbours"] = "centre"
     max_detections: int = Field(100, ge=1, le=10000)  # per frame, after NMS
+    # a candidate may stand for every class it scores score_threshold in (encode.postprocess)
+    multi_label: bool = False
     rect: bool = True  # inference: pad the short side only to a multiple of the largest stride
     # Cameras other than the training one: letterbox so that the table reaches the network at
     # this many pixels per metre (the training frames' range); frames in range keep image_size.
@@ -335,6 +337,9 @@ class TrainConfig(_Section):
     # Held-out evaluation each epoch.
     val_max_frames: int = Field(200, ge=0)  # 0: all of the val split
     eval_score_threshold: float = Field(0.01, ge=0, le=1)  # scores kept for the precision-recall curve
+    # AP over every class a candidate reaches eval_score_threshold in, not only its best
+    # (YOLOv5's and Ultralytics' validation); planning keeps detector.multi_label
+    eval_multi_label: bool = True
 
     @field_validator("scale_range_px_per_m")
     @classmethod

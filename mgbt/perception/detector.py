@@ -116,6 +116,7 @@ class YoloDetector:
         scale_max_resample: float = 0.8,
         scale_at: str = "axis",
         object_finder=None,
+        multi_label: bool = False,
         source: str = "",
     ) -> None:
         """``network``: a :class:`~mgbt.perception.runtime.Network`, or a torch
@@ -155,6 +156,7 @@ class YoloDetector:
             raise ValueError(f"scale_at: expected axis | objects, got {scale_at!r}")
         self.scale_at = str(scale_at)
         self.object_finder = object_finder if object_finder is not None else (object_crop or ObjectCrop())
+        self.multi_label = bool(multi_label)
         self.angle_output = bool(meta["spec"]["angle_output"])
         self.network_file = source
         self.last_timing_ms: dict[str, float] = {}
@@ -181,6 +183,7 @@ class YoloDetector:
             "scale_max_resample": self.scale_max_resample,
             "scale_at": self.scale_at,
             "object_finder": self.object_finder,
+            "multi_label": self.multi_label,
             "source": self.source,
             **kw,
         }
@@ -236,6 +239,7 @@ class YoloDetector:
                 "scale_max_resample": d.scale_max_resample,
                 "scale_at": weights_scale_at(meta) if d.scale_at == "auto" else d.scale_at,
                 "object_finder": ObjectCrop.of(d),
+                "multi_label": d.multi_label,
                 **kw,
             }
         det = cls(network, meta, source=str(path), **kw)
@@ -447,7 +451,14 @@ class YoloDetector:
             per_image.append(tuple(np.concatenate([m[i] for m in mine]) for i in range(3)) if len(mine) > 1 else mine[0])
         t2 = time.perf_counter()
         res = postprocess(
-            per_image, None, None, self.score_threshold, self.nms_threshold, self.nms_metric, self.max_detections
+            per_image,
+            None,
+            None,
+            self.score_threshold,
+            self.nms_threshold,
+            self.nms_metric,
+            self.max_detections,
+            multi_label=self.multi_label,
         )
         out = []
         for (b, c, s), lb in zip(res, lbs):

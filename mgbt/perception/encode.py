@@ -399,12 +399,15 @@ def postprocess(
     nms_metric: str = "ariou",
     max_detections: int = 100,
     pre_nms: int = 300,
+    multi_label: bool = False,
 ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Scores, threshold, class-aware rotated NMS, per image.
 
     Score = sigmoid(objectness) x sigmoid(best class logit) (YOLOv3); NMS per class (boxes
     of different classes never suppress each other) by ArIOU (or IoU); at most ``pre_nms``
-    best-scored boxes enter NMS.
+    best-scored boxes enter NMS. ``multi_label``: a candidate stands for every class whose
+    score reaches ``score_threshold``, not only its best (how YOLOv5 and Ultralytics score
+    mAP: an object whose best class is wrong still ranks, lower, under its own).
 
     Args:
         boxes, obj, cls: batched outputs of :func:`decode_outputs` ((B, T, 5), (B, T), (B, T, C)),
@@ -431,11 +434,16 @@ def postprocess(
             out.append(empty)
             continue
         pc = _sigmoid(cl[cand])
-        best_c = np.argmax(pc, axis=1)
-        best_p = pc[np.arange(len(cand)), best_c]
-        sc = pobj[cand] * best_p
-        ok = sc >= score_threshold
-        cand, sc, best_c = cand[ok], sc[ok], best_c[ok]
+        if multi_label:
+            ci, best_c = np.nonzero(pobj[cand, None] * pc >= score_threshold)
+            sc = pobj[cand[ci]] * pc[ci, best_c]
+            cand = cand[ci]
+        else:
+            best_c = np.argmax(pc, axis=1)
+            best_p = pc[np.arange(len(cand)), best_c]
+            sc = pobj[cand] * best_p
+            ok = sc >= score_threshold
+            cand, sc, best_c = cand[ok], sc[ok], best_c[ok]
         if cand.size > pre_nms:
             top = np.argsort(-sc, kind="stable")[:pre_nms]
             cand, sc, best_c = cand[top], sc[top], best_c[top]

@@ -302,6 +302,7 @@ def evaluate_dataset(
             res[f"latency_{k}_ms_median"] = float(np.median(v))
     res["latency_frames"] = len(lat)
     res["detector"] = detector
+    res["labels"] = _labels(eval_det)
     res["data"] = str(data)
     res["split"] = split
     res["has_frames"] = bool(samples and samples[0].frame is not None)
@@ -309,6 +310,11 @@ def evaluate_dataset(
         res["weights"] = det.source
         res["num_threads"] = int(cfg.detector.num_threads)
     return res
+
+
+def _labels(eval_det) -> str:
+    """How AP was scored: ``every`` class a candidate reaches the low threshold in, or its ``best`` only."""
+    return "every" if getattr(eval_det, "multi_label", False) else "best"
 
 
 def _detectors(cfg, detector: str, weights: str | Path | None):
@@ -327,7 +333,7 @@ def _detectors(cfg, detector: str, weights: str | Path | None):
         cfg = cfg.model_copy(update={"detector": cfg.detector.model_copy(update={"weights": str(weights)})})
     det = YoloDetector.from_config(cfg)
     low = min(cfg.detector.score_threshold, cfg.train.eval_score_threshold)
-    return cfg, det, det.with_thresholds(score_threshold=low)
+    return cfg, det, det.with_thresholds(score_threshold=low, multi_label=det.multi_label or cfg.train.eval_multi_label)
 
 
 # --------------------------------------------------------------------------- cameras
@@ -477,6 +483,7 @@ def evaluate_cameras(
         "seed": int(seed),
         "scale": float(scale),
         "detector": detector,
+        "labels": _labels(eval_det),
         "data": None if data is None else str(data),
         "seconds": time.perf_counter() - t_all,
     }
@@ -517,7 +524,8 @@ def format_cameras(rep: dict, cfg) -> str:
         src += f", scaled {rep['scale']:g}"
     tail = f"{rep['detector']}" + (f" ({rep['weights']})" if rep.get("weights") else "")
     lines.append("")
-    lines.append(f"{tail} on {src}; detector latency by resolution (median): {lat or '–'}; {rep['seconds']:.0f} s")
+    how = {"every": "; AP over every class a candidate reaches", "best": "; AP over each candidate's best class"}.get(rep.get("labels", ""), "")
+    lines.append(f"{tail} on {src}{how}; detector latency by resolution (median): {lat or '–'}; {rep['seconds']:.0f} s")
     return "\n".join(lines)
 
 

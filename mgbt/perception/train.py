@@ -187,6 +187,7 @@ def validate(model, dataset, anchors, cfg, batch_size: int = 16, device=None) ->
                 cfg.detector.nms_threshold,
                 cfg.detector.nms_metric,
                 cfg.detector.max_detections,
+                multi_label=cfg.train.eval_multi_label,
             )
             for (b, c, sc), it in zip(res, items):
                 dets.append(Detections(b, c, sc))

@@ -45,6 +45,10 @@ def test_the_shipped_detector_on_two_presets() -> None:
         assert r["map50_ariou"] is None or 0.0 <= r["map50_ariou"] <= 1.0
         assert r["latency_ms_median"] > 0 and r["latency_frames"] == 1
     assert set(rep["latency_ms_by_resolution"]) == {"160x120", "320x180"}
+    # AP as YOLOv5 and Ultralytics validate (train.eval_multi_label), which the table says
+    assert rep["labels"] == "every" and "AP over every class a candidate reaches" in format_cameras(rep, cfg)
+    best = evaluate_cameras(load_config(None, ["train.eval_multi_label=false"]), "d415_640", scenes=2, seed=5, scale=TINY)
+    assert best["labels"] == "best" and "each candidate's best class" in format_cameras(best, cfg)
 
 
 def test_data_sets_per_preset(tmp_path: Path) -> None:

@@ -190,3 +190,30 @@ def test_candidate_decoding_matches_full_decoding(mode, cells):
         assert np.allclose(np.sort(s1), np.sort(s2))
         o1, o2 = np.lexsort((b1[:, 0], -s1)), np.lexsort((b2[:, 0], -s2))
         assert np.allclose(b1[o1], b2[o2], atol=1e-4) and np.array_equal(c1[o1], c2[o2])
+
+
+def _logit(p):
+    p = np.asarray(p, np.float64)
+    return np.log(p / (1 - p))
+
+
+def test_multi_label_keeps_every_class_a_candidate_reaches():
+    from mgbt.perception.encode import postprocess
+
+    # two candidates on one object (the second a little off), one far away
+    boxes = np.array([[50, 50, 40, 20, 0], [51, 50, 40, 20, 2], [150, 80, 30, 30, 0]], np.float32)
+    obj = _logit([0.95, 0.9, 0.9]).astype(np.float32)
+    cls = _logit([[0.6, 0.5, 0.01], [0.55, 0.45, 0.01], [0.02, 0.02, 0.9]]).astype(np.float32)
+    (b1, c1, s1), = postprocess([(boxes, obj, cls)], None, None, 0.3, 0.45)
+    (b2, c2, s2), = postprocess([(boxes, obj, cls)], None, None, 0.3, 0.45, multi_label=True)
+    # one label a candidate: the object once, as class 0 (its duplicate suppressed), the far one as class 2
+    assert sorted(c1.tolist()) == [0, 2]
+    # every label: the object also as class 1, at its own lower score; NMS still per class
+    assert sorted(c2.tolist()) == [0, 1, 2]
+    one = c2 == 1
+    assert np.isclose(s2[one][0], 0.95 * 0.5, atol=1e-5) and np.allclose(b2[one][0, :2], [50, 50])
+    assert np.all(np.diff(s2) <= 0)  # best score first
+    # a threshold only the best class reaches: the same as one label
+    (b3, c3, s3), = postprocess([(boxes, obj, cls)], None, None, 0.5, 0.45, multi_label=True)
+    (b4, c4, s4), = postprocess([(boxes, obj, cls)], None, None, 0.5, 0.45)
+    assert np.array_equal(c3, c4) and np.allclose(s3, s4) and np.allclose(b3, b4)

@@ -109,6 +109,8 @@ detector:                      # §III-B, §IV-A
   angle_residual_deg: 15       # regress mode: the angle may move this far from its prior (tanh-bounded)
   cells: centre                # which grid cells predict a box: centre (eq. 1: sigma(t) + c) | neighbours (+ the 2 nearest, YOLOv5)
   max_detections: 100          # per frame, after NMS
+  multi_label: false           # a candidate stands for its best class only (YOLOv3); true: for every class it scores
+                               # score_threshold in (two boxes of two classes on one object can reach the policy)
   rect: true                   # inference: pad only to a multiple of 32 (640x480 -> 320x256), not a square
   scale_range_px_per_m: auto   # other cameras: letterbox so the table reaches the network at the px/m it was trained
                                # at; auto: the range the weights record (shipped: [414, 520], the range of their last
@@ -169,6 +171,8 @@ train:                         # mgbt train (the detector); weights files record
   magnify_blur_max: 2.5        # ... upsampled back: how a far window looks magnified (detector.crop_window_scale)
   val_max_frames: 200          # held-out frames evaluated each epoch (mAP50 by ArIOU, EMA weights)
   eval_score_threshold: 0.01   # lowest score kept for the precision-recall curve
+  eval_multi_label: true       # AP with every class a candidate reaches eval_score_threshold in (YOLOv5's and
+                               # Ultralytics' validation, the peer's figures of issue 14); false: its best class only
 
 planner:
   tree: mixed_grasp.xml        # a path, or a name in the package's trees/
