@@ -193,6 +193,7 @@ def synth(
     tilt_max: Optional[float] = typer.Option(None, "--tilt-max", min=0.0, max=40.0, help="Largest camera tilt from straight down, degrees (default: sim.tilt_deg, or the preset's)."),
     camera: Optional[str] = typer.Option(None, "--camera", help="Camera preset: d415_640 | d435_848 | hd_1280 | wide_640_far | random (default: sim.camera; none: the sim.* camera)."),
     sensor: Optional[str] = typer.Option(None, "--sensor", help="Depth sensor: structured | stereo | ideal (default: sim.sensor, else the camera's own: stereo for presets)."),
+    settle: bool = typer.Option(False, "--settle", help="Let each scene settle in MuJoCo first (towels fall and drape as simulated cloth, objects come to rest), then draw it: the tables `mgbt episode` plans on."),
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
 ) -> None:
@@ -224,6 +225,7 @@ def synth(
         tilt_max=tilt_max,
         camera=camera,
         sensor=sensor,
+        settle=settle,
     )
 
 

@@ -9,9 +9,12 @@ cd "$(dirname "$0")/.."
 extras="[serve,bags]"
 [ "${1:-}" = "--test" ] && extras="[test,serve,bags,viz3d,openvino]"  # viz3d (rerun-sdk, 190 MB) and openvino (180 MB) only where their tests run
 
-# open3d links libusb-1.0; py_trees' image export needs graphviz.
+# open3d links libusb-1.0; py_trees' image export needs graphviz; the tests' MuJoCo renderer
+# (mgbt/sim/physics/render.py) draws headless through EGL with mesa's software driver.
+pkgs="libusb-1.0-0 graphviz"
+[ "${1:-}" = "--test" ] && pkgs="$pkgs libegl1 libegl-mesa0 libgl1-mesa-dri"
 need=""
-for pkg in libusb-1.0-0 graphviz; do
+for pkg in $pkgs; do
   dpkg -s "$pkg" >/dev/null 2>&1 || need="$need $pkg"
 done
 if [ -n "$need" ]; then

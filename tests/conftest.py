@@ -1,11 +1,14 @@
 """Every test run keeps mgbt's caches (the training frames' table scale) in its own folder,
-never in the user's ~/.cache."""
+never in the user's ~/.cache. MuJoCo renders headless (EGL) in the tests that draw with it:
+the backend is read once, when mujoco is first imported, so it is set before any test module."""
 
 from __future__ import annotations
 
 import os
 
 import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 @pytest.fixture(autouse=True, scope="session")

@@ -97,6 +97,7 @@ def run_synth(
     tilt_max: float | None = None,
     camera: str | None = None,
     sensor: str | None = None,
+    settle: bool = False,
 ) -> None:
     """What ``mgbt synth`` does (see its ``--help``)."""
     from rich.console import Console
@@ -119,8 +120,8 @@ def run_synth(
         camera_preset(camera)
     sensor_name = sensor_of(cfg, camera, sensor)
     if fixtures:
-        if camera is not None or sensor is not None:
-            raise MgbtError("--fixtures: the fixtures have their own cameras; drop --camera / --sensor")
+        if camera is not None or sensor is not None or settle:
+            raise MgbtError("--fixtures: the fixtures have their own cameras and scenes; drop --camera / --sensor / --settle")
         from mgbt.sim.fixtures import FIXTURES, make_fixture, write_fixtures
 
         target = check_out_dir(out if out is not None else default_fixture_dir())
@@ -166,6 +167,7 @@ def run_synth(
         write_frames=write_frames,
         sensor=sensor_name,
         camera=preset_name,
+        settle=bool(settle),
     )
 
     if not preview_only:

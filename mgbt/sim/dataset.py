@@ -37,6 +37,7 @@ run resumes). Temporary files (``.NAME.*.tmp``) are never read.
       camera: d435_848           # only when drawn with a camera preset (mgbt.sim.cameras);
                                  # the random one has K, width, height null and resolutions: [[w, h], ...]
       sensor: stereo             # only when not the default structured-light model
+      settled: true              # only with --settle: the world settled in MuJoCo before it was drawn
 
 Every data set ``mgbt synth`` has written carries ``input: gbd`` (since the first version of
 this writer), so sets made before the reader changed are read exactly as before.
@@ -103,6 +104,7 @@ class SynthOptions:
     write_frames: bool = True
     sensor: str = "structured"  # depth-sensor model (mgbt.sim.render.SENSORS)
     camera: str | None = None  # the camera preset params were made from (recorded, not applied)
+    settle: bool = False  # the world settled in MuJoCo first: towels drawn as simulated cloth
 
 
 def frame_name(index: int) -> str:
@@ -138,15 +140,23 @@ def make_frame(index: int, opts: SynthOptions):
 
     rng = frame_rng(opts.seed, index)
     scene = sample_scene(rng, opts.params, seed=(opts.seed, index))
-    return synthesize(
-        scene,
-        rng,
-        noise=opts.noise,
+    kw = dict(
         class_names=opts.class_names,
         covered_visible_fraction=opts.covered_visible_fraction,
         towel_cell_m=opts.towel_cell_m,
         sensor=opts.sensor,
     )
+    if not opts.settle:
+        return synthesize(scene, rng, noise=opts.noise, **kw)
+    # as a robot sees the table in `mgbt episode`: the world let settle in MuJoCo (towels fall
+    # and drape as cloth, objects come to rest), then drawn; the drawn frame's own draws follow
+    from mgbt.sim.physics.episode import settled_scene
+    from mgbt.sim.physics.world import World, state_from_scene
+
+    first = synthesize(scene, np.random.default_rng([int(opts.seed), int(index), 2]), noise=False, **kw)
+    world = World(state_from_scene(first.scene_json, source=f"seed {opts.seed} frame {index}"))
+    world.settle()
+    return synthesize(settled_scene(world.snapshot(), scene), rng, noise=opts.noise, **kw)
 
 
 def _paths(out: Path, split: str, name: str) -> dict[str, Path]:
@@ -256,6 +266,8 @@ def data_yaml(out: Path, opts: SynthOptions, extra: dict | None = None) -> dict:
         doc["mgbt"]["resolutions"] = [[int(w), int(h)] for w, h in p.resolutions]
     if opts.sensor != "structured":
         doc["mgbt"]["sensor"] = opts.sensor
+    if opts.settle:
+        doc["mgbt"]["settled"] = True
     if extra:
         doc["mgbt"].update(extra)
     return doc

@@ -115,13 +115,12 @@ def _rigid_objects(state: WorldState, template: Any) -> list:
     return out
 
 
-def render_state(state: WorldState, template: Any, rng: np.random.Generator, cfg: Any, noise: bool = True):
-    """A :class:`~mgbt.sim.synth.SynthFrame` of ``state``: the template scene's camera, table
-    and looks, objects at their simulated poses, towels as their cloth meshes."""
+def settled_scene(state: WorldState, template: Any) -> Any:
+    """The template :class:`~mgbt.sim.scene.Scene` (camera, table, looks) with the objects at
+    ``state``'s poses and its towels as their cloth meshes."""
     from dataclasses import replace
 
     from mgbt.sim.scene import towel_from_mesh
-    from mgbt.sim.synth import synthesize
 
     towel_looks = {j: t for j, t in enumerate(template.towels)}
     towels = []
@@ -129,14 +128,24 @@ def render_state(state: WorldState, template: Any, rng: np.random.Generator, cfg
         look = towel_looks.get(c.id)
         colour = look.color if look is not None else c.color
         towels.append(towel_from_mesh(c.vertices, c.triangles, 2.0 * c.radius, colour))
-    scene = replace(template, objects=_rigid_objects(state, template), towels=towels)
+    return replace(template, objects=_rigid_objects(state, template), towels=towels)
+
+
+def render_state(
+    state: WorldState, template: Any, rng: np.random.Generator, cfg: Any, noise: bool = True, sensor: str = "structured"
+):
+    """A :class:`~mgbt.sim.synth.SynthFrame` of ``state`` (:func:`settled_scene`); ``sensor``
+    the depth-sensor model (:func:`mgbt.sim.synth.synthesize`)."""
+    from mgbt.sim.synth import synthesize
+
     return synthesize(
-        scene,
+        settled_scene(state, template),
         rng,
         noise=noise,
         class_names=tuple(cfg.class_names),
         covered_visible_fraction=float(cfg.sim.covered_visible_fraction),
         towel_cell_m=float(cfg.sim.towel_cell_m),
+        sensor=sensor,
     )
 
 
