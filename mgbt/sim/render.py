@@ -36,7 +36,9 @@ Instance ids: -1 table, object k -> k, towel j -> 1000 + j (:data:`TOWEL_ID0`).
 
 A towel with a cloth mesh (``Towel.mesh``, a simulator's state) is drawn as that mesh
 (:func:`mgbt.sim.towel.mesh_surface`) instead of the draped height field, and the objects it
-lies over are found by raycasting (:func:`cloth_covers`); rigid objects may have any pose.
+lies over are found by raycasting (:func:`cloth_covers`); rigid objects may have any pose. Its
+normals are interpolated from its vertices' (:func:`vertex_normals`), so its coarse triangles
+shade smoothly, as a real towel does, instead of as facets.
 """
 
 from __future__ import annotations
@@ -110,6 +112,30 @@ def object_mesh(obj: RigidObject, segments: int = 32) -> tuple[np.ndarray, np.nd
         tris = np.concatenate([side, cl, cr]).astype(np.int32)
     verts = obj.center + local @ obj.rotation.T
     return verts.astype(np.float32), tris
+
+
+def vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Unit normals at the vertices of a surface seen from above: the area-weighted mean of the
+    normals of the triangles around each, every triangle's turned up (+z) first, so that a
+    triangle soup of any winding (a simulator's cloth) gives the same.
+
+    Args:
+        vertices: (V, 3) float.
+        triangles: (T, 3) int indices below V.
+
+    Returns:
+        (V, 3) float32 unit normals; +z for a vertex no triangle of positive area touches.
+    """
+    v = np.asarray(vertices, np.float64)
+    t = np.asarray(triangles, np.int64).reshape(-1, 3)
+    fn = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])  # (T, 3), length = 2 * area
+    fn *= np.where(fn[:, 2:3] < 0, -1.0, 1.0)
+    acc = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(acc, t[:, k], fn)
+    norm = np.linalg.norm(acc, axis=1, keepdims=True)
+    out = np.where(norm > 1e-15, acc / np.maximum(norm, 1e-300), np.array([0.0, 0.0, 1.0]))
+    return out.astype(np.float32)
 
 
 def _raycasting_scene(meshes: list[tuple[np.ndarray, np.ndarray]]):
@@ -419,6 +445,20 @@ def render_scene(
             lut[gid] = iid
         inst = np.where(hit, lut[np.minimum(g, len(lut) - 1)], -1).astype(np.int32)
         pn = r["primitive_normals"].numpy()  # zero for rays that miss
+        n_obj = len(scene.objects)
+        for j, surf in enumerate(geo.towels):
+            if scene.towels[j].mesh is None:
+                continue
+            # a simulated cloth's ~2 cm triangles shaded flat read as facets and terraces that no
+            # real towel shows: its normals are interpolated from the vertices' (Phong shading)
+            m = hit & (g == gids[n_obj + j])
+            if m.any():
+                tri = surf.triangles[r["primitive_ids"].numpy()[m].astype(np.int64)]
+                uv = r["primitive_uvs"].numpy()[m]
+                vn = vertex_normals(surf.vertices, surf.triangles)
+                n = (1.0 - uv[:, 0:1] - uv[:, 1:2]) * vn[tri[:, 0]] + uv[:, 0:1] * vn[tri[:, 1]] + uv[:, 1:2] * vn[tri[:, 2]]
+                n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+                pn[m] = n
         for i in range(3):
             N[i] = np.where(hit, pn[..., i], N[i])
         # normals face the camera

@@ -181,3 +181,40 @@ def test_same_seed_same_frame(draped: SynthFrame) -> None:
     other = synth([c], [towel_from_mesh(raised_over(c, v, c.size[2] + 0.003), t, THICK, (0.3, 0.5, 0.8))], seed=2)
     assert not np.array_equal(draped.render.rgb, other.render.rgb)
     assert np.array_equal(draped.render.instance_ids, other.render.instance_ids)  # geometry does not depend on the seed
+
+
+def test_vertex_normals_are_up_on_a_flat_cloth_and_do_not_depend_on_winding():
+    from mgbt.sim.render import vertex_normals
+
+    v, t = grid_cloth(-0.05, 0.05, -0.05, 0.05, step=0.02)
+    assert np.allclose(vertex_normals(v, t), [0, 0, 1], atol=1e-6)
+    # a ridge along y: its crest vertices' normals are the mean of the two 45-degree faces
+    ridge = v.copy()
+    ridge[:, 2] = 0.05 - np.abs(v[:, 0])
+    flipped = t[:, ::-1]
+    n = vertex_normals(ridge, t)
+    assert np.allclose(n, vertex_normals(ridge, flipped), atol=1e-6)
+    crest = np.abs(v[:, 0]) < 1e-9
+    assert np.allclose(n[crest], [0, 0, 1], atol=1e-6)
+    side = v[:, 0] > 0.03
+    assert np.allclose(n[side], [math.sqrt(0.5), 0, math.sqrt(0.5)], atol=1e-6)
+
+
+def test_a_cloth_mesh_is_shaded_smoothly_not_as_facets():
+    """A coarse ridge (2 cm triangles) drawn with normals interpolated from its vertices: the
+    normals vary across every facet (flat shading would give a handful of distinct ones), and
+    they stay unit length and facing the camera."""
+    v, t = grid_cloth(-0.12, 0.12, -0.12, 0.12, step=0.02)
+    v[:, 2] = CLOTH_Z + 0.03 * np.exp(-(v[:, 0] ** 2 + v[:, 1] ** 2) / (2 * 0.05**2))
+    sf = synth([], [towel_from_mesh(v, t, THICK)], noise=False)
+    on = sf.render.instance_ids == TOWEL_ID0
+    N = sf.render.normals_planar[:, on]  # (3, n)
+    assert on.sum() > 5000
+    assert np.allclose(np.linalg.norm(N, axis=0), 1.0, atol=1e-4)
+    distinct = len(np.unique(np.round(N.T, 3), axis=0))
+    assert distinct > 20 * len(t), distinct  # interpolated: many per facet
+    # neighbouring pixels' normals differ by little: no crease between facets
+    Nimg = sf.render.normals_planar
+    both = on[:, 1:] & on[:, :-1]
+    jump = np.linalg.norm(Nimg[:, :, 1:] - Nimg[:, :, :-1], axis=0)[both]
+    assert np.percentile(jump, 99.9) < 0.05
