@@ -290,6 +290,7 @@ def eval_(
     seed: int = typer.Option(777, "--seed", help="With --cameras: seed of the held-out scenes."),
     sensor: Optional[str] = typer.Option(None, "--sensor", help="With --cameras: depth sensor for every preset (default: the preset's, stereo)."),
     scale: float = typer.Option(1.0, "--camera-scale", min=0.05, max=1.0, help="With --cameras: shrink every preset's resolution and focal length (quick checks)."),
+    settle: bool = typer.Option(False, "--settle", help="With --cameras: let each scene settle in MuJoCo first (towels as simulated cloth), as mgbt synth --settle draws it."),
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
@@ -301,6 +302,8 @@ def eval_(
     from mgbt.perception.evaluate import evaluate_dataset, speed_report
 
     cfg = load_config(config, set_ or [])
+    if settle and not (cameras or camera is not None):
+        raise MgbtError("--settle: only with --cameras (a data set is scored as it was drawn; mgbt synth --settle draws settled ones)")
     if cameras or camera is not None:
         from mgbt.perception.evaluate import evaluate_cameras, format_cameras
 
@@ -308,6 +311,7 @@ def eval_(
             cfg, camera or "all", scenes, seed, detector or "yolo", weights,
             latency_frames=20 if latency_frames is None else latency_frames, scale=scale, sensor=sensor, data=data,
             split=split or "all", progress=lambda name, i, n: typer.echo(f"{name}: {i} frames", err=True) if i == n else None,
+            settle=settle,
         )
         typer.echo(json.dumps(rep, sort_keys=True) if json_out else format_cameras(rep, cfg))
         return

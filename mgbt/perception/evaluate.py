@@ -339,11 +339,11 @@ def _detectors(cfg, detector: str, weights: str | Path | None):
 # --------------------------------------------------------------------------- cameras
 
 
-def camera_synth_options(cfg, preset, seed: int, scale: float = 1.0, sensor: str | None = None):
+def camera_synth_options(cfg, preset, seed: int, scale: float = 1.0, sensor: str | None = None, settle: bool = False):
     """What ``mgbt synth --camera NAME --seed S`` draws (no files): a :class:`~mgbt.sim.dataset.SynthOptions`.
 
     ``scale`` shrinks the preset's resolution and focal length together (tests); ``sensor``
-    replaces the preset's own (``sim.sensor`` does too).
+    replaces the preset's own (``sim.sensor`` does too); ``settle`` as ``mgbt synth --settle``.
     """
     from mgbt.sim.cameras import camera_preset, check_sensor, preset_params
     from mgbt.sim.command import scene_params
@@ -369,6 +369,7 @@ def camera_synth_options(cfg, preset, seed: int, scale: float = 1.0, sensor: str
         write_frames=False,
         sensor=sensor,
         camera=p.name,
+        settle=bool(settle),
     )
 
 
@@ -385,6 +386,7 @@ def evaluate_cameras(
     data: str | Path | None = None,
     split: str = "all",
     progress=None,
+    settle: bool = False,
 ) -> dict:
     """mAP50 per camera preset (``mgbt eval --cameras``).
 
@@ -410,6 +412,8 @@ def evaluate_cameras(
         data: read data sets ``data/NAME`` instead of rendering.
         split: their split.
         progress: called ``(preset name, done, total)``.
+        settle: draw each scene settled in MuJoCo first (``mgbt synth --settle``: towels as
+            simulated cloth, as ``mgbt episode`` sees them); not with ``data``.
 
     Returns:
         ``{"cameras": [row per preset], "latency_ms_by_resolution": {"WxH": ms}, ...}``; a row
@@ -421,6 +425,8 @@ def evaluate_cameras(
     from mgbt.sim.dataset import make_frame
 
     presets = parse_cameras(cameras)
+    if settle and data is not None:
+        raise MgbtError("--settle draws the scenes; a data set under --data was drawn already (mgbt synth --settle makes settled ones)")
     if scenes < 1:
         raise MgbtError(f"--scenes: expected at least 1, got {scenes}")
     if data is not None:
@@ -442,7 +448,7 @@ def evaluate_cameras(
             row = {k: v for k, v in res.items() if k not in ("detector", "weights", "num_threads")}
             rows.append({"camera": p.name, "what": p.what, **row, "seconds": time.perf_counter() - t0})
             continue
-        opts = camera_synth_options(cfg, p, seed, scale, sensor)
+        opts = camera_synth_options(cfg, p, seed, scale, sensor, settle=settle)
         dets, gts, lat, sizes = [], [], [], set()
         for i in range(int(scenes)):
             sf = make_frame(i, opts)
@@ -485,6 +491,7 @@ def evaluate_cameras(
         "detector": detector,
         "labels": _labels(eval_det),
         "data": None if data is None else str(data),
+        "settled": bool(settle),
         "seconds": time.perf_counter() - t_all,
     }
     if detector == "yolo":
@@ -520,6 +527,8 @@ def format_cameras(rep: dict, cfg) -> str:
         lines.append("| " + " | ".join(cells) + " |")
     lat = ", ".join(f"{k} {v:.1f} ms" for k, v in rep.get("latency_ms_by_resolution", {}).items())
     src = f"data sets under {rep['data']}" if rep.get("data") else f"{rep['scenes']} scenes of seed {rep['seed']} per preset"
+    if rep.get("settled"):
+        src = "settled " + src
     if rep.get("scale", 1.0) != 1.0:
         src += f", scaled {rep['scale']:g}"
     tail = f"{rep['detector']}" + (f" ({rep['weights']})" if rep.get("weights") else "")

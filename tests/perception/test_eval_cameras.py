@@ -75,3 +75,26 @@ def test_eval_cameras_command_and_its_errors(tmp_path: Path) -> None:
     assert "unknown camera preset 'kinect'; expected one of d415_640" in r.stderr
     r = _mgbt("eval", "--cameras", "--scenes", "0", "--detector", "labels", cwd=tmp_path)
     assert r.returncode == 2 and "--scenes: expected at least 1" in r.stderr
+
+
+def test_settled_scenes_per_preset(tmp_path: Path) -> None:
+    """--settle draws each scene as mgbt synth --settle does: the world settled in MuJoCo first."""
+    pytest.importorskip("mujoco")
+    import numpy as np
+
+    from mgbt.sim.dataset import make_frame
+
+    cfg = load_config(None, [])
+    rep = evaluate_cameras(cfg, "d415_640", scenes=2, seed=5, detector="labels", scale=TINY, settle=True)
+    assert rep["settled"] is True and rep["cameras"][0]["map50_ariou"] == pytest.approx(1.0)
+    assert format_cameras(rep, cfg).splitlines()[-1].startswith("labels on settled 2 scenes of seed 5")
+    # the frames scored are the settled ones: a covered scene's towel is a cloth mesh, not the drape
+    opts = camera_synth_options(cfg, "d415_640", seed=5, scale=TINY, settle=True)
+    flat = camera_synth_options(cfg, "d415_640", seed=5, scale=TINY)
+    assert opts.settle and not flat.settle
+    i = next(i for i in range(20) if make_frame(i, flat).scene.towels)
+    assert not np.array_equal(make_frame(i, opts).render.depth_clean, make_frame(i, flat).render.depth_clean)
+    r = _mgbt("eval", "--data", str(tmp_path), "--settle", cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "--settle: only with --cameras" in r.stderr
+    r = _mgbt("eval", "--cameras", "--data", str(tmp_path), "--settle", cwd=tmp_path)
+    assert r.returncode == 2 and "--settle draws the scenes" in r.stderr
