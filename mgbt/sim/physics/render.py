@@ -28,7 +28,7 @@ import numpy as np
 
 from mgbt.errors import MgbtError
 
-from .world import WorldState, _f
+from .world import WorldState, _f, geom_shape
 
 __all__ = ["mujoco_renderer_available", "render_mujoco", "mujoco_K", "shift_rboxes"]
 
@@ -77,13 +77,8 @@ def _mjcf(state: WorldState, K: np.ndarray, T_base_camera: np.ndarray, width: in
         f"<camera name='cam' pos='{_f(t)}' xyaxes='{_f(x_axis)} {_f(y_axis)}' fovy='{fovy:.9g}'/>",
     ]
     for o in state.objects:
-        L, W, H = (float(s) for s in o.size)
-        if o.shape == "cylinder":
-            geom = f"type='cylinder' size='{0.5 * W:.9g} {0.5 * L:.9g}' quat='0.70710678 0 0.70710678 0'"
-        else:
-            geom = f"type='box' size='{0.5 * L:.9g} {0.5 * W:.9g} {0.5 * H:.9g}'"
         r, g, b = (float(c) for c in o.color)
-        parts.append(f"<body pos='{_f(o.pos)}' quat='{_f(o.quat)}'><geom {geom} rgba='{r:.4g} {g:.4g} {b:.4g} 1'/></body>")
+        parts.append(f"<body pos='{_f(o.pos)}' quat='{_f(o.quat)}'><geom {geom_shape(o)} rgba='{r:.4g} {g:.4g} {b:.4g} 1'/></body>")
     for c in state.towels:
         r, g, b = (float(x) for x in c.color)
         parts.append(

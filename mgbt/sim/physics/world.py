@@ -350,6 +350,15 @@ def _f(x: Sequence[float] | np.ndarray) -> str:
     return " ".join(f"{float(v):.9g}" for v in np.asarray(x, float).reshape(-1))
 
 
+def geom_shape(o: BodyState) -> str:
+    """The MJCF attributes of a rigid object's geom: its type, half sizes and, for a lying
+    cylinder (axis along the body's x), the quaternion that turns MuJoCo's z-axis cylinder onto x."""
+    L, W, H = (float(s) for s in o.size)
+    if o.shape == "cylinder":
+        return f"type='cylinder' size='{0.5 * W:.9g} {0.5 * L:.9g}' quat='0.70710678 0 0.70710678 0'"
+    return f"type='box' size='{0.5 * L:.9g} {0.5 * W:.9g} {0.5 * H:.9g}'"
+
+
 def _mjcf(state: WorldState, gripper: GripperSpec, p: PhysicsParams) -> str:
     t, w, d = gripper.finger_thickness_m, gripper.finger_width_m, gripper.finger_depth_m
     half_open = 0.5 * gripper.max_opening_m
@@ -366,11 +375,7 @@ def _mjcf(state: WorldState, gripper: GripperSpec, p: PhysicsParams) -> str:
         f"<geom name='table' type='plane' size='3 3 0.1' friction='{p.friction_table} 0.005 0.0001'/>",
     ]
     for o in state.objects:
-        L, W, H = (float(s) for s in o.size)
-        if o.shape == "cylinder":
-            geom = f"type='cylinder' size='{0.5 * W:.9g} {0.5 * L:.9g}' quat='0.70710678 0 0.70710678 0'"
-        else:
-            geom = f"type='box' size='{0.5 * L:.9g} {0.5 * W:.9g} {0.5 * H:.9g}'"
+        geom = geom_shape(o)
         parts.append(
             f"<body name='obj{o.id}' pos='{_f(o.pos)}' quat='{_f(o.quat)}'><freejoint/>"
             f"<geom name='obj{o.id}' {geom} mass='{o.mass(p):.6g}' friction='{p.friction_object} 0.005 {p.rolling_friction_m}' condim='6'/></body>"
