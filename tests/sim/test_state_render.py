@@ -198,6 +198,9 @@ def test_vertex_normals_are_up_on_a_flat_cloth_and_do_not_depend_on_winding():
     assert np.allclose(n[crest], [0, 0, 1], atol=1e-6)
     side = v[:, 0] > 0.03
     assert np.allclose(n[side], [math.sqrt(0.5), 0, math.sqrt(0.5)], atol=1e-6)
+    # a vertex only degenerate triangles touch (or none) points up
+    lone = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0], [5, 5, 5]])
+    assert np.allclose(vertex_normals(lone, np.array([[0, 1, 2]])), [0, 0, 1])
 
 
 def test_a_cloth_mesh_is_shaded_smoothly_not_as_facets():
