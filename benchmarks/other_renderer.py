@@ -45,10 +45,10 @@ def main(argv: list[str] | None = None) -> int:
     from mgbt.config import load_config
     from mgbt.frame import validate_arrays
     from mgbt.perception.evaluate import _detectors, camera_synth_options, evaluate_detections
-    from mgbt.sim.dataset import frame_rng, make_frame
+    from mgbt.sim.dataset import frame_rng, settled_state
     from mgbt.sim.physics.episode import render_state
     from mgbt.sim.physics.render import mujoco_renderer_available, render_mujoco, shift_rboxes
-    from mgbt.sim.physics.world import World, state_from_scene
+    from mgbt.sim.scene import sample_scene
 
     if not mujoco_renderer_available():
         print("other_renderer: no offscreen GL context for MuJoCo here (install libegl1, or set MUJOCO_GL)", file=sys.stderr)
@@ -62,14 +62,12 @@ def main(argv: list[str] | None = None) -> int:
     depth_diff_mm: list[float] = []
     t0 = time.perf_counter()
     for i in range(args.scenes):
-        first = make_frame(i, opts)
-        world = World(state_from_scene(first.scene_json, source=f"seed{args.seed}_{i:06d}"))
-        world.settle()
-        state = world.snapshot()
-        sf = render_state(state, first.scene, frame_rng(args.seed, 10_000_000 + i), cfg, noise=False, sensor="ideal")
+        scene = sample_scene(frame_rng(args.seed, i), opts.params, seed=(args.seed, i))
+        state = settled_state(scene, i, opts)
+        sf = render_state(state, scene, frame_rng(args.seed, 10_000_000 + i), cfg, noise=False, sensor="ideal")
         arrays = sf.frame_arrays()
         H, W = sf.render.depth.shape
-        rgb, depth, K_mj = render_mujoco(state, sf.K, sf.T_base_camera, W, H, first.scene.table_color)
+        rgb, depth, K_mj = render_mujoco(state, sf.K, sf.T_base_camera, W, H, scene.table_color)
         ours = validate_arrays(arrays, source=f"{args.camera}/seed{args.seed}_{i:06d}")
         mj_arrays = dict(arrays, rgb=rgb, depth=depth, K=K_mj, gt_rboxes=shift_rboxes(sf.gt_rboxes, sf.K, K_mj))
         mj_arrays.pop("instance_ids", None)

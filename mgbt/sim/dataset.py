@@ -134,29 +134,40 @@ def restricted_params(params: SceneParams, kinds: Sequence[str]) -> SceneParams:
     return replace(params, kind_weights=weights)
 
 
+def _synth_kw(opts: SynthOptions) -> dict:
+    return dict(
+        class_names=opts.class_names,
+        covered_visible_fraction=opts.covered_visible_fraction,
+        towel_cell_m=opts.towel_cell_m,
+        sensor=opts.sensor,
+    )
+
+
+def settled_state(scene, index: int, opts: SynthOptions):
+    """Scene ``index`` of ``opts`` (``scene``, as :func:`make_frame` draws it) built in MuJoCo and
+    let settle, as ``mgbt episode`` does before its first look: towels fall and drape as cloth,
+    objects come to rest. Returns the :class:`~mgbt.sim.physics.world.WorldState`."""
+    from mgbt.sim.physics.world import World, state_from_scene
+    from mgbt.sim.synth import synthesize
+
+    # the world is built from a drawn frame's scene JSON; its own draws (noise-free) are apart
+    first = synthesize(scene, np.random.default_rng([int(opts.seed), int(index), 2]), noise=False, **_synth_kw(opts))
+    world = World(state_from_scene(first.scene_json, source=f"seed {opts.seed} frame {index}"))
+    world.settle()
+    return world.snapshot()
+
+
 def make_frame(index: int, opts: SynthOptions):
     """Draw and render frame ``index`` (no files). Returns a :class:`~mgbt.sim.synth.SynthFrame`."""
     from mgbt.sim.synth import synthesize
 
     rng = frame_rng(opts.seed, index)
     scene = sample_scene(rng, opts.params, seed=(opts.seed, index))
-    kw = dict(
-        class_names=opts.class_names,
-        covered_visible_fraction=opts.covered_visible_fraction,
-        towel_cell_m=opts.towel_cell_m,
-        sensor=opts.sensor,
-    )
-    if not opts.settle:
-        return synthesize(scene, rng, noise=opts.noise, **kw)
-    # as a robot sees the table in `mgbt episode`: the world let settle in MuJoCo (towels fall
-    # and drape as cloth, objects come to rest), then drawn; the drawn frame's own draws follow
-    from mgbt.sim.physics.episode import settled_scene
-    from mgbt.sim.physics.world import World, state_from_scene
+    if opts.settle:  # as a robot sees the table in `mgbt episode`; the drawn frame's own draws follow
+        from mgbt.sim.physics.episode import settled_scene
 
-    first = synthesize(scene, np.random.default_rng([int(opts.seed), int(index), 2]), noise=False, **kw)
-    world = World(state_from_scene(first.scene_json, source=f"seed {opts.seed} frame {index}"))
-    world.settle()
-    return synthesize(settled_scene(world.snapshot(), scene), rng, noise=opts.noise, **kw)
+        scene = settled_scene(settled_state(scene, index, opts), scene)
+    return synthesize(scene, rng, noise=opts.noise, **_synth_kw(opts))
 
 
 def _paths(out: Path, split: str, name: str) -> dict[str, Path]:

@@ -9,10 +9,10 @@ pytest.importorskip("mujoco")
 
 from mgbt.config import load_config  # noqa: E402
 from mgbt.perception.evaluate import camera_synth_options  # noqa: E402
-from mgbt.sim.dataset import frame_rng, make_frame  # noqa: E402
+from mgbt.sim.dataset import frame_rng, settled_state  # noqa: E402
 from mgbt.sim.physics.episode import render_state  # noqa: E402
 from mgbt.sim.physics.render import mujoco_K, mujoco_renderer_available, render_mujoco, shift_rboxes  # noqa: E402
-from mgbt.sim.physics.world import World, state_from_scene  # noqa: E402
+from mgbt.sim.scene import sample_scene  # noqa: E402
 
 
 def test_shift_rboxes_moves_centres_to_the_other_principal_point():
@@ -31,13 +31,11 @@ def test_shift_rboxes_moves_centres_to_the_other_principal_point():
 def test_mujoco_draws_the_settled_world_where_the_project_renderer_does():
     cfg = load_config(None, [])
     opts = camera_synth_options(cfg, "d415_640", 777, scale=0.5, sensor="ideal")
-    first = make_frame(0, opts)  # a towel over objects, and rigid objects beside it
-    world = World(state_from_scene(first.scene_json))
-    world.settle()
-    state = world.snapshot()
-    sf = render_state(state, first.scene, frame_rng(777, 10_000_000), cfg, noise=False, sensor="ideal")
+    scene = sample_scene(frame_rng(777, 0), opts.params, seed=(777, 0))  # a towel over objects, rigid ones beside it
+    state = settled_state(scene, 0, opts)
+    sf = render_state(state, scene, frame_rng(777, 10_000_000), cfg, noise=False, sensor="ideal")
     H, W = sf.render.depth.shape
-    rgb, depth, K = render_mujoco(state, sf.K, sf.T_base_camera, W, H, first.scene.table_color)
+    rgb, depth, K = render_mujoco(state, sf.K, sf.T_base_camera, W, H, scene.table_color)
     assert rgb.shape == (H, W, 3) and rgb.dtype == np.uint8 and depth.shape == (H, W)
     assert np.allclose(K, mujoco_K(sf.K, W, H))
     # our depth, sampled where MuJoCo's pixel centres fall: the same surfaces to a fraction of a mm
