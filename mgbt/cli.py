@@ -302,9 +302,10 @@ def eval_(
     from mgbt.perception.evaluate import evaluate_dataset, speed_report
 
     cfg = load_config(config, set_ or [])
-    if settle and not (cameras or camera is not None):
+    per_camera = cameras or camera is not None
+    if settle and not per_camera:
         raise MgbtError("--settle: only with --cameras (a data set is scored as it was drawn; mgbt synth --settle draws settled ones)")
-    if cameras or camera is not None:
+    if per_camera:
         from mgbt.perception.evaluate import evaluate_cameras, format_cameras
 
         rep = evaluate_cameras(
