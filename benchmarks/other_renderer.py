@@ -45,10 +45,9 @@ def main(argv: list[str] | None = None) -> int:
     from mgbt.config import load_config
     from mgbt.frame import validate_arrays
     from mgbt.perception.evaluate import _detectors, camera_synth_options, evaluate_detections
-    from mgbt.sim.dataset import frame_rng, settled_state
+    from mgbt.sim.dataset import draw_scene, frame_rng, settled_state
     from mgbt.sim.physics.episode import render_state
     from mgbt.sim.physics.render import mujoco_renderer_available, render_mujoco, shift_rboxes
-    from mgbt.sim.scene import sample_scene
 
     if not mujoco_renderer_available():
         print("other_renderer: no offscreen GL context for MuJoCo here (install libegl1, or set MUJOCO_GL)", file=sys.stderr)
@@ -62,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     depth_diff_mm: list[float] = []
     t0 = time.perf_counter()
     for i in range(args.scenes):
-        scene = sample_scene(frame_rng(args.seed, i), opts.params, seed=(args.seed, i))
+        scene, _ = draw_scene(i, opts)
         state = settled_state(scene, i, opts)
         sf = render_state(state, scene, frame_rng(args.seed, 10_000_000 + i), cfg, noise=False, sensor="ideal")
         arrays = sf.frame_arrays()

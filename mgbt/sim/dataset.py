@@ -143,8 +143,16 @@ def _synth_kw(opts: SynthOptions) -> dict:
     )
 
 
+def draw_scene(index: int, opts: SynthOptions):
+    """Scene ``index`` of ``opts``, as :func:`make_frame` draws it. Returns ``(scene, rng)``:
+    the :class:`~mgbt.sim.scene.Scene` and the frame's generator after the draw (rendering
+    the frame goes on drawing from it)."""
+    rng = frame_rng(opts.seed, index)
+    return sample_scene(rng, opts.params, seed=(opts.seed, index)), rng
+
+
 def settled_state(scene, index: int, opts: SynthOptions):
-    """Scene ``index`` of ``opts`` (``scene``, as :func:`make_frame` draws it) built in MuJoCo and
+    """Scene ``index`` of ``opts`` (``scene``, from :func:`draw_scene`) built in MuJoCo and
     let settle, as ``mgbt episode`` does before its first look: towels fall and drape as cloth,
     objects come to rest. Returns the :class:`~mgbt.sim.physics.world.WorldState`."""
     from mgbt.sim.physics.world import World, state_from_scene
@@ -161,8 +169,7 @@ def make_frame(index: int, opts: SynthOptions):
     """Draw and render frame ``index`` (no files). Returns a :class:`~mgbt.sim.synth.SynthFrame`."""
     from mgbt.sim.synth import synthesize
 
-    rng = frame_rng(opts.seed, index)
-    scene = sample_scene(rng, opts.params, seed=(opts.seed, index))
+    scene, rng = draw_scene(index, opts)
     if opts.settle:  # as a robot sees the table in `mgbt episode`; the drawn frame's own draws follow
         from mgbt.sim.physics.episode import settled_scene
 

@@ -9,10 +9,9 @@ pytest.importorskip("mujoco")
 
 from mgbt.config import load_config  # noqa: E402
 from mgbt.perception.evaluate import camera_synth_options  # noqa: E402
-from mgbt.sim.dataset import frame_rng, settled_state  # noqa: E402
+from mgbt.sim.dataset import draw_scene, frame_rng, settled_state  # noqa: E402
 from mgbt.sim.physics.episode import render_state  # noqa: E402
 from mgbt.sim.physics.render import mujoco_K, mujoco_renderer_available, render_mujoco, shift_rboxes  # noqa: E402
-from mgbt.sim.scene import sample_scene  # noqa: E402
 
 
 def test_shift_rboxes_moves_centres_to_the_other_principal_point():
@@ -31,7 +30,7 @@ def test_shift_rboxes_moves_centres_to_the_other_principal_point():
 def test_mujoco_draws_the_settled_world_where_the_project_renderer_does():
     cfg = load_config(None, [])
     opts = camera_synth_options(cfg, "d415_640", 777, scale=0.5, sensor="ideal")
-    scene = sample_scene(frame_rng(777, 0), opts.params, seed=(777, 0))  # a towel over objects, rigid ones beside it
+    scene, _ = draw_scene(0, opts)  # a towel over objects, rigid ones beside it
     state = settled_state(scene, 0, opts)
     sf = render_state(state, scene, frame_rng(777, 10_000_000), cfg, noise=False, sensor="ideal")
     H, W = sf.render.depth.shape
