@@ -3,11 +3,13 @@
 Everything mgbt writes (frames, plans, traces' neighbours, data-set files, weights, model
 cards, bench reports) goes through :func:`atomic_open`: a temporary file beside the target,
 flushed and fsynced, then ``os.replace`` over it. An interrupted write leaves the old file,
-or nothing, and no temporary file.
+or nothing, and no temporary file. A symbolic link is written through (its target replaced);
+a device, FIFO or socket is refused (:func:`regular_target`), never replaced by a file.
 """
 
 from __future__ import annotations
 
+import errno
 import os
 import secrets
 from contextlib import contextmanager
@@ -15,15 +17,25 @@ from pathlib import Path
 from typing import BinaryIO, Iterator
 
 
-def _temp_beside(path: Path) -> tuple[int, Path]:
-    """Create a fresh temporary file next to ``path``; 0o666 less the umask, like any file."""
-    for _ in range(100):
-        tmp = path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
-        try:
-            return os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666), tmp
-        except FileExistsError:
-            continue
-    raise FileExistsError(f"{path}: cannot create a temporary file beside it")
+def _temp_name(path: Path) -> Path:
+    return path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+
+
+def regular_target(path: str | os.PathLike) -> Path:
+    """Where a write to ``path`` lands: a symbolic link's target (as any tool writes through a
+    link), which must be a regular file or nothing yet.
+
+    Raises:
+        OSError: ``path`` is (or links to) a device, FIFO or socket: renaming a new file over
+        it would replace the node itself (``/dev/null`` made a file), and writing into it
+        would not be a whole file.
+    """
+    target = Path(path)
+    if target.is_symlink():
+        target = Path(os.path.realpath(target))
+    if target.exists() and not target.is_file() and not target.is_dir():
+        raise OSError(errno.EINVAL, "not a regular file (a device, FIFO or socket); give a file name")
+    return target
 
 
 def _fsync_dir(directory: Path) -> None:
@@ -47,22 +59,35 @@ def atomic_open(path: str | os.PathLike, make_parents: bool = False) -> Iterator
     Raises:
         OSError: the temporary file cannot be made or written (callers name the file).
     """
-    target = Path(path)
+    target = regular_target(path)
     directory = target.parent if str(target.parent) else Path(".")
     if make_parents:
         directory.mkdir(parents=True, exist_ok=True)
-    fd, tmp = _temp_beside(target)
+    # the temporary file's name is known before it exists, so that an interrupt at any point
+    # (even between os.open returning and the name being kept) finds it and removes it
+    tmp: Path | None = None
     try:
+        for _ in range(100):
+            tmp = _temp_name(target)
+            try:
+                fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # 0o666 less the umask, like any file
+                break
+            except FileExistsError:
+                tmp = None  # someone else's: never removed
+        else:
+            raise FileExistsError(f"{target}: cannot create a temporary file beside it")
         with os.fdopen(fd, "wb") as fh:
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, target)
+        tmp = None
     except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
+        if tmp is not None:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
         raise
     _fsync_dir(directory)
 
@@ -88,8 +113,10 @@ def _probe(folder: Path, flag: str) -> None:
     os.unlink(tmp)
 
 
-def check_out_dir(out: str | os.PathLike, flag: str = "--out") -> Path:
-    """``out`` made (if needed) and writable, before any work starts.
+def check_out_dir(out: str | os.PathLike, flag: str = "--out", make: bool = True) -> Path:
+    """``out`` made (if needed) and writable, before any work starts; with ``make=False`` a
+    folder not there yet is only checked to be makeable (its nearest existing parent a
+    writable folder), so that a run refused later leaves nothing behind.
 
     Raises:
         MgbtError: ``"<out>: --out: <problem>"``: a file is there, it cannot be made, or
@@ -100,6 +127,13 @@ def check_out_dir(out: str | os.PathLike, flag: str = "--out") -> Path:
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise MgbtError(f"{out}: {flag}: exists and is not a folder")
+    if not make and not out.exists():
+        anc = next((p for p in out.absolute().parents if p.exists()), None)
+        if anc is not None and not anc.is_dir():
+            raise MgbtError(f"{out}: {flag}: cannot be made ({anc} is a file)")
+        if anc is not None and not os.access(anc, os.W_OK | os.X_OK):
+            raise MgbtError(f"{out}: {flag}: cannot be made ({anc} is not writable)")
+        return out
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

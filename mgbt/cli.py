@@ -47,7 +47,7 @@ app.add_typer(weights_app, name="weights")
 
 log = logging.getLogger("mgbt")
 
-ConfigOpt = typer.Option(None, "--config", "-c", help="Config YAML (default: the packaged default.yaml).")
+ConfigOpt = typer.Option(None, "--config", "-c", readable=False, help="Config YAML (default: the packaged default.yaml).")
 SetOpt = typer.Option(None, "--set", help="Override a config key: --set rigid.collision_threshold=80 (repeatable).")
 
 
@@ -84,7 +84,7 @@ def config_show(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = 
 
 
 @config_app.command("check")
-def config_check(config: Path = typer.Argument(..., help="Config YAML to validate.")) -> None:
+def config_check(config: Path = typer.Argument(..., readable=False, help="Config YAML to validate.")) -> None:
     """Validate a config file; exit 2 with the key path on the first problem."""
     from mgbt.config import load_config
 
@@ -95,28 +95,30 @@ def config_check(config: Path = typer.Argument(..., help="Config YAML to validat
 # ---------------------------------------------------------------------------- plan
 @app.command()
 def plan(
-    frames: List[Path] = typer.Argument(..., help="Frame files (mgbt.frame/v1 .npz), folders of them, or ROS bags (.bag, .db3, .mcap, a ROS 2 bag folder)."),
+    frames: List[Path] = typer.Argument(..., readable=False, help="Frame files (mgbt.frame/v1 .npz), folders of them, or ROS bags (.bag, .db3, .mcap, a ROS 2 bag folder)."),
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
     tree: Optional[str] = typer.Option(None, "--tree", help="Behaviour tree file (default: from the config)."),
     detector: Optional[str] = typer.Option(None, "--detector", help="yolo | labels (default: from the config)."),
-    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Write the plan JSON here (a folder for many frames)."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", readable=False, help="Write the plan JSON here (a folder for many frames)."),
     trace: bool = typer.Option(False, "--trace", help="Print the tree after every tick to stderr."),
-    trace_out: Optional[Path] = typer.Option(None, "--trace-out", help="Write one JSON record per tick."),
-    viz: Optional[Path] = typer.Option(None, "--viz", help="Draw the plan over the colour image (PNG)."),
-    rerun: Optional[Path] = typer.Option(None, "--rerun", help="Write a 3D log (.rrd) for the Rerun viewer: cloud, boxes, finger boxes, the grasp."),
+    trace_out: Optional[Path] = typer.Option(None, "--trace-out", readable=False, help="Write one JSON record per tick."),
+    viz: Optional[Path] = typer.Option(None, "--viz", readable=False, help="Draw the plan over the colour image (PNG)."),
+    rerun: Optional[Path] = typer.Option(None, "--rerun", readable=False, help="Write a 3D log (.rrd) for the Rerun viewer: cloud, boxes, finger boxes, the grasp."),
     depth_topic: Optional[str] = typer.Option(None, "--depth-topic", help="ROS bags: the depth Image topic (default: found by encoding)."),
     color_topic: Optional[str] = typer.Option(None, "--color-topic", help="ROS bags: the colour Image topic (default: rgb8/bgr8 of depth's size)."),
     info_topic: Optional[str] = typer.Option(None, "--info-topic", help="ROS bags: the CameraInfo topic (default: the one matching depth)."),
     every: int = typer.Option(1, "--every", min=1, help="ROS bags: plan every Nth depth frame."),
     at: Optional[float] = typer.Option(None, "--at", min=0.0, help="ROS bags: plan only the depth frame nearest this many seconds from the start."),
+    average: int = typer.Option(1, "--average", min=1, help="Plan the mean of N consecutive frames of a still camera (frame files in the order given; ROS bags: runs of N depth frames): less depth noise."),
 ) -> None:
     """Plan one grasp (or push) per frame and print the plan JSON (schema mgbt.plan/v1).
 
     One frame: the plan on stdout (or in --out). Several frames (or a folder): JSON lines
     on stdout, or one <stem>.plan.json per frame in the --out folder. A bad frame among
     several is reported and skipped; the exit code is then 2. A ROS bag gives one plan per
-    picked depth frame (frame "rec.bag@12.345s", and "stamp"), like a folder.
+    picked depth frame (frame "rec.bag@12.345s", and "stamp"), like a folder. With --average N
+    each plan is the mean of N consecutive frames (named after the first).
     """
     from mgbt.executive.commands import PlanOptions, run_plan
     from mgbt.recordings import RecordingOptions
@@ -132,7 +134,8 @@ def plan(
         trace_out=trace_out,
         viz=viz,
         rerun=rerun,
-        recording=RecordingOptions(depth_topic, color_topic, info_topic, every=every, at=at),
+        recording=RecordingOptions(depth_topic, color_topic, info_topic, every=every, at=at, average=average),
+        average=average,
     )
     code = run_plan(opts)
     if code:
@@ -161,7 +164,7 @@ def serve(
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
     tree: Optional[str] = typer.Option(None, "--tree", help="Behaviour tree file (default: from the config)."),
-    rerun: Optional[Path] = typer.Option(None, "--rerun", help="Write a 3D log (.rrd) for the Rerun viewer: one step per answered plan."),
+    rerun: Optional[Path] = typer.Option(None, "--rerun", readable=False, help="Write a 3D log (.rrd) for the Rerun viewer: one step per answered plan."),
 ) -> None:
     """Serve plans over HTTP: POST /plan (an mgbt.frame/v1 npz body) -> the plan JSON of mgbt plan.
 
@@ -179,10 +182,10 @@ def serve(
 def synth(
     n: int = typer.Option(20, "--n", min=0, help="Number of frames."),
     seed: int = typer.Option(0, "--seed", help="Random seed: frame i is drawn from (seed, i), so runs are reproducible and resumable."),
-    out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default data/synth; with --fixtures: fixtures/)."),
+    out: Optional[Path] = typer.Option(None, "--out", readable=False, help="Output folder (default data/synth; with --fixtures: fixtures/)."),
     val_fraction: Optional[float] = typer.Option(None, "--val-fraction", min=0.0, max=1.0, help="Share of frames in val (default: sim.val_fraction)."),
     kinds: Optional[str] = typer.Option(None, "--kinds", help="Comma-separated scene kinds: clear_rigid,crowded_rigid,covered,towel_only,empty (default: all, weighted by sim.kind_weights)."),
-    preview: Optional[Path] = typer.Option(None, "--preview", help="Write a PNG grid (colour | depth | GBD | labels) of the first frames. Without --out, only the preview is made."),
+    preview: Optional[Path] = typer.Option(None, "--preview", readable=False, help="Write a PNG grid (colour | depth | GBD | labels) of the first frames. Without --out, only the preview is made."),
     preview_rows: int = typer.Option(6, "--preview-rows", min=1, max=50, help="Frames in the preview grid."),
     workers: Optional[int] = typer.Option(None, "--workers", min=1, max=64, help="Worker processes (default: 2 on a machine with 2 or more cores)."),
     fixtures: bool = typer.Option(False, "--fixtures", help="Regenerate the committed fixtures (fixtures/*.npz and README.md) instead of a data set."),
@@ -231,13 +234,13 @@ def synth(
 
 @app.command()
 def train(
-    data: List[Path] = typer.Option(..., "--data", help="Data set folder: YOLO-OBB / DOTA labels with images + depth/ + K (or stored GBD, mgbt synth), or labelled .npz frames; mgbt data check DIR lists its problems. Repeat to train on several together."),
-    out: Path = typer.Option(..., "--out", help="Run folder: checkpoints, best.pt, metrics.jsonl, model_card.json."),
+    data: List[Path] = typer.Option(..., "--data", readable=False, help="Data set folder: YOLO-OBB / DOTA labels with images + depth/ + K (or stored GBD, mgbt synth), or labelled .npz frames; mgbt data check DIR lists its problems. Repeat to train on several together."),
+    out: Path = typer.Option(..., "--out", readable=False, help="Run folder: checkpoints, best.pt, metrics.jsonl, model_card.json."),
     epochs: Optional[int] = typer.Option(None, "--epochs", help="Epochs (default: train.epochs of the config)."),
     minutes: Optional[float] = typer.Option(None, "--minutes", help="Time budget for the whole run (resumes included)."),
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out (a finished run: only export)."),
-    export: Optional[Path] = typer.Option(None, "--export", help="Also write the best weights (+ model card) here."),
-    init: Optional[Path] = typer.Option(None, "--init", help="Start from these weights (fine-tune; e.g. the shipped detector on your own frames) instead of a random network."),
+    export: Optional[Path] = typer.Option(None, "--export", readable=False, help="Also write the best weights (+ model card) here."),
+    init: Optional[Path] = typer.Option(None, "--init", readable=False, help="Start from these weights (fine-tune; e.g. the shipped detector on your own frames) instead of a random network."),
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
     json_out: bool = typer.Option(False, "--json", help="Print the run summary as one JSON object."),
@@ -276,10 +279,10 @@ def train(
 
 @app.command("eval")
 def eval_(
-    data: Optional[Path] = typer.Option(None, "--data", help="Data set folder (as for mgbt train; frames, or depth/ + K, run through detect(frame))."),
+    data: Optional[Path] = typer.Option(None, "--data", readable=False, help="Data set folder (as for mgbt train; frames, or depth/ + K, run through detect(frame))."),
     split: Optional[str] = typer.Option(None, "--split", help="Split to score (train | val | ... | all; default val, with --cameras all)."),
     detector: Optional[str] = typer.Option(None, "--detector", help="yolo | labels (default: yolo)."),
-    weights: Optional[Path] = typer.Option(None, "--weights", help="Weights file (default: config / shipped)."),
+    weights: Optional[Path] = typer.Option(None, "--weights", readable=False, help="Weights file (default: config / shipped)."),
     max_frames: Optional[int] = typer.Option(None, "--max-frames", help="Score only the first N frames."),
     latency_frames: Optional[int] = typer.Option(None, "--latency-frames", min=0, help="Frames timed for the latency figure (default 50; with --cameras 20 per preset)."),
     card: bool = typer.Option(False, "--card", help="Store the metrics in the weights' model card (test_metrics)."),
@@ -291,6 +294,7 @@ def eval_(
     sensor: Optional[str] = typer.Option(None, "--sensor", help="With --cameras: depth sensor for every preset (default: the preset's, stereo)."),
     scale: float = typer.Option(1.0, "--camera-scale", min=0.05, max=1.0, help="With --cameras: shrink every preset's resolution and focal length (quick checks)."),
     settle: bool = typer.Option(False, "--settle", help="With --cameras: let each scene settle in MuJoCo first (towels as simulated cloth), as mgbt synth --settle draws it."),
+    average: int = typer.Option(1, "--average", min=1, help="With --cameras: score the mean of N looks of each scene by the still camera (depth noise drawn anew each look), as mgbt plan --average N plans."),
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
@@ -305,6 +309,8 @@ def eval_(
     per_camera = cameras or camera is not None
     if settle and not per_camera:
         raise MgbtError("--settle: only with --cameras (a data set is scored as it was drawn; mgbt synth --settle draws settled ones)")
+    if average > 1 and not per_camera:
+        raise MgbtError("--average: only with --cameras (a data set holds one frame of each scene)")
     if per_camera:
         from mgbt.perception.evaluate import evaluate_cameras, format_cameras
 
@@ -312,7 +318,7 @@ def eval_(
             cfg, camera or "all", scenes, seed, detector or "yolo", weights,
             latency_frames=20 if latency_frames is None else latency_frames, scale=scale, sensor=sensor, data=data,
             split=split or "all", progress=lambda name, i, n: typer.echo(f"{name}: {i} frames", err=True) if i == n else None,
-            settle=settle,
+            settle=settle, average=average,
         )
         typer.echo(json.dumps(rep, sort_keys=True) if json_out else format_cameras(rep, cfg))
         return
@@ -351,10 +357,10 @@ def eval_(
 
 @frame_app.command("pack")
 def frame_pack(
-    depth: Path = typer.Option(..., "--depth", help="Depth image: 16-bit PNG/TIFF (with --depth-scale) or float TIFF/.npy in metres."),
+    depth: Path = typer.Option(..., "--depth", readable=False, help="Depth image: 16-bit PNG/TIFF (with --depth-scale) or float TIFF/.npy in metres."),
     K: str = typer.Option(..., "--K", help="Intrinsics of the depth image: fx,fy,cx,cy (pixels)."),
-    out: Path = typer.Option(..., "--out", "-o", help="The frame file to write (.npz)."),
-    rgb: Optional[Path] = typer.Option(None, "--rgb", help="Colour image aligned to depth (same size)."),
+    out: Path = typer.Option(..., "--out", "-o", readable=False, help="The frame file to write (.npz)."),
+    rgb: Optional[Path] = typer.Option(None, "--rgb", readable=False, help="Colour image aligned to depth (same size)."),
     depth_scale: float = typer.Option(0.001, "--depth-scale", help="Metres per unit of an integer depth image."),
 ) -> None:
     """Pack loose images into one frame file that mgbt plan reads."""
@@ -366,8 +372,8 @@ def frame_pack(
 
 @weights_app.command("export")
 def weights_export(
-    weights: Path = typer.Argument(..., help="A detector weights file (.pt) from mgbt train."),
-    out: Optional[Path] = typer.Option(None, "--out", "-o", help="The .onnx to write (default: beside the weights, same stem, where detector.runtime auto finds it)."),
+    weights: Path = typer.Argument(..., readable=False, help="A detector weights file (.pt) from mgbt train."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", readable=False, help="The .onnx to write (default: beside the weights, same stem, where detector.runtime auto finds it)."),
 ) -> None:
     """Export weights to ONNX, for ONNX Runtime (faster on a CPU than torch; needs the onnx package)."""
     from mgbt.atomic import check_out_file
@@ -380,7 +386,7 @@ def weights_export(
 
 @data_app.command("check")
 def data_check(
-    data: Path = typer.Argument(..., help="Data set folder (as for mgbt train --data)."),
+    data: Path = typer.Argument(..., readable=False, help="Data set folder (as for mgbt train --data)."),
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
@@ -426,16 +432,17 @@ def bench(
     scenes: int = typer.Option(200, "--scenes", "-n", min=1, help="Number of scenes."),
     seed: int = typer.Option(9000, "--seed", help="Seed of the held-out scenes (frame i is drawn from (seed, i))."),
     detector: Optional[str] = typer.Option(None, "--detector", help="labels | yolo (default: from the config)."),
-    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Write bench.json, bench.md, bench.png, scenes.jsonl here."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", readable=False, help="Write bench.json, bench.md, bench.png, scenes.jsonl here."),
     json_: bool = typer.Option(False, "--json", help="Print one JSON object instead of tables."),
     ablations: str = typer.Option("all", "--ablations", help="all | none | a,b,... (axis_aligned, no_exclusion, ...)."),
     kinds: Optional[str] = typer.Option(None, "--kinds", help="Scene kinds, comma-separated (default: all)."),
-    data: Optional[Path] = typer.Option(None, "--data", help="Read frames (*.npz with scene JSON) instead of generating."),
+    data: Optional[Path] = typer.Option(None, "--data", readable=False, help="Read frames (*.npz with scene JSON) instead of generating."),
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
     tree: Optional[str] = typer.Option(None, "--tree", help="Behaviour tree file (default: from the config)."),
     no_noise: bool = typer.Option(False, "--no-noise", help="Generate scenes without depth noise."),
     judge: str = typer.Option("geometry", "--judge", help="geometry | physics (execute each plan in MuJoCo) | both."),
+    average: int = typer.Option(1, "--average", min=1, help="Each generated frame the mean of N looks by the still camera (depth noise drawn anew each look), as mgbt plan --average N plans."),
     camera: Optional[str] = typer.Option(None, "--camera", help="Camera preset of the generated scenes (d415_640 | d435_848 | hd_1280 | wide_640_far | random; its stereo sensor too); default: the training camera."),
 ) -> None:
     """Benchmark grasp outcomes on held-out synthetic scenes, with the paper's claims as ablations."""
@@ -459,6 +466,7 @@ def bench(
         tree=tree,
         noise=not no_noise,
         camera=camera,
+        average=average,
         judge=judge,
         out=out,
     )
@@ -486,7 +494,7 @@ def episode(
     scenes: int = typer.Option(50, "--scenes", "-n", min=1, help="Number of episodes (scene i of the seed each)."),
     seed: int = typer.Option(9100, "--seed", help="Seed of the held-out scenes (scene i is drawn from (seed, i))."),
     detector: Optional[str] = typer.Option(None, "--detector", help="labels | yolo (default: from the config)."),
-    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Keep each episode's frames, plans and outcomes here."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", readable=False, help="Keep each episode's frames, plans and outcomes here."),
     viz: bool = typer.Option(False, "--viz", help="Write a strip of overlays per episode (with --out)."),
     json_: bool = typer.Option(False, "--json", help="Print one JSON object instead of a table."),
     kinds: Optional[str] = typer.Option(None, "--kinds", help="Scene kinds, comma-separated (default: all)."),
@@ -494,7 +502,7 @@ def episode(
     set_: Optional[List[str]] = SetOpt,
     tree: Optional[str] = typer.Option(None, "--tree", help="Behaviour tree file (default: from the config)."),
     no_noise: bool = typer.Option(False, "--no-noise", help="Render frames without depth noise."),
-    rerun: Optional[Path] = typer.Option(None, "--rerun", help="Write a 3D log (.rrd) of every attempt's plan for the Rerun viewer."),
+    rerun: Optional[Path] = typer.Option(None, "--rerun", readable=False, help="Write a 3D log (.rrd) of every attempt's plan for the Rerun viewer."),
 ) -> None:
     """Clear whole tables in closed loop in the MuJoCo simulator: render, plan, execute, take away, repeat."""
     import json as _json
@@ -543,7 +551,7 @@ def tree_show(
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
     fmt: str = typer.Option("unicode", "--format", "-f", help="unicode | dot | svg | png"),
-    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Write here (svg/png default: <tree>.<format>)."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", readable=False, help="Write here (svg/png default: <tree>.<format>)."),
 ) -> None:
     """Render the behaviour tree (text, graphviz dot, SVG or PNG)."""
     from mgbt.executive.commands import show_tree
@@ -553,7 +561,7 @@ def tree_show(
 
 @trace_app.command("show")
 def trace_show(
-    trace_file: Path = typer.Argument(..., help="A trace written by mgbt plan --trace-out."),
+    trace_file: Path = typer.Argument(..., readable=False, help="A trace written by mgbt plan --trace-out."),
     tick: Optional[int] = typer.Option(None, "--tick", help="Only this tick."),
     frame: Optional[str] = typer.Option(None, "--frame", help="Only this frame (traces of several frames)."),
 ) -> None:

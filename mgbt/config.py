@@ -80,6 +80,9 @@ class TableConfig(_Section):
     # metre off reads the table +-2-3.5 mm, and 6 mm would let thousands of table points rise. None: off.
     above_table_noise_sigmas: float | None = Field(3.5, gt=0, le=20)
     seed: int = 0
+    # a fitted plane holding fewer of the readings (within ransac_distance_m) is no table: depth of
+    # something else (a wall, noise); the plan is then `none`. Synthetic tables of every preset, covered or settled: >= 0.59.
+    min_inlier_fraction: float = Field(0.1, ge=0, le=1)
     # The point counts (C_T, lift.min_points, towel.wrinkle.min_points) hold for a camera whose
     # table shows at this many image pixels per metre (where the optical axis meets it); a frame
     # outside the range scales them by (its px/m / the nearest end)^2. None: fixed counts.
@@ -117,7 +120,7 @@ class LiftConfig(_Section):
 class GripperConfig(_Section):
     """Two-finger parallel gripper (Robotiq 2F-85-like defaults)."""
 
-    max_opening_m: float = Field(0.085, gt=0, le=1.0)
+    max_opening_m: float = Field(0.085, ge=0.001, le=1.0)  # openings under 1 mm are no grasp (and print as 0)
     finger_thickness_m: float = Field(0.010, gt=0, le=0.1)  # along the closing axis
     finger_width_m: float = Field(0.022, gt=0, le=0.2)  # across the closing axis
     finger_depth_m: float = Field(0.040, gt=0, le=0.3)  # how far fingers reach below the palm
@@ -141,7 +144,7 @@ class RigidConfig(_Section):
     rotated_opening_factor: float = Field(1.2, gt=0)  # rotate-90: opening = 1.2 h_r
     depth_fraction: float = Field(0.5, ge=0, le=1)  # grasp this fraction of the height below the top
     table_clearance_m: float = Field(0.005, ge=0, le=0.1)  # fingertips stay this far above the table
-    fixed_opening_m: float | None = Field(None, gt=0)  # ablation: a fixed opening instead of 1.5 w_r
+    fixed_opening_m: float | None = Field(None, ge=0.001)  # ablation: a fixed opening instead of 1.5 w_r
     collision_test: bool = True  # ablation: off = the first sample is always taken
     # (grasping issue) rotate-90 samples: 1 = P_c only (the paper); 3 = also P_c -+ offset * w_r
     # along the width axis
@@ -168,7 +171,7 @@ class WrinkleConfig(_Section):
 class TowelConfig(_Section):
     """Towel grasps on wrinkles, covered objects excluded (paper §III-C, §IV-B)."""
 
-    opening_m: float = Field(0.030, gt=0)  # g_w
+    opening_m: float = Field(0.030, ge=0.001)  # g_w; under 1 mm is no grasp (and prints as 0)
     rigid_expand: float = Field(1.5, gt=0)  # C'(rob): rigid boxes grown 1.5x in w and h
     covered_expand: float = Field(1.0, gt=0)  # C(sob): covered boxes as detected
     exclusion_margin_m: float = Field(0.02, ge=0)  # never grasp a wrinkle this close to an excluded region

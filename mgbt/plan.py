@@ -25,7 +25,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from mgbt.atomic import atomic_write
+from mgbt.atomic import atomic_write, regular_target
 from mgbt.errors import MgbtError
 from mgbt.grasping.records import rounded as _round
 
@@ -253,7 +253,9 @@ class InputFiles:
 
 
 def check_output_path(out: Path, inputs: Iterable[Path] | InputFiles, what: str = "output") -> None:
-    """Refuse an output path that is one of the input files, or a folder.
+    """Refuse an output path that is one of the input files, a folder, a device, FIFO or
+    socket (:func:`mgbt.atomic.regular_target`), or whose folder cannot be made or written:
+    called before any work, so that no run plans and then fails to write.
 
     ``inputs``: the input paths, or an :class:`InputFiles` made of them once per run.
     """
@@ -264,6 +266,18 @@ def check_output_path(out: Path, inputs: Iterable[Path] | InputFiles, what: str 
         raise MgbtError(f"{out}: refusing to write the {what} over an input file")
     if out.is_dir():
         raise MgbtError(f"{out}: is a folder; give a file name for the {what}")
+    try:
+        target = regular_target(out)
+    except OSError as exc:
+        raise MgbtError(f"{out}: {exc.strerror} for the {what}") from None
+    parent = target.parent if str(target.parent) else Path(".")
+    if parent.is_dir():
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise MgbtError(f"{out}: cannot write the {what} (its folder {parent} is not writable)")
+        return
+    blocked = next((p for p in [parent, *parent.parents] if p.exists()), None)
+    if blocked is not None and not blocked.is_dir():
+        raise MgbtError(f"{out}: cannot create the folder for the {what} ({blocked} is a file)")
 
 
 def write_text_atomic(path: Path, text: str | bytes) -> None:

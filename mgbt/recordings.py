@@ -71,6 +71,7 @@ class RecordingOptions:
     info_topic: str | None = None
     every: int = 1
     at: float | None = None
+    average: int = 1  # plan the mean of this many consecutive depth frames (mgbt.frame.average_frames)
 
 
 @dataclass
@@ -207,14 +208,32 @@ def read_recording(path: str | Path, opts: RecordingOptions | None = None) -> It
     path = Path(path)
     if opts.every < 1:
         raise _fail(path, f"--every must be >= 1, got {opts.every}")
+    if opts.average < 1:
+        raise _fail(path, f"--average must be >= 1, got {opts.average}")
     rec = _Recording(path)
     try:
-        if is_realsense(rec.reader.connections):
-            yield from _realsense_frames(rec, path, opts)
-        else:
-            yield from _frames(rec, path, opts)
+        frames = _realsense_frames(rec, path, opts) if is_realsense(rec.reader.connections) else _frames(rec, path, opts)
+        yield from (frames if opts.average == 1 else _averaged(frames, opts.average))
     finally:
         rec.close()
+
+
+def _averaged(frames: Iterator[RecordedFrame], n: int) -> Iterator[RecordedFrame]:
+    """Each run of ``n`` picked frames (:func:`_select` picks whole runs) as one frame, their
+    mean (:func:`mgbt.frame.average_frames`), named and stamped as the run's first."""
+    run: list[RecordedFrame] = []
+    for item in frames:
+        run.append(item)
+        if len(run) < n:
+            continue
+
+        def load(items: tuple[RecordedFrame, ...] = tuple(run)) -> Any:
+            from mgbt.frame import average_frames
+
+            return average_frames([i.load() for i in items], source=items[0].source)
+
+        yield RecordedFrame(source=run[0].source, stamp=run[0].stamp, load=load)
+        run = []
 
 
 def _by_topic(conns: list[Any]) -> dict[str, list[Any]]:
@@ -236,7 +255,7 @@ class _Selection:
 def _select(rec: _Recording, path: Path, dtopic: str, dconns: list[Any], cconns: list[Any], opts: RecordingOptions,
             header_stamps: bool) -> _Selection:
     """Pass 1 over depth and colour together, on their bytes only (no image is decoded): the
-    depth frames' log times, which are picked (``--every`` / ``--at``), and each picked frame's
+    depth frames' log times, which are picked (``--every`` / ``--at``, in runs of ``--average``), and each picked frame's
     colour: the nearest stamp within :data:`MATCH_S` (header stamps, or log times when
     ``header_stamps`` is False or a stamp is zero)."""
     dset = {id(c) for c in dconns}
@@ -253,11 +272,17 @@ def _select(rec: _Recording, path: Path, dtopic: str, dconns: list[Any], cconns:
     if not times:
         raise _fail(path, f"depth topic {dtopic} has no messages")
     start = int(rec.reader.start_time)
+    n = int(opts.average)
+    if n > len(times):
+        raise _fail(path, f"--average {n}: depth topic {dtopic} has only {len(times)} frames")
     if opts.at is not None:
         target = start + opts.at * 1e9
-        picked = [min(range(len(times)), key=lambda i: (abs(times[i] - target), i))]
+        first = min(range(len(times)), key=lambda i: (abs(times[i] - target), i))
+        picked = list(range(min(first, len(times) - n), min(first, len(times) - n) + n))
     else:
-        picked = list(range(0, len(times), opts.every))
+        # runs of n consecutive frames, one starting every max(--every, n) frames; a run the
+        # recording cuts short is left out
+        picked = [i + k for i in range(0, len(times) - n + 1, max(opts.every, n)) for k in range(n)]
     colour: dict[int, int] = {}
     if cst:
         c = np.asarray(cst, dtype=np.int64)

@@ -58,6 +58,9 @@ _MAX_NAME = 255
 #: An over-limit body is read and dropped up to this many bytes more, so that the client,
 #: still sending, gets the 413 instead of a reset connection; beyond it the connection closes.
 _DRAIN_BYTES = 1 << 30
+#: ... and for at most this long without a byte arriving: a client that declared a huge body
+#: and stalls gets its 413 now, not when it gives up
+_DRAIN_IDLE_S = 2.0
 ENDPOINTS = "POST /plan, GET /health, GET /config, GET /tree"
 MAX_MESSAGE = 1000  # characters of an error answer (one line)
 
@@ -373,14 +376,13 @@ def create_app(service: PlanService, on_load_failed: Any = None) -> Any:
 
     async def _drain(chunks: Any) -> int:
         """Read and drop the rest of a refused body (the client, still sending, then reads the
-        413 instead of a reset connection); at most :data:`_DRAIN_BYTES`."""
+        413 instead of a reset connection); at most :data:`_DRAIN_BYTES`, and no longer than
+        :data:`_DRAIN_IDLE_S` between two chunks."""
         n = 0
         try:
-            async for chunk in chunks:
-                n += len(chunk)
-                if n > _DRAIN_BYTES:
-                    break
-        except ClientDisconnect:
+            while n <= _DRAIN_BYTES:
+                n += len(await asyncio.wait_for(chunks.__anext__(), _DRAIN_IDLE_S))
+        except (StopAsyncIteration, asyncio.TimeoutError, ClientDisconnect):
             pass
         return n
 

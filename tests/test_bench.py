@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mgbt.bench import (
@@ -224,3 +225,11 @@ def test_bench_camera_axis():
     assert rep["camera"] == "d435_848" and "--camera d435_848" in rep["command"]
     with pytest.raises(MgbtError, match="--camera: unknown camera preset 'nope'"):
         run_bench(BenchOptions(scenes=1, ablations=[], camera="nope"))
+    # --average N: each frame the mean of N looks by the still camera; the scene is the same
+    avg = list(generate_scenes(1, 9000, cfg, camera="d435_848", average=3))
+    assert avg[0].name == wide[0].name and avg[0].kind == wide[0].kind
+    assert not np.array_equal(avg[0].frame.depth, wide[0].frame.depth, equal_nan=True)
+    rep = run_bench(BenchOptions(scenes=1, seed=9000, detector="labels", ablations=[], camera="d435_848", average=3))
+    assert rep["average"] == 3 and "--average 3" in rep["command"]
+    with pytest.raises(MgbtError, match="--average renders several looks"):
+        run_bench(BenchOptions(scenes=1, ablations=[], data=Path("fixtures"), average=2))

@@ -65,6 +65,10 @@ def test_every_default_key_is_in_the_yaml_file() -> None:
         ("detector.angle_mode=sideways", "detector.angle_mode"),
         ("detector.anchor_angles_deg=[10, 190]", "detector.anchor_angles_deg"),
         ("nosuchsection.x=1", "nosuchsection: unknown key"),
+        # an opening under 1 mm is no grasp, and a plan's 6 decimals would print it as 0
+        ("towel.opening_m=1e-9", "towel.opening_m"),
+        ("gripper.max_opening_m=0.0005", "gripper.max_opening_m"),
+        ("table.min_inlier_fraction=1.5", "table.min_inlier_fraction"),
     ],
 )
 def test_bad_overrides_name_the_key(override: str, expected: str) -> None:

@@ -156,6 +156,34 @@ def test_every_and_at_pick_frames(rec):
         list(read_recording(bag, RecordingOptions(depth_topic="/camera/color/image_raw")))
 
 
+def test_average_picks_runs_of_consecutive_frames(rec):
+    _, f, bags = rec
+    bag = bags["sqlite3"]
+    # runs of 2: frames 0-1 and 2-3, each named and stamped as its first
+    items = list(read_recording(bag, RecordingOptions(average=2)))
+    assert [i.stamp for i in items] == pytest.approx([0.0, 0.2])
+    assert [i.source for i in items] == [f"{bag.name}@0.000s", f"{bag.name}@0.200s"]
+    frames = [i.load() for i in items]
+    assert frames[1].name == f"{bag.name}@0.200s"
+    assert np.array_equal(np.nan_to_num(frames[1].depth), np.nan_to_num(f.depth))  # the mean of two copies
+    assert np.array_equal(frames[1].rgb, f.rgb)  # frame 3 has no colour: frame 2's
+    # a run the recording cuts short is left out; --every spaces the runs' starts
+    assert [i.stamp for i in read_recording(bag, RecordingOptions(average=3))] == pytest.approx([0.0])
+    assert [i.stamp for i in read_recording(bag, RecordingOptions(average=2, every=3))] == pytest.approx([0.0])
+    # --at: the run starting at the frame nearest that time, moved back to fit
+    assert [i.stamp for i in read_recording(bag, RecordingOptions(average=2, at=0.14))] == pytest.approx([0.1])
+    assert [i.stamp for i in read_recording(bag, RecordingOptions(average=3, at=0.3))] == pytest.approx([0.1])
+    with pytest.raises(FrameError, match=r"--average 5: depth topic /camera/depth/image_raw has only 4 frames"):
+        list(read_recording(bag, RecordingOptions(average=5)))
+    with pytest.raises(FrameError, match="--average must be >= 1"):
+        list(read_recording(bag, RecordingOptions(average=0)))
+    r = subprocess.run([sys.executable, "-m", "mgbt", "plan", str(bags["ros1"]), "--average", "2"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    plans = [json.loads(line) for line in r.stdout.splitlines()]
+    assert [p["frame"] for p in plans] == ["rec.bag@0.000s", "rec.bag@0.200s"]
+    assert [p["stamp"] for p in plans] == pytest.approx([0.0, 0.2])
+
+
 def test_plan_of_a_bag_frame_is_the_plan_of_the_frame(rec, planner, tmp_path):
     _, f, bags = rec
     npz = save_frame(tmp_path / "ref.npz", depth=f.depth, K=f.K, rgb=f.rgb)  # what the camera recorded

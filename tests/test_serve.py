@@ -225,6 +225,17 @@ def test_a_body_over_the_limit_is_413_and_the_server_goes_on(tmp_path) -> None:
         resp = conn.getresponse()
         assert resp.status == 413 and json.loads(resp.read())["error"].startswith("last.npz: body of more than ")
         conn.close()
+        # a huge body declared, one byte sent, then nothing: the 413 comes while it waits
+        conn = http.client.HTTPConnection(u.hostname, u.port, timeout=30)
+        conn.putrequest("POST", "/plan?frame=stalled.npz")
+        conn.putheader("Content-Length", str(10**12))
+        conn.endheaders()
+        conn.send(b"x")
+        t0 = time.perf_counter()
+        resp = conn.getresponse()
+        assert resp.status == 413 and json.loads(resp.read())["error"].startswith("stalled.npz: body of 953674.3 MB")
+        assert time.perf_counter() - t0 < 15.0
+        conn.close()
         status, data = _post(h.url, "/plan?frame=good.npz", good)
         assert status == 200 and data["frame"] == "good.npz"
 

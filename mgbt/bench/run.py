@@ -135,6 +135,7 @@ class BenchOptions:
     tree: str | None = None
     noise: bool = True
     camera: str | None = None  # a camera preset (mgbt/sim/cameras.py) for the generated scenes
+    average: int = 1  # each generated frame the mean of this many looks by the still camera (mgbt plan --average)
     judge: str = "geometry"  # geometry | physics | both
     warmup: bool = True  # plan the first scene once with every variant, untimed, before measuring
     out: Path | None = None  # where write_outputs will write: checked before any work starts
@@ -162,6 +163,10 @@ def run_bench(opts: BenchOptions, progress: Callable[[int, int, str], None] | No
         camera_preset(opts.camera)  # an unknown name is one line before any work
         if opts.data is not None:
             raise MgbtError("--camera: the scenes of --data come with their own camera; give one or the other")
+    if opts.average < 1:
+        raise MgbtError(f"--average: expected at least 1, got {opts.average}")
+    if opts.average > 1 and opts.data is not None:
+        raise MgbtError("--average renders several looks of each scene; the frames of --data are one look each")
     overrides = with_detector(opts.overrides, opts.detector)
     cfg = load_config(opts.config, overrides)
     if opts.judge not in JUDGES:
@@ -175,7 +180,7 @@ def run_bench(opts: BenchOptions, progress: Callable[[int, int, str], None] | No
         if opts.data is not None:
             scenes: Iterable[Scene] = bench_scenes.read_scenes(opts.data, opts.scenes, opts.kinds)
         else:
-            scenes = bench_scenes.generate_scenes(opts.scenes, opts.seed, cfg, opts.kinds, opts.noise, opts.camera)
+            scenes = bench_scenes.generate_scenes(opts.scenes, opts.seed, cfg, opts.kinds, opts.noise, opts.camera, opts.average)
         records, gen_ms = _run_scenes(live, scenes, cfg, models, opts, physics, progress)
     primary = opts.judge == "physics"
     main, ablations = _summaries(variants, records, primary)
@@ -187,6 +192,7 @@ def run_bench(opts: BenchOptions, progress: Callable[[int, int, str], None] | No
         "detector": cfg.detector.kind,
         "kinds": list(opts.kinds) if opts.kinds else None,
         "camera": opts.camera,
+        "average": opts.average,
         **main,
         "ablations": ablations,
         "judge": {"margins": asdict(JudgeMargins()), "gripper": asdict(models[0]), "family": asdict(models[1])},
@@ -307,6 +313,8 @@ def _command_line(opts: BenchOptions) -> str:
         parts.append(f"--kinds {','.join(opts.kinds)}")
     if opts.camera:
         parts.append(f"--camera {opts.camera}")
+    if opts.average > 1:
+        parts.append(f"--average {opts.average}")
     if tuple(opts.ablations) != ABLATIONS:
         parts.append(f"--ablations {','.join(opts.ablations) or 'none'}")
     for o in opts.overrides:

@@ -62,18 +62,26 @@ def synth_options(
 
 
 def generate_scenes(
-    n: int, seed: int, cfg: Any, kinds: Sequence[str] | None = None, noise: bool = True, camera: str | None = None
+    n: int, seed: int, cfg: Any, kinds: Sequence[str] | None = None, noise: bool = True, camera: str | None = None,
+    average: int = 1,
 ) -> Iterator[Scene]:
     """Scenes ``0 .. n-1`` of ``seed``, drawn and rendered in memory as ``mgbt synth`` would
-    (``mgbt synth --camera`` with ``camera``)."""
-    from mgbt.frame import validate_arrays
-    from mgbt.sim.dataset import make_frame
+    (``mgbt synth --camera`` with ``camera``); with ``average`` > 1 each frame is the mean of
+    that many looks by the still camera (:func:`mgbt.sim.dataset.make_looks`), as ``mgbt plan
+    --average N`` plans."""
+    from mgbt.frame import average_frames, validate_arrays
+    from mgbt.sim.dataset import make_frame, make_looks
 
     opts = synth_options(seed, cfg, kinds, noise, camera)
     for i in range(int(n)):
-        sf = make_frame(i, opts)
         name = f"seed{seed}_{i:06d}.npz"
-        frame = validate_arrays(sf.frame_arrays(), source=name)
+        if average > 1:
+            looks = make_looks(i, opts, average)
+            sf = looks[0]
+            frame = average_frames([validate_arrays(s.frame_arrays(), source=name) for s in looks])
+        else:
+            sf = make_frame(i, opts)
+            frame = validate_arrays(sf.frame_arrays(), source=name)
         yield Scene(name, str(sf.scene.kind), bool(sf.scene.hard_case), frame)
 
 

@@ -32,7 +32,8 @@ class PlanOptions:
     trace_out: Path | None = None
     viz: Path | None = None
     rerun: Path | None = None  # a .rrd 3D log of every frame's run (mgbt/rerun_log.py)
-    recording: Any = None  # mgbt.recordings.RecordingOptions for ROS bags (topics, --every, --at)
+    recording: Any = None  # mgbt.recordings.RecordingOptions for ROS bags (topics, --every, --at, --average)
+    average: int = 1  # each plan from the mean of this many consecutive frames (mgbt.frame.average_frames)
 
 
 def _out_is_dir(out: Path, many: bool) -> bool:
@@ -43,6 +44,7 @@ def _out_is_dir(out: Path, many: bool) -> bool:
 
 def run_plan(opts: PlanOptions) -> int:
     """Plan every frame; returns the exit code (0, or 2 when a frame was bad)."""
+    from mgbt.atomic import check_out_dir
     from mgbt.config import load_config, resolve_tree_path, with_detector
     from mgbt.executive.runner import Planner
     from mgbt.executive.trace import Tracer
@@ -53,16 +55,25 @@ def run_plan(opts: PlanOptions) -> int:
     tree_path = resolve_tree_path(cfg, opts.config, opts.tree)
     paths = list(opts.frames)
     recordings = [p for p in paths if is_recording(p)]
-    many = len(paths) > 1 or bool(recordings)  # a recording is many frames: JSON lines, or an --out folder
+    n_avg = int(opts.average)
+    files = len(paths) - len(recordings)
+    if n_avg < 1:
+        raise MgbtError(f"--average: expected at least 1, got {n_avg}")
+    if files % n_avg:
+        raise MgbtError(f"--average {n_avg}: {files} frame files is not a multiple of {n_avg} "
+                        f"(each plan is the mean of {n_avg} consecutive files)")
+    plans = files // n_avg + len(recordings)  # a recording's count is not known yet
+    many = plans > 1 or bool(recordings)  # a recording is many frames: JSON lines, or an --out folder
     inputs = InputFiles(paths)
 
     # where things go (checked before any work, never over an input)
     out_dir = None
     if opts.out is not None:
+        if many and opts.out.exists() and not opts.out.is_dir():
+            raise MgbtError(f"{opts.out}: --out with several frames needs a folder, and this is a file (one plan would overwrite the other)")
         if _out_is_dir(opts.out, many):
             out_dir = opts.out
-            if out_dir.exists() and not out_dir.is_dir():
-                raise MgbtError(f"{out_dir}: not a folder (--out with several frames needs one)")
+            check_out_dir(out_dir, "--out", make=False)
         else:
             check_output_path(opts.out, inputs, "plan")
     viz_dir = None
@@ -71,6 +82,7 @@ def run_plan(opts: PlanOptions) -> int:
             viz_dir = opts.viz
             if viz_dir.suffix.lower() == ".png" and not viz_dir.is_dir():
                 raise MgbtError(f"{viz_dir}: with several frames --viz needs a folder, not a .png file")
+            check_out_dir(viz_dir, "--viz", make=False)
         else:
             if opts.viz.suffix.lower() != ".png":
                 raise MgbtError(f"{opts.viz}: --viz writes a PNG; give a .png file name")
@@ -90,9 +102,9 @@ def run_plan(opts: PlanOptions) -> int:
     tracer = Tracer(tree_name=planner.tree.name, echo=opts.trace, sink=sink) if (opts.trace or sink) else None
 
     bad = total = 0
-    progress = _progress(many and out_dir is not None, None if recordings else len(paths))  # a recording's count is not known yet
+    progress = _progress(many and out_dir is not None, None if recordings else plans)
     try:
-        for stem, load, stamp in _frame_items(paths, recordings, opts.recording):
+        for stem, load, stamp in _frame_items(paths, recordings, opts.recording, n_avg):
             total += 1
             try:
                 frame = load()
@@ -100,7 +112,7 @@ def run_plan(opts: PlanOptions) -> int:
                     logging.getLogger("mgbt.trace").info("== %s", frame.name)
                 run = planner.run(frame, tracer=tracer)
             except FrameError as exc:  # a bad file, or e.g. --detector labels on a frame without ground truth
-                if len(paths) == 1 and not recordings:
+                if plans == 1 and not recordings:
                     raise
                 log.error("mgbt: error: %s", exc)
                 bad += 1
@@ -144,16 +156,28 @@ def run_plan(opts: PlanOptions) -> int:
     return 0
 
 
-def _frame_items(paths: list[Path], recordings: list[Path], rec_opts: Any) -> Any:
-    """(output stem, loader, stamp) per frame: a frame file, or each picked frame of a recording
-    (stem ``rec.bag@12.345s``). A recording that cannot be read is raised at once when it is the
-    only input, else a loader that raises its error (reported, the others go on)."""
-    from mgbt.frame import load_frame
-    from mgbt.recordings import read_recording
+def _frame_items(paths: list[Path], recordings: list[Path], rec_opts: Any, average: int = 1) -> Any:
+    """(output stem, loader, stamp) per plan: a frame file, or each picked frame of a recording
+    (stem ``rec.bag@12.345s``); with ``average`` > 1, each run of that many consecutive frame
+    files (stem: the first's), and a recording's runs of that many frames, averaged
+    (:func:`mgbt.frame.average_frames`). A recording that cannot be read is raised at once when
+    it is the only input, else a loader that raises its error (reported, the others go on)."""
+    from dataclasses import replace
 
+    from mgbt.frame import average_frames, load_frame
+    from mgbt.recordings import RecordingOptions, read_recording
+
+    rec_opts = replace(rec_opts or RecordingOptions(), average=average)
+    run: list[Path] = []
     for path in paths:
         if path not in recordings:
-            yield Path(path).stem, (lambda p=path: load_frame(p)), None
+            run.append(path)
+            if len(run) == average:
+                group, run = tuple(run), []
+                if average == 1:
+                    yield Path(path).stem, (lambda p=path: load_frame(p)), None
+                else:
+                    yield Path(group[0]).stem, (lambda g=group: average_frames([load_frame(p) for p in g])), None
             continue
         try:
             for item in read_recording(path, rec_opts):
@@ -372,4 +396,9 @@ def show_trace(path: Path, tick: int | None, frame: str | None) -> None:
     """``mgbt trace show``: print the ticks of a ``--trace-out`` file as ``--trace`` did."""
     from mgbt.executive.trace import read_trace, replay
 
-    sys.stdout.write(replay(read_trace(path), tick=tick, frame=frame))
+    try:
+        text = replay(read_trace(path), tick=tick, frame=frame)
+    except MgbtError as exc:
+        msg = str(exc)
+        raise MgbtError(msg if msg.startswith(f"{path}:") else f"{path}: {msg}") from None
+    sys.stdout.write(text)

@@ -11,6 +11,7 @@ open3d), so importing it is cheap.
                              :class:`~mgbt.errors.FrameError` ``"<file>: <key>: <problem>"``
 :mod:`mgbt.frame.npz`        :func:`load_frame`, :func:`load_frame_bytes`, :func:`save_frame`
 :mod:`mgbt.frame.derived`    the frame's table plane, fitted once per frame; its cloud
+:mod:`mgbt.frame.average`    :func:`average_frames`: several frames of a still camera as one
 =========================== ==============================================================
 
 Back-projection and projection are :mod:`mgbt.geometry.cloud`'s (pixel convention there:
@@ -19,6 +20,7 @@ OpenCV, x right, y down, z forward); they are importable from here too.
 
 from __future__ import annotations
 
+from mgbt.frame.average import average_depth, average_frames
 from mgbt.frame.derived import frame_table_plane, frame_to_cloud
 from mgbt.frame.npz import load_frame, load_frame_bytes, save_frame
 from mgbt.frame.record import FRAME_SCHEMA, KNOWN_KEYS, Frame
@@ -33,6 +35,8 @@ __all__ = [
     "MAX_SIDE",
     "MIN_SIDE",
     "Frame",
+    "average_depth",
+    "average_frames",
     "Cloud",
     "load_frame",
     "load_frame_bytes",

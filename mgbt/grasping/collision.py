@@ -16,7 +16,8 @@ camera's holes lie along objects' edges (the projector's shadow, flying-pixel fi
 dark or shiny surfaces), exactly where a finger goes down beside an object. With
 ``rigid.hole_weight`` w > 0, N(.) also counts w for each such pixel whose ray crosses the finger
 box (:func:`holes_in_box_image`), so a finger box seen mostly as holes is not free for want of
-points (README, *Holes in a finger box*).
+points (README, *Holes in a finger box*); so does each pixel the box would cover beyond the
+image's edge, which the camera did not see either.
 """
 
 from __future__ import annotations
@@ -53,20 +54,28 @@ def is_collision(n_left: int, n_right: int, threshold: int) -> bool:
 
 def holes_in_box_image(scene: PlanningScene, box: Box3D) -> int:
     """How many pixels without a depth reading have a ray that crosses ``box`` (camera frame):
-    those whose centre lies in the convex hull of its eight corners' images. 0 when a corner
-    lies at or behind the camera, or the box images outside the frame."""
+    those whose centre lies in the convex hull of its eight corners' images. Where the hull
+    leaves the image, the pixels it would cover there count too: the camera saw nothing of
+    that space either, so a finger reaching out of view (a close camera, an object cut by the
+    image's edge) is not free for want of points. 0 when a corner lies at or behind the camera."""
     c = box.corners()
     if not np.all(c[:, 2] > 1e-3):
         return 0
     hull = convex_hull(project(c, scene.K))
     h, w = scene.shape
-    x0, y0 = np.maximum(np.ceil(hull.min(0)).astype(np.int64), 0)
-    x1, y1 = np.minimum(np.floor(hull.max(0)).astype(np.int64), [w - 1, h - 1])
+    x0, y0 = np.ceil(hull.min(0)).astype(np.int64)
+    x1, y1 = np.floor(hull.max(0)).astype(np.int64)
     if x1 < x0 or y1 < y0:
         return 0
     xs, ys = np.meshgrid(np.arange(x0, x1 + 1), np.arange(y0, y1 + 1))
     inside = points_in_convex(np.stack([xs.ravel(), ys.ravel()], axis=1), hull).reshape(xs.shape)
-    return int(((scene.index_map[y0 : y1 + 1, x0 : x1 + 1] < 0) & inside).sum())
+    seen = (xs >= 0) & (xs < w) & (ys >= 0) & (ys < h)
+    out_of_view = int((inside & ~seen).sum())
+    cx0, cy0, cx1, cy1 = max(x0, 0), max(y0, 0), min(x1, w - 1), min(y1, h - 1)
+    if cx1 < cx0 or cy1 < cy0:
+        return out_of_view
+    sub = inside[cy0 - y0 : cy1 - y0 + 1, cx0 - x0 : cx1 - x0 + 1]
+    return out_of_view + int(((scene.index_map[cy0 : cy1 + 1, cx0 : cx1 + 1] < 0) & sub).sum())
 
 
 def finger_collision(

@@ -345,7 +345,8 @@ def build_planning_scene(
 
     Returns:
         A :class:`PlanningScene`; ``valid`` is False (with a reason) when the depth has
-        fewer than 3 readings or no plane can be fitted.
+        fewer than 3 readings, no plane can be fitted, or the fitted one holds fewer than
+        ``table.min_inlier_fraction`` of the readings (no table in view).
     """
     if isinstance(source, tuple):
         depth, K = source
@@ -360,7 +361,8 @@ def build_planning_scene(
     # table, in a box), which is a few percent of a frame (valid_points: 2.7 ms at 640x480).
     pixels, z_flat = valid_pixels(depth, K)
     if len(pixels) < 3:
-        return _invalid("the depth image has no valid readings", shape, K, pixels, z_flat)
+        have = "no valid readings" if len(pixels) == 0 else f"only {len(pixels)} valid reading{'s' * (len(pixels) > 1)} (a plane needs 3)"
+        return _invalid(f"the depth image has {have}", shape, K, pixels, z_flat)
     t = cfg.table
     if plane is None:
         # A frame's plane is fitted once and shared with the detector's input (GBD height).
@@ -372,6 +374,12 @@ def build_planning_scene(
             plane = frame_table_plane(source, fit, sample) if isinstance(source, Frame) else fit_table_plane(sample, fit)
         except ValueError:
             return _invalid("no table plane could be fitted to the depth", shape, K, pixels, z_flat)
+        if plane.inlier_fraction < float(t.min_inlier_fraction):
+            return _invalid(
+                f"no table in view: the best plane holds {plane.inlier_fraction:.1%} of the depth readings "
+                f"(table.min_inlier_fraction {float(t.min_inlier_fraction):g})",
+                shape, K, pixels, z_flat,
+            )
     basis = plane.basis()
     n = basis[2]
     origin = -float(plane.offset) * n

@@ -387,6 +387,7 @@ def evaluate_cameras(
     split: str = "all",
     progress=None,
     settle: bool = False,
+    average: int = 1,
 ) -> dict:
     """mAP50 per camera preset (``mgbt eval --cameras``).
 
@@ -414,19 +415,26 @@ def evaluate_cameras(
         progress: called ``(preset name, done, total)``.
         settle: draw each scene settled in MuJoCo first (``mgbt synth --settle``: towels as
             simulated cloth, as ``mgbt episode`` sees them); not with ``data``.
+        average: score the mean of this many looks of each scene by the still camera
+            (:func:`mgbt.sim.dataset.make_looks`, :func:`mgbt.frame.average_frames`), as
+            ``mgbt plan --average N`` plans; not with ``data``.
 
     Returns:
         ``{"cameras": [row per preset], "latency_ms_by_resolution": {"WxH": ms}, ...}``; a row
         is :func:`evaluate_detections`' dict plus ``camera``, ``what``, ``resolutions``,
         ``sensor``, ``latency_ms_median``, ``map50_ariou_vs_d415_640``.
     """
-    from mgbt.frame import validate_arrays
+    from mgbt.frame import average_frames, validate_arrays
     from mgbt.sim.cameras import parse_cameras
-    from mgbt.sim.dataset import make_frame
+    from mgbt.sim.dataset import make_frame, make_looks
 
     presets = parse_cameras(cameras)
     if settle and data is not None:
         raise MgbtError("--settle draws the scenes; a data set under --data was drawn already (mgbt synth --settle makes settled ones)")
+    if average < 1:
+        raise MgbtError(f"--average: expected at least 1, got {average}")
+    if average > 1 and data is not None:
+        raise MgbtError("--average renders several looks of each scene; a data set under --data holds one frame of each")
     if scenes < 1:
         raise MgbtError(f"--scenes: expected at least 1, got {scenes}")
     if data is not None:
@@ -451,9 +459,13 @@ def evaluate_cameras(
         opts = camera_synth_options(cfg, p, seed, scale, sensor, settle=settle)
         dets, gts, lat, sizes = [], [], [], set()
         for i in range(int(scenes)):
-            sf = make_frame(i, opts)
-            frame = validate_arrays(sf.frame_arrays(), source=f"{p.name}/seed{seed}_{i:06d}")
-            del sf  # a 1280x720 render is ~20 MB with its geometry: keep only the frame
+            src = f"{p.name}/seed{seed}_{i:06d}"
+            if average > 1:
+                frame = average_frames([validate_arrays(sf.frame_arrays(), source=src) for sf in make_looks(i, opts, average)])
+            else:
+                sf = make_frame(i, opts)
+                frame = validate_arrays(sf.frame_arrays(), source=src)
+                del sf  # a 1280x720 render is ~20 MB with its geometry: keep only the frame
             wh = (int(frame.depth.shape[1]), int(frame.depth.shape[0]))
             sizes.add(wh)
             dets.append(eval_det.detect(frame))
@@ -492,6 +504,7 @@ def evaluate_cameras(
         "labels": _labels(eval_det),
         "data": None if data is None else str(data),
         "settled": bool(settle),
+        "average": int(average),
         "seconds": time.perf_counter() - t_all,
     }
     if detector == "yolo":
@@ -529,6 +542,8 @@ def format_cameras(rep: dict, cfg) -> str:
     src = f"data sets under {rep['data']}" if rep.get("data") else f"{rep['scenes']} scenes of seed {rep['seed']} per preset"
     if rep.get("settled"):
         src = "settled " + src
+    if rep.get("average", 1) > 1:
+        src += f", each the mean of {rep['average']} looks"
     if rep.get("scale", 1.0) != 1.0:
         src += f", scaled {rep['scale']:g}"
     tail = f"{rep['detector']}" + (f" ({rep['weights']})" if rep.get("weights") else "")

@@ -165,16 +165,45 @@ def settled_state(scene, index: int, opts: SynthOptions):
     return world.snapshot()
 
 
-def make_frame(index: int, opts: SynthOptions):
-    """Draw and render frame ``index`` (no files). Returns a :class:`~mgbt.sim.synth.SynthFrame`."""
-    from mgbt.sim.synth import synthesize
-
+def _frame_scene(index: int, opts: SynthOptions):
+    """Scene ``index`` as frame ``index`` shows it (settled first with ``opts.settle``), and the
+    generator its rendering draws from: ``(scene, rng)``."""
     scene, rng = draw_scene(index, opts)
     if opts.settle:  # as a robot sees the table in `mgbt episode`; the drawn frame's own draws follow
         from mgbt.sim.physics.episode import settled_scene
 
         scene = settled_scene(settled_state(scene, index, opts), scene)
+    return scene, rng
+
+
+def make_frame(index: int, opts: SynthOptions):
+    """Draw and render frame ``index`` (no files). Returns a :class:`~mgbt.sim.synth.SynthFrame`."""
+    from mgbt.sim.synth import synthesize
+
+    scene, rng = _frame_scene(index, opts)
     return synthesize(scene, rng, noise=opts.noise, **_synth_kw(opts))
+
+
+def make_looks(index: int, opts: SynthOptions, looks: int) -> list:
+    """Frame ``index`` as a still camera takes it ``looks`` times (``mgbt eval --cameras
+    --average N``): the first is :func:`make_frame`'s; each other renders the same (settled)
+    scene with depth-sensor noise of its own (generator ``(seed, index, 3, k)``) and the first
+    look's colour image, so the looks differ only where a depth camera's frames do.
+
+    Returns:
+        ``looks`` :class:`~mgbt.sim.synth.SynthFrame` s.
+    """
+    from dataclasses import replace
+
+    from mgbt.sim.synth import synthesize
+
+    scene, rng = _frame_scene(index, opts)
+    first = synthesize(scene, rng, noise=opts.noise, **_synth_kw(opts))
+    out = [first]
+    for k in range(1, int(looks)):
+        sf = synthesize(scene, np.random.default_rng([int(opts.seed), int(index), 3, k]), noise=opts.noise, **_synth_kw(opts))
+        out.append(replace(sf, render=replace(sf.render, rgb=first.render.rgb)))
+    return out
 
 
 def _paths(out: Path, split: str, name: str) -> dict[str, Path]:

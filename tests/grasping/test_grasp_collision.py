@@ -83,3 +83,40 @@ def test_a_box_behind_the_camera_images_no_holes(scene, cfg):
     left, _ = _boxes_at(sc, cam, (-0.12, -0.08), cfg)
     behind = type(left)(np.array([0.0, 0.0, -0.5]), left.rotation, left.extents)
     assert holes_in_box_image(sc, behind) == 0
+
+
+def test_a_finger_out_of_the_cameras_view_is_not_free(cfg):
+    """A finger box that reaches beyond the image's edge lies in space the camera did not see
+    (a close camera, an object cut by the edge): the pixels it would cover there count as holes,
+    so it is not free for want of points."""
+    from mgbt.geometry.cloud import project
+    from mgbt.geometry.polygon import convex_hull, points_in_convex
+
+    cam, depth, _, _ = gs.isolated(0.0)
+    sc = build_planning_scene((depth, cam.K), cfg)
+    h, w = depth.shape
+    # walk a grasp along the table's x until the left finger's image leaves the image
+    for x in np.linspace(-0.1, -0.6, 101):
+        boxes = _boxes_at(sc, cam, (x, -0.02), cfg)
+        hull = convex_hull(project(boxes[0].corners(), sc.K))
+        if hull[:, 0].min() < -5.0:
+            break
+    else:
+        pytest.fail("no grasp whose finger leaves the image")
+
+    def out_of_view(box):
+        hull = convex_hull(project(box.corners(), sc.K))
+        lo, hi = np.ceil(hull.min(0)).astype(int), np.floor(hull.max(0)).astype(int)
+        xs, ys = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1))
+        uv = np.stack([xs.ravel(), ys.ravel()], axis=1)
+        inside = points_in_convex(uv, hull)
+        seen = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+        return int((inside & ~seen).sum())
+
+    holes = [holes_in_box_image(sc, b) for b in boxes]
+    assert holes[0] == out_of_view(boxes[0]) > 2 * cfg.rigid.collision_threshold  # the table in view has a reading everywhere
+    assert finger_collision(sc, boxes, cfg.rigid.collision_threshold).n_left == 0  # no points: the paper's test calls it free
+    assert finger_collision(sc, boxes, cfg.rigid.collision_threshold, 0.5).collision
+    # a box imaged wholly outside the frame: every pixel of its image
+    far = type(boxes[0])(boxes[0].center + np.array([-1.0, 0.0, 0.0]), boxes[0].rotation, boxes[0].extents)
+    assert holes_in_box_image(sc, far) == out_of_view(far) > 0

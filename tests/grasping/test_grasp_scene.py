@@ -68,7 +68,8 @@ def test_invalid_scenes(cfg):
     assert count_points_in_boxes(sc, [Box3D([0, 0, 1], np.eye(3), [1, 1, 1])]).tolist() == [0]
     two = empty.copy()
     two[0, :2] = 0.5
-    assert not build_planning_scene((two, K), cfg).valid
+    sc = build_planning_scene((two, K), cfg)
+    assert not sc.valid and sc.reason == "the depth image has only 2 valid readings (a plane needs 3)"
     line = empty.copy()
     line[10, :] = 0.5  # collinear points: no plane
     sc = build_planning_scene((line, K), cfg)
@@ -188,3 +189,20 @@ def test_the_above_table_threshold_rises_over_the_tables_noise(cfg, noise_mm):
         assert table_risen > 0.01 * sc.n_points  # with 6 mm: a speckle of table points over it
         assert sc.n_above - box_pts < 0.001 * sc.n_points  # with the noise's threshold: almost none
     assert (sc.above & (sc.uvh[:, 2] > 0.02)).sum() == box_pts  # the box stays above
+
+
+def test_depth_with_no_table_in_it_is_no_planning_scene(cfg):
+    """Depth of no table (noise, a wall seen edge-on): RANSAC still returns its best plane, but
+    one that holds a few percent of the readings is no table, and the plan is ``none``."""
+    from pathlib import Path
+
+    from mgbt.frame import load_frame
+
+    frame = load_frame(Path(__file__).resolve().parents[2] / "fixtures" / "rigid_apart_three.npz")
+    noise = np.random.default_rng(1).uniform(0.3, 2.0, frame.depth.shape).astype(np.float32)
+    sc = build_planning_scene((noise, frame.K), cfg)
+    assert not sc.valid and sc.reason.startswith("no table in view: the best plane holds ")
+    assert "(table.min_inlier_fraction 0.1)" in sc.reason
+    assert build_planning_scene(frame, cfg).plane.inlier_fraction > 0.5  # a real table, covered or not
+    off = cfg.model_copy(update={"table": cfg.table.model_copy(update={"min_inlier_fraction": 0.0})})
+    assert build_planning_scene((noise, frame.K), off).valid  # the check off: the best plane, whatever it is

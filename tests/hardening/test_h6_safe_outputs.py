@@ -258,3 +258,71 @@ def test_damaged_traces_replay_or_fail_in_one_line(trace_records, tmp_path_facto
             assert "\n" not in str(exc)
 
     check()
+
+
+# ----------------------------------------------------------------------------- what an output path is
+
+
+def test_an_output_that_is_a_fifo_or_device_is_refused_and_left_as_it_is(frames, tmp_path, monkeypatch, capsys) -> None:
+    """Renaming a new file over a FIFO or device would replace the node itself (``--out
+    /dev/null`` made a file); writing into it would not be a whole file: one line, before any work."""
+    import stat
+
+    f = sorted(frames.iterdir())[0]
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    for flag in ("--out", "--trace-out"):
+        assert_one_line(*_plan(monkeypatch, capsys, f, flag, fifo), "fifo: not a regular file")
+        assert stat.S_ISFIFO(os.stat(fifo).st_mode)
+    link = tmp_path / "to_fifo.json"
+    link.symlink_to(fifo)
+    assert_one_line(*_plan(monkeypatch, capsys, f, "--out", link), "not a regular file")
+    assert link.is_symlink() and stat.S_ISFIFO(os.stat(fifo).st_mode)
+
+
+def test_an_output_through_a_symbolic_link_writes_its_target(frames, tmp_path, monkeypatch, capsys) -> None:
+    f = sorted(frames.iterdir())[0]
+    real = tmp_path / "elsewhere" / "plan.json"
+    real.parent.mkdir()
+    real.write_text("old\n")
+    link = tmp_path / "plan.json"
+    link.symlink_to(real)
+    code, out, err = _plan(monkeypatch, capsys, f, "--out", link)
+    assert code == 0, err
+    assert link.is_symlink() and json.loads(real.read_text())["frame"] == f.name
+    _no_temporaries(tmp_path)
+
+
+def test_several_frames_into_one_existing_file_is_refused(frames, tmp_path, monkeypatch, capsys) -> None:
+    target = tmp_path / "plans.json"
+    target.write_text("keep\n")
+    assert_one_line(*_plan(monkeypatch, capsys, frames, "--out", target), "--out with several frames needs a folder")
+    assert target.read_text() == "keep\n"
+
+
+def test_an_unwritable_picture_path_is_refused_before_planning(frames, tmp_path, monkeypatch, capsys) -> None:
+    f = sorted(frames.iterdir())[0]
+    (tmp_path / "afile").write_text("x")
+    out = tmp_path / "plan.json"
+    assert_one_line(*_plan(monkeypatch, capsys, f, "--out", out, "--viz", tmp_path / "afile" / "v.png"), "afile is a file")
+    assert not out.exists()  # nothing planned, nothing written
+    assert_one_line(*_plan(monkeypatch, capsys, f, "--viz", tmp_path / "afile" / "v.png"), "cannot create the folder for the picture")
+    assert_one_line(*_plan(monkeypatch, capsys, frames, "--viz", tmp_path / "afile" / "pics"), "--viz")
+
+
+def test_an_interrupt_just_after_the_temporary_file_is_made_leaves_none(tmp_path, monkeypatch) -> None:
+    """The temporary file's name is known before it exists: an interrupt between ``os.open``
+    returning and the name being kept still finds and removes it."""
+    from mgbt import atomic
+
+    real_open = os.open
+
+    def open_then_interrupt(path, flags, mode=0o777):
+        real_open(path, flags, mode)
+        raise KeyboardInterrupt  # as SIGTERM's handler raises, the file made
+
+    monkeypatch.setattr(atomic.os, "open", open_then_interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        atomic.atomic_write(tmp_path / "plan.json", "{}")
+    monkeypatch.undo()
+    assert list(tmp_path.iterdir()) == []

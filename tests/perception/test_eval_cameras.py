@@ -98,3 +98,18 @@ def test_settled_scenes_per_preset(tmp_path: Path) -> None:
     assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "--settle: only with --cameras" in r.stderr
     r = _mgbt("eval", "--cameras", "--data", str(tmp_path), "--settle", cwd=tmp_path)
     assert r.returncode == 2 and "--settle draws the scenes" in r.stderr
+
+
+def test_average_scores_the_mean_of_several_looks(tmp_path: Path) -> None:
+    """--average N: each scene seen N times by the still camera, the mean scored (mgbt plan --average)."""
+    cfg = load_config(None, [])
+    rep = evaluate_cameras(cfg, "wide_640_far", scenes=2, seed=5, detector="labels", scale=TINY, average=3)
+    assert rep["average"] == 3 and rep["cameras"][0]["map50_ariou"] == pytest.approx(1.0)
+    assert "each the mean of 3 looks" in format_cameras(rep, cfg)
+    assert evaluate_cameras(cfg, "wide_640_far", scenes=1, seed=5, detector="labels", scale=TINY)["average"] == 1
+    with pytest.raises(MgbtError, match="--average: expected at least 1"):
+        evaluate_cameras(cfg, "wide_640_far", scenes=1, detector="labels", scale=TINY, average=0)
+    r = _mgbt("eval", "--data", str(tmp_path), "--average", "2", cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "--average: only with --cameras" in r.stderr
+    r = _mgbt("eval", "--cameras", "--data", str(tmp_path), "--average", "2", cwd=tmp_path)
+    assert r.returncode == 2 and "a data set under --data holds one frame" in r.stderr

@@ -17,6 +17,7 @@ table:                         # table plane found by RANSAC, never assumed (cam
   above_table_m: 0.006         # a point this high above the plane is on something
   above_table_noise_sigmas: 3.5   # ... or this many sigmas of the table's depth noise (measured below the plane), if more
   seed: 0
+  min_inlier_fraction: 0.1      # a fitted plane holding fewer of the readings is no table (a wall, noise): plan `none`
   reference_px_per_m: [660, 1040]  # the point counts below (C_T, lift/wrinkle min_points) hold at this density: the
                                # training camera, fx 600 at 0.6-0.8 m, tilt 0-25; other cameras scale them by
                                # (px/m / nearest end)^2. null: the counts as written (the paper's one camera)

@@ -19,6 +19,7 @@ table:                         # table plane found by RANSAC, never assumed (cam
   above_table_m: 0.006         # a point this high above the plane is on something
   above_table_noise_sigmas: null  # (default.yaml 3.5: or this many sigmas of the table's depth noise, if more; the paper: a fixed threshold)
   seed: 0
+  min_inlier_fraction: 0.1      # not in the paper: a plane holding fewer of the readings is no table (plan `none`)
   reference_px_per_m: null    # the paper's fixed point counts (default.yaml scales them for other cameras)
 
 lift:                          # §III-C: "2D position information is mapped to the 3D point cloud"
