@@ -85,10 +85,18 @@ def config_show(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = 
 
 @config_app.command("check")
 def config_check(config: Path = typer.Argument(..., readable=False, help="Config YAML to validate.")) -> None:
-    """Validate a config file; exit 2 with the key path on the first problem."""
-    from mgbt.config import load_config
+    """Validate a config file, and the tree and weights files it names; exit 2 with the key path on the first problem."""
+    from mgbt.config import load_config, resolve_tree_path
+    from mgbt.executive.loader import load_tree
 
-    load_config(config)
+    cfg = load_config(config)
+    tree = resolve_tree_path(cfg, config)
+    if not tree.is_file():
+        raise MgbtError(f"{config}: planner.tree: {cfg.planner.tree}: no such tree file (looked beside the config and in the package's trees/)")
+    load_tree(tree)  # its own one-line errors name the tree file
+    weights = cfg.detector.weights
+    if weights is not None and not Path(weights).is_file():
+        raise MgbtError(f"{config}: detector.weights: {weights}: no such file")
     typer.echo(f"{config}: ok")
 
 

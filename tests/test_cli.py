@@ -62,6 +62,20 @@ def test_config_check_accepts_shipped_configs() -> None:
         assert r.returncode == 0, r.stderr
 
 
+def test_config_check_checks_the_files_a_config_names(tmp_path) -> None:
+    """A config whose tree or weights file is not there is not ok: mgbt plan would fail on it."""
+    (tmp_path / "tree.yaml").write_text("planner:\n  tree: nope.xml\n")
+    (tmp_path / "weights.yaml").write_text("detector:\n  weights: no/such.pt\n")
+    (tmp_path / "bad.xml").write_text("<root><BehaviorTree ID='x'><Nope/></BehaviorTree></root>\n")
+    (tmp_path / "badtree.yaml").write_text("planner:\n  tree: bad.xml\n")
+    for name, needle in (("tree.yaml", "planner.tree: nope.xml: no such tree file"),
+                         ("weights.yaml", "detector.weights: no/such.pt: no such file"),
+                         ("badtree.yaml", "bad.xml")):
+        r = run("config", "check", str(tmp_path / name))
+        lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+        assert r.returncode == 2 and len(lines) == 1 and needle in lines[0], r.stderr
+
+
 def test_sigterm_stops_a_run_as_ctrl_c_does_with_one_line_and_exit_143(tmp_path) -> None:
     """SIGTERM (a process manager, ``timeout``) mid-``mgbt synth`` with worker processes: the
     workers stop, no traceback or leaked-semaphore warning, no temporary file, whole frames

@@ -485,3 +485,17 @@ def test_a_corrupt_zip_leaves_no_file_open(tmp_path):
                 load_frame(bad)
         gc.collect()
     assert not [w for w in caught if issubclass(w.category, ResourceWarning)]
+
+
+def test_a_principal_point_outside_the_image_is_warned(caplog) -> None:
+    depth = np.full((240, 320), 0.7, np.float32)
+
+    def K(cx, cy):
+        return np.array([[300.0, 0, cx], [0, 300.0, cy], [0, 0, 1]])
+
+    assert fr.validate_arrays({"depth": depth, "K": K(159.5, 119.5)}, "ok.npz").warnings == ()
+    with caplog.at_level(logging.WARNING):
+        f = fr.validate_arrays({"depth": depth, "K": K(340.0, 250.0)}, "crop.npz")  # e.g. K of a 640x480 image
+    assert f.warnings == ("crop.npz: K: principal point (340, 250) for a 320x240 depth image lies outside the image: "
+                          "a crop, or K for another image size?",)
+    assert "lies outside the image" in caplog.text

@@ -46,7 +46,7 @@ class Frame:
         gt_classes: ``(N,) int64`` class indices, or None.
         instance_ids: ``(H, W) int32`` per-pixel instance id (-1 table), or None.
         scene: the parsed scene JSON object, or None.
-        warnings: one line per thing that was ignored (unknown keys).
+        warnings: one line per thing that was ignored (unknown keys) or looks off (a principal point outside the image).
     """
 
     path: Path

@@ -220,6 +220,20 @@ def _check_field_of_view(source: str, K: np.ndarray, hw: tuple[int, int]) -> Non
         )
 
 
+def _check_principal_point(source: str, K: np.ndarray, hw: tuple[int, int]) -> tuple[str, ...]:
+    """The optical axis (cx, cy) meets a whole camera image inside it. Outside, the frame is a
+    crop (planned as it is: the geometry holds) or K is for another image size (plans land off):
+    a warning, never an error."""
+    h, w = hw
+    cx, cy = float(K[0, 2]), float(K[1, 2])
+    where = f"principal point ({cx:g}, {cy:g}) for a {w}x{h} depth image"
+    if not (0.0 <= cx <= w and 0.0 <= cy <= h):
+        line = f"{source}: K: {where} lies outside the image: a crop, or K for another image size?"
+        log.warning("%s", line)
+        return (line,)
+    return ()
+
+
 def _validate_rgb(source: str, rgb: np.ndarray, hw: tuple[int, int]) -> np.ndarray:
     _reject_object(source, "rgb", rgb)
     if rgb.ndim != 3 or rgb.shape[2] != 3:
@@ -364,16 +378,16 @@ def validate(arrays: Mapping[str, Any], source: str, unknown: list[str]) -> Fram
     hw = (int(depth.shape[0]), int(depth.shape[1]))
     K = _validate_K(source, a["K"])
     _check_field_of_view(source, K, hw)
+    warnings: tuple[str, ...] = _check_principal_point(source, K, hw)
     rgb = _validate_rgb(source, a["rgb"], hw) if "rgb" in a else None
     T = _validate_T(source, a["T_base_camera"]) if "T_base_camera" in a else None
     boxes = _validate_rboxes(source, a["gt_rboxes"]) if "gt_rboxes" in a else None
     classes = _validate_classes(source, a["gt_classes"], boxes) if "gt_classes" in a else None
     ids = _validate_instances(source, a["instance_ids"], hw) if "instance_ids" in a else None
     scene = _validate_scene(source, a["scene"]) if "scene" in a else None
-    warnings: tuple[str, ...] = ()
     if unknown:
         unknown = sorted(unknown)
-        warnings = tuple(f"{source}: {k}: unknown key, ignored" for k in unknown)
+        warnings += tuple(f"{source}: {k}: unknown key, ignored" for k in unknown)
         log.warning("%s: ignoring unknown keys: %s", source, ", ".join(unknown))
     return Frame(
         path=Path(source),

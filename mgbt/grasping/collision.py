@@ -16,35 +16,41 @@ camera's holes lie along objects' edges (the projector's shadow, flying-pixel fi
 dark or shiny surfaces), exactly where a finger goes down beside an object. With
 ``rigid.hole_weight`` w > 0, N(.) also counts w for each such pixel whose ray crosses the finger
 box (:func:`holes_in_box_image`), so a finger box seen mostly as holes is not free for want of
-points (README, *Holes in a finger box*); so does each pixel the box would cover beyond the
-image's edge, which the camera did not see either.
+points (README, *Holes in a finger box*); for an object the image's edge cuts, so does each
+pixel the box would cover beyond the edge where the object runs on unseen, as a whole point
+(:func:`unseen_continuation`): there the object is, not maybe.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
 from mgbt.geometry.box3d import Box3D
 from mgbt.geometry.cloud import project
 from mgbt.geometry.polygon import convex_hull, points_in_convex
+from mgbt.geometry.rbox import corners as rbox_corners
 from mgbt.grasping.scene import PlanningScene, count_points_in_boxes
 
-__all__ = ["CollisionResult", "finger_collision", "holes_in_box_image", "is_collision"]
+__all__ = ["CollisionResult", "EdgeStrip", "finger_collision", "holes_in_box_image", "is_collision", "unseen_continuation", "unseen_in_box_image"]
 
 
 @dataclass(frozen=True)
 class CollisionResult:
-    """``n_left``, ``n_right`` = N(L), N(R) (points, plus the weighted holes); ``collision`` =
-    either above the threshold; ``holes_left``, ``holes_right``: the pixels without a reading
-    whose rays cross each box (0 when not counted)."""
+    """``n_left``, ``n_right`` = N(L), N(R) (points, plus the weighted holes and the unseen
+    pixels); ``collision`` = either above the threshold; ``holes_left``, ``holes_right``: the
+    pixels without a reading whose rays cross each box; ``unseen_left``, ``unseen_right``: its
+    pixels beyond the image's edge where the target runs on (0 when not counted)."""
 
     n_left: int
     n_right: int
     collision: bool
     holes_left: int = 0
     holes_right: int = 0
+    unseen_left: int = 0
+    unseen_right: int = 0
 
 
 def is_collision(n_left: int, n_right: int, threshold: int) -> bool:
@@ -52,42 +58,104 @@ def is_collision(n_left: int, n_right: int, threshold: int) -> bool:
     return n_left > threshold or n_right > threshold
 
 
-def holes_in_box_image(scene: PlanningScene, box: Box3D) -> int:
-    """How many pixels without a depth reading have a ray that crosses ``box`` (camera frame):
-    those whose centre lies in the convex hull of its eight corners' images. Where the hull
-    leaves the image, the pixels it would cover there count too: the camera saw nothing of
-    that space either, so a finger reaching out of view (a close camera, an object cut by the
-    image's edge) is not free for want of points. 0 when a corner lies at or behind the camera."""
+#: Where an object the image's edge cuts runs on unseen: ``(side, lo, hi)``, side one of
+#: ``left | right | top | bottom`` and ``lo .. hi`` the pixel range along that edge it crosses.
+EdgeStrip = tuple[str, float, float]
+
+
+def _box_image(scene: PlanningScene, box: Box3D, beyond: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The lattice of pixel centres over the image of ``box`` (the convex hull of its eight
+    corners' images), clipped to the image unless ``beyond``: ``(xs, ys, inside)``, or None
+    when a corner lies at or behind the camera or nothing is left."""
     c = box.corners()
     if not np.all(c[:, 2] > 1e-3):
-        return 0
+        return None
     hull = convex_hull(project(c, scene.K))
     h, w = scene.shape
     x0, y0 = np.ceil(hull.min(0)).astype(np.int64)
     x1, y1 = np.floor(hull.max(0)).astype(np.int64)
+    if not beyond:
+        x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w - 1), min(y1, h - 1)
     if x1 < x0 or y1 < y0:
-        return 0
+        return None
     xs, ys = np.meshgrid(np.arange(x0, x1 + 1), np.arange(y0, y1 + 1))
     inside = points_in_convex(np.stack([xs.ravel(), ys.ravel()], axis=1), hull).reshape(xs.shape)
-    seen = (xs >= 0) & (xs < w) & (ys >= 0) & (ys < h)
-    out_of_view = int((inside & ~seen).sum())
-    cx0, cy0, cx1, cy1 = max(x0, 0), max(y0, 0), min(x1, w - 1), min(y1, h - 1)
-    if cx1 < cx0 or cy1 < cy0:
-        return out_of_view
-    sub = inside[cy0 - y0 : cy1 - y0 + 1, cx0 - x0 : cx1 - x0 + 1]
-    return out_of_view + int(((scene.index_map[cy0 : cy1 + 1, cx0 : cx1 + 1] < 0) & sub).sum())
+    return xs, ys, inside
+
+
+def holes_in_box_image(scene: PlanningScene, box: Box3D) -> int:
+    """How many pixels without a depth reading have a ray that crosses ``box`` (camera frame):
+    those whose centre lies in the convex hull of its eight corners' images. 0 when a corner
+    lies at or behind the camera, or the box images outside the frame."""
+    grid = _box_image(scene, box, beyond=False)
+    if grid is None:
+        return 0
+    xs, ys, inside = grid
+    return int(((scene.index_map[ys[0, 0] : ys[-1, 0] + 1, xs[0, 0] : xs[0, -1] + 1] < 0) & inside).sum())
+
+
+def unseen_in_box_image(scene: PlanningScene, box: Box3D, unseen: Sequence[EdgeStrip]) -> int:
+    """How many pixels of the image of ``box``, beyond the image's edge, lie where an object
+    runs on out of view (``unseen``, :func:`unseen_continuation`): had the camera seen them,
+    each would have been a point of that object."""
+    if not unseen:
+        return 0
+    grid = _box_image(scene, box, beyond=True)
+    if grid is None:
+        return 0
+    xs, ys, inside = grid
+    h, w = scene.shape
+    n = 0
+    for side, lo, hi in unseen:
+        along = ys if side in ("left", "right") else xs
+        past = {"left": xs < 0, "right": xs >= w, "top": ys < 0, "bottom": ys >= h}[side]
+        n += int((inside & past & (along >= lo) & (along <= hi)).sum())
+    return n
+
+
+def unseen_continuation(scene: PlanningScene, rbox: np.ndarray, pixels: np.ndarray, margin_px: float = 2.0) -> tuple[EdgeStrip, ...]:
+    """Where an object the image's edge cuts runs on out of view: for each edge that its
+    points' pixels, or its 2D box's corners, reach (within ``margin_px``), the range along that
+    edge they span, grown by ``margin_px``; the object is taken to run on straight out. Empty
+    for an object wholly in view.
+
+    Args:
+        rbox: (5,) the detection's rotated box, pixels (pixel centres at integers).
+        pixels: (K,) flat pixel indices of the object's points (``scene.pixels[point_index]``).
+    """
+    h, w = scene.shape
+    m = float(margin_px)
+    k = int(np.ceil(m))
+    c = rbox_corners(np.asarray(rbox, np.float64).reshape(1, 5))[0]
+    rows, cols = np.divmod(np.asarray(pixels, np.int64), w) if len(pixels) else (np.zeros(0), np.zeros(0))
+    out = []
+    for side, near_c, near_p, along_c, along_p in (
+        ("left", c[:, 0] < m - 0.5, cols < k, c[:, 1], rows),
+        ("right", c[:, 0] > w - 0.5 - m, cols >= w - k, c[:, 1], rows),
+        ("top", c[:, 1] < m - 0.5, rows < k, c[:, 0], cols),
+        ("bottom", c[:, 1] > h - 0.5 - m, rows >= h - k, c[:, 0], cols),
+    ):
+        span = np.concatenate([along_c[near_c], along_p[near_p].astype(np.float64)])
+        if len(span):
+            out.append((side, float(span.min()) - m, float(span.max()) + m))
+    return tuple(out)
 
 
 def finger_collision(
-    scene: PlanningScene, boxes: tuple[Box3D, Box3D], threshold: int, hole_weight: float = 0.0
+    scene: PlanningScene, boxes: tuple[Box3D, Box3D], threshold: int, hole_weight: float = 0.0,
+    unseen: Sequence[EdgeStrip] = (),
 ) -> CollisionResult:
     """Count the points in V(L), V(R), plus ``hole_weight`` per pixel without a reading whose
-    ray crosses the box (rounded), and apply the threshold ``C_T``."""
+    ray crosses the box (rounded), and apply the threshold ``C_T``. With ``hole_weight`` > 0
+    and ``unseen`` (where the target runs on out of the image, :func:`unseen_continuation`),
+    also one per pixel the box would cover there: a finger closing on the object's unseen
+    rest is not free for want of points."""
     n = count_points_in_boxes(scene, boxes)
     nl, nr = int(n[0]), int(n[1])
-    hl = hr = 0
+    hl = hr = ul = ur = 0
     if hole_weight > 0.0:
         hl, hr = holes_in_box_image(scene, boxes[0]), holes_in_box_image(scene, boxes[1])
-        nl += int(round(hole_weight * hl))
-        nr += int(round(hole_weight * hr))
-    return CollisionResult(nl, nr, is_collision(nl, nr, threshold), hl, hr)
+        ul, ur = unseen_in_box_image(scene, boxes[0], unseen), unseen_in_box_image(scene, boxes[1], unseen)
+        nl += int(round(hole_weight * hl)) + ul
+        nr += int(round(hole_weight * hr)) + ur
+    return CollisionResult(nl, nr, is_collision(nl, nr, threshold), hl, hr, ul, ur)

@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from mgbt.grasping.collision import finger_collision
+from mgbt.grasping.collision import finger_collision, unseen_continuation
 from mgbt.grasping.gripper import finger_boxes
 from mgbt.grasping.records import Attempt, LiftedObject, RigidResult, make_grasp
 from mgbt.grasping.scene import PlanningScene
@@ -256,7 +256,8 @@ def rigid_attempt(
     within = _within_limit(opening, gc)
     ct = scene.scaled_count(rc.collision_threshold)
     if rc.collision_test:
-        col = finger_collision(scene, boxes, ct, float(rc.hole_weight))
+        unseen = unseen_continuation(scene, obj.rbox, scene.pixels[obj.point_index])
+        col = finger_collision(scene, boxes, ct, float(rc.hole_weight), unseen)
         nl, nr, collision = col.n_left, col.n_right, col.collision
     else:
         nl, nr, collision = -1, -1, False
@@ -265,6 +266,8 @@ def rigid_attempt(
         reasons.append(_over_limit_reason(opening, gc))
     if collision:
         holes = f" (holes {col.holes_left}, {col.holes_right} x {rc.hole_weight:g})" if rc.hole_weight > 0 else ""
+        if col.unseen_left or col.unseen_right:
+            holes += f" (out of view where the object runs on: {col.unseen_left}, {col.unseen_right})"
         reasons.append(f"collision: N(L)={nl}, N(R)={nr}{holes}, C_T={ct}")
     return Attempt(
         target=obj.index,

@@ -85,12 +85,14 @@ def test_a_box_behind_the_camera_images_no_holes(scene, cfg):
     assert holes_in_box_image(sc, behind) == 0
 
 
-def test_a_finger_out_of_the_cameras_view_is_not_free(cfg):
-    """A finger box that reaches beyond the image's edge lies in space the camera did not see
-    (a close camera, an object cut by the edge): the pixels it would cover there count as holes,
-    so it is not free for want of points."""
+def test_a_finger_on_the_unseen_rest_of_an_object_the_image_cuts_is_not_free(cfg):
+    """An object the image's edge cuts (a close camera) runs on out of view: a finger box that
+    reaches beyond the edge where it runs on may close on its unseen rest. Those pixels of the
+    box's image count a point each (with ``rigid.hole_weight`` on); beyond the edge elsewhere,
+    and for an object wholly in view, nothing (the unseen table is as likely empty as the seen)."""
     from mgbt.geometry.cloud import project
     from mgbt.geometry.polygon import convex_hull, points_in_convex
+    from mgbt.grasping.collision import unseen_in_box_image
 
     cam, depth, _, _ = gs.isolated(0.0)
     sc = build_planning_scene((depth, cam.K), cfg)
@@ -103,20 +105,35 @@ def test_a_finger_out_of_the_cameras_view_is_not_free(cfg):
             break
     else:
         pytest.fail("no grasp whose finger leaves the image")
+    lo, hi = np.ceil(hull.min(0)).astype(int), np.floor(hull.max(0)).astype(int)
+    xs, ys = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1))
+    uv = np.stack([xs.ravel(), ys.ravel()], axis=1)
+    past_left = points_in_convex(uv, hull) & (uv[:, 0] < 0)
+    mid = 0.5 * (lo[1] + hi[1])
+    ct = cfg.rigid.collision_threshold
+    whole = [("left", -1e9, 1e9)]  # the object runs on out of the left edge along all of it
+    assert holes_in_box_image(sc, boxes[0]) == 0  # the table in view has a reading everywhere
+    assert unseen_in_box_image(sc, boxes[0], whole) == int(past_left.sum()) > 2 * ct
+    half = [("left", -1e9, mid)]  # ... along the rows above the box's middle only
+    assert unseen_in_box_image(sc, boxes[0], half) == int((past_left & (uv[:, 1] <= mid)).sum())
+    assert unseen_in_box_image(sc, boxes[0], [("right", -1e9, 1e9)]) == 0  # runs on out of the other edge
+    assert finger_collision(sc, boxes, ct, 0.5) == CollisionResult(0, 0, False)  # an object in view: as before
+    res = finger_collision(sc, boxes, ct, 0.5, whole)
+    assert res.collision and res.unseen_left == res.n_left == int(past_left.sum()) and res.unseen_right == 0
+    assert finger_collision(sc, boxes, ct, 0.0, whole) == CollisionResult(0, 0, False)  # the paper's points-only test
 
-    def out_of_view(box):
-        hull = convex_hull(project(box.corners(), sc.K))
-        lo, hi = np.ceil(hull.min(0)).astype(int), np.floor(hull.max(0)).astype(int)
-        xs, ys = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1))
-        uv = np.stack([xs.ravel(), ys.ravel()], axis=1)
-        inside = points_in_convex(uv, hull)
-        seen = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
-        return int((inside & ~seen).sum())
 
-    holes = [holes_in_box_image(sc, b) for b in boxes]
-    assert holes[0] == out_of_view(boxes[0]) > 2 * cfg.rigid.collision_threshold  # the table in view has a reading everywhere
-    assert finger_collision(sc, boxes, cfg.rigid.collision_threshold).n_left == 0  # no points: the paper's test calls it free
-    assert finger_collision(sc, boxes, cfg.rigid.collision_threshold, 0.5).collision
-    # a box imaged wholly outside the frame: every pixel of its image
-    far = type(boxes[0])(boxes[0].center + np.array([-1.0, 0.0, 0.0]), boxes[0].rotation, boxes[0].extents)
-    assert holes_in_box_image(sc, far) == out_of_view(far) > 0
+def test_where_an_object_runs_out_of_the_image(scene):
+    from mgbt.grasping.collision import unseen_continuation
+
+    sc = scene[0]
+    h, w = sc.shape
+    none = np.zeros(0, np.int64)
+    assert unseen_continuation(sc, np.array([w / 2, h / 2, 40.0, 20.0, 30.0]), none) == ()
+    (side, lo, hi), = unseen_continuation(sc, np.array([10.0, h / 2, 40.0, 20.0, 0.0]), none)  # past the left edge
+    assert side == "left" and lo == pytest.approx(h / 2 - 10 - 2) and hi == pytest.approx(h / 2 + 10 + 2)
+    assert [s for s, _, _ in unseen_continuation(sc, np.array([w / 2, h - 8.0, 40.0, 20.0, 90.0]), none)] == ["bottom"]
+    inside = np.array([w / 2, h / 2, 10.0, 10.0, 0.0])
+    pts = np.array([(h // 2) * w + (w - 1), (h // 2 + 5) * w + (w - 1)])  # two points on the last column
+    assert unseen_continuation(sc, inside, pts) == (("right", h // 2 - 2.0, h // 2 + 5 + 2.0),)
+    assert unseen_continuation(sc, inside, np.array([(h // 2) * w + w // 2])) == ()
