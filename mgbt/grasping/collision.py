@@ -115,9 +115,9 @@ def unseen_in_box_image(scene: PlanningScene, box: Box3D, unseen: Sequence[EdgeS
 
 def unseen_continuation(scene: PlanningScene, rbox: np.ndarray, pixels: np.ndarray, margin_px: float = 2.0) -> tuple[EdgeStrip, ...]:
     """Where an object the image's edge cuts runs on out of view: for each edge that its
-    points' pixels, or its 2D box's corners, reach (within ``margin_px``), the range along that
-    edge they span, grown by ``margin_px``; the object is taken to run on straight out. Empty
-    for an object wholly in view.
+    points' pixels, or its 2D box, reach (within ``margin_px``), the range along that edge they
+    span there (the box: its part past the edge), grown by ``margin_px``; the object is taken to
+    run on straight out. Empty for an object wholly in view.
 
     Args:
         rbox: (5,) the detection's rotated box, pixels (pixel centres at integers).
@@ -126,14 +126,20 @@ def unseen_continuation(scene: PlanningScene, rbox: np.ndarray, pixels: np.ndarr
     h, w = scene.shape
     m = float(margin_px)
     k = int(np.ceil(m))
+    # the box's outline sampled every half pixel: where it lies past an edge (within m), its
+    # extent along that edge is the part of the box beyond it
     c = rbox_corners(np.asarray(rbox, np.float64).reshape(1, 5))[0]
+    ends = np.roll(c, -1, axis=0)
+    steps = int(np.clip(np.ceil(2.0 * np.linalg.norm(ends - c, axis=1).max()), 1, 20000))
+    t = np.linspace(0.0, 1.0, steps + 1)[:, None, None]
+    rim = (c[None] + t * (ends - c)[None]).reshape(-1, 2)
     rows, cols = np.divmod(np.asarray(pixels, np.int64), w) if len(pixels) else (np.zeros(0), np.zeros(0))
     out = []
     for side, near_c, near_p, along_c, along_p in (
-        ("left", c[:, 0] < m - 0.5, cols < k, c[:, 1], rows),
-        ("right", c[:, 0] > w - 0.5 - m, cols >= w - k, c[:, 1], rows),
-        ("top", c[:, 1] < m - 0.5, rows < k, c[:, 0], cols),
-        ("bottom", c[:, 1] > h - 0.5 - m, rows >= h - k, c[:, 0], cols),
+        ("left", rim[:, 0] < m - 0.5, cols < k, rim[:, 1], rows),
+        ("right", rim[:, 0] > w - 0.5 - m, cols >= w - k, rim[:, 1], rows),
+        ("top", rim[:, 1] < m - 0.5, rows < k, rim[:, 0], cols),
+        ("bottom", rim[:, 1] > h - 0.5 - m, rows >= h - k, rim[:, 0], cols),
     ):
         span = np.concatenate([along_c[near_c], along_p[near_p].astype(np.float64)])
         if len(span):

@@ -133,6 +133,9 @@ def test_where_an_object_runs_out_of_the_image(scene):
     (side, lo, hi), = unseen_continuation(sc, np.array([10.0, h / 2, 40.0, 20.0, 0.0]), none)  # past the left edge
     assert side == "left" and lo == pytest.approx(h / 2 - 10 - 2) and hi == pytest.approx(h / 2 + 10 + 2)
     assert [s for s, _, _ in unseen_continuation(sc, np.array([w / 2, h - 8.0, 40.0, 20.0, 90.0]), none)] == ["bottom"]
+    # one corner of a turned box past the edge: the stretch is the box's part beyond it, not the corner alone
+    (side, lo, hi), = unseen_continuation(sc, np.array([16.0, h / 2, 40.0, 20.0, 45.0]), none)
+    assert side == "left" and hi - lo > 2 * 2.0 + 4.0
     inside = np.array([w / 2, h / 2, 10.0, 10.0, 0.0])
     pts = np.array([(h // 2) * w + (w - 1), (h // 2 + 5) * w + (w - 1)])  # two points on the last column
     assert unseen_continuation(sc, inside, pts) == (("right", h // 2 - 2.0, h // 2 + 5 + 2.0),)
