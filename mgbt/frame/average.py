@@ -27,30 +27,32 @@ from mgbt.frame.record import Frame
 __all__ = ["average_depth", "average_frames"]
 
 
-def average_depth(depths: np.ndarray, min_share: float = 0.5) -> np.ndarray:
+def average_depth(depths: np.ndarray | Sequence[np.ndarray], min_share: float = 0.5) -> np.ndarray:
     """The per-pixel mean of a still camera's depth frames.
 
     Args:
-        depths: (N, H, W) float metres, NaN where a frame has no reading.
+        depths: (N, H, W) float metres (or N arrays of (H, W)), NaN where a frame has no reading.
         min_share: a pixel read in fewer than ``ceil(min_share * N)`` frames (at least one)
             is NaN in the result.
 
     Returns:
         (H, W) float32 metres, NaN holes.
     """
-    d = np.asarray(depths, dtype=np.float32)
-    if d.ndim != 3 or d.shape[0] < 1:
-        raise ValueError(f"average_depth: expected (N, H, W) depth frames, got shape {d.shape}")
-    # frame by frame: a few passes over (H, W) instead of (N, H, W) temporaries
-    total = np.zeros(d.shape[1:], np.float32)
-    count = np.zeros(d.shape[1:], np.float32)
-    for frame in d:
+    frames = [np.asarray(x, dtype=np.float32) for x in depths] if not isinstance(depths, np.ndarray) or depths.ndim == 3 else []
+    if not frames or any(x.ndim != 2 or x.shape != frames[0].shape for x in frames):
+        shape = np.shape(depths) if isinstance(depths, np.ndarray) else [np.shape(x) for x in depths]
+        raise ValueError(f"average_depth: expected (N, H, W) depth frames, got shape {shape}")
+    # frame by frame: a few passes over (H, W), no (N, H, W) stack
+    total = np.zeros(frames[0].shape, np.float32)
+    count = np.zeros(frames[0].shape, np.float32)
+    for frame in frames:
         read = np.isfinite(frame)
         total += np.where(read, frame, np.float32(0.0))
         count += read
-    need = max(1, math.ceil(float(min_share) * d.shape[0] - 1e-9))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(count >= need, total / count, np.float32(np.nan)).astype(np.float32)
+    need = max(1, math.ceil(float(min_share) * len(frames) - 1e-9))
+    out = np.full(frames[0].shape, np.nan, np.float32)
+    np.divide(total, count, out=out, where=count >= need)  # no 0/0 formed: that is slow
+    return out
 
 
 def average_frames(frames: Sequence[Frame], min_share: float = 0.5, source: str | Path | None = None) -> Frame:
@@ -85,11 +87,13 @@ def average_frames(frames: Sequence[Frame], min_share: float = 0.5, source: str 
         ):
             raise FrameError(f"{f.path}: T_base_camera differs from {first.path}'s: the camera moved between frames")
     arrays = first.arrays()
-    arrays["depth"] = average_depth(np.stack([f.depth for f in frames]), min_share)
+    arrays["depth"] = average_depth([f.depth for f in frames], min_share)
     colour = [f.rgb for f in frames if f.rgb is not None]  # a recording may miss one frame's colour
     if colour:
-        mean = np.mean(np.stack(colour), axis=0, dtype=np.float32)
-        arrays["rgb"] = np.clip(np.rint(mean), 0, 255).astype(np.uint8)
+        acc = colour[0].astype(np.uint16)  # 255 * 257 frames fit
+        for c in colour[1:]:
+            acc += c
+        arrays["rgb"] = ((acc + len(colour) // 2) // len(colour)).astype(np.uint8)  # rounded mean
     from mgbt.frame.validate import validate_arrays
 
     return validate_arrays(arrays, str(first.path if source is None else source))
