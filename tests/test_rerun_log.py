@@ -59,7 +59,8 @@ def test_the_file_must_be_an_rrd_in_a_writable_place(tmp_path):
     blocked = tmp_path / "file"
     blocked.write_text("")
     r = _run("plan", str(FIX / "rigid_crowded_pair.npz"), "--detector", "labels", "--rerun", str(blocked / "x.rrd"))
-    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "--rerun" in r.stderr
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0
+    assert f"{blocked / 'x.rrd'}: cannot create the folder for the 3D log ({blocked} is a file)" in r.stderr
 
 
 @pytest.mark.slow
