@@ -44,7 +44,7 @@ def _imread(path: Path, flags: int) -> np.ndarray:
     except AttributeError:  # pragma: no cover - builds without the logging module
         pass
     if not path.is_file():
-        raise MgbtError(f"{path}: no such file")
+        raise MgbtError(f"{path}: is a folder, not an image file" if path.is_dir() else f"{path}: no such file")
     img = cv2.imread(str(path), flags)
     if img is None:
         raise MgbtError(f"{path}: not an image OpenCV can read (truncated or another format)")
@@ -58,7 +58,7 @@ def read_depth_image(path: Path) -> np.ndarray:
     path = Path(path)
     if path.suffix.lower() == ".npy":
         if not path.is_file():
-            raise MgbtError(f"{path}: no such file")
+            raise MgbtError(f"{path}: is a folder, not a .npy file" if path.is_dir() else f"{path}: no such file")
         try:
             d = np.load(path, allow_pickle=False)
         except (OSError, ValueError) as exc:
@@ -86,7 +86,7 @@ def read_colour_image(path: Path) -> np.ndarray:
 
 def pack_frame(depth: Path, K: str, out: Path, rgb: Path | None = None, depth_scale: float = 0.001) -> Path:
     """Read, check and write the frame; returns ``out``."""
-    from mgbt.frame import save_frame
+    from mgbt.frame import save_frame, validate_arrays
 
     depth, out = Path(depth), Path(out)
     inputs: Sequence[Path] = [depth] + ([Path(rgb)] if rgb is not None else [])
@@ -108,4 +108,6 @@ def pack_frame(depth: Path, K: str, out: Path, rgb: Path | None = None, depth_sc
     if out.parent and not out.parent.exists():
         raise MgbtError(f"{out}: -o: folder {out.parent} does not exist")
     scale = depth_scale if d.dtype == np.uint16 else None
+    # checked as the input first, so that a problem of the depth (its units) names the depth file
+    validate_arrays({"depth": d, "K": Km, "rgb": colour, "depth_scale": scale}, str(depth))
     return save_frame(out, depth=d, K=Km, rgb=colour, depth_scale=scale)

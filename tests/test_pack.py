@@ -73,7 +73,11 @@ def test_bad_inputs_are_one_line_from_the_cli(loose, tmp_path):
         (["--depth", str(tmp_path / "rgb_as_depth.png")], "one channel"),
         (["--depth", str(d / "depth.png"), "--rgb", str(tmp_path / "small.png")], "align colour to depth"),
         (["--depth", str(d / "depth.png"), "--depth-scale", "-1"], "depth-scale"),
+        (["--depth", str(tmp_path)], f"{tmp_path}: is a folder, not an image file"),
+        # millimetres as float: the problem is the depth file's, and it is named
+        (["--depth", str(tmp_path / "mm_float.npy")], f"{tmp_path / 'mm_float.npy'}: depth: median valid depth"),
     ]
+    np.save(tmp_path / "mm_float.npy", (np.nan_to_num(np.load(d / "depth_m.npy")) * 1000.0).astype(np.float32))
     for args, problem in cases:
         r = subprocess.run(
             [sys.executable, "-m", "mgbt", "frame", "pack", *args, "--K", K, "-o", str(tmp_path / "out.npz")],
