@@ -487,7 +487,7 @@ def test_a_corrupt_zip_leaves_no_file_open(tmp_path):
     assert not [w for w in caught if issubclass(w.category, ResourceWarning)]
 
 
-def test_a_principal_point_outside_the_image_is_warned(caplog) -> None:
+def test_a_principal_point_at_the_edge_or_outside_the_image_is_warned(caplog) -> None:
     depth = np.full((240, 320), 0.7, np.float32)
 
     def K(cx, cy):
@@ -496,6 +496,8 @@ def test_a_principal_point_outside_the_image_is_warned(caplog) -> None:
     assert fr.validate_arrays({"depth": depth, "K": K(159.5, 119.5)}, "ok.npz").warnings == ()
     with caplog.at_level(logging.WARNING):
         f = fr.validate_arrays({"depth": depth, "K": K(340.0, 250.0)}, "crop.npz")  # e.g. K of a 640x480 image
-    assert f.warnings == ("crop.npz: K: principal point (340, 250) for a 320x240 depth image lies outside the image: "
+    assert f.warnings == ("crop.npz: K: principal point (340, 250) for a 320x240 depth image lies at its edge or outside: "
                           "a crop, or K for another image size?",)
-    assert "lies outside the image" in caplog.text
+    assert "lies at its edge or outside" in caplog.text
+    # K of a 640x480 camera on its 320x240 depth: the principal point at the corner
+    assert len(fr.validate_arrays({"depth": depth, "K": K(319.5, 239.5)}, "half.npz").warnings) == 1

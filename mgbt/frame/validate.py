@@ -221,14 +221,15 @@ def _check_field_of_view(source: str, K: np.ndarray, hw: tuple[int, int]) -> Non
 
 
 def _check_principal_point(source: str, K: np.ndarray, hw: tuple[int, int]) -> tuple[str, ...]:
-    """The optical axis (cx, cy) meets a whole camera image inside it. Outside, the frame is a
-    crop (planned as it is: the geometry holds) or K is for another image size (plans land off):
-    a warning, never an error."""
+    """The optical axis (cx, cy) meets a whole camera image near its middle. Near its edge or
+    beyond, the frame is a crop (planned as it is: the geometry holds) or K is for another image
+    size (a 640x480 K on 320x240 depth puts it at the corner; plans land off): a warning, never
+    an error."""
     h, w = hw
     cx, cy = float(K[0, 2]), float(K[1, 2])
     where = f"principal point ({cx:g}, {cy:g}) for a {w}x{h} depth image"
-    if not (0.0 <= cx <= w and 0.0 <= cy <= h):
-        line = f"{source}: K: {where} lies outside the image: a crop, or K for another image size?"
+    if not (0.15 * w <= cx <= 0.85 * w and 0.15 * h <= cy <= 0.85 * h):
+        line = f"{source}: K: {where} lies at its edge or outside: a crop, or K for another image size?"
         log.warning("%s", line)
         return (line,)
     return ()
