@@ -34,6 +34,9 @@ def test_average_depth_is_the_mean_of_the_readings_and_keeps_rare_ones_holes():
     # min_share 0: one reading is enough
     assert average_depth(d, min_share=0.0)[0].tolist() == pytest.approx([2.0, 2.0, 5.0, 4.0])
     assert np.array_equal(average_depth(d[:1]), d[0], equal_nan=True)
+    # a Z16 frame's 0 (times its scale) is no reading, as is inf or a negative value
+    z = np.array([[[0.0, 1.0]], [[2.0, 1.0]], [[np.inf, -1.0]]], np.float32)
+    assert average_depth(list(z), min_share=0.0).tolist() == [[2.0, 1.0]]
     with pytest.raises(ValueError, match="expected"):
         average_depth(d[0])
 

@@ -31,7 +31,8 @@ def average_depth(depths: np.ndarray | Sequence[np.ndarray], min_share: float = 
     """The per-pixel mean of a still camera's depth frames.
 
     Args:
-        depths: (N, H, W) float metres (or N arrays of (H, W)), NaN where a frame has no reading.
+        depths: (N, H, W) float metres (or N arrays of (H, W)); 0, negative, NaN or inf where
+            a frame has no reading (a Z16 frame's 0 times its scale, too).
         min_share: a pixel read in fewer than ``ceil(min_share * N)`` frames (at least one)
             is NaN in the result.
 
@@ -46,7 +47,7 @@ def average_depth(depths: np.ndarray | Sequence[np.ndarray], min_share: float = 
     total = np.zeros(frames[0].shape, np.float32)
     count = np.zeros(frames[0].shape, np.float32)
     for frame in frames:
-        read = np.isfinite(frame)
+        read = np.isfinite(frame) & (frame > 0)
         total += np.where(read, frame, np.float32(0.0))
         count += read
     need = max(1, math.ceil(float(min_share) * len(frames) - 1e-9))
