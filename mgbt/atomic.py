@@ -38,6 +38,13 @@ def regular_target(path: str | os.PathLike) -> Path:
     return target
 
 
+def nearest_existing(path: str | os.PathLike) -> Path | None:
+    """``path`` itself if it exists, else its nearest existing parent (where making the
+    folders down to it would start); None when nothing of it exists."""
+    p = Path(path)
+    return next((q for q in [p, *p.parents] if q.exists()), None)
+
+
 def _fsync_dir(directory: Path) -> None:
     """Make the rename durable where the platform allows it."""
     try:
@@ -128,7 +135,7 @@ def check_out_dir(out: str | os.PathLike, flag: str = "--out", make: bool = True
     if out.exists() and not out.is_dir():
         raise MgbtError(f"{out}: {flag}: exists and is not a folder")
     if not make and not out.exists():
-        anc = next((p for p in out.absolute().parents if p.exists()), None)
+        anc = nearest_existing(out.absolute())
         if anc is not None and not anc.is_dir():
             raise MgbtError(f"{out}: {flag}: cannot be made ({anc} is a file)")
         if anc is not None and not os.access(anc, os.W_OK | os.X_OK):

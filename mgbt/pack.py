@@ -86,7 +86,7 @@ def read_colour_image(path: Path) -> np.ndarray:
 
 def pack_frame(depth: Path, K: str, out: Path, rgb: Path | None = None, depth_scale: float = 0.001) -> Path:
     """Read, check and write the frame; returns ``out``."""
-    from mgbt.frame import save_frame, validate_arrays
+    from mgbt.frame import save_frame
 
     depth, out = Path(depth), Path(out)
     inputs: Sequence[Path] = [depth] + ([Path(rgb)] if rgb is not None else [])
@@ -108,6 +108,5 @@ def pack_frame(depth: Path, K: str, out: Path, rgb: Path | None = None, depth_sc
     if out.parent and not out.parent.exists():
         raise MgbtError(f"{out}: -o: folder {out.parent} does not exist")
     scale = depth_scale if d.dtype == np.uint16 else None
-    # checked as the input first, so that a problem of the depth (its units) names the depth file
-    validate_arrays({"depth": d, "K": Km, "rgb": colour, "depth_scale": scale}, str(depth))
-    return save_frame(out, depth=d, K=Km, rgb=colour, depth_scale=scale)
+    # a problem of the arrays (the depth's units) is the depth file's, and named so
+    return save_frame(out, depth=d, K=Km, rgb=colour, depth_scale=scale, source=str(depth))

@@ -25,7 +25,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from mgbt.atomic import atomic_write, regular_target
+from mgbt.atomic import atomic_write, nearest_existing, regular_target
 from mgbt.errors import MgbtError
 from mgbt.grasping.records import rounded as _round
 
@@ -275,7 +275,7 @@ def check_output_path(out: Path, inputs: Iterable[Path] | InputFiles, what: str 
         if not os.access(parent, os.W_OK | os.X_OK):
             raise MgbtError(f"{out}: cannot write the {what} (its folder {parent} is not writable)")
         return
-    blocked = next((p for p in [parent, *parent.parents] if p.exists()), None)
+    blocked = nearest_existing(parent)
     if blocked is not None and not blocked.is_dir():
         raise MgbtError(f"{out}: cannot create the folder for the {what} ({blocked} is a file)")
 

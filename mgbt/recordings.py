@@ -277,8 +277,9 @@ def _select(rec: _Recording, path: Path, dtopic: str, dconns: list[Any], cconns:
         raise _fail(path, f"--average {n}: depth topic {dtopic} has only {len(times)} frames")
     if opts.at is not None:
         target = start + opts.at * 1e9
-        first = min(range(len(times)), key=lambda i: (abs(times[i] - target), i))
-        picked = list(range(min(first, len(times) - n), min(first, len(times) - n) + n))
+        nearest = min(range(len(times)), key=lambda i: (abs(times[i] - target), i))
+        first = min(nearest, len(times) - n)  # moved back so that the run fits
+        picked = list(range(first, first + n))
     else:
         # runs of n consecutive frames, one starting every max(--every, n) frames; a run the
         # recording cuts short is left out

@@ -69,19 +69,12 @@ def generate_scenes(
     (``mgbt synth --camera`` with ``camera``); with ``average`` > 1 each frame is the mean of
     that many looks by the still camera (:func:`mgbt.sim.dataset.make_looks`), as ``mgbt plan
     --average N`` plans."""
-    from mgbt.frame import average_frames, validate_arrays
-    from mgbt.sim.dataset import make_frame, make_looks
+    from mgbt.sim.dataset import looks_frame
 
     opts = synth_options(seed, cfg, kinds, noise, camera)
     for i in range(int(n)):
         name = f"seed{seed}_{i:06d}.npz"
-        if average > 1:
-            looks = make_looks(i, opts, average)
-            sf = looks[0]
-            frame = average_frames([validate_arrays(s.frame_arrays(), source=name) for s in looks])
-        else:
-            sf = make_frame(i, opts)
-            frame = validate_arrays(sf.frame_arrays(), source=name)
+        sf, frame = looks_frame(i, opts, average, name)
         yield Scene(name, str(sf.scene.kind), bool(sf.scene.hard_case), frame)
 
 

@@ -174,10 +174,7 @@ def _frame_items(paths: list[Path], recordings: list[Path], rec_opts: Any, avera
             run.append(path)
             if len(run) == average:
                 group, run = tuple(run), []
-                if average == 1:
-                    yield Path(path).stem, (lambda p=path: load_frame(p)), None
-                else:
-                    yield Path(group[0]).stem, (lambda g=group: average_frames([load_frame(p) for p in g])), None
+                yield Path(group[0]).stem, (lambda g=group: average_frames([load_frame(p) for p in g])), None
             continue
         try:
             for item in read_recording(path, rec_opts):

@@ -39,10 +39,9 @@ def average_depth(depths: np.ndarray | Sequence[np.ndarray], min_share: float = 
     Returns:
         (H, W) float32 metres, NaN holes.
     """
-    frames = [np.asarray(x, dtype=np.float32) for x in depths] if not isinstance(depths, np.ndarray) or depths.ndim == 3 else []
+    frames = [np.asarray(x, dtype=np.float32) for x in depths] if np.ndim(depths) else []  # (N, H, W): N frames
     if not frames or any(x.ndim != 2 or x.shape != frames[0].shape for x in frames):
-        shape = np.shape(depths) if isinstance(depths, np.ndarray) else [np.shape(x) for x in depths]
-        raise ValueError(f"average_depth: expected (N, H, W) depth frames, got shape {shape}")
+        raise ValueError(f"average_depth: expected N depth frames of one (H, W), got shapes {[x.shape for x in frames]}")
     # frame by frame: a few passes over (H, W), no (N, H, W) stack
     total = np.zeros(frames[0].shape, np.float32)
     count = np.zeros(frames[0].shape, np.float32)
@@ -91,7 +90,7 @@ def average_frames(frames: Sequence[Frame], min_share: float = 0.5, source: str 
     arrays["depth"] = average_depth([f.depth for f in frames], min_share)
     colour = [f.rgb for f in frames if f.rgb is not None]  # a recording may miss one frame's colour
     if colour:
-        acc = colour[0].astype(np.uint16)  # 255 * 257 frames fit
+        acc = colour[0].astype(np.uint32)  # no wrap however many frames
         for c in colour[1:]:
             acc += c
         arrays["rgb"] = ((acc + len(colour) // 2) // len(colour)).astype(np.uint8)  # rounded mean

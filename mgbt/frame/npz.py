@@ -183,8 +183,12 @@ def save_frame(
     scene: Mapping | str | None = None,
     depth_scale: float | None = None,
     compress_level: int = 6,
+    source: str | None = None,
 ) -> Path:
     """Validate, then write a compressed frame file atomically; returns the path.
+
+    ``source`` names the arrays in a problem with them (default: ``path``), e.g. the image
+    they were read from; a problem writing the file names ``path``.
 
     ``compress_level`` is zlib's 0-9: data-set writers use 1 (4x faster, files ~12%
     larger); the default 6 is what ``numpy.savez_compressed`` uses.
@@ -203,7 +207,7 @@ def save_frame(
         FrameError: when the arrays break the frame table or the file cannot be written.
     """
     p = Path(path)
-    source = str(path)
+    name = str(path) if source is None else str(source)
     given: dict[str, Any] = {
         "depth": depth,
         "K": K,
@@ -215,9 +219,9 @@ def save_frame(
         "scene": scene,
         "depth_scale": depth_scale,
     }
-    frame = validate(given, source, [])
+    frame = validate(given, name, [])
     out: dict[str, np.ndarray] = {}
-    raw_depth = as_array(source, "depth", depth)
+    raw_depth = as_array(name, "depth", depth)
     if depth_scale is not None and raw_depth.dtype == np.uint16:
         out["depth"] = np.array(raw_depth, dtype=np.uint16, copy=True)
         out["depth_scale"] = np.asarray(float(np.asarray(depth_scale).reshape(())), dtype=np.float64)
@@ -229,8 +233,8 @@ def save_frame(
         if value is not None:
             out[key] = value
     if frame.scene is not None:
-        out["scene"] = np.asarray(scene_to_json(source, frame.scene), dtype=np.str_)
-    _atomic_savez(p, source, out, compress_level)
+        out["scene"] = np.asarray(scene_to_json(name, frame.scene), dtype=np.str_)
+    _atomic_savez(p, str(path), out, compress_level)
     return p
 
 

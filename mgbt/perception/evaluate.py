@@ -424,9 +424,8 @@ def evaluate_cameras(
         is :func:`evaluate_detections`' dict plus ``camera``, ``what``, ``resolutions``,
         ``sensor``, ``latency_ms_median``, ``map50_ariou_vs_d415_640``.
     """
-    from mgbt.frame import average_frames, validate_arrays
     from mgbt.sim.cameras import parse_cameras
-    from mgbt.sim.dataset import make_frame, make_looks
+    from mgbt.sim.dataset import looks_frame
 
     presets = parse_cameras(cameras)
     if settle and data is not None:
@@ -459,13 +458,8 @@ def evaluate_cameras(
         opts = camera_synth_options(cfg, p, seed, scale, sensor, settle=settle)
         dets, gts, lat, sizes = [], [], [], set()
         for i in range(int(scenes)):
-            src = f"{p.name}/seed{seed}_{i:06d}"
-            if average > 1:
-                frame = average_frames([validate_arrays(sf.frame_arrays(), source=src) for sf in make_looks(i, opts, average)])
-            else:
-                sf = make_frame(i, opts)
-                frame = validate_arrays(sf.frame_arrays(), source=src)
-                del sf  # a 1280x720 render is ~20 MB with its geometry: keep only the frame
+            # only the frame is kept: a 1280x720 render is ~20 MB with its geometry
+            frame = looks_frame(i, opts, average, f"{p.name}/seed{seed}_{i:06d}")[1]
             wh = (int(frame.depth.shape[1]), int(frame.depth.shape[0]))
             sizes.add(wh)
             dets.append(eval_det.detect(frame))

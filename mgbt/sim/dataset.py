@@ -178,10 +178,7 @@ def _frame_scene(index: int, opts: SynthOptions):
 
 def make_frame(index: int, opts: SynthOptions):
     """Draw and render frame ``index`` (no files). Returns a :class:`~mgbt.sim.synth.SynthFrame`."""
-    from mgbt.sim.synth import synthesize
-
-    scene, rng = _frame_scene(index, opts)
-    return synthesize(scene, rng, noise=opts.noise, **_synth_kw(opts))
+    return make_looks(index, opts, 1)[0]
 
 
 def make_looks(index: int, opts: SynthOptions, looks: int) -> list:
@@ -204,6 +201,17 @@ def make_looks(index: int, opts: SynthOptions, looks: int) -> list:
         sf = synthesize(scene, np.random.default_rng([int(opts.seed), int(index), 3, k]), noise=opts.noise, **_synth_kw(opts))
         out.append(replace(sf, render=replace(sf.render, rgb=first.render.rgb)))
     return out
+
+
+def looks_frame(index: int, opts: SynthOptions, looks: int, source: str):
+    """Frame ``index`` as planning reads it: validated (named ``source``), and with ``looks``
+    > 1 the mean of that many looks (:func:`make_looks`, :func:`mgbt.frame.average_frames`), as
+    ``mgbt plan --average N`` plans. Returns ``(first look, frame)``: the
+    :class:`~mgbt.sim.synth.SynthFrame` (its scene) and the :class:`~mgbt.frame.Frame`."""
+    from mgbt.frame import average_frames, validate_arrays
+
+    renders = make_looks(index, opts, looks)
+    return renders[0], average_frames([validate_arrays(sf.frame_arrays(), source=source) for sf in renders])
 
 
 def _paths(out: Path, split: str, name: str) -> dict[str, Path]:
