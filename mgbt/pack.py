@@ -85,14 +85,18 @@ def read_colour_image(path: Path) -> np.ndarray:
 
 
 def pack_frame(depth: Path, K: str, out: Path, rgb: Path | None = None, depth_scale: float = 0.001) -> Path:
-    """Read, check and write the frame; returns ``out``."""
+    """Read, check and write the frame; returns ``out``. Its folder is made if needed (as
+    ``mgbt plan``'s outputs), after the inputs have passed, so a refused run leaves none."""
     from mgbt.frame import save_frame
+    from mgbt.plan import check_output_path
 
     depth, out = Path(depth), Path(out)
     inputs: Sequence[Path] = [depth] + ([Path(rgb)] if rgb is not None else [])
     for p in inputs:
         if out.exists() and p.exists() and out.resolve() == p.resolve():
             raise MgbtError(f"{out}: -o: is one of the inputs; it is never overwritten")
+    # a folder, device or FIFO, or a folder that cannot be made: refused before any reading
+    check_output_path(out, inputs, "frame (-o)")
     if not (math.isfinite(depth_scale) and depth_scale > 0):
         raise MgbtError(f"--depth-scale: {depth_scale}: must be a positive number of metres per unit")
     Km = parse_intrinsics(K)
@@ -105,8 +109,10 @@ def pack_frame(depth: Path, K: str, out: Path, rgb: Path | None = None, depth_sc
                 f"{rgb}: colour is {colour.shape[1]}x{colour.shape[0]} but depth {depth} is {d.shape[1]}x{d.shape[0]}; "
                 "align colour to depth first"
             )
-    if out.parent and not out.parent.exists():
-        raise MgbtError(f"{out}: -o: folder {out.parent} does not exist")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise MgbtError(f"{out}: -o: cannot create the folder {out.parent} ({exc.strerror or exc})") from None
     scale = depth_scale if d.dtype == np.uint16 else None
     # a problem of the arrays (the depth's units) is the depth file's, and named so
     return save_frame(out, depth=d, K=Km, rgb=colour, depth_scale=scale, source=str(depth))

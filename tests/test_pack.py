@@ -94,3 +94,19 @@ def test_the_output_never_overwrites_an_input(loose):
     with pytest.raises(MgbtError, match="never overwritten"):
         pack_frame(d / "depth.png", "600,600,319.5,239.5", d / "depth.png")
     assert (d / "depth.png").read_bytes() == before
+
+
+def test_the_output_folder_is_made_as_plans_are_but_only_for_a_frame_written(loose, tmp_path):
+    d, _, _ = loose
+    out = tmp_path / "new" / "deeper" / "f.npz"
+    assert load_frame(pack_frame(d / "depth.png", "600,600,319.5,239.5", out)).depth.shape == (480, 640)
+    # a refused run makes no folder
+    with pytest.raises(MgbtError, match="four"):
+        pack_frame(d / "depth.png", "600,600", tmp_path / "other" / "f.npz")
+    assert not (tmp_path / "other").exists()
+    # a folder given as -o, and a file where the folder would go, are one line before any reading
+    with pytest.raises(MgbtError, match="is a folder"):
+        pack_frame(tmp_path / "missing.png", "600,600,319.5,239.5", tmp_path)
+    (tmp_path / "blocker").write_text("x")
+    with pytest.raises(MgbtError, match="is a file"):
+        pack_frame(tmp_path / "missing.png", "600,600,319.5,239.5", tmp_path / "blocker" / "f.npz")
