@@ -41,8 +41,11 @@ object, clear of it, and is checked free:
   object too low for both);
 * free start: the scene points inside the pusher box at the start, counted by the
   collision counter N(.) (:func:`~mgbt.grasping.scene.count_points_in_boxes`), are at
-  most C_T = ``rigid.collision_threshold``;
-* free path: the points inside the box the pusher sweeps from start to end, leaving out
+  most C_T = ``rigid.collision_threshold``; with ``rigid.hole_weight`` > 0 N(.) counts, as
+  for a finger box, the weighted pixels without a reading whose rays cross the box and
+  one per pixel it covers past the image's edge where the target runs on out of view;
+* free path: the points (only: its holes beside the target are mostly the target's own
+  projector shadow, and past the edge lies the target itself) inside the box the pusher sweeps from start to end, leaving out
   the start box's (counted above) and the target's own (inside its lifted box grown by
   ``OWN_MARGIN_M``), are at most C_T;
 * the first direction with a free start and path wins; with none, no push (the reason
@@ -62,6 +65,7 @@ from typing import TYPE_CHECKING, Sequence
 import numpy as np
 
 from mgbt.geometry.box3d import Box3D
+from mgbt.grasping.collision import holes_in_box_image, unseen_continuation, unseen_in_box_image
 from mgbt.grasping.gripper import pusher_box
 from mgbt.grasping.records import LiftedObject, PushPlan, PushResult, PushTry
 from mgbt.grasping.scene import PlanningScene, count_points_in_boxes, points_in_box
@@ -222,6 +226,13 @@ def _executable_try(
     if not rc.collision_test:  # the ablation: unchecked, like its rigid grasps
         return PushTry(label, -1, -1, scene.scaled_count(rc.collision_threshold), push, start_box, path_box)
     n_start = int(count_points_in_boxes(scene, [start_box])[0])
+    if rc.hole_weight > 0.0:
+        # the closed fingers come down there as a finger does beside a grasped object: a
+        # pixel without a reading may hide what they land on, and where the target runs on
+        # past the image's edge they would land on its unseen rest (as finger_collision)
+        unseen = unseen_continuation(scene, obj.rbox, scene.pixels[obj.point_index])
+        n_start += int(round(float(rc.hole_weight) * holes_in_box_image(scene, start_box)))
+        n_start += unseen_in_box_image(scene, start_box, unseen)
     assert obj.box is not None  # liftable
     own = Box3D(obj.box.center, obj.box.rotation, obj.box.extents + 2.0 * OWN_MARGIN_M)
     pts = scene.points_at(points_in_box(scene, path_box))

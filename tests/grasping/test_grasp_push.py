@@ -222,3 +222,38 @@ def test_nothing_to_push(cfg):
     assert push_target(objs) is None and plan_push(sc, objs, cfg) is None
     res = push_search(sc, objs, cfg)
     assert (res.push, res.target, res.tries, res.reason) == (None, None, (), NOTHING_TO_PUSH)
+
+
+@pytest.mark.parametrize("tilt", gs.TILTS)
+def test_holes_where_the_pusher_comes_down_block_the_start_as_a_fingers_do(cfg, tilt):
+    """Pixels without a reading under the pusher's start may hide what it lands on: with
+    ``rigid.hole_weight`` they count in N(start) as in a finger box; the paper's points-only
+    count (hole_weight 0) sees a free start."""
+    from mgbt.geometry.cloud import project
+    from mgbt.geometry.polygon import convex_hull, points_in_convex
+    from mgbt.grasping.collision import holes_in_box_image
+
+    cam, depth, det, _ = gs.isolated(tilt)
+    sc = build_planning_scene((depth, cam.K), cfg)
+    objs = lift_detections(sc, det, cfg)
+    first = push_search(sc, objs, cfg).tries[0]
+    assert first.free and first.n_start == 0
+    # no reading wherever the start box images, but on the object's own points
+    hull = convex_hull(project(first.start_box.corners(), cam.K))
+    h, w = depth.shape
+    xs, ys = np.meshgrid(np.arange(w), np.arange(h))
+    inside = points_in_convex(np.stack([xs.ravel(), ys.ravel()], axis=1), hull)
+    inside[sc.pixels[objs[0].point_index]] = False
+    holed = depth.copy().reshape(-1)
+    holed[inside] = np.nan
+    hsc = build_planning_scene((holed.reshape(h, w), cam.K), cfg)
+    hobjs = lift_detections(hsc, det, cfg)
+    holes = holes_in_box_image(hsc, first.start_box)
+    assert cfg.rigid.hole_weight > 0 and cfg.rigid.hole_weight * holes > 2 * cfg.rigid.collision_threshold
+    res = push_search(hsc, hobjs, cfg)
+    assert res.tries[0].label == "-main" and res.tries[0].start_blocked
+    tried = res.tries[0]  # its box, from the object lifted again beside the holes
+    assert tried.n_start >= int(round(cfg.rigid.hole_weight * holes_in_box_image(hsc, tried.start_box))) > 0
+    assert res.push is not None and res.push.direction @ first.push.direction < 0.5  # another direction
+    points_only = _with(cfg, "rigid", hole_weight=0.0)
+    assert push_search(hsc, lift_detections(hsc, det, points_only), points_only).tries[0].free
