@@ -257,3 +257,26 @@ def test_holes_where_the_pusher_comes_down_block_the_start_as_a_fingers_do(cfg, 
     assert res.push is not None and res.push.direction @ first.push.direction < 0.5  # another direction
     points_only = _with(cfg, "rigid", hole_weight=0.0)
     assert push_search(hsc, lift_detections(hsc, det, points_only), points_only).tries[0].free
+
+
+def test_a_pusher_start_past_the_image_edge_where_the_target_runs_on_is_blocked(cfg):
+    """The object cut by the image's right edge: ``-main`` would bring the closed fingers down
+    just past the end the camera sees, onto its unseen rest, so it is blocked (one point a
+    pixel there) and the push goes the other way; the points-only count saw it free."""
+    from mgbt.grasping.collision import unseen_continuation, unseen_in_box_image
+
+    cam, depth, det, _ = gs.isolated(0.0)
+    cut = np.ascontiguousarray(depth[:, :372])  # the box runs out of view over its last ~16 px
+    sc = build_planning_scene((cut, cam.K), cfg)
+    objs = lift_detections(sc, det, cfg)
+    res = push_search(sc, objs, cfg)
+    assert [t.label for t in res.tries] == ["-main", "+main"]
+    blocked, taken = res.tries
+    unseen = unseen_continuation(sc, objs[0].rbox, sc.pixels[objs[0].point_index])
+    assert [s for s, _, _ in unseen] == ["right"]
+    assert blocked.start_blocked and blocked.n_start >= unseen_in_box_image(sc, blocked.start_box, unseen) > 2 * 60
+    assert taken.free and unseen_in_box_image(sc, taken.start_box, unseen) == 0
+    points_only = _with(cfg, "rigid", hole_weight=0.0)
+    assert push_search(sc, lift_detections(sc, det, points_only), points_only).tries[0].free
+    # the whole image: the paper's direction, free
+    assert [t.label for t in push_search(*_lifted(cfg, gs.isolated(0.0))[1:3], cfg).tries] == ["-main"]
