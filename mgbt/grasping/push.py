@@ -44,10 +44,10 @@ object, clear of it, and is checked free:
   most C_T = ``rigid.collision_threshold``; with ``rigid.hole_weight`` > 0 N(.) counts, as
   for a finger box, the weighted pixels without a reading whose rays cross the box and
   one per pixel it covers past the image's edge where the target runs on out of view;
-* free path: the points (only: its holes beside the target are mostly the target's own
-  projector shadow, and past the edge lies the target itself) inside the box the pusher sweeps from start to end, leaving out
+* free path: the points inside the box the pusher sweeps from start to end, leaving out
   the start box's (counted above) and the target's own (inside its lifted box grown by
-  ``OWN_MARGIN_M``), are at most C_T;
+  ``OWN_MARGIN_M``), are at most C_T; points only: the holes beside the target are mostly
+  its own projector shadow, and past the image's edge lies the target itself;
 * the first direction with a free start and path wins; with none, no push (the reason
   lists every direction's counts). ``rigid.collision_test: false`` (the ablation) takes
   the first direction unchecked.
