@@ -34,7 +34,7 @@ from mgbt.geometry.polygon import convex_hull, points_in_convex
 from mgbt.geometry.rbox import corners as rbox_corners
 from mgbt.grasping.scene import PlanningScene, count_points_in_boxes
 
-__all__ = ["CollisionResult", "EdgeStrip", "finger_collision", "holes_in_box_image", "is_collision", "unseen_continuation", "unseen_in_box_image"]
+__all__ = ["CollisionResult", "EdgeStrip", "finger_collision", "holes_in_box_image", "is_collision", "unseen_continuation", "unseen_count", "unseen_in_box_image"]
 
 
 @dataclass(frozen=True)
@@ -157,11 +157,19 @@ def finger_collision(
     also one per pixel the box would cover there: a finger closing on the object's unseen
     rest is not free for want of points."""
     n = count_points_in_boxes(scene, boxes)
-    nl, nr = int(n[0]), int(n[1])
-    hl = hr = ul = ur = 0
-    if hole_weight > 0.0:
-        hl, hr = holes_in_box_image(scene, boxes[0]), holes_in_box_image(scene, boxes[1])
-        ul, ur = unseen_in_box_image(scene, boxes[0], unseen), unseen_in_box_image(scene, boxes[1], unseen)
-        nl += int(round(hole_weight * hl)) + ul
-        nr += int(round(hole_weight * hr)) + ur
+    hl, ul, al = unseen_count(scene, boxes[0], hole_weight, unseen)
+    hr, ur, ar = unseen_count(scene, boxes[1], hole_weight, unseen)
+    nl, nr = int(n[0]) + al, int(n[1]) + ar
     return CollisionResult(nl, nr, is_collision(nl, nr, threshold), hl, hr, ul, ur)
+
+
+def unseen_count(scene: PlanningScene, box: Box3D, hole_weight: float, unseen: Sequence[EdgeStrip] = ()) -> tuple[int, int, int]:
+    """What N(.) of ``box`` counts beyond its points: ``(holes, unseen pixels, added)``, the
+    pixels without a reading whose rays cross it (:func:`holes_in_box_image`), its pixels past
+    the image's edge where the target runs on (:func:`unseen_in_box_image`), and
+    ``round(hole_weight * holes) + unseen pixels``; all 0 with ``hole_weight`` 0 (the paper's
+    points only). The finger boxes' count, and the pusher's where it comes down."""
+    if hole_weight <= 0.0:
+        return 0, 0, 0
+    holes, past = holes_in_box_image(scene, box), unseen_in_box_image(scene, box, unseen)
+    return holes, past, int(round(hole_weight * holes)) + past

@@ -65,7 +65,7 @@ from typing import TYPE_CHECKING, Sequence
 import numpy as np
 
 from mgbt.geometry.box3d import Box3D
-from mgbt.grasping.collision import holes_in_box_image, unseen_continuation, unseen_in_box_image
+from mgbt.grasping.collision import EdgeStrip, unseen_continuation, unseen_count
 from mgbt.grasping.gripper import pusher_box
 from mgbt.grasping.records import LiftedObject, PushPlan, PushResult, PushTry
 from mgbt.grasping.scene import PlanningScene, count_points_in_boxes, points_in_box
@@ -205,9 +205,11 @@ def _executable_try(
     mode: str,
     neighbour: int | None,
     reason: str,
+    unseen: Sequence[EdgeStrip],
 ) -> PushTry:
     """The executable push along one of :func:`push_directions`' options, with its
-    free-start / free-path counts."""
+    free-start / free-path counts; ``unseen``: where the target runs on past the image's edge
+    (:func:`~mgbt.grasping.collision.unseen_continuation`, found once per target)."""
     label, d_uv, extent = option
     gc, rc = cfg.gripper, cfg.rigid
     tip = push_tip_height(obj.top, cfg)
@@ -225,14 +227,11 @@ def _executable_try(
     path_box = pusher_box(start, d3, approach, above, gc, travel=travel)
     if not rc.collision_test:  # the ablation: unchecked, like its rigid grasps
         return PushTry(label, -1, -1, scene.scaled_count(rc.collision_threshold), push, start_box, path_box)
+    # the closed fingers come down there as a finger does beside a grasped object: a pixel
+    # without a reading may hide what they land on, and where the target runs on past the
+    # image's edge they would land on its unseen rest (as finger_collision counts)
     n_start = int(count_points_in_boxes(scene, [start_box])[0])
-    if rc.hole_weight > 0.0:
-        # the closed fingers come down there as a finger does beside a grasped object: a
-        # pixel without a reading may hide what they land on, and where the target runs on
-        # past the image's edge they would land on its unseen rest (as finger_collision)
-        unseen = unseen_continuation(scene, obj.rbox, scene.pixels[obj.point_index])
-        n_start += int(round(float(rc.hole_weight) * holes_in_box_image(scene, start_box)))
-        n_start += unseen_in_box_image(scene, start_box, unseen)
+    n_start += unseen_count(scene, start_box, float(rc.hole_weight), unseen)[2]
     assert obj.box is not None  # liftable
     own = Box3D(obj.box.center, obj.box.rotation, obj.box.extents + 2.0 * OWN_MARGIN_M)
     pts = scene.points_at(points_in_box(scene, path_box))
@@ -265,10 +264,11 @@ def push_search(scene: PlanningScene, objects: Sequence[LiftedObject], cfg: "Con
         push = PushPlan(start, end, direction, obj.index, _approach(scene), mode, neighbour, base, placement="paper")
         return PushResult(push, obj.index, (), base)
     tries: list[PushTry] = []
+    unseen = unseen_continuation(scene, obj.rbox, scene.pixels[obj.point_index]) if cfg.rigid.hole_weight > 0 else ()
     for option in options:
         # the first direction is the mode's own; a later one says why the earlier were not taken
         reason = (f"push detection {obj.index} along {option[0]}: " + ", ".join(_blocked(t) for t in tries)) if tries else base
-        t = _executable_try(scene, obj, option, cfg, mode, neighbour, reason)
+        t = _executable_try(scene, obj, option, cfg, mode, neighbour, reason, unseen)
         tries.append(t)
         if t.free:
             return PushResult(t.push, obj.index, tuple(tries), reason)
