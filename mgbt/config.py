@@ -139,6 +139,8 @@ class RigidConfig(_Section):
     # (not in the paper) N(.) also counts this per pixel without a depth reading whose ray
     # crosses the finger box (a stereo camera's holes along objects' edges); 0: points only
     hole_weight: float = Field(0.5, ge=0, le=10)
+    # ... faded with the view: full within [0] degrees of the table normal at the object, 0 from [1] on
+    hole_fade_deg: tuple[float, float] | None = (35.0, 60.0)
     opening_factor: float = Field(1.5, gt=0)  # opening = 1.5 w_r
     sample_offset: float = Field(0.3, ge=0, le=0.5)  # samples at P_c and P_c +- 0.3 h_r
     rotated_opening_factor: float = Field(1.2, gt=0)  # rotate-90: opening = 1.2 h_r
@@ -168,6 +170,19 @@ class WrinkleConfig(_Section):
     max_wrinkles: int = Field(10, ge=1)
 
 
+class ClothConfig(_Section):
+    """Towels seen, not assumed (mgbt/grasping/segments.py): when an above-table region is cloth."""
+
+    cell_m: float = Field(0.005, gt=0, le=0.1)  # segment grid cell
+    min_area_m2: float = Field(0.01, ge=0, le=100)  # wide: this much footprint outside covered shapes
+    max_median_height_m: float = Field(0.03, gt=0, le=1)  # thin: median height at most this
+    max_height_ratio: float = Field(0.3, gt=0, le=10)  # ... and its height at most this share of its width (a sheet)
+    edge_rise_m: float = Field(0.008, ge=0, le=0.5)  # a low rim cell: at most this above the above-table height
+    min_low_edge_share: float = Field(0.6, ge=0, le=1)  # ... and this share of the rim by the bare table is low
+    max_hole_share: float = Field(0.25, ge=0, le=1)  # no ring: enclosed bare table at most this share
+    on_towel_share: float = Field(0.5, ge=0, le=1)  # a detection with this share of its points on cloth lies on the towel
+
+
 class TowelConfig(_Section):
     """Towel grasps on wrinkles, covered objects excluded (paper §III-C, §IV-B)."""
 
@@ -180,6 +195,47 @@ class TowelConfig(_Section):
     # (grasping issue) no ridge found: "highest" = grasp the highest free patch, "none" = no grasp
     fallback: Literal["highest", "none"] = "highest"
     wrinkle: WrinkleConfig = WrinkleConfig()
+    cloth: ClothConfig = ClothConfig()
+
+
+class WorkspaceConfig(_Section):
+    """Where the planner may act (mgbt/grasping/workspace.py): the table's extent and the user's region."""
+
+    table_extent: bool = True  # bounded by the table top the plane fit finds (its inliers' hull)
+    margin_m: float = Field(0.02, ge=0, le=1)  # ... grown by this
+    polygon_px: list[tuple[float, float]] | None = None  # only inside this image polygon [[x, y], ...]
+    mask: str | None = None  # only where this mask image (PNG / NPY, the depth's size) is nonzero
+    box_base: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None  # [[lo], [hi]], base frame
+
+    @field_validator("polygon_px")
+    @classmethod
+    def _polygon_ok(cls, v):
+        if v is not None and len(v) < 3:
+            raise ValueError("a polygon needs at least 3 points")
+        return v
+
+    @field_validator("box_base")
+    @classmethod
+    def _box_ok(cls, v):
+        if v is not None and not all(a < b for a, b in zip(v[0], v[1])):
+            raise ValueError("box_base: every lower corner coordinate must be below the upper one")
+        return v
+
+
+class UnknownConfig(_Section):
+    """Objects no detection explains (mgbt/grasping/perceive.py): obstacles and candidates."""
+
+    enabled: bool = True  # false: only detected objects are grasped (the paper)
+    min_height_m: float = Field(0.015, ge=0, le=1)  # stands at least this high (95th percentile)
+    min_area_m2: float = Field(0.0006, ge=0, le=100)  # footprint at least this
+    box_margin_px: int = Field(3, ge=0, le=100)  # a detection explains the points this close to its 2D box
+    min_rise_m: float = Field(0.008, ge=0, le=1)  # ... and stands this far above the height at which points count as above the table
+
+
+class DetectionCheckConfig(_Section):
+    """What the planner asks of a detection before acting on it (mgbt/grasping/perceive.py)."""
+
+    max_bare_table_share: float | None = Field(0.7, ge=0, le=1)  # a box whose pixels read the bare table this often holds nothing: ignored | null: off
 
 
 class PushConfig(_Section):
@@ -451,6 +507,9 @@ class Config(_Section):
     rigid: RigidConfig = RigidConfig()
     towel: TowelConfig = TowelConfig()
     push: PushConfig = PushConfig()
+    workspace: WorkspaceConfig = WorkspaceConfig()
+    unknown: UnknownConfig = UnknownConfig()
+    detections: DetectionCheckConfig = DetectionCheckConfig()
     detector: DetectorConfig = DetectorConfig()
     train: TrainConfig = TrainConfig()
     planner: PlannerConfig = PlannerConfig()

@@ -40,7 +40,7 @@ from py_trees.ports import NoDataAvailable, PortInformation, PortsMixin
 
 from mgbt.errors import TreeError
 from mgbt.grasping import reasons
-from mgbt.grasping.lift import lift_detections
+from mgbt.grasping.perceive import no_towel_reason, perceive
 from mgbt.grasping.push import push_search
 from mgbt.grasping.records import Attempt, Outcome
 from mgbt.grasping.rigid import RigidStep, count_candidates, rigid_attempt, rigid_plan_steps, rigid_result
@@ -262,17 +262,31 @@ class Detect(MgbtLeaf):
 
 
 class Lift(MgbtLeaf):
-    """Lift every detection to its 3D points and 3D rotated box."""
+    """Lift every detection to its 3D points and 3D rotated box, judge it against the
+    workspace and the towels seen, and add the objects no detection explains
+    (:func:`~mgbt.grasping.perceive.perceive`)."""
 
     INPUT_PORTS = {"scene": _in("the planning scene"), "detections": _in("the detections"), "config": _in("the config")}
-    OUTPUT_PORTS = {"objects": _out("the lifted objects, in detection order")}
+    OUTPUT_PORTS = {
+        "objects": _out("the lifted objects, in detection order, then the unknown ones"),
+        "segments": _out("the regions above the table, cloth marked (Segmentation)"),
+    }
     TIMING = "lift"
 
     def step(self) -> Status:
-        objects = tuple(lift_detections(self.read("scene"), self.read("detections"), self.read("config")))
-        self.write("objects", objects)
-        n_ok = sum(1 for o in objects if o.liftable)
-        self.feedback_message = f"{n_ok} of {len(objects)} detections lifted"
+        seen = perceive(self.read("scene"), self.read("detections"), self.read("config"))
+        self.write("objects", seen.objects)
+        self.write("segments", seen.segmentation)
+        objects = seen.objects
+        n_det = sum(1 for o in objects if o.role != "unknown")
+        n_ok = sum(1 for o in objects if o.liftable and o.role != "unknown")
+        n_ign = sum(1 for o in objects if not o.active)
+        n_unk = len(objects) - n_det
+        n_cloth = len(seen.segmentation.cloth)
+        self.feedback_message = (
+            f"{n_ok} of {n_det} detections lifted, {n_ign} ignored, {n_unk} unknown objects, "
+            f"{n_cloth} towel region{'s' * (n_cloth != 1)}"
+        )
         return Status.SUCCESS
 
 
@@ -287,7 +301,7 @@ class CoveredShapesPresent(MgbtLeaf):
     OUTPUT_PORTS: ClassVar[dict] = {}
 
     def step(self) -> Status:
-        covered = [o.index for o in self.read("objects") if o.covered]
+        covered = [o.index for o in self.read("objects") if o.covered and o.active]
         if covered:
             self.feedback_message = f"covered shapes: detections {covered}"
             return Status.SUCCESS
@@ -306,6 +320,32 @@ class NothingDetected(MgbtLeaf):
         n = len(self.read("detections"))
         self.feedback_message = "nothing detected" if n == 0 else f"{n} detections"
         return Status.SUCCESS if n == 0 else Status.FAILURE
+
+
+class TowelSeen(MgbtLeaf):
+    """SUCCESS when a towel is seen in the workspace (a cloth region,
+    :mod:`mgbt.grasping.segments`): towels are seen, not assumed."""
+
+    NODE_KIND = "Condition"
+    INPUT_PORTS = {
+        "scene": _in("the planning scene"),
+        "segments": _in("the regions above the table (Lift)"),
+        "objects": _in("the lifted objects"),
+    }
+    OUTPUT_PORTS = {**_FAILURES_OUT}
+
+    def step(self) -> Status:
+        cloth = self.read("segments").cloth
+        if cloth:
+            self.feedback_message = f"towel seen: {len(cloth)} cloth region{'s' * (len(cloth) != 1)}"
+            return Status.SUCCESS
+        client = self.blackboard_client
+        others_failed = bool(client.exists("failures") and client.get("failures"))
+        why = no_towel_reason(self.read("scene"), self.read("objects"), others_failed)
+        if why is None:  # the branches that tried an object said why; that stays the reason
+            self.feedback_message = reasons.NO_TOWEL
+            return Status.FAILURE
+        return self.give_up(why)
 
 
 # ----------------------------------------------------------------------------- actions
@@ -345,6 +385,7 @@ class TowelGrasp(MgbtLeaf):
         "objects": _in("the lifted objects"),
         "config": _in("the config"),
         "exclusion": _in("the excluded regions (when ExcludeCovered ran)", required=False),
+        "segments": _in("the regions above the table: the grasp lies on cloth (when Lift wrote them)", required=False),
     }
     OUTPUT_PORTS = {"towel": _out("the towel search"), "outcome": _out("the chosen action"), **_FAILURES_OUT}
 
@@ -352,7 +393,9 @@ class TowelGrasp(MgbtLeaf):
         scene, objects, cfg = self.read("scene"), self.read("objects"), self.read("config")
         exclusion = self.read_optional("exclusion")
         exclude = exclusion is not None
-        towel = towel_grasp(scene, objects, cfg, exclude=exclude, regions=exclusion)
+        segments = self.read_optional("segments")
+        allowed = segments.cloth_mask if segments is not None else None
+        towel = towel_grasp(scene, objects, cfg, exclude=exclude, regions=exclusion, allowed=allowed)
         self.write("towel", towel)
         n_covered = sum(1 for o in objects if o.covered)
         reason = reasons.towel_reason(towel.reason, n_covered, exclude, len(objects), towel.grasp is not None)
@@ -563,6 +606,7 @@ REGISTRY: dict[str, type] = {
         Lift,
         CoveredShapesPresent,
         NothingDetected,
+        TowelSeen,
         ExcludeCovered,
         TowelGrasp,
         RigidCandidate,

@@ -182,6 +182,7 @@ def save_frame(
     instance_ids: np.ndarray | None = None,
     scene: Mapping | str | None = None,
     depth_scale: float | None = None,
+    mask: np.ndarray | None = None,
     compress_level: int = 6,
     source: str | None = None,
 ) -> Path:
@@ -218,6 +219,7 @@ def save_frame(
         "instance_ids": instance_ids,
         "scene": scene,
         "depth_scale": depth_scale,
+        "mask": mask,
     }
     frame = validate(given, name, [])
     out: dict[str, np.ndarray] = {}
@@ -228,7 +230,7 @@ def save_frame(
     else:
         out["depth"] = frame.depth
     out["K"] = frame.K
-    for key in ("rgb", "T_base_camera", "gt_rboxes", "gt_classes", "instance_ids"):
+    for key in ("rgb", "T_base_camera", "gt_rboxes", "gt_classes", "instance_ids", "mask"):
         value = getattr(frame, key)
         if value is not None:
             out[key] = value

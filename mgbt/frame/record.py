@@ -28,8 +28,9 @@ KNOWN_KEYS: tuple[str, ...] = (
     "gt_classes",
     "instance_ids",
     "scene",
+    "mask",
 )
-IMAGE_KEYS = ("depth", "rgb", "instance_ids")
+IMAGE_KEYS = ("depth", "rgb", "instance_ids", "mask")
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,6 +47,7 @@ class Frame:
         gt_classes: ``(N,) int64`` class indices, or None.
         instance_ids: ``(H, W) int32`` per-pixel instance id (-1 table), or None.
         scene: the parsed scene JSON object, or None.
+        mask: ``(H, W) bool`` the workspace (True: the robot may act there), or None.
         warnings: one line per thing that was ignored (unknown keys) or looks off (a principal point outside the image).
     """
 
@@ -58,6 +60,7 @@ class Frame:
     gt_classes: np.ndarray | None = None
     instance_ids: np.ndarray | None = None
     scene: dict | None = None
+    mask: np.ndarray | None = None
     warnings: tuple[str, ...] = ()
     #: Values derived from the (read-only) arrays, computed once by whoever needs them first
     #: (:func:`mgbt.frame.derived.frame_table_plane`): the detector's input and the planning

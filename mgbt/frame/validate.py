@@ -327,6 +327,21 @@ def _validate_instances(source: str, ids: np.ndarray, hw: tuple[int, int]) -> np
     return ids.astype(np.int32)
 
 
+def _validate_mask(source: str, mask: np.ndarray, hw: tuple[int, int]) -> np.ndarray:
+    key = "mask"
+    _reject_object(source, key, mask)
+    if mask.ndim != 2:
+        raise fail(source, key, f"expected shape (H, W), got {shape_str(mask.shape)}")
+    if mask.dtype != bool and not _is_integer(mask):
+        raise fail(source, key, f"dtype {_dtype_str(mask)} not supported; expected bool or uint8 (nonzero: workspace)")
+    if tuple(mask.shape) != hw:
+        raise fail(source, key, f"size {mask.shape[0]}x{mask.shape[1]} (HxW) differs from depth {hw[0]}x{hw[1]} (HxW)")
+    out = mask.astype(bool)
+    if not out.any():
+        raise fail(source, key, "holds no pixel: the workspace is empty")
+    return out
+
+
 def _validate_scene(source: str, scene: Any) -> dict:
     key = "scene"
     if isinstance(scene, Mapping):
@@ -386,6 +401,7 @@ def validate(arrays: Mapping[str, Any], source: str, unknown: list[str]) -> Fram
     classes = _validate_classes(source, a["gt_classes"], boxes) if "gt_classes" in a else None
     ids = _validate_instances(source, a["instance_ids"], hw) if "instance_ids" in a else None
     scene = _validate_scene(source, a["scene"]) if "scene" in a else None
+    mask = _validate_mask(source, a["mask"], hw) if "mask" in a else None
     if unknown:
         unknown = sorted(unknown)
         warnings += tuple(f"{source}: {k}: unknown key, ignored" for k in unknown)
@@ -400,6 +416,7 @@ def validate(arrays: Mapping[str, Any], source: str, unknown: list[str]) -> Fram
         gt_classes=_readonly(classes),
         instance_ids=_readonly(ids),
         scene=scene,
+        mask=_readonly(mask),
         warnings=warnings,
     )
 

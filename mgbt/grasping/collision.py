@@ -24,7 +24,7 @@ pixel the box would cover beyond the edge where the object runs on unseen, as a 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
@@ -34,7 +34,11 @@ from mgbt.geometry.polygon import convex_hull, points_in_convex
 from mgbt.geometry.rbox import corners as rbox_corners
 from mgbt.grasping.scene import PlanningScene, count_points_in_boxes
 
-__all__ = ["CollisionResult", "EdgeStrip", "finger_collision", "holes_in_box_image", "is_collision", "unseen_continuation", "unseen_count", "unseen_in_box_image"]
+if TYPE_CHECKING:  # pragma: no cover
+    from mgbt.config import Config
+    from mgbt.grasping.records import LiftedObject
+
+__all__ = ["CollisionResult", "EdgeStrip", "finger_collision", "hole_weight_at", "holes_in_box_image", "is_collision", "unseen_continuation", "unseen_count", "unseen_in_box_image"]
 
 
 @dataclass(frozen=True)
@@ -173,3 +177,25 @@ def unseen_count(scene: PlanningScene, box: Box3D, hole_weight: float, unseen: S
         return 0, 0, 0
     holes, past = holes_in_box_image(scene, box), unseen_in_box_image(scene, box, unseen)
     return holes, past, int(round(hole_weight * holes)) + past
+
+
+def hole_weight_at(scene: PlanningScene, obj: "LiftedObject", cfg: "Config") -> float:
+    """``rigid.hole_weight`` for an object, faded with the view: full where the camera looks
+    at it within ``rigid.hole_fade_deg[0]`` of the table normal, 0 from ``[1]`` on (linear
+    between). Seen that steeply, the holes around an object are mostly its own shadow and
+    the far table the depth camera cannot read, not a hidden neighbour."""
+    w = float(cfg.rigid.hole_weight)
+    fade = cfg.rigid.hole_fade_deg
+    if w <= 0.0 or fade is None or obj.box is None:
+        return w
+    c = np.asarray(obj.box.center, dtype=np.float64)
+    n = float(np.linalg.norm(c))
+    if n == 0.0:
+        return w
+    ang = float(np.degrees(np.arccos(min(abs(float(c @ scene.normal)) / n, 1.0))))
+    lo, hi = float(fade[0]), float(fade[1])
+    if ang <= lo:
+        return w
+    if ang >= hi:
+        return 0.0
+    return round(w * (hi - ang) / (hi - lo), 3)

@@ -65,7 +65,7 @@ from typing import TYPE_CHECKING, Sequence
 import numpy as np
 
 from mgbt.geometry.box3d import Box3D
-from mgbt.grasping.collision import EdgeStrip, unseen_continuation, unseen_count
+from mgbt.grasping.collision import EdgeStrip, hole_weight_at, unseen_continuation, unseen_count
 from mgbt.grasping.gripper import pusher_box
 from mgbt.grasping.records import LiftedObject, PushPlan, PushResult, PushTry
 from mgbt.grasping.scene import PlanningScene, count_points_in_boxes, points_in_box
@@ -112,7 +112,7 @@ def fits_gripper(obj: LiftedObject, cfg: "Config") -> bool:
 def push_target(objects: Sequence[LiftedObject], cfg: "Config | None" = None) -> LiftedObject | None:
     """The best-scored liftable non-covered object (ties by index), or None; with ``cfg`` and
     ``push.placement: executable``, only objects that a grasp could then take (:func:`fits_gripper`)."""
-    cands = [o for o in objects if o.liftable and not o.covered]
+    cands = [o for o in objects if o.active and o.liftable and not o.covered]
     if cfg is not None and cfg.push.placement == "executable":
         cands = [o for o in cands if fits_gripper(o, cfg)]
     if not cands:
@@ -146,7 +146,7 @@ def push_directions(
         return label, sign * obj.minor_uv, obj.width
 
     if cfg.push.direction == "away_from_neighbour":
-        others = [o for o in objects if o.liftable and o.index != obj.index]
+        others = [o for o in objects if o.active and o.liftable and o.index != obj.index]
         if others:
             c = obj.center_uv
             dists = [float(np.hypot(*(o.center_uv - c))) for o in others]
@@ -231,7 +231,7 @@ def _executable_try(
     # without a reading may hide what they land on, and where the target runs on past the
     # image's edge they would land on its unseen rest (as finger_collision counts)
     n_start = int(count_points_in_boxes(scene, [start_box])[0])
-    n_start += unseen_count(scene, start_box, float(rc.hole_weight), unseen)[2]
+    n_start += unseen_count(scene, start_box, hole_weight_at(scene, obj, cfg), unseen)[2]
     assert obj.box is not None  # liftable
     own = Box3D(obj.box.center, obj.box.rotation, obj.box.extents + 2.0 * OWN_MARGIN_M)
     pts = scene.points_at(points_in_box(scene, path_box))
@@ -248,7 +248,7 @@ def push_search(scene: PlanningScene, objects: Sequence[LiftedObject], cfg: "Con
     """
     obj = push_target(objects, cfg)
     if obj is None or not scene.valid:
-        free = [o for o in objects if o.liftable and not o.covered]
+        free = [o for o in objects if o.active and o.liftable and not o.covered]
         if free and scene.valid:  # there are objects, but none that a grasp could take after a push
             k = min(free, key=lambda o: (-o.score, o.index))
             why = (f"no push would help: detection {k.index} is {1000 * min(k.width, k.length):.0f} mm across at its "

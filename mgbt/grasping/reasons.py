@@ -8,10 +8,12 @@ the path that led to it ("every grasp failed; push ...").
 
 from __future__ import annotations
 
-__all__ = ["NOTHING_ABOVE", "no_scene", "towel_reason", "rotated_reason", "push_reason"]
+__all__ = ["NOTHING_ABOVE", "NO_TOWEL", "no_scene", "towel_reason", "rotated_reason", "push_reason"]
 
 #: The towel search's reason on a table with nothing on it (the plan says only that).
 NOTHING_ABOVE = "nothing above the table"
+#: Why there is no towel grasp when nothing in the workspace is cloth (towels are seen, not assumed).
+NO_TOWEL = "no towel in view: nothing above the table in the workspace is cloth, and nothing rigid could be grasped"
 
 
 def no_scene(scene_reason: str) -> str:
@@ -30,9 +32,11 @@ def towel_reason(search_reason: str, n_covered: int, excluded: bool, n_objects: 
         found: the search found a grasp.
     """
     if excluded and n_covered:
-        return f"{n_covered} covered shapes detected; {search_reason}"
-    if not n_objects and (found or search_reason != NOTHING_ABOVE):
-        return f"nothing detected; {search_reason}"
+        return f"{n_covered} covered shapes inside a towel; {search_reason}"
+    if not excluded and found:
+        if not n_objects:
+            return f"a towel is seen and nothing else; {search_reason}"
+        return f"a towel is seen and no rigid object could be grasped; {search_reason}"
     return search_reason
 
 

@@ -177,6 +177,14 @@ class LiftedObject:
         box_coverage: share of the 2D box's pixels (in the image) whose points stand above
             the table.
         point_index: (n_points,) int64 indices into the scene's points (kept, trimmed).
+        role: ``"object"`` (a grasp candidate and an obstacle), ``"unknown"`` (an
+            above-table region no detection explains, lifted from its points: a candidate
+            after the detected ones), or ``"ignored"`` (a detection the planner does not act
+            on: outside the workspace, a covered shape with no towel around it, a rigid
+            class on a towel; ``note`` says which).
+        note: why it was ignored, or what is known of it ("" when nothing).
+        far_side_unseen: the camera sees it from the side (the view is this far from the
+            table normal at it): its far side is hidden, and its footprint is partly inferred.
     """
 
     index: int
@@ -197,6 +205,14 @@ class LiftedObject:
     footprint: str = "points"
     box_coverage: float = 0.0
     point_index: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    role: str = "object"
+    note: str = ""
+    far_side_unseen: bool = False
+
+    @property
+    def active(self) -> bool:
+        """A grasp candidate / obstacle the planner acts on (not ignored)."""
+        return self.role != "ignored"
 
     @property
     def minor_uv(self) -> np.ndarray:
@@ -205,8 +221,17 @@ class LiftedObject:
 
     def to_json(self, class_names: list[str] | None = None) -> dict:
         name: Any = self.class_id
-        if class_names is not None and 0 <= self.class_id < len(class_names):
+        if self.role == "unknown":
+            name = "unknown"
+        elif class_names is not None and 0 <= self.class_id < len(class_names):
             name = class_names[self.class_id]
+        extra: dict = {}
+        if self.role != "object":
+            extra["role"] = self.role
+        if self.note:
+            extra["note"] = self.note
+        if self.far_side_unseen:
+            extra["far_side_unseen"] = True
         return {
             "index": int(self.index),
             "class": name,
@@ -220,6 +245,7 @@ class LiftedObject:
             "footprint": self.footprint,
             "liftable": bool(self.liftable),
             "reason": self.reason,
+            **extra,
         }
 
 

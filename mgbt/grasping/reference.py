@@ -15,12 +15,13 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from mgbt.grasping import reasons
-from mgbt.grasping.lift import lift_detections
+from mgbt.grasping.perceive import no_towel_reason, perceive
 from mgbt.grasping.push import push_search
 from mgbt.grasping.records import Outcome
 from mgbt.grasping.rigid import rigid_search
 from mgbt.grasping.scene import PlanningScene
 from mgbt.grasping.towel import towel_grasp
+
 
 if TYPE_CHECKING:  # pragma: no cover
     from mgbt.config import Config
@@ -45,10 +46,12 @@ def plan_reference(scene: PlanningScene, detections: "Detections", cfg: "Config"
     """
     if not scene.valid:
         return Outcome("none", "none", reasons.no_scene(scene.reason))
-    objects = tuple(lift_detections(scene, detections, cfg))
-    covered = [o for o in objects if o.covered]
+    seen = perceive(scene, detections, cfg)
+    objects = seen.objects
+    cloth = seen.segmentation.cloth_mask
+    covered = [o for o in objects if o.covered and o.active]
     if covered:
-        towel = towel_grasp(scene, objects, cfg, exclude=True)
+        towel = towel_grasp(scene, objects, cfg, exclude=True, allowed=cloth)
         reason = reasons.towel_reason(towel.reason, len(covered), True, len(objects), towel.grasp is not None)
         if towel.grasp is not None:
             return Outcome(
@@ -60,38 +63,39 @@ def plan_reference(scene: PlanningScene, detections: "Detections", cfg: "Config"
                 towel=towel,
             )
         return Outcome("none", "towel_covered", reason, objects=objects, towel=towel)
-    if objects:
-        rigid = rigid_search(scene, objects, cfg, rotated=False)
-        if rigid.grasp is not None:
-            return Outcome("grasp_rigid", "rigid", rigid.reason, grasp=rigid.grasp, target=rigid.target, objects=objects, rigid=rigid)
-        rot = rigid_search(scene, objects, cfg, rotated=True)
-        if rot.grasp is not None:
-            return Outcome(
-                "grasp_rigid",
-                "rigid_rotated",
-                reasons.rotated_reason(rot.reason, plain_ran=True),
-                grasp=rot.grasp,
-                target=rot.target,
-                objects=objects,
-                rigid=rigid,
-                rotated=rot,
-            )
-        pushed = push_search(scene, objects, cfg)
-        if pushed.push is not None:
-            return Outcome(
-                "push",
-                "push",
-                reasons.push_reason(pushed.reason, plain_ran=True, rotated_ran=True),
-                push=pushed.push,
-                target=pushed.push.target,
-                objects=objects,
-                rigid=rigid,
-                rotated=rot,
-            )
-        # nothing liftable to push, or (executable placement) no free push direction
-        return Outcome("none", "none", pushed.reason, objects=objects, rigid=rigid, rotated=rot)
-    towel = towel_grasp(scene, objects, cfg, exclude=False)
-    reason = reasons.towel_reason(towel.reason, 0, False, 0, towel.grasp is not None)
-    if towel.grasp is not None:
-        return Outcome("grasp_towel", "towel_only", reason, grasp=towel.grasp, objects=objects, towel=towel)
-    return Outcome("none", "none", reason, objects=objects, towel=towel)
+    rigid = rigid_search(scene, objects, cfg, rotated=False)
+    if rigid.grasp is not None:
+        return Outcome("grasp_rigid", "rigid", rigid.reason, grasp=rigid.grasp, target=rigid.target, objects=objects, rigid=rigid)
+    rot = rigid_search(scene, objects, cfg, rotated=True)
+    if rot.grasp is not None:
+        return Outcome(
+            "grasp_rigid",
+            "rigid_rotated",
+            reasons.rotated_reason(rot.reason, plain_ran=True),
+            grasp=rot.grasp,
+            target=rot.target,
+            objects=objects,
+            rigid=rigid,
+            rotated=rot,
+        )
+    pushed = push_search(scene, objects, cfg)
+    if pushed.push is not None:
+        return Outcome(
+            "push",
+            "push",
+            reasons.push_reason(pushed.reason, plain_ran=True, rotated_ran=True),
+            push=pushed.push,
+            target=pushed.push.target,
+            objects=objects,
+            rigid=rigid,
+            rotated=rot,
+        )
+    # towels are seen, not assumed: the towel-only branch needs cloth in the workspace
+    if seen.towel_seen:
+        towel = towel_grasp(scene, objects, cfg, exclude=False, allowed=cloth)
+        reason = reasons.towel_reason(towel.reason, 0, False, len(objects), towel.grasp is not None)
+        if towel.grasp is not None:
+            return Outcome("grasp_towel", "towel_only", reason, grasp=towel.grasp, objects=objects, rigid=rigid, rotated=rot, towel=towel)
+        return Outcome("none", "none", reason, objects=objects, rigid=rigid, rotated=rot, towel=towel)
+    why = no_towel_reason(scene, objects, True)
+    return Outcome("none", "none", pushed.reason if why is None else why, objects=objects, rigid=rigid, rotated=rot)

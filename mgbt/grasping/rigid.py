@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from mgbt.grasping.collision import finger_collision, unseen_continuation
+from mgbt.grasping.collision import finger_collision, hole_weight_at, unseen_continuation
 from mgbt.grasping.gripper import finger_boxes
 from mgbt.grasping.records import Attempt, LiftedObject, RigidResult, make_grasp
 from mgbt.grasping.scene import PlanningScene
@@ -76,8 +76,9 @@ def grasp_tip_height(top: float, cfg: "Config") -> float:
 
 
 def rigid_candidates(objects: Sequence[LiftedObject]) -> list[LiftedObject]:
-    """Non-covered objects, highest score first, ties by detection index."""
-    cands = [o for o in objects if not o.covered]
+    """Non-covered objects the planner acts on (not ignored), highest score first, ties by
+    index (objects no detection explains score 0: after the detected ones)."""
+    cands = [o for o in objects if o.active and not o.covered]
     return sorted(cands, key=lambda o: (-o.score, o.index))
 
 
@@ -140,6 +141,7 @@ def straddled(objects: Sequence[LiftedObject], inside: float | None) -> dict[int
     """
     from mgbt.geometry.iou import intersection_area_pairs
 
+    objects = [o for o in objects if o.active]
     if inside is None or len(objects) < 3:
         return {}
     boxes = np.array([o.rbox for o in objects], dtype=np.float64).reshape(-1, 5)
@@ -257,7 +259,8 @@ def rigid_attempt(
     ct = scene.scaled_count(rc.collision_threshold)
     if rc.collision_test:
         unseen = unseen_continuation(scene, obj.rbox, scene.pixels[obj.point_index])
-        col = finger_collision(scene, boxes, ct, float(rc.hole_weight), unseen)
+        hw = hole_weight_at(scene, obj, cfg)
+        col = finger_collision(scene, boxes, ct, hw, unseen)
         nl, nr, collision = col.n_left, col.n_right, col.collision
     else:
         nl, nr, collision = -1, -1, False
@@ -265,7 +268,7 @@ def rigid_attempt(
     if not within:
         reasons.append(_over_limit_reason(opening, gc))
     if collision:
-        holes = f" (holes {col.holes_left}, {col.holes_right} x {rc.hole_weight:g})" if rc.hole_weight > 0 else ""
+        holes = f" (holes {col.holes_left}, {col.holes_right} x {hw:g})" if hw > 0 else ""
         if col.unseen_left or col.unseen_right:
             holes += f" (out of view where the object runs on: {col.unseen_left}, {col.unseen_right})"
         reasons.append(f"collision: N(L)={nl}, N(R)={nr}{holes}, C_T={ct}")

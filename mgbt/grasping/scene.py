@@ -31,6 +31,14 @@ from mgbt.frame.derived import frame_table_plane
 from mgbt.geometry.box3d import Box3D
 from mgbt.geometry.cloud import points_of_pixels, valid_pixels
 from mgbt.geometry.plane import Plane, TableFit, fit_table_plane, pixel_heights, table_noise_sigma, table_px_per_m
+from mgbt.grasping.workspace import (
+    Workspace,
+    box_base_inside,
+    hull_inside,
+    load_mask_image,
+    table_extent_uv,
+    user_workspace_pixels,
+)
 
 if TYPE_CHECKING:  # pragma: no cover
     from mgbt.config import Config
@@ -149,6 +157,7 @@ class PlanningScene:
         above_table_m: the threshold used (:func:`above_table_threshold`).
         count_scale: how the config's point counts scale for this frame's point density
             (``table.reference_px_per_m``; 1 for the camera they were set for).
+        workspace: where the planner may act (:mod:`mgbt.grasping.workspace`); None: everywhere.
     """
 
     valid: bool
@@ -168,6 +177,14 @@ class PlanningScene:
     grid: GridIndex | None = None
     above_table_m: float = 0.0
     count_scale: float = 1.0
+    workspace: "Workspace | None" = None
+
+    @property
+    def in_workspace(self) -> np.ndarray:
+        """(A,) bool: the above-table points in the workspace (every one without a workspace)."""
+        if self.workspace is None:
+            return np.ones(self.n_above, bool)
+        return self.workspace.inside
 
     def scaled_count(self, n: int) -> int:
         """A point count of the config (C_T, a min_points) for this frame's point density."""
@@ -390,6 +407,7 @@ def build_planning_scene(
     above_index = np.flatnonzero(above).astype(np.int64, copy=False)
     uvh_above = _table_coords(points_of_pixels(z_flat, pixels[above_index], K, shape), origin, basis)
     grid = GridIndex.build(uvh_above, above_index, grid_cell_m)
+    workspace = _workspace(source, cfg, shape, K, pixels, z_flat, height, threshold, origin, basis, above_index, uvh_above)
     return PlanningScene(
         valid=True,
         reason="",
@@ -408,7 +426,44 @@ def build_planning_scene(
         grid=grid,
         above_table_m=threshold,
         count_scale=count_scale(K, plane, t.reference_px_per_m),
+        workspace=workspace,
     )
+
+
+def _workspace(
+    source, cfg: "Config", shape, K, pixels, z_flat, height, threshold, origin, basis, above_index, uvh_above
+) -> "Workspace | None":
+    """The frame's workspace (:mod:`mgbt.grasping.workspace`): the table's extent, and the
+    user's mask / polygon / base-frame box, all that apply."""
+    wc = cfg.workspace
+    n_above = len(above_index)
+    inside = np.ones(n_above, bool)
+    hull = None
+    parts: list[str] = []
+    if wc.table_extent:
+        inlier = np.zeros(shape[0] * shape[1], bool)
+        inlier[pixels[np.abs(height) <= np.float32(threshold)]] = True
+
+        def uv_of(flat_px: np.ndarray) -> np.ndarray:
+            rank = np.searchsorted(pixels, flat_px)
+            pts = points_of_pixels(z_flat, pixels[rank], K, shape)
+            return _table_coords(pts, origin, basis)[:, :2].astype(np.float64)
+
+        hull = table_extent_uv(inlier.reshape(shape), uv_of)
+        if hull is not None:
+            inside &= hull_inside(uvh_above[:, :2], hull, float(wc.margin_m))
+            parts.append("table")
+    frame_mask = source.mask if isinstance(source, Frame) else None
+    config_mask = load_mask_image(wc.mask, shape) if wc.mask is not None else None
+    px = user_workspace_pixels(shape, frame_mask, wc, config_mask)
+    if px is not None:
+        inside &= px.reshape(-1)[pixels[above_index]]
+        parts.append("mask")
+    T = source.T_base_camera if isinstance(source, Frame) else None
+    if wc.box_base is not None and T is not None:
+        inside &= box_base_inside(points_of_pixels(z_flat, pixels[above_index], K, shape), T, np.asarray(wc.box_base))
+        parts.append("box")
+    return Workspace(inside=inside, hull_uv=hull, source="+".join(parts) or "none")
 
 
 def _box_in_table(scene: PlanningScene, box: Box3D) -> tuple[np.ndarray, np.ndarray]:

@@ -130,6 +130,8 @@ def exclusion_regions(scene: PlanningScene, objects: Sequence[LiftedObject], cfg
     if not scene.valid:
         return out
     for o in objects:
+        if not o.active:  # ignored: outside the workspace, no towel around it, on a towel
+            continue
         f = float(tc.covered_expand if o.covered else tc.rigid_expand)
         kind = "covered" if o.covered else "rigid"
         if o.liftable and o.box is not None:
@@ -536,6 +538,7 @@ def towel_grasp(
     cfg: "Config",
     exclude: bool = True,
     regions: Sequence[ExcludedRegion] | None = None,
+    allowed: np.ndarray | None = None,
 ) -> TowelResult:
     """Grasp the towel on its best wrinkle clear of the excluded regions.
 
@@ -549,6 +552,9 @@ def towel_grasp(
             computed again from ``objects`` (``exclude`` and ``towel.exclusion`` then do
             not apply; ``()`` = no exclusion). Regions whose points were counted are not
             counted again.
+        allowed: (A,) bool over the above-table points (``above_index`` order): only these
+            may hold the grasp (the cloth in the workspace, :mod:`mgbt.grasping.perceive`);
+            None: every one.
 
     Returns:
         A :class:`TowelResult`: the grasp (or None and why), every wrinkle considered,
@@ -566,7 +572,14 @@ def towel_grasp(
     else:
         removed, regions = np.zeros(len(scene.grid.uvh), bool), []
     n_removed = int(removed.sum())
-    free_uvh = scene.grid.uvh[~removed] if n_removed else scene.grid.uvh
+    if allowed is not None:
+        # grid entries are sorted by cell; their scene indices map to above_index ranks
+        off_cloth = ~np.asarray(allowed, bool)[np.searchsorted(scene.above_index, scene.grid.index)]
+        if off_cloth.any():
+            removed = removed | off_cloth
+            if not np.any(~removed):
+                return TowelResult(None, None, (), tuple(regions), n_removed, 0, "no towel in the workspace")
+    free_uvh = scene.grid.uvh[~removed] if removed.any() else scene.grid.uvh
     n_free = int(len(free_uvh))
     if n_free < scene.scaled_count(tc.wrinkle.min_points):
         return TowelResult(

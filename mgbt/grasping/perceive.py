@@ -1,0 +1,221 @@
+"""What is on the table: the detections lifted and judged against the scene, and the
+objects no detection explains.
+
+:func:`perceive` is the planner's view of a frame (the tree's ``Lift`` leaf and the
+reference policy both call it):
+
+1. every detection is lifted (:func:`mgbt.grasping.lift.lift_detections`);
+2. a detection whose points lie mostly outside the workspace
+   (:mod:`mgbt.grasping.workspace`) is **ignored**: beyond the table's edge, on a robot's
+   base, on the floor;
+3. the points above the table in the workspace are split into regions, the cloth ones
+   marked (:mod:`mgbt.grasping.segments`; covered shapes' footprints are left out of that
+   test, since a towel is what lies around what it covers);
+4. a covered shape counts only inside a towel (``towel.cloth.on_towel_share`` of its
+   points on cloth); one with no towel around it is ignored. A rigid class with that
+   share of its points on cloth lies in a towel's folds and is ignored too (on a real
+   towel the detector sees boxes in the folds; the scenes it learned from put no object
+   on a towel);
+5. (``unknown.enabled``) each solid region's points that no detection's 2D box holds
+   (grown by ``unknown.box_margin_px``), split into connected parts, is an **unknown**
+   object when a part stands ``unknown.min_height_m`` high over ``unknown.min_area_m2``:
+   lifted from its points (the paper's PCA grasp needs only them and a rotated box: the
+   pixels' minimum-area rectangle), an obstacle and a grasp candidate ranked after every
+   detected object (score 0);
+6. an object the camera sees from more than ``FAR_SIDE_DEG`` off the table normal has its
+   far side unseen (``far_side_unseen``): its footprint is partly inferred.
+
+The objects come in detection order, then the unknown ones (indices after the
+detections').
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from mgbt.geometry import rbox as rb
+from mgbt.grasping import reasons
+from mgbt.grasping.lift import box_above_ranks, lift_detection, lift_detections
+from mgbt.grasping.records import LiftedObject
+from mgbt.grasping.scene import PlanningScene
+from mgbt.grasping.segments import Segmentation, segment_scene
+
+if TYPE_CHECKING:  # pragma: no cover
+    from mgbt.config import Config
+    from mgbt.detections import Detections
+
+__all__ = ["FAR_SIDE_DEG", "Perception", "no_towel_reason", "perceive", "UNKNOWN_CLASS"]
+
+#: Class id of an object no detection explains.
+UNKNOWN_CLASS = -1
+#: A view this many degrees off the table normal at an object hides its far side.
+FAR_SIDE_DEG = 30.0
+#: A detection with less than this share of its points in the workspace lies outside it.
+IN_WORKSPACE_SHARE = 0.5
+#: Cell of the grid that splits an unknown region into parts, metres.
+UNKNOWN_CELL_M = 0.005
+
+
+@dataclass(frozen=True, eq=False)
+class Perception:
+    """The objects (detected, then unknown) and the regions above the table."""
+
+    objects: tuple[LiftedObject, ...]
+    segmentation: Segmentation
+
+    @property
+    def towel_seen(self) -> bool:
+        return len(self.segmentation.cloth) > 0
+
+
+def _ranks_of(scene: PlanningScene, point_index: np.ndarray) -> np.ndarray:
+    """Scene point indices of above-table points -> their ranks in ``above_index``."""
+    idx = np.asarray(point_index, dtype=np.int64)
+    if len(idx) == 0:
+        return idx
+    r = np.searchsorted(scene.above_index, idx)
+    r = np.clip(r, 0, max(scene.n_above - 1, 0))
+    return r[scene.above_index[r] == idx]
+
+
+def _object_ranks(scene: PlanningScene, o: LiftedObject) -> np.ndarray:
+    if o.liftable and len(o.point_index):
+        return _ranks_of(scene, o.point_index)
+    return box_above_ranks(scene, np.asarray(o.rbox, dtype=np.float64))
+
+
+def _bare_table_share(scene: PlanningScene, box: np.ndarray) -> float:
+    """Share of a 2D box's pixels whose reading lies on the table plane (not above it, not a
+    hole): positive evidence that nothing stands there."""
+    r0, c0, win = rb.rbox_pixel_window(np.asarray(box, dtype=np.float64).reshape(5), scene.shape)
+    if win.size == 0 or not win.any():
+        return 0.0
+    idx = scene.index_map[r0 : r0 + win.shape[0], c0 : c0 + win.shape[1]][win]
+    valid = idx[idx >= 0]
+    on_table = np.count_nonzero(np.abs(scene.height[valid]) <= np.float32(scene.above_table_m))
+    return float(on_table) / float(len(idx))
+
+
+def _far_side(scene: PlanningScene, o: LiftedObject) -> bool:
+    if not o.liftable or o.box is None:
+        return False
+    c = np.asarray(o.box.center, dtype=np.float64)
+    n = float(np.linalg.norm(c))
+    if n == 0:
+        return False
+    cosang = abs(float(c @ scene.normal)) / n
+    return bool(np.degrees(np.arccos(min(cosang, 1.0))) > FAR_SIDE_DEG)
+
+
+def perceive(scene: PlanningScene, detections: "Detections", cfg: "Config") -> Perception:
+    """Lift, judge and complete the objects of a frame (see the module docstring).
+
+    Args:
+        scene: the planning scene (an invalid one gives the lifted detections as they are).
+        detections: the detector's output.
+        cfg: reads ``lift``, ``towel.cloth``, ``unknown`` and the class list.
+    """
+    lifted = list(lift_detections(scene, detections, cfg))
+    if not scene.valid or scene.n_above == 0:
+        return Perception(tuple(lifted), Segmentation.empty(scene.n_above))
+    inside = scene.in_workspace
+    ranks = [_object_ranks(scene, o) for o in lifted]
+    objects: list[LiftedObject] = []
+    max_bare = cfg.detections.max_bare_table_share
+    for o, r in zip(lifted, ranks):
+        bare = _bare_table_share(scene, o.rbox) if max_bare is not None else 0.0
+        if len(r) and float(inside[r].mean()) < IN_WORKSPACE_SHARE:
+            o = replace(o, role="ignored", note="outside the workspace (beyond the table's edge or the user's region)")
+        elif max_bare is not None and bare >= max_bare:
+            o = replace(o, role="ignored", note=f"{bare:.0%} of its box reads the bare table: nothing stands there")
+        objects.append(o)
+    covered_ranks = [r[inside[r]] for o, r in zip(objects, ranks) if o.active and o.covered]
+    seg = segment_scene(scene, inside, cfg, covered_ranks)
+    share_needed = float(cfg.towel.cloth.on_towel_share)
+    for i, (o, r) in enumerate(zip(objects, ranks)):
+        if not o.active:
+            continue
+        on_cloth = seg.cloth_share(r) if len(r) else 0.0
+        if o.covered and on_cloth < share_needed:
+            objects[i] = replace(o, role="ignored", note=f"a covered shape with no towel around it ({on_cloth:.0%} of its points on cloth)")
+        elif not o.covered and on_cloth >= share_needed:
+            objects[i] = replace(o, role="ignored", note=f"lies on a towel ({on_cloth:.0%} of its points on cloth): a fold, not an object")
+    if cfg.unknown.enabled:
+        objects.extend(_unknown_objects(scene, seg, objects, len(lifted), cfg))
+    objects = [replace(o, far_side_unseen=True) if _far_side(scene, o) else o for o in objects]
+    return Perception(tuple(objects), seg)
+
+
+def _explained_pixels(scene: PlanningScene, objects: list[LiftedObject], margin_px: int) -> np.ndarray:
+    """(H * W,) bool: pixels inside some detection's 2D box grown by ``margin_px``."""
+    h, w = scene.shape
+    out = np.zeros((h, w), bool)
+    for o in objects:
+        if o.role == "ignored" and o.note.startswith("outside"):
+            continue
+        box = np.asarray(o.rbox, dtype=np.float64).reshape(5).copy()
+        box[2] += 2 * margin_px
+        box[3] += 2 * margin_px
+        r0, c0, win = rb.rbox_pixel_window(box, (h, w))
+        if win.size:
+            out[r0 : r0 + win.shape[0], c0 : c0 + win.shape[1]] |= win
+    return out.reshape(-1)
+
+
+def _unknown_objects(
+    scene: PlanningScene, seg: Segmentation, objects: list[LiftedObject], first_index: int, cfg: "Config"
+) -> list[LiftedObject]:
+    """The solid regions' parts that no detection explains, lifted from their points."""
+    from scipy import ndimage
+
+    uc = cfg.unknown
+    explained = _explained_pixels(scene, objects, int(uc.box_margin_px))
+    pix_above = scene.pixels[scene.above_index]
+    min_points = scene.scaled_count(cfg.lift.min_points)
+    out: list[LiftedObject] = []
+    min_top = max(float(uc.min_height_m), float(scene.above_table_m + uc.min_rise_m))
+    low_rim = float(cfg.towel.cloth.min_low_edge_share)
+    for s in seg.segments:
+        # cloth, too low to grasp, or low-rimmed like cloth (a towel's blob, a sheet of paper)
+        if s.is_cloth or s.top < min_top or s.low_edge_share >= low_rim:
+            continue
+        r = s.ranks[~explained[pix_above[s.ranks]]]
+        if len(r) < min_points:
+            continue
+        uvh = scene.uvh_above[r]
+        lo = uvh[:, :2].min(axis=0)
+        ij = ((uvh[:, :2] - lo) / UNKNOWN_CELL_M).astype(np.int64)
+        occ = np.zeros((int(ij[:, 1].max()) + 1, int(ij[:, 0].max()) + 1), bool)
+        occ[ij[:, 1], ij[:, 0]] = True
+        lab, n = ndimage.label(occ, structure=np.ones((3, 3), bool))
+        part = lab[ij[:, 1], ij[:, 0]]
+        for j in range(1, n + 1):
+            pr = r[part == j]
+            cells = int(np.count_nonzero(lab == j))
+            if len(pr) < min_points or cells * UNKNOWN_CELL_M**2 < uc.min_area_m2:
+                continue
+            if float(np.quantile(scene.uvh_above[pr, 2], 0.95)) < min_top:
+                continue
+            rows, cols = np.divmod(pix_above[pr], scene.shape[1])
+            box = rb.min_area_box(np.stack([cols, rows], axis=1).astype(np.float64) + 0.5)
+            box = np.asarray(box, dtype=np.float64).reshape(5)
+            box[2] += 1.0  # the rectangle through pixel centres, to their edges
+            box[3] += 1.0
+            o = lift_detection(scene, first_index + len(out), box, UNKNOWN_CLASS, 0.0, cfg)
+            if not o.liftable:
+                continue
+            out.append(replace(o, role="unknown", note=f"no detection explains it (region {s.id}: {s.why})"))
+    return out
+
+
+def no_towel_reason(scene: PlanningScene, objects, others_failed: bool) -> str | None:
+    """Why the towel-only branch has nothing to grasp, or None to keep the reason of the
+    branches that tried an object: nothing above the table in the workspace, or no cloth."""
+    if not scene.valid or not np.any(scene.in_workspace):
+        return reasons.NOTHING_ABOVE
+    if others_failed and any(o.active for o in objects):
+        return None
+    return reasons.NO_TOWEL

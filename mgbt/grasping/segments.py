@@ -1,0 +1,250 @@
+"""What stands on the table: above-table regions, and which of them are cloth.
+
+Towels are seen, not assumed. The points above the table inside the workspace are
+rasterised on a ``(u, v)`` grid of ``towel.cloth.cell_m`` cells (the highest point of each
+cell), closed over one cell (a sensor's one-cell gaps) and split into 8-connected regions.
+A region is **cloth** when, outside the footprints of the covered shapes detected on it
+(a towel is what is left around what it covers):
+
+* it is wide: at least ``min_area_m2`` of it;
+* it is thin: its median height is at most ``max_median_height_m``, and its height (95th
+  percentile) at most ``max_height_ratio`` of its width (the square root of its area): a
+  towel is a sheet, a bowl or a mug is as high as it is wide;
+* its edges are low: of its rim cells that border the bare table, at least
+  ``min_low_edge_share`` stand at most ``edge_rise_m`` above the height at which a point
+  counts as above the table (a towel's border is a hem lying on the table; a box, a can,
+  a mug rises at its rim);
+* it holds no bare table inside it: enclosed holes make at most ``max_hole_share`` of
+  its filled footprint (a bowl's ring around its bottom is no towel).
+
+Everything else is **solid**. The features are measured on real camera frames and the
+project's scenes (docs/cameras.md#towels-seen-not-assumed).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Sequence
+
+import numpy as np
+
+from mgbt.grasping.records import rounded
+from mgbt.grasping.scene import PlanningScene
+
+if TYPE_CHECKING:  # pragma: no cover
+    from mgbt.config import Config
+
+__all__ = ["Segment", "Segmentation", "segment_scene"]
+
+#: The segment grid never has more cells than this (the cell grows instead).
+MAX_SEGMENT_CELLS = 1 << 21
+#: Regions smaller than this many cells are sensor noise, not segments.
+MIN_SEGMENT_CELLS = 8
+#: Table points sampled at this pixel stride mark the grid's bare-table cells.
+TABLE_STRIDE = 3
+
+_CROSS = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], bool)
+_SQUARE = np.ones((3, 3), bool)
+
+
+@dataclass(frozen=True, eq=False)
+class Segment:
+    """One connected region above the table.
+
+    Attributes:
+        id: its number (0, 1, ... by size, largest first).
+        kind: ``"cloth"`` or ``"solid"``.
+        ranks: (K,) int64 ranks in ``scene.above_index`` of its points.
+        area_m2: its footprint on the table, m^2 (outside covered shapes for the cloth test).
+        top: the 95th percentile of its cells' heights, metres.
+        median_height: median height of its cells outside covered shapes, metres.
+        low_edge_share: share of its rim cells next to bare table that are low.
+        hole_share: share of its filled footprint that is enclosed bare table.
+        why: one clause saying why it is cloth or not.
+    """
+
+    id: int
+    kind: str
+    ranks: np.ndarray
+    area_m2: float
+    top: float
+    median_height: float
+    low_edge_share: float
+    hole_share: float
+    why: str
+
+    @property
+    def n_points(self) -> int:
+        return int(len(self.ranks))
+
+    @property
+    def is_cloth(self) -> bool:
+        return self.kind == "cloth"
+
+    def to_json(self) -> dict:
+        return {
+            "id": int(self.id),
+            "kind": self.kind,
+            "n_points": self.n_points,
+            "area_m2": rounded(self.area_m2),
+            "top": rounded(self.top),
+            "median_height": rounded(self.median_height),
+            "low_edge_share": rounded(self.low_edge_share),
+            "hole_share": rounded(self.hole_share),
+            "why": self.why,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class Segmentation:
+    """The regions above the table in the workspace.
+
+    Attributes:
+        label: (A,) int32 segment id of each above-table point (``above_index`` order),
+            -1 outside the workspace or in no segment.
+        segments: the segments, by id.
+    """
+
+    label: np.ndarray
+    segments: tuple[Segment, ...]
+
+    @property
+    def cloth(self) -> tuple[Segment, ...]:
+        return tuple(s for s in self.segments if s.is_cloth)
+
+    @property
+    def cloth_mask(self) -> np.ndarray:
+        """(A,) bool: the above-table points on cloth."""
+        ids = np.array([s.id for s in self.cloth], np.int64)
+        if len(ids) == 0:
+            return np.zeros(len(self.label), bool)
+        return np.isin(self.label, ids)
+
+    def cloth_share(self, ranks: np.ndarray) -> float:
+        """Share of the points (ranks in ``above_index``) that lie on cloth."""
+        ranks = np.asarray(ranks, dtype=np.int64)
+        if len(ranks) == 0:
+            return 0.0
+        lab = self.label[ranks]
+        ids = [s.id for s in self.cloth]
+        return float(np.isin(lab, ids).mean()) if ids else 0.0
+
+    @staticmethod
+    def empty(n_above: int) -> "Segmentation":
+        return Segmentation(np.full(n_above, -1, np.int32), ())
+
+
+def _ndimage():
+    from scipy import ndimage
+
+    return ndimage
+
+
+def segment_scene(
+    scene: PlanningScene,
+    inside: np.ndarray,
+    cfg: "Config",
+    covered_ranks: Sequence[np.ndarray] = (),
+) -> Segmentation:
+    """Split the above-table points in the workspace into regions; mark the cloth ones.
+
+    Args:
+        scene: a valid planning scene.
+        inside: (A,) bool, the above-table points in the workspace.
+        cfg: reads ``towel.cloth``.
+        covered_ranks: per covered shape detected, the ranks (in ``above_index``) of its
+            points; their cells are left out of the cloth test.
+
+    Returns:
+        A :class:`Segmentation`.
+    """
+    n_above = scene.n_above
+    if not scene.valid or n_above == 0 or not np.any(inside):
+        return Segmentation.empty(n_above)
+    nd = _ndimage()
+    cc = cfg.towel.cloth
+    sel = np.flatnonzero(inside)
+    uvh = scene.uvh_above[sel]
+    # Bare-table cells: a sample of the points on the plane (|h| within the threshold).
+    on_plane = np.flatnonzero(np.abs(scene.height) <= np.float32(scene.above_table_m))[::TABLE_STRIDE]
+    table_uv = scene.table_coords(on_plane)[:, :2] if len(on_plane) else np.zeros((0, 2), np.float32)
+    lo = np.array([float(uvh[:, 0].min()), float(uvh[:, 1].min())]) - 2 * cc.cell_m
+    hi = np.array([float(uvh[:, 0].max()), float(uvh[:, 1].max())]) + 2 * cc.cell_m
+    cell = float(cc.cell_m)
+    while ((hi[0] - lo[0]) / cell + 1) * ((hi[1] - lo[1]) / cell + 1) > MAX_SEGMENT_CELLS:
+        cell *= 2.0
+    nx, ny = int((hi[0] - lo[0]) / cell) + 1, int((hi[1] - lo[1]) / cell) + 1
+    ix = np.clip(((uvh[:, 0] - lo[0]) / cell).astype(np.int64), 0, nx - 1)
+    iy = np.clip(((uvh[:, 1] - lo[1]) / cell).astype(np.int64), 0, ny - 1)
+    flat = iy * nx + ix
+    hmax = np.zeros(ny * nx, np.float32)
+    np.maximum.at(hmax, flat, uvh[:, 2])
+    hmax = hmax.reshape(ny, nx)
+    occ = np.zeros(ny * nx, bool)
+    occ[flat] = True
+    occ = occ.reshape(ny, nx)
+    table = np.zeros((ny, nx), bool)
+    if len(table_uv):
+        tx = ((table_uv[:, 0] - lo[0]) / cell).astype(np.int64)
+        ty = ((table_uv[:, 1] - lo[1]) / cell).astype(np.int64)
+        ok = (tx >= 0) & (tx < nx) & (ty >= 0) & (ty < ny)
+        table[ty[ok], tx[ok]] = True
+    table &= ~occ
+    covered = np.zeros(ny * nx, bool)
+    rank_pos = np.full(n_above, -1, np.int64)
+    rank_pos[sel] = np.arange(len(sel))
+    for r in covered_ranks:
+        p = rank_pos[np.asarray(r, dtype=np.int64)]
+        covered[flat[p[p >= 0]]] = True
+    covered = covered.reshape(ny, nx)
+    closed = occ | nd.binary_closing(occ, structure=_SQUARE)
+    lab, n = nd.label(closed, structure=_SQUARE)
+    point_seg = lab.reshape(-1)[flat]  # 1..n
+    counts = np.bincount(lab[occ], minlength=n + 1)
+    order = [j for j in np.argsort(-counts[1:], kind="stable") + 1 if counts[j] >= MIN_SEGMENT_CELLS]
+    label = np.full(n_above, -1, np.int32)
+    segments: list[Segment] = []
+    low_edge = float(scene.above_table_m + cc.edge_rise_m)
+    slices = nd.find_objects(lab)
+    by_seg = np.argsort(point_seg, kind="stable")
+    starts = np.searchsorted(point_seg[by_seg], np.arange(n + 2))
+    for new_id, j in enumerate(order):
+        sl = slices[j - 1]
+        # one cell of padding around the segment's box, for its rim and its holes
+        y0, y1 = max(sl[0].start - 1, 0), min(sl[0].stop + 1, ny)
+        x0, x1 = max(sl[1].start - 1, 0), min(sl[1].stop + 1, nx)
+        seg = lab[y0:y1, x0:x1] == j
+        cells = seg & occ[y0:y1, x0:x1]
+        free = cells & ~covered[y0:y1, x0:x1]
+        h = hmax[y0:y1, x0:x1]
+        top = float(np.percentile(h[cells], 95))
+        area = float(free.sum()) * cell * cell
+        med = float(np.median(h[free])) if free.any() else top
+        top_free = float(np.percentile(h[free], 95)) if free.any() else top
+        rim = cells & nd.binary_dilation(table[y0:y1, x0:x1] & ~seg, structure=_CROSS)
+        rim_h = h[rim]
+        low = float((rim_h <= low_edge).mean()) if len(rim_h) else 0.0
+        filled = nd.binary_fill_holes(seg)
+        hole = float((filled & ~seg).sum()) / float(max(filled.sum(), 1))
+        why = _cloth_test(area, med, top_free, low, hole, len(rim_h), cc)
+        kind = "cloth" if why.startswith("cloth") else "solid"
+        ranks = sel[by_seg[starts[j] : starts[j + 1]]]
+        label[ranks] = new_id
+        segments.append(Segment(new_id, kind, np.sort(ranks), area, top, med, low, hole, why))
+    return Segmentation(label, tuple(segments))
+
+
+def _cloth_test(area: float, median: float, top: float, low: float, hole: float, n_rim: int, cc) -> str:
+    """Why a region is cloth (``"cloth: ..."``) or not (``"solid: ..."``)."""
+    if area < cc.min_area_m2:
+        return f"solid: {area * 1e4:.0f} cm2 outside covered shapes, under {cc.min_area_m2 * 1e4:.0f}"
+    if median > cc.max_median_height_m:
+        return f"solid: median height {median * 1e3:.0f} mm, over {cc.max_median_height_m * 1e3:.0f}"
+    ratio = top / float(np.sqrt(area))
+    if ratio > cc.max_height_ratio:
+        return f"solid: {top * 1e3:.0f} mm high on {np.sqrt(area) * 1e2:.0f} cm wide ({ratio:.2f} > {cc.max_height_ratio:g}): no sheet"
+    if n_rim == 0 or low < cc.min_low_edge_share:
+        return f"solid: {low:.0%} of its rim is low, under {cc.min_low_edge_share:.0%}"
+    if hole > cc.max_hole_share:
+        return f"solid: {hole:.0%} of it is bare table inside it (a ring), over {cc.max_hole_share:.0%}"
+    return f"cloth: {area * 1e4:.0f} cm2, median height {median * 1e3:.0f} mm, {low:.0%} of its rim low"
