@@ -119,7 +119,7 @@ def perceive(scene: PlanningScene, detections: "Detections", cfg: "Config") -> P
         cfg: reads ``lift``, ``towel.cloth``, ``unknown`` and the class list.
     """
     lifted = list(lift_detections(scene, detections, cfg))
-    if not scene.valid or scene.n_above == 0:
+    if not scene.valid:
         return Perception(tuple(lifted), Segmentation.empty(scene.n_above))
     inside = scene.in_workspace
     ranks = [_object_ranks(scene, o) for o in lifted]

@@ -47,6 +47,8 @@ gripper:                       # two-finger parallel gripper
 
 rigid:                         # §III-C "Grasping pose of rigid objects", §IV-C
   collision_threshold: 60      # C_T: a finger box holding <= C_T points is free (§III-C)
+  hole_fade_deg: [35, 60]      # ... faded with the view: full within 35 deg of the table normal at the object, 0 from 60 on
+                               # (seen that steeply, holes are the object's own shadow and the far table)
   hole_weight: 0.5             # N(.) also counts this per pixel without a depth reading whose ray crosses the
                                # finger box (stereo holes along edges hide a neighbour); 0: points only
   opening_factor: 1.5          # opening = 1.5 w_r (§IV-C)
@@ -79,6 +81,15 @@ towel:                         # §III-C "Grasping pose of towels", §IV-B
     min_prominence_m: 0.003    # a ridge stands at least this high above it
     min_points: 40             # a wrinkle needs this many points
     max_wrinkles: 10
+  cloth:                       # towels are seen, not assumed: an above-table region is cloth when (outside covered shapes)
+    cell_m: 0.005              # ... on a grid of this cell
+    min_area_m2: 0.01          # it is wide,
+    max_median_height_m: 0.03  # thin (median height),
+    max_height_ratio: 0.3      # a sheet (95th-percentile height / sqrt(area); a bowl or mug is as high as wide),
+    edge_rise_m: 0.008         # low at its rim (rim cells at most this above the above-table height ...
+    min_low_edge_share: 0.6    # ... this share of them),
+    max_hole_share: 0.25       # and no ring around bare table (a bowl)
+    on_towel_share: 0.5        # a covered shape needs this share of its points on cloth; a rigid class with it lies in the folds
 
 push:                          # §IV-C "The second solution"
   start_offset: 0.5            # placement paper: P_start = P_c + n 0.5 h_r, P_end = P_c
@@ -87,6 +98,23 @@ push:                          # §IV-C "The second solution"
   clearance_m: 0.01            # executable: gap between the pusher's leading face and the object at the start
   table_clearance_m: 0.005     # executable: fingertips at least this far above the table
   height_fraction: 0.5         # executable: fingertips at this share of the object's top (at most 5 mm below the top)
+
+workspace:                     # where the planner acts; outside it nothing is a target, but points still block fingers
+  table_extent: true           # the table top the plane fit finds: its inliers' largest region, hull in table coords
+  margin_m: 0.02               # ... grown by this
+  polygon_px: null             # [[x, y], ...] image polygon: only inside it
+  mask: null                   # a mask image or .npy of the depth's size: only where nonzero
+  box_base: null               # [[xmin, ymin, zmin], [xmax, ymax, zmax]] in the robot base frame (frames with T_base_camera)
+
+unknown:                       # above-table regions no detection explains: obstacles and grasp candidates after the detected
+  enabled: true
+  min_height_m: 0.015          # stands this high (95th percentile) ...
+  min_rise_m: 0.008            # ... and this far over the above-table height (noisy cameras)
+  min_area_m2: 0.0006          # footprint at least this
+  box_margin_px: 3             # a detection's 2D box grown by this explains the points in it
+
+detections:                    # what the planner asks of a detection before acting on it
+  max_bare_table_share: 0.7    # a box whose pixels read the bare table this often holds nothing: ignored | null: off
 
 detector:                      # §III-B, §IV-A
   kind: yolo                   # yolo (learned, shipped weights) | labels (ground truth boxes of a synthetic frame)

@@ -1,0 +1,69 @@
+"""Plans on real camera frames, scored against what a person expects of each (not a test).
+
+    python benchmarks/real_frames.py DIR                      # DIR holds NAME.npz and expect.json
+    python benchmarks/real_frames.py DIR --sheet sheet.png --json out.json [--set key=value ...]
+
+Each frame is planned with the shipped config and detector (``mgbt plan``'s planner) and judged
+by :func:`mgbt.bench.real.score_plan` (``expect.json``'s format is in that module and in
+docs/cameras.md): the right kind of action, a towel grasp on the towel, a rigid target that
+stands on the table. Prints one row a frame and a summary per camera group; ``--sheet`` writes
+the overlays side by side. The frames are not the project's to ship: point it at a folder
+(``MGBT_REAL_FRAMES`` in the tests).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("folder", type=Path)
+    ap.add_argument("--sheet", type=Path, default=None, help="write the overlays side by side to this PNG")
+    ap.add_argument("--json", type=Path, default=None, help="write the per-frame verdicts here")
+    ap.add_argument("--set", action="append", default=[], help="config override key=value (as mgbt plan --set)")
+    args = ap.parse_args(argv)
+
+    from mgbt.bench.real import contact_sheet, describe, load_expectations, score_plan, summary_rows
+    from mgbt.config import load_config, resolve_tree_path
+    from mgbt.executive.runner import Planner
+    from mgbt.frame.npz import load_frame
+    from mgbt.viz import draw_plan, write_png
+
+    exp = load_expectations(args.folder)
+    cfg = load_config(None, args.set)
+    planner = Planner(cfg, resolve_tree_path(cfg))
+    scores, images, times = [], [], []
+    for name, e in exp.items():
+        frame = load_frame(args.folder / f"{name}.npz")
+        t0 = time.perf_counter()
+        run = planner.run(frame)
+        times.append(time.perf_counter() - t0)
+        plan = run.plan.to_dict()
+        s = score_plan(plan, e, frame.rgb, frame.K)
+        scores.append(s)
+        print(f"{name:18s} {e.group:12s} {e.kind:11s} {plan['action']:12s} {'right' if s.right else 'WRONG':6s} {s.why}")
+        if args.sheet is not None:
+            images.append(draw_plan(frame, run, cfg))
+    print()
+    print("| group | right | of |")
+    print("|---|---|---|")
+    for g, ok, n in summary_rows(scores):
+        print(f"| {g} | {ok} | {n} |")
+    print(f"\nplan time per frame: median {1000 * float(np.median(times)):.0f} ms")
+    if args.sheet is not None:
+        write_png(args.sheet, contact_sheet(images))
+        print(f"wrote {args.sheet}")
+    if args.json is not None:
+        args.json.write_text(json.dumps([describe(s) for s in scores], indent=1) + "\n", encoding="utf-8")
+    return 0 if all(s.right for s in scores) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,133 @@
+"""Towels seen, not assumed; the table bounded; objects no detection explains (mgbt.grasping.perceive)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mgbt.config import load_config
+from mgbt.detections import Detections
+from mgbt.errors import ConfigError, FrameError
+from mgbt.frame import load_frame
+from mgbt.frame.validate import validate_arrays
+from mgbt.grasping.perceive import perceive
+from mgbt.grasping.reference import plan_reference
+from mgbt.grasping.scene import build_planning_scene
+from mgbt.grasping.workspace import load_mask_image, polygon_mask
+
+ROOT = Path(__file__).resolve().parents[2] / "fixtures"
+
+
+def _frame(name):
+    return load_frame(ROOT / f"{name}.npz")
+
+
+def _gt(fr):
+    return Detections(fr.gt_rboxes, fr.gt_classes, np.ones(len(fr.gt_classes)))
+
+
+def test_a_towel_alone_is_cloth_and_rigid_objects_are_not(cfg):
+    towel = _frame("towel_only_wrinkled")
+    seen = perceive(build_planning_scene(towel, cfg), Detections(), cfg)
+    assert seen.towel_seen, [s.why for s in seen.segmentation.segments]
+    rigid = _frame("rigid_apart_three")
+    seen = perceive(build_planning_scene(rigid, cfg), _gt(rigid), cfg)
+    assert not seen.towel_seen, [s.why for s in seen.segmentation.segments]
+    assert all(s.why.startswith("solid") for s in seen.segmentation.segments)
+
+
+def test_covered_shapes_count_inside_a_towel(cfg):
+    fr = _frame("covered_box_can")
+    seen = perceive(build_planning_scene(fr, cfg), _gt(fr), cfg)
+    assert seen.towel_seen
+    assert any(o.covered and o.active for o in seen.objects)
+
+
+def test_nothing_detected_is_not_a_towel(cfg):
+    """The rigid fixture with its detections withheld: the objects are unknown rigid
+    objects, grasped from their points; never a towel grasp."""
+    fr = _frame("rigid_apart_three")
+    sc = build_planning_scene(fr, cfg)
+    seen = perceive(sc, Detections(), cfg)
+    unknown = [o for o in seen.objects if o.role == "unknown"]
+    assert len(unknown) == 3, [s.why for s in seen.segmentation.segments]
+    assert all(o.liftable and o.top > 0.02 for o in unknown)
+    out = plan_reference(sc, Detections(), cfg)
+    assert out.action == "grasp_rigid", out.reason
+    off = load_config(None, ["unknown.enabled=false"])
+    out = plan_reference(build_planning_scene(fr, off), Detections(), off)
+    assert out.action == "none" and "no towel" in out.reason
+
+
+def test_a_detection_on_bare_table_is_ignored(cfg):
+    fr = _frame("empty_table")
+    box = np.array([[320.0, 240.0, 80.0, 30.0, 20.0]])
+    sc = build_planning_scene(fr, cfg)
+    seen = perceive(sc, Detections(box, np.array([0]), np.ones(1)), cfg)
+    assert seen.objects[0].role == "ignored" and "bare table" in seen.objects[0].note
+    out = plan_reference(sc, Detections(box, np.array([0]), np.ones(1)), cfg)
+    assert out.action == "none"
+
+
+def test_frame_mask_bounds_the_workspace(cfg):
+    fr = _frame("rigid_apart_three")
+    h, w = fr.depth.shape
+    arrays = {"depth": fr.depth, "K": fr.K, "gt_rboxes": fr.gt_rboxes, "gt_classes": fr.gt_classes}
+    # only the left quarter of the image: the objects there or nowhere
+    mask = np.zeros((h, w), bool)
+    mask[:, : w // 4] = True
+    masked = validate_arrays({**arrays, "mask": mask}, "m.npz")
+    sc = build_planning_scene(masked, cfg)
+    assert sc.workspace is not None and "mask" in sc.workspace.source
+    seen = perceive(sc, _gt(fr), cfg)
+    cx = fr.gt_rboxes[:, 0]
+    for o, x in zip(seen.objects, cx):
+        assert o.active == (x < w // 4 - 20) or abs(x - w // 4) < 60
+
+
+def test_bad_masks_are_one_line_errors(tmp_path, cfg):
+    fr = _frame("rigid_apart_three")
+    with pytest.raises(FrameError, match="mask.*differs from depth"):
+        validate_arrays({"depth": fr.depth, "K": fr.K, "mask": np.ones((10, 10), bool)}, "m.npz")
+    with pytest.raises(FrameError, match="empty"):
+        validate_arrays({"depth": fr.depth, "K": fr.K, "mask": np.zeros(fr.depth.shape, bool)}, "m.npz")
+    p = tmp_path / "small.npy"
+    np.save(p, np.ones((4, 4), bool))
+    with pytest.raises(ConfigError, match="small.npy.*differs"):
+        load_mask_image(str(p), fr.depth.shape)
+    with pytest.raises(ConfigError, match="missing.png"):
+        load_mask_image(str(tmp_path / "missing.png"), fr.depth.shape)
+    with pytest.raises(ConfigError, match="polygon"):
+        load_config(None, ["workspace.polygon_px=[[0, 0], [1, 1]]"])
+
+
+def test_polygon_off_the_image_plans_none(cfg):
+    fr = _frame("rigid_apart_three")
+    off = load_config(None, ["workspace.polygon_px=[[-50, -50], [-10, -50], [-10, -10]]"])
+    out = plan_reference(build_planning_scene(fr, off), _gt(fr), off)
+    assert out.action == "none" and out.reason == "nothing above the table"
+
+
+def test_polygon_mask_even_odd():
+    m = polygon_mask(np.array([[1.0, 1.0], [5.0, 1.0], [5.0, 5.0], [1.0, 5.0]]), (8, 8))
+    assert m[2, 2] and m[4, 4] and not m[0, 0] and not m[6, 6]
+    assert int(m.sum()) == 16
+
+
+def test_table_extent_leaves_out_what_lies_beyond_the_table(cfg):
+    """A raised plate beside the table (a robot's base, 2 cm up) lies outside the table's
+    extent: its points are not in the workspace."""
+    fr = _frame("empty_table")
+    depth = np.array(fr.depth, dtype=np.float32)
+    h, w = depth.shape
+    # a band at the image's right edge, 2 cm nearer the camera, cut off from the table by a
+    # strip without readings
+    depth[:, w - 120 :] -= 0.02
+    depth[:, w - 126 : w - 120] = np.nan
+    sc = build_planning_scene(validate_arrays({"depth": depth, "K": fr.K}, "base.npz"), cfg)
+    assert sc.n_above > 1000
+    assert sc.workspace.n_outside >= 0.8 * sc.n_above  # all but the margin's strip
+    out = plan_reference(sc, Detections(), cfg)
+    assert out.action != "grasp_towel", out.reason

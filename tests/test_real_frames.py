@@ -1,0 +1,44 @@
+"""Plans on real camera frames (``MGBT_REAL_FRAMES``: a folder of frames and its expect.json,
+mgbt.bench.real), each the right kind of action where a person expects it. Skipped where the
+folder is absent (a user's clone): the frames are not the project's to ship."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+FOLDER = os.environ.get("MGBT_REAL_FRAMES")
+pytestmark = pytest.mark.skipif(
+    not FOLDER or not (Path(FOLDER) / "expect.json").is_file(), reason="MGBT_REAL_FRAMES not set (real frames are not shipped)"
+)
+
+
+@pytest.fixture(scope="module")
+def planner():
+    from mgbt.config import load_config, resolve_tree_path
+    from mgbt.executive.runner import Planner
+
+    cfg = load_config(None)
+    return Planner(cfg, resolve_tree_path(cfg))
+
+
+def _names():
+    if not FOLDER or not (Path(FOLDER) / "expect.json").is_file():
+        return []
+    from mgbt.bench.real import load_expectations
+
+    return sorted(load_expectations(FOLDER))
+
+
+@pytest.mark.parametrize("name", _names())
+def test_real_frame_plan_is_right(planner, name):
+    from mgbt.bench.real import load_expectations, score_plan
+    from mgbt.frame import load_frame
+
+    exp = load_expectations(FOLDER)[name]
+    frame = load_frame(Path(FOLDER) / f"{name}.npz")
+    plan = planner.run(frame).plan.to_dict()
+    verdict = score_plan(plan, exp, frame.rgb, frame.K)
+    assert verdict.right, f"{name}: {verdict.why} ({plan['reason']})"
