@@ -140,7 +140,7 @@ class RigidConfig(_Section):
     # crosses the finger box (a stereo camera's holes along objects' edges); 0: points only
     hole_weight: float = Field(0.5, ge=0, le=10)
     # ... faded with the view: full within [0] degrees of the table normal at the object, 0 from [1] on
-    hole_fade_deg: tuple[float, float] | None = (35.0, 60.0)
+    hole_fade_deg: tuple[float, float] | None = (40.0, 60.0)
     opening_factor: float = Field(1.5, gt=0)  # opening = 1.5 w_r
     sample_offset: float = Field(0.3, ge=0, le=0.5)  # samples at P_c and P_c +- 0.3 h_r
     rotated_opening_factor: float = Field(1.2, gt=0)  # rotate-90: opening = 1.2 h_r

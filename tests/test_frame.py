@@ -419,6 +419,7 @@ _RIGHT_SHAPE = {
     "gt_rboxes": (1, 5),
     "gt_classes": (1,),
     "instance_ids": (GOOD_H, GOOD_W),
+    "mask": (GOOD_H, GOOD_W),
     "scene": (),
     "extra": (2,),
 }

@@ -397,7 +397,7 @@ class TowelGrasp(MgbtLeaf):
         allowed = segments.cloth_mask if segments is not None else None
         towel = towel_grasp(scene, objects, cfg, exclude=exclude, regions=exclusion, allowed=allowed)
         self.write("towel", towel)
-        n_covered = sum(1 for o in objects if o.covered)
+        n_covered = sum(1 for o in objects if o.covered and o.active)
         reason = reasons.towel_reason(towel.reason, n_covered, exclude, len(objects), towel.grasp is not None)
         if towel.grasp is None:
             return self.give_up(reason)

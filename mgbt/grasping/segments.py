@@ -243,7 +243,7 @@ def _cloth_test(area: float, median: float, top: float, low: float, hole: float,
     ratio = top / float(np.sqrt(area))
     if ratio > cc.max_height_ratio:
         return f"solid: {top * 1e3:.0f} mm high on {np.sqrt(area) * 1e2:.0f} cm wide ({ratio:.2f} > {cc.max_height_ratio:g}): no sheet"
-    if n_rim == 0 or low < cc.min_low_edge_share:
+    if n_rim and low < cc.min_low_edge_share:  # no rim by the bare table (it fills the view): not judged
         return f"solid: {low:.0%} of its rim is low, under {cc.min_low_edge_share:.0%}"
     if hole > cc.max_hole_share:
         return f"solid: {hole:.0%} of it is bare table inside it (a ring), over {cc.max_hole_share:.0%}"

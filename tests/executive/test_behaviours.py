@@ -127,19 +127,19 @@ def _towel_result(found: bool, reason: str = "wrinkle 1 clear of C(sob)"):
 def test_towel_grasp_words_covered_shapes_and_passes_the_exclusion(monkeypatch):
     seen = {}
 
-    def towel_grasp(scene, objects, cfg, exclude, regions):
+    def towel_grasp(scene, objects, cfg, exclude, regions, allowed=None):
         seen.update(exclude=exclude, regions=regions)
         return _towel_result(True)
 
     monkeypatch.setattr(B, "towel_grasp", towel_grasp)
     leaf = _wire(B.TowelGrasp("towel_covered"))
-    objects = (SimpleNamespace(covered=True), SimpleNamespace(covered=True), SimpleNamespace(covered=False))
+    objects = (SimpleNamespace(covered=True, active=True), SimpleNamespace(covered=True, active=True), SimpleNamespace(covered=False, active=True))
     _put(scene=object(), objects=objects, config=object(), exclusion=("r1",))
     assert _tick(leaf) == Status.SUCCESS
     assert seen == {"exclude": True, "regions": ("r1",)}
     out = _get("outcome")
     assert (out.action, out.branch) == ("grasp_towel", "towel_covered")
-    assert out.reason == "2 covered shapes detected; wrinkle 1 clear of C(sob)"
+    assert out.reason == "2 covered shapes inside a towel; wrinkle 1 clear of C(sob)"
 
 
 def test_towel_grasp_on_an_empty_table_gives_up_saying_only_that(monkeypatch):

@@ -47,10 +47,10 @@ gripper:                       # two-finger parallel gripper
 
 rigid:                         # §III-C "Grasping pose of rigid objects", §IV-C
   collision_threshold: 60      # C_T: a finger box holding <= C_T points is free (§III-C)
-  hole_fade_deg: [35, 60]      # ... faded with the view: full within 35 deg of the table normal at the object, 0 from 60 on
-                               # (seen that steeply, holes are the object's own shadow and the far table)
   hole_weight: 0.5             # N(.) also counts this per pixel without a depth reading whose ray crosses the
                                # finger box (stereo holes along edges hide a neighbour); 0: points only
+  hole_fade_deg: [40, 60]      # ... faded with the view: full within 40 deg of the table normal at the object, 0 from 60 on
+                               # (seen that steeply, holes are the object's own shadow and the far table)
   opening_factor: 1.5          # opening = 1.5 w_r (§IV-C)
   sample_offset: 0.3           # samples at P_c and P_c +- 0.3 h_r along the main axis (§III-C)
   rotated_opening_factor: 1.2  # first solution: opening = 1.2 h_r, closing axis turned 90 deg (§IV-C)
