@@ -38,6 +38,7 @@ __all__ = [
     "to_poly8",
     "from_poly8",
     "min_area_box",
+    "min_area_box_of_hull",
     "aabb",
     "axis_aligned",
     "scale",
@@ -315,16 +316,29 @@ def min_area_box(points: ArrayLike) -> FloatArray:
         if box[3] <= 1e-12 * spread:  # exactly collinear up to rounding
             box[3] = 0.0
     else:
-        dirs = np.roll(hull, -1, axis=0) - hull  # (H, 2) edge directions
-        h = hull.shape[0]
-        step = max(1, (1 << 20) // h)  # bound the (directions x hull) work arrays
-        cands = np.concatenate(
-            [_fit_rect_directions(hull[None], dirs[None, s : s + step]) for s in range(0, h, step)]
-        )
-        areas = cands[:, 2] * cands[:, 3]
-        box = cands[int(np.argmin(areas))]
+        box = min_area_box_of_hull(hull)
     box[:2] += centre
     return box
+
+
+def min_area_box_of_hull(hull: ArrayLike) -> FloatArray:
+    """The minimum-area rotated rectangle of a convex polygon (rotating calipers: every edge
+    direction is tried, the optimum has a side on one).
+
+    Args:
+        hull: (H, 2) vertices of a convex polygon in order, H >= 3 (e.g. of
+            :func:`mgbt.geometry.polygon.convex_hull`, which needs no scipy).
+
+    Returns:
+        (5,) canonical box.
+    """
+    hull = np.asarray(hull, dtype=np.float64).reshape(-1, 2)
+    dirs = np.roll(hull, -1, axis=0) - hull  # (H, 2) edge directions
+    h = hull.shape[0]
+    step = max(1, (1 << 20) // h)  # bound the (directions x hull) work arrays
+    cands = np.concatenate([_fit_rect_directions(hull[None], dirs[None, s : s + step]) for s in range(0, h, step)])
+    areas = cands[:, 2] * cands[:, 3]
+    return cands[int(np.argmin(areas))]
 
 
 def aabb(boxes: ArrayLike) -> FloatArray:

@@ -188,11 +188,7 @@ def hole_weight_at(scene: PlanningScene, obj: "LiftedObject", cfg: "Config") -> 
     fade = cfg.rigid.hole_fade_deg
     if w <= 0.0 or fade is None or obj.box is None:
         return w
-    c = np.asarray(obj.box.center, dtype=np.float64)
-    n = float(np.linalg.norm(c))
-    if n == 0.0:
-        return w
-    ang = float(np.degrees(np.arccos(min(abs(float(c @ scene.normal)) / n, 1.0))))
+    ang = scene.view_angle_deg(obj.box.center)
     lo, hi = float(fade[0]), float(fade[1])
     if ang <= lo:
         return w

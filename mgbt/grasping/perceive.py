@@ -37,6 +37,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from mgbt.geometry import rbox as rb
+from mgbt.geometry.components import label8
+from mgbt.geometry.polygon import convex_hull
 from mgbt.grasping import reasons
 from mgbt.grasping.lift import box_above_ranks, lift_detection, lift_detections
 from mgbt.grasping.records import LiftedObject
@@ -71,19 +73,10 @@ class Perception:
         return len(self.segmentation.cloth) > 0
 
 
-def _ranks_of(scene: PlanningScene, point_index: np.ndarray) -> np.ndarray:
-    """Scene point indices of above-table points -> their ranks in ``above_index``."""
-    idx = np.asarray(point_index, dtype=np.int64)
-    if len(idx) == 0:
-        return idx
-    r = np.searchsorted(scene.above_index, idx)
-    r = np.clip(r, 0, max(scene.n_above - 1, 0))
-    return r[scene.above_index[r] == idx]
-
-
 def _object_ranks(scene: PlanningScene, o: LiftedObject) -> np.ndarray:
     if o.liftable and len(o.point_index):
-        return _ranks_of(scene, o.point_index)
+        r = scene.above_ranks(o.point_index)
+        return r[r >= 0]
     return box_above_ranks(scene, np.asarray(o.rbox, dtype=np.float64))
 
 
@@ -100,14 +93,7 @@ def _bare_table_share(scene: PlanningScene, box: np.ndarray) -> float:
 
 
 def _far_side(scene: PlanningScene, o: LiftedObject) -> bool:
-    if not o.liftable or o.box is None:
-        return False
-    c = np.asarray(o.box.center, dtype=np.float64)
-    n = float(np.linalg.norm(c))
-    if n == 0:
-        return False
-    cosang = abs(float(c @ scene.normal)) / n
-    return bool(np.degrees(np.arccos(min(cosang, 1.0))) > FAR_SIDE_DEG)
+    return bool(o.liftable and o.box is not None and scene.view_angle_deg(o.box.center) > FAR_SIDE_DEG)
 
 
 def perceive(scene: PlanningScene, detections: "Detections", cfg: "Config") -> Perception:
@@ -124,13 +110,16 @@ def perceive(scene: PlanningScene, detections: "Detections", cfg: "Config") -> P
     inside = scene.in_workspace
     ranks = [_object_ranks(scene, o) for o in lifted]
     objects: list[LiftedObject] = []
+    outside: set[int] = set()  # detections beyond the workspace explain no point in it
     max_bare = cfg.detections.max_bare_table_share
     for o, r in zip(lifted, ranks):
-        bare = _bare_table_share(scene, o.rbox) if max_bare is not None else 0.0
         if len(r) and float(inside[r].mean()) < IN_WORKSPACE_SHARE:
             o = replace(o, role="ignored", note="outside the workspace (beyond the table's edge or the user's region)")
-        elif max_bare is not None and bare >= max_bare:
-            o = replace(o, role="ignored", note=f"{bare:.0%} of its box reads the bare table: nothing stands there")
+            outside.add(o.index)
+        elif max_bare is not None:
+            bare = _bare_table_share(scene, o.rbox)
+            if bare >= max_bare:
+                o = replace(o, role="ignored", note=f"{bare:.0%} of its box reads the bare table: nothing stands there")
         objects.append(o)
     covered_ranks = [r[inside[r]] for o, r in zip(objects, ranks) if o.active and o.covered]
     seg = segment_scene(scene, inside, cfg, covered_ranks)
@@ -144,9 +133,28 @@ def perceive(scene: PlanningScene, detections: "Detections", cfg: "Config") -> P
         elif not o.covered and on_cloth >= share_needed:
             objects[i] = replace(o, role="ignored", note=f"lies on a towel ({on_cloth:.0%} of its points on cloth): a fold, not an object")
     if cfg.unknown.enabled:
-        objects.extend(_unknown_objects(scene, seg, objects, len(lifted), cfg))
+        objects.extend(_unknown_objects(scene, seg, [o for o in objects if o.index not in outside], len(lifted), cfg))
     objects = [replace(o, far_side_unseen=True) if _far_side(scene, o) else o for o in objects]
     return Perception(tuple(objects), seg)
+
+
+def _pixel_box(flat_px: np.ndarray, width: int) -> np.ndarray:
+    """(5,) minimum-area rotated rectangle through the centres of pixels (K,) (flat indices):
+    of each row's end pixels only, which hold every vertex of the set's hull."""
+    rows, cols = np.divmod(np.asarray(flat_px, dtype=np.int64), width)
+    order = np.lexsort((cols, rows))
+    rows, cols = rows[order], cols[order]
+    ends = np.r_[True, rows[1:] != rows[:-1]] | np.r_[rows[1:] != rows[:-1], True]
+    pts = np.stack([cols[ends], rows[ends]], axis=1).astype(np.float64) + 0.5
+    centre = pts.mean(axis=0)
+    hull = convex_hull(pts - centre)
+    if len(hull) < 3:  # one row or column of pixels
+        box = rb.from_corners(np.array([hull[0], hull[-1], hull[-1], hull[0]]))
+    else:
+        box = rb.min_area_box_of_hull(hull)
+    box = np.asarray(box, dtype=np.float64).reshape(5)
+    box[:2] += centre
+    return box
 
 
 def _explained_pixels(scene: PlanningScene, objects: list[LiftedObject], margin_px: int) -> np.ndarray:
@@ -154,8 +162,6 @@ def _explained_pixels(scene: PlanningScene, objects: list[LiftedObject], margin_
     h, w = scene.shape
     out = np.zeros((h, w), bool)
     for o in objects:
-        if o.role == "ignored" and o.note.startswith("outside"):
-            continue
         box = np.asarray(o.rbox, dtype=np.float64).reshape(5).copy()
         box[2] += 2 * margin_px
         box[3] += 2 * margin_px
@@ -168,9 +174,7 @@ def _explained_pixels(scene: PlanningScene, objects: list[LiftedObject], margin_
 def _unknown_objects(
     scene: PlanningScene, seg: Segmentation, objects: list[LiftedObject], first_index: int, cfg: "Config"
 ) -> list[LiftedObject]:
-    """The solid regions' parts that no detection explains, lifted from their points."""
-    from scipy import ndimage
-
+    """The solid regions' parts that no detection of ``objects`` explains, lifted from their points."""
     uc = cfg.unknown
     explained = _explained_pixels(scene, objects, int(uc.box_margin_px))
     pix_above = scene.pixels[scene.above_index]
@@ -190,7 +194,7 @@ def _unknown_objects(
         ij = ((uvh[:, :2] - lo) / UNKNOWN_CELL_M).astype(np.int64)
         occ = np.zeros((int(ij[:, 1].max()) + 1, int(ij[:, 0].max()) + 1), bool)
         occ[ij[:, 1], ij[:, 0]] = True
-        lab, n = ndimage.label(occ, structure=np.ones((3, 3), bool))
+        lab, n = label8(occ)
         part = lab[ij[:, 1], ij[:, 0]]
         for j in range(1, n + 1):
             pr = r[part == j]
@@ -199,9 +203,7 @@ def _unknown_objects(
                 continue
             if float(np.quantile(scene.uvh_above[pr, 2], 0.95)) < min_top:
                 continue
-            rows, cols = np.divmod(pix_above[pr], scene.shape[1])
-            box = rb.min_area_box(np.stack([cols, rows], axis=1).astype(np.float64) + 0.5)
-            box = np.asarray(box, dtype=np.float64).reshape(5)
+            box = _pixel_box(pix_above[pr], scene.shape[1])
             box[2] += 1.0  # the rectangle through pixel centres, to their edges
             box[3] += 1.0
             o = lift_detection(scene, first_index + len(out), box, UNKNOWN_CLASS, 0.0, cfg)

@@ -22,7 +22,6 @@ from mgbt.grasping.rigid import rigid_search
 from mgbt.grasping.scene import PlanningScene
 from mgbt.grasping.towel import towel_grasp
 
-
 if TYPE_CHECKING:  # pragma: no cover
     from mgbt.config import Config
     from mgbt.detections import Detections

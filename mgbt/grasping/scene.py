@@ -206,6 +206,23 @@ class PlanningScene:
         """(M, 3) float32 camera-frame points of every valid pixel (``valid_points``' to the bit)."""
         return points_of_pixels(self.z, self.pixels, self.K, self.shape)
 
+    def above_ranks(self, index: np.ndarray) -> np.ndarray:
+        """(K,) point indices -> (K,) int64 ranks in ``above_index`` (through ``above_map``),
+        -1 for a point not above the table."""
+        idx = np.asarray(index, dtype=np.int64)
+        if self.above_map is None or len(idx) == 0:
+            return np.full(len(idx), -1, np.int64)
+        return self.above_map.reshape(-1)[self.pixels[idx]].astype(np.int64)
+
+    def view_angle_deg(self, point: np.ndarray) -> float:
+        """Angle between the camera's ray to ``point`` (3,) and the table normal, degrees
+        (0: looked at straight down the normal)."""
+        c = np.asarray(point, dtype=np.float64).reshape(3)
+        n = float(np.linalg.norm(c))
+        if n == 0.0:
+            return 0.0
+        return float(np.degrees(np.arccos(min(abs(float(c @ self.normal)) / n, 1.0))))
+
     def points_at(self, index: np.ndarray) -> np.ndarray:
         """(K,) point indices -> (K, 3) float32 camera-frame points (those rows of ``points``)."""
         return points_of_pixels(self.z, self.pixels[np.asarray(index, dtype=np.int64)], self.K, self.shape)

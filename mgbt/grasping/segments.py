@@ -28,6 +28,8 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
+from mgbt.geometry import morphology
+from mgbt.geometry.components import label8
 from mgbt.grasping.records import rounded
 from mgbt.grasping.scene import PlanningScene
 
@@ -42,9 +44,6 @@ MAX_SEGMENT_CELLS = 1 << 21
 MIN_SEGMENT_CELLS = 8
 #: Table points sampled at this pixel stride mark the grid's bare-table cells.
 TABLE_STRIDE = 3
-
-_CROSS = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], bool)
-_SQUARE = np.ones((3, 3), bool)
 
 
 @dataclass(frozen=True, eq=False)
@@ -134,12 +133,6 @@ class Segmentation:
         return Segmentation(np.full(n_above, -1, np.int32), ())
 
 
-def _ndimage():
-    from scipy import ndimage
-
-    return ndimage
-
-
 def segment_scene(
     scene: PlanningScene,
     inside: np.ndarray,
@@ -161,7 +154,6 @@ def segment_scene(
     n_above = scene.n_above
     if not scene.valid or n_above == 0 or not np.any(inside):
         return Segmentation.empty(n_above)
-    nd = _ndimage()
     cc = cfg.towel.cloth
     sel = np.flatnonzero(inside)
     uvh = scene.uvh_above[sel]
@@ -197,22 +189,31 @@ def segment_scene(
         p = rank_pos[np.asarray(r, dtype=np.int64)]
         covered[flat[p[p >= 0]]] = True
     covered = covered.reshape(ny, nx)
-    closed = occ | nd.binary_closing(occ, structure=_SQUARE)
-    lab, n = nd.label(closed, structure=_SQUARE)
+    closed = occ | morphology.close(occ)
+    lab, n = label8(closed)
     point_seg = lab.reshape(-1)[flat]  # 1..n
     counts = np.bincount(lab[occ], minlength=n + 1)
     order = [j for j in np.argsort(-counts[1:], kind="stable") + 1 if counts[j] >= MIN_SEGMENT_CELLS]
     label = np.full(n_above, -1, np.int32)
     segments: list[Segment] = []
     low_edge = float(scene.above_table_m + cc.edge_rise_m)
-    slices = nd.find_objects(lab)
+    # each label's bounding rows and columns
+    ly, lx = np.nonzero(lab)
+    lv = lab[ly, lx]
+    y_lo = np.full(n + 1, ny, np.int64)
+    y_hi = np.zeros(n + 1, np.int64)
+    x_lo = np.full(n + 1, nx, np.int64)
+    x_hi = np.zeros(n + 1, np.int64)
+    np.minimum.at(y_lo, lv, ly)
+    np.maximum.at(y_hi, lv, ly + 1)
+    np.minimum.at(x_lo, lv, lx)
+    np.maximum.at(x_hi, lv, lx + 1)
     by_seg = np.argsort(point_seg, kind="stable")
     starts = np.searchsorted(point_seg[by_seg], np.arange(n + 2))
     for new_id, j in enumerate(order):
-        sl = slices[j - 1]
         # one cell of padding around the segment's box, for its rim and its holes
-        y0, y1 = max(sl[0].start - 1, 0), min(sl[0].stop + 1, ny)
-        x0, x1 = max(sl[1].start - 1, 0), min(sl[1].stop + 1, nx)
+        y0, y1 = max(int(y_lo[j]) - 1, 0), min(int(y_hi[j]) + 1, ny)
+        x0, x1 = max(int(x_lo[j]) - 1, 0), min(int(x_hi[j]) + 1, nx)
         seg = lab[y0:y1, x0:x1] == j
         cells = seg & occ[y0:y1, x0:x1]
         free = cells & ~covered[y0:y1, x0:x1]
@@ -221,10 +222,10 @@ def segment_scene(
         area = float(free.sum()) * cell * cell
         med = float(np.median(h[free])) if free.any() else top
         top_free = float(np.percentile(h[free], 95)) if free.any() else top
-        rim = cells & nd.binary_dilation(table[y0:y1, x0:x1] & ~seg, structure=_CROSS)
+        rim = cells & morphology.dilate(table[y0:y1, x0:x1] & ~seg, cross=True)
         rim_h = h[rim]
         low = float((rim_h <= low_edge).mean()) if len(rim_h) else 0.0
-        filled = nd.binary_fill_holes(seg)
+        filled = morphology.fill_holes(seg)
         hole = float((filled & ~seg).sum()) / float(max(filled.sum(), 1))
         why = _cloth_test(area, med, top_free, low, hole, len(rim_h), cc)
         kind = "cloth" if why.startswith("cloth") else "solid"

@@ -574,7 +574,7 @@ def towel_grasp(
     n_removed = int(removed.sum())
     if allowed is not None:
         # grid entries are sorted by cell; their scene indices map to above_index ranks
-        off_cloth = ~np.asarray(allowed, bool)[np.searchsorted(scene.above_index, scene.grid.index)]
+        off_cloth = ~np.asarray(allowed, bool)[scene.above_ranks(scene.grid.index)]
         if off_cloth.any():
             removed = removed | off_cloth
             if not np.any(~removed):
