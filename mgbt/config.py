@@ -178,6 +178,7 @@ class ClothConfig(_Section):
     max_median_height_m: float = Field(0.03, gt=0, le=1)  # thin: median height at most this
     max_height_ratio: float = Field(0.3, gt=0, le=10)  # ... and its height at most this share of its width (a sheet)
     edge_rise_m: float = Field(0.008, ge=0, le=0.5)  # a low rim cell: at most this above the above-table height
+    edge_top_fraction: float = Field(0.6, ge=0, le=1)  # ... or at most this share of the region's height
     min_low_edge_share: float = Field(0.6, ge=0, le=1)  # ... and this share of the rim by the bare table is low
     max_hole_share: float = Field(0.25, ge=0, le=1)  # no ring: enclosed bare table at most this share
     on_towel_share: float = Field(0.5, ge=0, le=1)  # a detection with this share of its points on cloth lies on the towel

@@ -73,7 +73,6 @@ def test_json_text_is_rounded_and_deterministic(plans) -> None:
     assert "\n" not in line and json.loads(line) == json.loads(text)
 
 
-@pytest.mark.xfail(reason="hand-built layout whose towel is a steep-edged slab (not cloth by mgbt.grasping.segments) or whose detections are now judged against the scene (issue 34): re-examine the layout, see the closing note", strict=False)
 def test_push_and_excluded_and_target(plans) -> None:
     push = json.loads(plans["push"].to_json())
     assert push["push"] is not None and push["grasp"] is None and push["target"]["class"] == "toothpaste"

@@ -216,8 +216,8 @@ def _unknown_objects(
 def no_towel_reason(scene: PlanningScene, objects, others_failed: bool) -> str | None:
     """Why the towel-only branch has nothing to grasp, or None to keep the reason of the
     branches that tried an object: nothing above the table in the workspace, or no cloth."""
-    if not scene.valid or not np.any(scene.in_workspace):
-        return reasons.NOTHING_ABOVE
     if others_failed and any(o.active for o in objects):
         return None
+    if not scene.valid or not np.any(scene.in_workspace):
+        return reasons.NOTHING_ABOVE
     return reasons.NO_TOWEL

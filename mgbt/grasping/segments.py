@@ -12,8 +12,9 @@ A region is **cloth** when, outside the footprints of the covered shapes detecte
   towel is a sheet, a bowl or a mug is as high as it is wide;
 * its edges are low: of its rim cells that border the bare table, at least
   ``min_low_edge_share`` stand at most ``edge_rise_m`` above the height at which a point
-  counts as above the table (a towel's border is a hem lying on the table; a box, a can,
-  a mug rises at its rim);
+  counts as above the table, or at most ``edge_top_fraction`` of the region's height (a
+  towel's border is a hem lying on the table, a folded towel's its few layers under a
+  higher fold; a box, a can, a mug rises at its rim to its top);
 * it holds no bare table inside it: enclosed holes make at most ``max_hole_share`` of
   its filled footprint (a bowl's ring around its bottom is no towel).
 
@@ -224,7 +225,8 @@ def segment_scene(
         top_free = float(np.percentile(h[free], 95)) if free.any() else top
         rim = cells & morphology.dilate(table[y0:y1, x0:x1] & ~seg, cross=True)
         rim_h = h[rim]
-        low = float((rim_h <= low_edge).mean()) if len(rim_h) else 0.0
+        low_here = max(low_edge, float(cc.edge_top_fraction) * top)
+        low = float((rim_h <= low_here).mean()) if len(rim_h) else 0.0
         filled = morphology.fill_holes(seg)
         hole = float((filled & ~seg).sum()) / float(max(filled.sum(), 1))
         why = _cloth_test(area, med, top_free, low, hole, len(rim_h), cc)

@@ -69,21 +69,23 @@ def _box(depth: np.ndarray, rgb: np.ndarray, cx: float, cy: float, length: float
 
 def _towel(depth: np.ndarray, rgb: np.ndarray, cx: float, cy: float, size: float, ridge_yaw: float,
            ridge_offset: float = 0.0, bumps: tuple = ()) -> None:
-    """A towel (15 mm thick) with one ridge (12 mm) and optional bumps over boxes."""
+    """A towel lying flat (8 mm of terry, its border a hem on the table) with one ridge
+    (12 mm) and optional bumps over boxes. (Not a 15 mm slab with vertical sides: that reads
+    as a flat box, and towels are seen, not assumed: mgbt.grasping.segments.)"""
     rx, ry = _rays()
     x, y = rx * TABLE_Z, ry * TABLE_Z
     inside = (np.abs(x - cx) <= size / 2) & (np.abs(y - cy) <= size / 2)
     c, s = math.cos(math.radians(ridge_yaw)), math.sin(math.radians(ridge_yaw))
     d = -(x - cx) * s + (y - cy) * c - ridge_offset
     along = (x - cx) * c + (y - cy) * s
-    h = 0.015 + 0.012 * np.exp(-(d**2) / (2 * 0.008**2)) * (np.abs(along) < 0.1)
+    h = 0.008 + 0.012 * np.exp(-(d**2) / (2 * 0.008**2)) * (np.abs(along) < 0.1)
     for (bx, by, bl, bw, bh) in bumps:
         over = (np.abs(x - bx) <= bl / 2 + 0.01) & (np.abs(y - by) <= bw / 2 + 0.01)
         h = np.where(over, np.maximum(h, bh + 0.006), h)
     z = TABLE_Z - h
     sel = inside & (z < depth)
     depth[sel] = z[sel]
-    shade = (235 - 900 * (h - 0.015)).clip(150, 240).astype(np.uint8)
+    shade = (235 - 900 * (h - 0.008)).clip(150, 240).astype(np.uint8)
     rgb[sel] = np.stack([shade[sel]] * 3, axis=1)
 
 

@@ -28,7 +28,6 @@ def results(frames, planner):
     return {name: planner.run(load_frame(frames[name])) for name in LAYOUTS}
 
 
-@pytest.mark.xfail(reason="hand-built layout whose towel is a steep-edged slab (not cloth by mgbt.grasping.segments) or whose detections are now judged against the scene (issue 34): re-examine the layout, see the closing note", strict=False)
 @pytest.mark.parametrize("layout", LAYOUTS)
 def test_each_layout_reaches_its_branch(results, layout: str) -> None:
     action, branch = EXPECTED[layout]
@@ -201,7 +200,6 @@ def test_timings_add_up(results) -> None:
     assert abs(t["detect"] + t["scene"] + t["lift"] + t["plan"] - t["total"]) < 0.01
 
 
-@pytest.mark.xfail(reason="hand-built layout whose towel is a steep-edged slab (not cloth by mgbt.grasping.segments) or whose detections are now judged against the scene (issue 34): re-examine the layout, see the closing note", strict=False)
 def test_towel_grasp_reuses_the_regions_of_exclude_covered(frames, planner, monkeypatch) -> None:
     """ExcludeCovered computes C(sob), C'(rob) and their points once; TowelGrasp is handed them."""
     from mgbt.grasping import towel as towel_mod

@@ -83,13 +83,19 @@ def test_empty_table_and_no_scene(cfg):
     assert out.action == "none" and "no planning scene" in out.reason
 
 
-@pytest.mark.xfail(reason="hand-built layout whose towel is a steep-edged slab (not cloth by mgbt.grasping.segments) or whose detections are now judged against the scene (issue 34): re-examine the layout, see the closing note", strict=False)
 def test_unliftable_detections_give_none(cfg):
+    """A detection over depth holes (a dark or shiny object a stereo camera cannot read) has no
+    points to lift: none, saying so. (Over bare table it is ignored: nothing stands there.)"""
     cam = Camera()
-    sc = build_planning_scene((render(cam, []), cam.K), cfg)
+    depth = render(cam, [])
+    depth[170:231, 260:341] = np.nan
+    sc = build_planning_scene((depth, cam.K), cfg)
     det = Detections(np.array([[300.0, 200.0, 60.0, 30.0, 10.0]]), [0], [0.9])
     out = plan_reference(sc, det, cfg)
     assert out.action == "none" and "lifted" in out.reason and len(out.attempts) == 2
+    bare = build_planning_scene((render(cam, []), cam.K), cfg)
+    out = plan_reference(bare, det, cfg)
+    assert out.action == "none" and out.objects[0].role == "ignored" and "bare table" in out.objects[0].note
 
 
 def test_grasp_record_conventions():

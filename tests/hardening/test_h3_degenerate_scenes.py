@@ -104,7 +104,6 @@ def rendered():
 
 
 @pytest.mark.timeout(120)
-@pytest.mark.xfail(reason="a degenerate scene's expected branch predates towels seen, not assumed (issue 34): re-examine, see the closing note", strict=False)
 @pytest.mark.parametrize("name", sorted(SCENES))
 def test_degenerate_rendered_scenes_plan_or_say_why(name, rendered, hplanner, hcfg) -> None:
     frame = rendered[name]
@@ -117,8 +116,15 @@ def test_degenerate_rendered_scenes_plan_or_say_why(name, rendered, hplanner, hc
         assert len(plan["detections"]) == 3
     if name == "object_at_border":
         assert plan["action"] == "grasp_rigid", plan["reason"]
-    if name.startswith("towel_covers_the_view"):
+    if name == "towel_covers_view_and_objects":
         assert plan["action"] == "grasp_towel", plan["reason"]
+    if name == "towel_covers_the_view":
+        # Towels are seen, not assumed (mgbt.grasping.segments): with no table in view the plane
+        # is the towel itself and only its two wrinkles (47 and 14 cm2 here) stand above it, too
+        # narrow to tell from a cable or a pen on a table. The plan says so instead of guessing.
+        from mgbt.grasping.reasons import NO_TOWEL
+
+        assert (plan["action"], plan["reason"]) == ("none", NO_TOWEL), plan["reason"]
 
 
 # ----------------------------------------------------------------------------- edited fixtures

@@ -76,7 +76,8 @@ towel:                         # §III-C "Grasping pose of towels", §IV-B
     min_area_m2: 0.01          # it is wide,
     max_median_height_m: 0.03  # thin (median height),
     max_height_ratio: 0.3      # a sheet (95th-percentile height / sqrt(area); a bowl or mug is as high as wide),
-    edge_rise_m: 0.008         # low at its rim (rim cells at most this above the above-table height ...
+    edge_rise_m: 0.008         # low at its rim (rim cells at most this above the above-table height,
+    edge_top_fraction: 0.6     # ... or this share of the region's height: a folded towel's layers ...
     min_low_edge_share: 0.6    # ... this share of them),
     max_hole_share: 0.25       # and no ring around bare table (a bowl)
     on_towel_share: 0.5        # a covered shape needs this share of its points on cloth; a rigid class with it lies in the folds
