@@ -19,8 +19,9 @@ _CROSS = [(0, 0), (-1, 0), (1, 0), (0, -1), (0, 1)]
 def _shifts(mask: np.ndarray, cross: bool):
     """The mask shifted by each offset of the structure, zero-padded: (H, W) views."""
     m = np.asarray(mask, dtype=bool)
-    p = np.pad(m, 1)
     h, w = m.shape
+    p = np.zeros((h + 2, w + 2), bool)  # np.pad costs more than the shifts on small masks
+    p[1:-1, 1:-1] = m
     for dy, dx in _CROSS if cross else _SQUARE:
         yield p[1 + dy : 1 + dy + h, 1 + dx : 1 + dx + w]
 

@@ -39,21 +39,23 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
     pts = np.unique(np.round(np.asarray(points, dtype=np.float64).reshape(-1, 2), 12), axis=0)
     if len(pts) <= 2:
         return pts
+    # Python floats, not numpy scalars: the same float64 arithmetic, several times faster per step
+    xy = pts.tolist()
 
     def cross(o, a, b) -> float:
         return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
 
-    lower: list[np.ndarray] = []
-    for p in pts:
+    lower: list[list[float]] = []
+    for p in xy:
         while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
             lower.pop()
         lower.append(p)
-    upper: list[np.ndarray] = []
-    for p in pts[::-1]:
+    upper: list[list[float]] = []
+    for p in reversed(xy):
         while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
             upper.pop()
         upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
+    return np.array(lower[:-1] + upper[:-1], dtype=np.float64)
 
 
 def clip_convex(subject: np.ndarray, clip: np.ndarray) -> np.ndarray:

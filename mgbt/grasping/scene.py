@@ -158,6 +158,8 @@ class PlanningScene:
         count_scale: how the config's point counts scale for this frame's point density
             (``table.reference_px_per_m``; 1 for the camera they were set for).
         workspace: where the planner may act (:mod:`mgbt.grasping.workspace`); None: everywhere.
+        on_plane: (M,) bool, the points that read on the table plane (within ``above_table_m``
+            of it either way): the bare table, where the table's extent and the cloth test look.
     """
 
     valid: bool
@@ -178,6 +180,7 @@ class PlanningScene:
     above_table_m: float = 0.0
     count_scale: float = 1.0
     workspace: "Workspace | None" = None
+    on_plane: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
 
     @property
     def in_workspace(self) -> np.ndarray:
@@ -424,7 +427,8 @@ def build_planning_scene(
     above_index = np.flatnonzero(above).astype(np.int64, copy=False)
     uvh_above = _table_coords(points_of_pixels(z_flat, pixels[above_index], K, shape), origin, basis)
     grid = GridIndex.build(uvh_above, above_index, grid_cell_m)
-    workspace = _workspace(source, cfg, shape, K, pixels, z_flat, height, threshold, origin, basis, above_index, uvh_above)
+    on_plane = np.abs(height) <= np.float32(threshold)
+    workspace = _workspace(source, cfg, shape, K, pixels, z_flat, on_plane, origin, basis, above_index, uvh_above)
     return PlanningScene(
         valid=True,
         reason="",
@@ -444,11 +448,12 @@ def build_planning_scene(
         above_table_m=threshold,
         count_scale=count_scale(K, plane, t.reference_px_per_m),
         workspace=workspace,
+        on_plane=on_plane,
     )
 
 
 def _workspace(
-    source, cfg: "Config", shape, K, pixels, z_flat, height, threshold, origin, basis, above_index, uvh_above
+    source, cfg: "Config", shape, K, pixels, z_flat, on_plane, origin, basis, above_index, uvh_above
 ) -> "Workspace | None":
     """The frame's workspace (:mod:`mgbt.grasping.workspace`): the table's extent, and the
     user's mask / polygon / base-frame box, all that apply."""
@@ -459,7 +464,7 @@ def _workspace(
     parts: list[str] = []
     if wc.table_extent:
         inlier = np.zeros(shape[0] * shape[1], bool)
-        inlier[pixels[np.abs(height) <= np.float32(threshold)]] = True
+        inlier[pixels[on_plane]] = True
 
         def uv_of(flat_px: np.ndarray) -> np.ndarray:
             rank = np.searchsorted(pixels, flat_px)

@@ -59,7 +59,8 @@ class Segment:
         top: the 95th percentile of its cells' heights, metres.
         median_height: median height of its cells outside covered shapes, metres.
         low_edge_share: share of its rim cells next to bare table that are low.
-        hole_share: share of its filled footprint that is enclosed bare table.
+        hole_share: share of its filled footprint that is enclosed bare table (NaN where the
+            earlier tests decided and it was not measured).
         why: one clause saying why it is cloth or not.
     """
 
@@ -159,7 +160,7 @@ def segment_scene(
     sel = np.flatnonzero(inside)
     uvh = scene.uvh_above[sel]
     # Bare-table cells: a sample of the points on the plane (|h| within the threshold).
-    on_plane = np.flatnonzero(np.abs(scene.height) <= np.float32(scene.above_table_m))[::TABLE_STRIDE]
+    on_plane = np.flatnonzero(scene.on_plane)[::TABLE_STRIDE]
     table_uv = scene.table_coords(on_plane)[:, :2] if len(on_plane) else np.zeros((0, 2), np.float32)
     lo = np.array([float(uvh[:, 0].min()), float(uvh[:, 1].min())]) - 2 * cc.cell_m
     hi = np.array([float(uvh[:, 0].max()), float(uvh[:, 1].max())]) + 2 * cc.cell_m
@@ -227,9 +228,12 @@ def segment_scene(
         rim_h = h[rim]
         low_here = max(low_edge, float(cc.edge_top_fraction) * top)
         low = float((rim_h <= low_here).mean()) if len(rim_h) else 0.0
-        filled = morphology.fill_holes(seg)
-        hole = float((filled & ~seg).sum()) / float(max(filled.sum(), 1))
-        why = _cloth_test(area, med, top_free, low, hole, len(rim_h), cc)
+        why = _cloth_test(area, med, top_free, low, len(rim_h), cc)
+        hole = float("nan")  # measured only where it decides (the last test)
+        if why is None:
+            filled = morphology.fill_holes(seg)
+            hole = float((filled & ~seg).sum()) / float(max(filled.sum(), 1))
+            why = _hole_test(area, med, low, hole, cc)
         kind = "cloth" if why.startswith("cloth") else "solid"
         ranks = sel[by_seg[starts[j] : starts[j + 1]]]
         label[ranks] = new_id
@@ -237,8 +241,9 @@ def segment_scene(
     return Segmentation(label, tuple(segments))
 
 
-def _cloth_test(area: float, median: float, top: float, low: float, hole: float, n_rim: int, cc) -> str:
-    """Why a region is cloth (``"cloth: ..."``) or not (``"solid: ..."``)."""
+def _cloth_test(area: float, median: float, top: float, low: float, n_rim: int, cc) -> str | None:
+    """Why a region is solid (``"solid: ..."``) by its size, height and rim, or None when it
+    passes those (then :func:`_hole_test` decides)."""
     if area < cc.min_area_m2:
         return f"solid: {area * 1e4:.0f} cm2 outside covered shapes, under {cc.min_area_m2 * 1e4:.0f}"
     if median > cc.max_median_height_m:
@@ -248,6 +253,11 @@ def _cloth_test(area: float, median: float, top: float, low: float, hole: float,
         return f"solid: {top * 1e3:.0f} mm high on {np.sqrt(area) * 1e2:.0f} cm wide ({ratio:.2f} > {cc.max_height_ratio:g}): no sheet"
     if n_rim and low < cc.min_low_edge_share:  # no rim by the bare table (it fills the view): not judged
         return f"solid: {low:.0%} of its rim is low, under {cc.min_low_edge_share:.0%}"
+    return None
+
+
+def _hole_test(area: float, median: float, low: float, hole: float, cc) -> str:
+    """Why a region that passed :func:`_cloth_test` is cloth, or solid as a ring."""
     if hole > cc.max_hole_share:
         return f"solid: {hole:.0%} of it is bare table inside it (a ring), over {cc.max_hole_share:.0%}"
     return f"cloth: {area * 1e4:.0f} cm2, median height {median * 1e3:.0f} mm, {low:.0%} of its rim low"

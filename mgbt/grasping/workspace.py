@@ -29,7 +29,7 @@ import numpy as np
 
 from mgbt.errors import ConfigError
 from mgbt.geometry.components import label8
-from mgbt.geometry.polygon import convex_hull, points_in_convex
+from mgbt.geometry.polygon import convex_hull
 
 if TYPE_CHECKING:  # pragma: no cover
     from mgbt.config import WorkspaceConfig
@@ -150,15 +150,38 @@ def box_base_inside(points_cam: np.ndarray, T_base_camera: np.ndarray, box: np.n
 
 
 def hull_inside(uv: np.ndarray, hull: np.ndarray | None, margin: float) -> np.ndarray:
-    """(N,) bool: points (N, 2) in the hull grown by ``margin``; all True without a hull."""
+    """(N,) bool: points (N, 2) in a convex hull (K, 2), counter-clockwise as
+    :func:`table_extent_uv` gives it, grown by ``margin`` (every edge's line moved out by it,
+    as :func:`mgbt.geometry.polygon.points_in_convex`); all True without a hull.
+
+    One pass over the points per edge, so no (N, K) temporaries: a table's hull has 10-30
+    vertices and a frame 10^4-10^5 points above the table."""
     uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
     if hull is None:
         return np.ones(len(uv), bool)
-    out = np.empty(len(uv), bool)
-    step = max(1, 2_000_000 // max(len(hull), 1))  # (step, K, 2) temporaries stay small
-    for s in range(0, len(uv), step):
-        out[s : s + step] = points_in_convex(uv[s : s + step], hull, margin)
-    return out
+    poly = np.asarray(hull, dtype=np.float64).reshape(-1, 2)
+    if len(poly) < 3:
+        return np.zeros(len(uv), bool)
+    e = np.roll(poly, -1, axis=0) - poly
+    ln = np.hypot(e[:, 0], e[:, 1])
+    keep = ln > 1e-12
+    edges = list(zip(poly[keep], e[keep], ln[keep]))
+
+    def test(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        inside = np.ones(len(x), bool)
+        for (x0, y0), (ex, ey), el in edges:
+            inside &= (ex * (y - y0) - ey * (x - x0)) / el >= -float(margin)  # the hull is counter-clockwise
+        return inside
+
+    if len(uv) == 0:
+        return np.ones(0, bool)
+    x, y = uv[:, 0], uv[:, 1]
+    # the grown hull is convex: when the points' bounding box lies in it, so does every point
+    bx = np.array([x.min(), x.max(), x.max(), x.min()])
+    by = np.array([y.min(), y.min(), y.max(), y.max()])
+    if test(bx, by).all():
+        return np.ones(len(uv), bool)
+    return test(x, y)
 
 
 _MASKS: dict[tuple[str, float], np.ndarray] = {}
