@@ -370,11 +370,12 @@ def frame_pack(
     out: Path = typer.Option(..., "--out", "-o", readable=False, help="The frame file to write (.npz)."),
     rgb: Optional[Path] = typer.Option(None, "--rgb", readable=False, help="Colour image aligned to depth (same size)."),
     depth_scale: float = typer.Option(0.001, "--depth-scale", help="Metres per unit of an integer depth image."),
+    mask: Optional[Path] = typer.Option(None, "--mask", readable=False, help="Workspace mask (.npy or image, depth's size; nonzero: the robot may act there)."),
 ) -> None:
     """Pack loose images into one frame file that mgbt plan reads."""
     from mgbt.pack import pack_frame
 
-    written = pack_frame(depth, K, out, rgb=rgb, depth_scale=depth_scale)
+    written = pack_frame(depth, K, out, rgb=rgb, depth_scale=depth_scale, mask=mask)
     typer.echo(str(written))
 
 

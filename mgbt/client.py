@@ -86,6 +86,7 @@ class PlanClient:
         name: str | None = None,
         detector: str | None = None,
         overrides: Iterable[str] = (),
+        workspace: Iterable[Iterable[float]] | None = None,
         **arrays: Any,
     ) -> dict:
         """Plan one frame; returns the ``mgbt.plan/v1`` plan as a dict.
@@ -95,7 +96,8 @@ class PlanClient:
         ``frame``: an npz file's path or bytes, sent as they are. ``name`` is the frame
         name the plan and the messages use (default: the file's name, or ``frame.npz``);
         ``detector`` and ``overrides`` (``"rigid.collision_threshold=80"``) are this
-        request's, like ``mgbt plan --detector / --set``.
+        request's, like ``mgbt plan --detector / --set``; ``workspace``, a pixel polygon
+        ``[(x, y), ...]``, bounds where it may act (a mask goes as the ``mask`` array).
 
         Raises:
             PlanError: the server's status and one-line message.
@@ -112,10 +114,11 @@ class PlanClient:
             body = encode_frame(
                 depth=depth, K=K, rgb=rgb, T_base_camera=T_base_camera, depth_scale=depth_scale, **arrays
             )
-        return json.loads(self.plan_bytes(body, name=name, detector=detector, overrides=overrides))
+        return json.loads(self.plan_bytes(body, name=name, detector=detector, overrides=overrides, workspace=workspace))
 
     def plan_bytes(
-        self, body: bytes, *, name: str | None = None, detector: str | None = None, overrides: Iterable[str] = ()
+        self, body: bytes, *, name: str | None = None, detector: str | None = None, overrides: Iterable[str] = (),
+        workspace: Iterable[Iterable[float]] | None = None,
     ) -> str:
         """POST ``body`` (npz bytes) to ``/plan``; returns the plan's JSON text as sent."""
         query: list[tuple[str, str]] = []
@@ -124,6 +127,8 @@ class PlanClient:
         if detector is not None:
             query.append(("detector", str(detector)))
         query += [("set", str(s)) for s in overrides]
+        if workspace is not None:
+            query.append(("workspace", ",".join(f"{float(x)!r},{float(y)!r}" for x, y in workspace)))
         path = "/plan" + ("?" + _urlparse.urlencode(query) if query else "")
         return self._request("POST", path, body, content_type="application/octet-stream")[1].decode("utf-8")
 

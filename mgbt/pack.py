@@ -4,8 +4,10 @@ Depth: a single-channel 16-bit PNG/TIFF with ``depth_scale`` metres per unit (0.
 millimetre PNGs of RealSense, Azure Kinect and most ROS tools; 0 = no reading), or a 32-bit
 float TIFF / ``.npy`` in metres. Colour: any 8-bit image OpenCV reads (BGR on disk, stored
 RGB), the depth image's size (aligned to depth). ``K``: ``fx,fy,cx,cy`` in pixels of the
-depth image. The frame is validated like every frame (``mgbt.frame/v1``) and written
-atomically; it never overwrites an input.
+depth image. ``mask``: the workspace (``.npy`` or an image, nonzero = where the robot may
+act; :mod:`mgbt.frame.maskfile`), the depth image's size, stored as the frame's ``mask``.
+The frame is validated like every frame (``mgbt.frame/v1``) and written atomically; it
+never overwrites an input.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import numpy as np
 
 from mgbt.errors import MgbtError
 
-__all__ = ["parse_intrinsics", "read_depth_image", "read_colour_image", "pack_frame"]
+__all__ = ["parse_intrinsics", "read_depth_image", "read_colour_image", "read_mask", "pack_frame"]
 
 
 def parse_intrinsics(text: str) -> np.ndarray:
@@ -84,14 +86,29 @@ def read_colour_image(path: Path) -> np.ndarray:
     return np.ascontiguousarray(img[..., ::-1])
 
 
-def pack_frame(depth: Path, K: str, out: Path, rgb: Path | None = None, depth_scale: float = 0.001) -> Path:
+def read_mask(path: Path, hw: tuple[int, int]) -> np.ndarray:
+    """(H, W) bool workspace of a mask file of the depth's size ``hw``; one-line error otherwise."""
+    from mgbt.frame.maskfile import read_mask_file
+
+    try:
+        m = read_mask_file(path)
+    except ValueError as exc:
+        raise MgbtError(f"{path}: --mask: {exc}") from None
+    if m.shape != tuple(hw):
+        raise MgbtError(f"{path}: --mask: {m.shape[1]}x{m.shape[0]} but depth is {hw[1]}x{hw[0]}; give the mask in depth's pixels")
+    return m
+
+
+def pack_frame(
+    depth: Path, K: str, out: Path, rgb: Path | None = None, depth_scale: float = 0.001, mask: Path | None = None
+) -> Path:
     """Read, check and write the frame; returns ``out``. Its folder is made if needed (as
     ``mgbt plan``'s outputs), after the inputs have passed, so a refused run leaves none."""
     from mgbt.frame import save_frame
     from mgbt.plan import check_output_path
 
     depth, out = Path(depth), Path(out)
-    inputs: Sequence[Path] = [depth] + ([Path(rgb)] if rgb is not None else [])
+    inputs: Sequence[Path] = [depth] + [Path(p) for p in (rgb, mask) if p is not None]
     for p in inputs:
         if out.exists() and p.exists() and out.resolve() == p.resolve():
             raise MgbtError(f"{out}: -o: is one of the inputs; it is never overwritten")
@@ -109,10 +126,11 @@ def pack_frame(depth: Path, K: str, out: Path, rgb: Path | None = None, depth_sc
                 f"{rgb}: colour is {colour.shape[1]}x{colour.shape[0]} but depth {depth} is {d.shape[1]}x{d.shape[0]}; "
                 "align colour to depth first"
             )
+    workspace = read_mask(Path(mask), d.shape) if mask is not None else None
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise MgbtError(f"{out}: -o: cannot create the folder {out.parent} ({exc.strerror or exc})") from None
     scale = depth_scale if d.dtype == np.uint16 else None
     # a problem of the arrays (the depth's units) is the depth file's, and named so
-    return save_frame(out, depth=d, K=Km, rgb=colour, depth_scale=scale, source=str(depth))
+    return save_frame(out, depth=d, K=Km, rgb=colour, depth_scale=scale, mask=workspace, source=str(depth))

@@ -8,7 +8,7 @@ the config's classes (cycled). OpenCV draws in BGR: :func:`bgr` turns a colour a
 
 from __future__ import annotations
 
-__all__ = ["BLUE", "RED", "GREEN", "ORANGE", "MAGENTA", "WHITE", "BLACK", "YELLOW", "CLASS_COLOURS", "bgr"]
+__all__ = ["BLUE", "RED", "GREEN", "ORANGE", "MAGENTA", "WHITE", "BLACK", "YELLOW", "GREY", "CYAN", "CLASS_COLOURS", "bgr"]
 
 Colour = tuple[int, int, int]
 
@@ -20,6 +20,8 @@ MAGENTA: Colour = (200, 40, 200)
 WHITE: Colour = (255, 255, 255)
 BLACK: Colour = (0, 0, 0)
 YELLOW: Colour = (255, 220, 0)
+GREY: Colour = (190, 190, 190)  # unknown objects: no class, still objects
+CYAN: Colour = (0, 230, 230)  # the workspace
 CLASS_COLOURS: tuple[Colour, ...] = ((0, 200, 255), (255, 200, 0), (80, 255, 180), (255, 140, 0), (255, 160, 60))
 
 

@@ -48,10 +48,12 @@ log = logging.getLogger("mgbt.serve")
 
 __all__ = ["PlanService", "ServeError", "create_app", "run_server", "start_in_thread", "ServerHandle"]
 
-#: Query parameters of ``POST /plan`` (``GET /config`` takes the first two).
-QUERY_KEYS = ("detector", "set", "frame")
+#: Query parameters of ``POST /plan`` (``GET /config`` takes the first two). ``workspace``:
+#: a pixel polygon ``x0,y0,x1,y1,...`` (the request's ``workspace.polygon_px``); a mask goes
+#: in the frame itself, as its ``mask`` array.
+QUERY_KEYS = ("detector", "set", "frame", "workspace")
 #: Config keys a request may not override: they name files on the server, or the server.
-SERVER_ONLY_KEYS = ("detector.weights", "planner.tree", "serve")
+SERVER_ONLY_KEYS = ("detector.weights", "planner.tree", "workspace.mask", "serve")
 #: Frame name used in the plan and in messages when a request gives none (``?frame=``).
 DEFAULT_FRAME_NAME = "frame.npz"
 _MAX_NAME = 255
@@ -188,12 +190,13 @@ class PlanService:
         for text in sets:
             parts, _ = parse_override(text)
             key = ".".join(p.strip() for p in parts)
-            for banned in SERVER_ONLY_KEYS:
-                if key == banned or key.startswith(banned + "."):
-                    raise ConfigError(
-                        f"set={text}: {key} is the server's (it names a file on the server, or the server itself); "
-                        "give it to mgbt serve --set instead"
-                    )
+            touched = server_only_key(key.split("."))
+            if touched is not None:
+                whole = f"; set {key}'s other keys one by one" if touched != key else ""
+                raise ConfigError(
+                    f"set={text}: {touched} is the server's (it names a file on the server, or the server itself); "
+                    f"give it to mgbt serve --set instead{whole}"
+                )
             out.append(text)
         return with_detector(out, detector)
 
@@ -318,6 +321,34 @@ class PlanService:
 # ------------------------------------------------------------------------------ HTTP
 
 
+def server_only_key(parts: Sequence[str]) -> str | None:
+    """The server-only key (:data:`SERVER_ONLY_KEYS`) that setting the dotted key of
+    ``parts`` would change, or None. A section given whole (``detector={...}``) replaces
+    the server's key inside it, so it counts too: set its other keys one by one."""
+    key = ".".join(parts)
+    for banned in SERVER_ONLY_KEYS:
+        if key == banned or key.startswith(banned + "."):
+            return key
+        if banned.startswith(key + "."):
+            return banned
+    return None
+
+
+def workspace_override(text: str) -> str:
+    """The ``workspace.polygon_px`` override of a ``?workspace=x0,y0,x1,y1,...`` query value
+    (pixels of the frame, at least three points); one-line :class:`ServeError` otherwise."""
+    import math
+
+    try:
+        vals = [float(t) for t in text.replace(";", ",").split(",") if t.strip()]
+    except ValueError:
+        raise ServeError(400, f"workspace={one_line(text, 80)}: expected pixel coordinates x0,y0,x1,y1,... (numbers)") from None
+    if len(vals) < 6 or len(vals) % 2 or not all(math.isfinite(v) for v in vals):
+        raise ServeError(400, f"workspace={one_line(text, 80)}: expected at least three points x0,y0,x1,y1,x2,y2 (finite pixels)")
+    pts = ",".join(f"[{x!r},{y!r}]" for x, y in zip(vals[0::2], vals[1::2]))
+    return f"workspace.polygon_px=[{pts}]"
+
+
 def _query(request: Any, allowed: Sequence[str]) -> tuple[str | None, list[str], str]:
     params = request.query_params
     for key in params.keys():
@@ -328,6 +359,10 @@ def _query(request: Any, allowed: Sequence[str]) -> tuple[str | None, list[str],
         raise ServeError(400, "detector: given more than once")
     detector = detectors[0] if detectors else None
     sets = params.getlist("set")
+    workspaces = params.getlist("workspace")
+    if len(workspaces) > 1:
+        raise ServeError(400, "workspace: given more than once")
+    sets += [workspace_override(w) for w in workspaces]
     name = one_line(params.get("frame") or DEFAULT_FRAME_NAME, _MAX_NAME)
     return detector, sets, name
 

@@ -11,6 +11,9 @@ colour):
   5e); the rotate-90 attempts dashed;
 * the chosen grasp (fingers filled, closing line, centre) or the push arrow, in green;
 * the towel branch's wrinkles (small crosses) when it ran;
+* the workspace: the table's extent found by the plane fit, dashed cyan (where bounded);
+* unknown objects (above-table parts no detection or towel explains), dashed grey, tagged
+  with their index (after the detections'); ignored detections thin, their tags saying so;
 * a caption under the image: action, branch, reason.
 
 Pure function of the frame and the run's records; nothing here decides anything.
@@ -35,6 +38,8 @@ MAGENTA = palette.bgr(palette.MAGENTA)
 WHITE = palette.bgr(palette.WHITE)
 BLACK = palette.bgr(palette.BLACK)
 YELLOW = palette.bgr(palette.YELLOW)
+GREY = palette.bgr(palette.GREY)
+CYAN = palette.bgr(palette.CYAN)
 CLASS_COLOURS = [palette.bgr(c) for c in palette.CLASS_COLOURS]
 
 
@@ -189,6 +194,21 @@ def _draw_fingers(
             obstacles.append(((p[:, 0].min(), p[:, 1].min(), p[:, 0].max(), p[:, 1].max()), weight))
 
 
+def _workspace_poly(scene: Any, K: np.ndarray) -> np.ndarray | None:
+    """(K, 2) int32 x16 pixels of the table's extent (its hull at table height), or None
+    when the workspace is not bounded by it."""
+    ws = getattr(scene, "workspace", None) if scene is not None else None
+    hull_uv = getattr(ws, "hull_uv", None)
+    if hull_uv is None or len(hull_uv) < 3:
+        return None
+    uvh = np.zeros((len(hull_uv), 3))
+    uvh[:, :2] = hull_uv
+    uv = _project(scene.to_camera(uvh), K)
+    if not np.all(np.isfinite(uv)):
+        return None
+    return np.round(np.clip(uv, -_FAR_PX, _FAR_PX) * 16).astype(np.int32)
+
+
 def _point(p: np.ndarray, K: np.ndarray) -> tuple[int, int] | None:
     uv = _project(np.asarray(p, dtype=np.float64).reshape(1, 3), K)[0]
     if not np.all(np.isfinite(uv)):
@@ -226,20 +246,34 @@ def draw_plan(frame: Any, run: Any, cfg: Any) -> np.ndarray:
             _hatch(img, poly, colour)
             _outline(img, poly, colour, 1)
 
-    # 2. detections
+    # 2. the workspace, detections and unknown objects
+    hull = _workspace_poly(getattr(run, "scene", None), K)
+    if hull is not None:
+        _outline(img, hull, CYAN, 1, dashed=True)
+    ignored = {o.index for o in outcome.objects if o.role == "ignored"}
     dets = run.detections
+    texts: list[str] = []
+    tag_colours: list = []
+    polys_list: list[np.ndarray] = []
     if dets is not None and len(dets):
         polys = corners(dets.rboxes)
-        texts = []
         for i in range(len(dets)):
             c = int(dets.classes[i])
             colour = CLASS_COLOURS[c % len(CLASS_COLOURS)]
             pts = np.round(np.clip(np.nan_to_num(polys[i]), -_FAR_PX, _FAR_PX) * 16).astype(np.int32)
-            cv2.polylines(img, [pts], True, colour, 2, cv2.LINE_AA, shift=4)
+            cv2.polylines(img, [pts], True, colour, 1 if i in ignored else 2, cv2.LINE_AA, shift=4)
             name = names[c] if 0 <= c < len(names) else str(c)
-            texts.append(f"{i}:{name} {dets.scores[i]:.2f}")
-    else:
-        texts, polys = [], np.zeros((0, 4, 2))
+            texts.append(f"{i}:{name} {dets.scores[i]:.2f}" + (" ignored" if i in ignored else ""))
+            tag_colours.append(colour)
+            polys_list.append(polys[i])
+    for o in (o for o in outcome.objects if o.role == "unknown"):
+        poly = _box_poly(o.box, K) if o.box is not None else None
+        if poly is None:
+            continue
+        _outline(img, poly, GREY, 2, dashed=True)
+        texts.append(f"{o.index}:unknown")  # the index the plan's reason names it by
+        tag_colours.append(GREY)
+        polys_list.append(poly.astype(np.float64) / 16.0)
     obstacles: list = []
 
     # 3. wrinkles of the towel search
@@ -294,11 +328,10 @@ def draw_plan(frame: Any, run: Any, cfg: Any) -> np.ndarray:
             obstacles.append(((min(a[0], b[0]) - 6, min(a[1], b[1]) - 6, max(a[0], b[0]) + 6, max(a[1], b[1]) + 6), 20.0))
 
     # 6. detection tags last, so that nothing covers them
-    for i, (text, org) in enumerate(zip(texts, _place_labels(img, texts, polys, obstacles))):
-        c = int(dets.classes[i])
-        _label(img, text, org, CLASS_COLOURS[c % len(CLASS_COLOURS)])
+    for text, org, colour in zip(texts, _place_labels(img, texts, polys_list, obstacles), tag_colours):
+        _label(img, text, org, colour)
 
-    _legend(img, outcome, cfg)
+    _legend(img, outcome, cfg, workspace=hull is not None)
     return _with_caption(img, run.plan)
 
 
@@ -307,7 +340,7 @@ def _threshold(att: Any, cfg: Any) -> int:
     return att.threshold if att.threshold is not None else cfg.rigid.collision_threshold
 
 
-def _legend(img: np.ndarray, outcome: Any, cfg: Any) -> None:
+def _legend(img: np.ndarray, outcome: Any, cfg: Any, workspace: bool = False) -> None:
     """A key to what was drawn (only the kinds present)."""
     import cv2
 
@@ -329,10 +362,14 @@ def _legend(img: np.ndarray, outcome: Any, cfg: Any) -> None:
         items.append(("C'(rob)", MAGENTA))
     if outcome.towel is not None and outcome.towel.wrinkles:
         items.append(("wrinkle", YELLOW))
+    if any(o.role == "unknown" and o.box is not None for o in outcome.objects):
+        items.append(("unknown object", GREY))
+    if workspace:
+        items.append(("workspace", CYAN))
     if not items:
         return
     x, y = 6, 6
-    width = 104
+    width = 116
     cv2.rectangle(img, (x - 2, y - 2), (x + width, y + 15 * len(items) + 1), BLACK, -1)
     for i, (text, colour) in enumerate(items):
         yy = y + 15 * i

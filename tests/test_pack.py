@@ -110,3 +110,58 @@ def test_the_output_folder_is_made_as_plans_are_but_only_for_a_frame_written(loo
     (tmp_path / "blocker").write_text("x")
     with pytest.raises(MgbtError, match="is a file"):
         pack_frame(tmp_path / "missing.png", "600,600,319.5,239.5", tmp_path / "blocker" / "f.npz")
+
+
+def test_a_mask_becomes_the_frames_workspace_and_bounds_the_plan(loose, tmp_path):
+    """--mask: stored as the frame's ``mask``; the planner then acts only inside it (the
+    left half holds no object of this scene's pair, so masking to it leaves nothing)."""
+    d, f, _ = loose
+    m = np.zeros(f.depth.shape, np.uint8)
+    m[:, : f.depth.shape[1] // 2] = 255
+    cv2.imwrite(str(d / "left.png"), m)
+    g = load_frame(pack_frame(d / "depth_m.npy", "600,600,319.5,239.5", tmp_path / "m.npz", mask=d / "left.png"))
+    assert g.mask is not None and g.mask.dtype == bool and np.array_equal(g.mask, m > 0)
+    whole = load_frame(pack_frame(d / "depth_m.npy", "600,600,319.5,239.5", tmp_path / "w.npz", mask=None))
+    assert whole.mask is None
+    from mgbt.config import load_config, resolve_tree_path
+    from mgbt.executive.runner import Planner
+
+    cfg = load_config(None, ["detector.kind=yolo"])
+    planner = Planner(cfg, resolve_tree_path(cfg))
+    full = planner.run(f).plan.to_dict()
+    assert full["action"] == "grasp_rigid"
+    half = f.depth.shape[1] // 2
+    cx = full["target"]["rbox"][0]
+    side = np.zeros_like(m)
+    if cx < half:  # keep only the other half: the full plan's target is outside
+        side[:, half:] = 1
+    else:
+        side[:, :half] = 1
+    np.save(d / "other_side.npy", side)
+    h = load_frame(pack_frame(d / "depth_m.npy", "600,600,319.5,239.5", tmp_path / "h.npz", mask=d / "other_side.npy"))
+    masked = planner.run(h).plan.to_dict()
+    if masked["action"] == "none":
+        assert masked["reason"]
+    else:  # a grasp or push of something inside the mask, never the target outside it
+        u, v = masked["target"]["rbox"][:2]
+        assert side[int(v), int(u)] and abs(u - cx) > 20
+
+
+@pytest.mark.parametrize(
+    "make, problem",
+    [
+        (lambda d: np.save(d / "bad.npy", np.zeros((10, 10), np.uint8) + 1), "but depth is 640x480"),
+        (lambda d: np.save(d / "bad.npy", np.zeros((480, 640), np.uint8)), "holds no pixel"),
+        (lambda d: (d / "bad.npy").write_bytes(b"not a npy"), "--mask"),
+        (lambda d: np.save(d / "bad.npy", np.zeros((480, 640, 2, 2), np.uint8) + 1), "2-D"),
+    ],
+)
+def test_a_bad_mask_is_one_line_naming_it(loose, tmp_path, make, problem):
+    d, _, _ = loose
+    make(tmp_path)
+    with pytest.raises(MgbtError, match=problem) as e:
+        pack_frame(d / "depth_m.npy", "600,600,319.5,239.5", tmp_path / "o.npz", mask=tmp_path / "bad.npy")
+    assert str(tmp_path / "bad.npy") in str(e.value) and "\n" not in str(e.value)
+    assert not (tmp_path / "o.npz").exists()
+    with pytest.raises(MgbtError, match="no such file"):
+        pack_frame(d / "depth_m.npy", "600,600,319.5,239.5", tmp_path / "o.npz", mask=tmp_path / "missing.png")

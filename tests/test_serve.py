@@ -191,12 +191,21 @@ def test_bad_queries_and_overrides_are_400_with_the_cli_message(client, monkeypa
         (dict(overrides=["detector.weights=/etc/hostname"]), "detector.weights is the server's"),
         (dict(overrides=["planner.tree=/etc/hostname"]), "planner.tree is the server's"),
         (dict(overrides=["serve.max_body_mb=9999"]), "serve.max_body_mb is the server's"),
+        # a section given whole replaces the server's key inside it
+        (dict(overrides=["detector={weights: /etc/hostname}"]), "detector.weights is the server's"),
+        (dict(overrides=["detector={kind: labels}"]), "set detector's other keys one by one"),
+        (dict(overrides=["detector=null"]), "detector.weights is the server's"),
+        (dict(overrides=["planner={tree: /etc/hostname}"]), "planner.tree is the server's"),
+        (dict(overrides=["workspace.mask=/etc/hostname"]), "workspace.mask is the server's"),
+        (dict(overrides=["workspace={mask: /etc/hostname}"]), "workspace.mask is the server's"),
+        (dict(workspace=[(0, 0), (10, 0)]), "at least three points"),
+        (dict(workspace=[(0, 0), (10, 0), (float("nan"), 3)]), "finite"),
     ]:
         with pytest.raises(PlanError) as exc:
             client.plan_bytes(body, **kw)
         assert exc.value.status == 400 and fragment in exc.value.message
     status, data = _post(client.url, "/plan?detectr=labels", body)
-    assert status == 400 and data == {"error": "unknown query parameter 'detectr' (known: detector, set, frame)"}
+    assert status == 400 and data == {"error": "unknown query parameter 'detectr' (known: detector, set, frame, workspace)"}
     status, data = _post(client.url, "/plan?detector=labels&detector=yolo", body)
     assert status == 400 and "more than once" in data["error"]
     assert client.plan_bytes(body, name=path.name, detector="labels")  # still serving
@@ -339,6 +348,35 @@ def test_client_imports_light_and_reports_an_unreachable_server() -> None:
     with pytest.raises(PlanError) as exc:
         PlanClient(f"http://127.0.0.1:{port}", timeout=5).health()
     assert exc.value.status is None and "cannot reach the server" in exc.value.message
+
+
+def test_a_request_bounds_its_workspace_by_a_polygon_or_its_frames_mask(client) -> None:
+    """``?workspace=`` (a pixel polygon) and the frame's own ``mask`` plan as ``mgbt plan``
+    with ``workspace.polygon_px`` / a packed mask."""
+    from mgbt.config import load_config, resolve_tree_path
+    from mgbt.executive.runner import Planner
+
+    path = ROOT / "fixtures" / "rigid_apart_three.npz"
+    f = load_frame(path)
+    full = client.plan(frame=path, detector="labels")
+    assert full["action"] == "grasp_rigid"
+    u, v = full["target"]["rbox"][:2]
+    h, w = f.depth.shape
+    # keep the half of the image away from the chosen target
+    xs = (0.0, w / 2) if u >= w / 2 else (w / 2, float(w))
+    poly = [(xs[0], 0.0), (xs[1], 0.0), (xs[1], float(h)), (xs[0], float(h))]
+    served = client.plan(frame=path, detector="labels", workspace=poly)
+    cfg = load_config(None, ["detector.kind=labels", "workspace.polygon_px=" + json.dumps([list(p) for p in poly])])
+    local = Planner(cfg, resolve_tree_path(cfg)).run(f).plan.to_dict()
+    served.pop("timing_ms"), local.pop("timing_ms")
+    assert served == local and served["target"] != full["target"]
+    mask = np.zeros((h, w), bool)
+    mask[:, int(xs[0]) : int(xs[1])] = True
+    by_mask = client.plan(
+        depth=f.depth, K=f.K, rgb=f.rgb, gt_rboxes=f.gt_rboxes, gt_classes=f.gt_classes, mask=mask,
+        name=path.name, detector="labels",
+    )
+    assert by_mask["action"] == served["action"] and by_mask["target"] == served["target"]
 
 
 def test_the_client_plans_from_arrays(client) -> None:

@@ -70,3 +70,26 @@ def test_depth_only_frame_and_png_file(runs, tmp_path: Path) -> None:
     viz.write_png(target, img)
     back = cv2.imread(str(target))
     assert back is not None and back.shape == img.shape
+
+
+def test_unknown_objects_and_the_workspace_are_drawn() -> None:
+    """Nothing detected on three rigid objects: they are unknown objects (dashed grey,
+    tagged, in the legend), the grasp names one, and the table's extent is outlined."""
+    from dataclasses import replace
+
+    from mgbt import viz
+    from mgbt.config import load_config
+    from mgbt.executive.runner import Planner
+    from mgbt.frame import load_frame
+
+    cfg = load_config(None, ["detector.kind=labels"])
+    planner = Planner(cfg, REPO / "trees" / "mixed_grasp.xml")
+    f = load_frame(REPO / "fixtures" / "rigid_apart_three.npz")
+    bare = replace(f, gt_rboxes=np.zeros((0, 5)), gt_classes=np.zeros(0, np.int64))
+    run = planner.run(bare)
+    assert run.plan.action == "grasp_rigid" and run.plan.reason.startswith("unknown object ")
+    assert run.scene.workspace is not None and run.scene.workspace.hull_uv is not None
+    img = viz.draw_plan(bare, run, cfg)[: f.height]
+    plain = viz.draw_plan(f, planner.run(f), cfg)[: f.height]
+    assert _count(img, viz.GREY, 12) > _count(plain, viz.GREY, 12) + 200
+    assert _count(img, viz.CYAN, 30) > 200 and _count(plain, viz.CYAN, 30) > 200

@@ -161,10 +161,10 @@ def push_directions(
     return "main_axis", None, [option(*o) for o in _MAIN_AXIS_ORDER]
 
 
-def _base_reason(obj: LiftedObject, mode: str, neighbour: int | None) -> str:
-    if mode == "away_from_neighbour":
-        return f"push detection {obj.index} away from detection {neighbour}"
-    return f"push detection {obj.index} along its main axis"
+def _base_reason(obj: LiftedObject, mode: str, neighbour: LiftedObject | None) -> str:
+    if mode == "away_from_neighbour" and neighbour is not None:
+        return f"push {obj.label} away from {neighbour.label}"
+    return f"push {obj.label} along its main axis"
 
 
 def _blocked(t: PushTry) -> str:
@@ -251,13 +251,13 @@ def push_search(scene: PlanningScene, objects: Sequence[LiftedObject], cfg: "Con
         free = [o for o in objects if o.active and o.liftable and not o.covered]
         if free and scene.valid:  # there are objects, but none that a grasp could take after a push
             k = min(free, key=lambda o: (-o.score, o.index))
-            why = (f"no push would help: detection {k.index} is {1000 * min(k.width, k.length):.0f} mm across at its "
+            why = (f"no push would help: {k.label} is {1000 * min(k.width, k.length):.0f} mm across at its "
                    f"narrowest, more than the gripper opens ({1000 * cfg.gripper.max_opening_m:.0f} mm) with "
                    f"{1000 * cfg.rigid.min_clearance_m:.0f} mm a side")
             return PushResult(None, None, (), why)
         return PushResult(None, None, (), NOTHING_TO_PUSH)
     mode, neighbour, options = push_directions(obj, objects, cfg)
-    base = _base_reason(obj, mode, neighbour)
+    base = _base_reason(obj, mode, next((o for o in objects if o.index == neighbour), None))
     if cfg.push.placement == "paper":
         _, d_uv, extent = options[0]
         start, end, direction = _paper_push(scene, obj, d_uv, extent, cfg)
@@ -267,12 +267,12 @@ def push_search(scene: PlanningScene, objects: Sequence[LiftedObject], cfg: "Con
     unseen = unseen_continuation(scene, obj.rbox, scene.pixels[obj.point_index]) if cfg.rigid.hole_weight > 0 else ()
     for option in options:
         # the first direction is the mode's own; a later one says why the earlier were not taken
-        reason = (f"push detection {obj.index} along {option[0]}: " + ", ".join(_blocked(t) for t in tries)) if tries else base
+        reason = (f"push {obj.label} along {option[0]}: " + ", ".join(_blocked(t) for t in tries)) if tries else base
         t = _executable_try(scene, obj, option, cfg, mode, neighbour, reason, unseen)
         tries.append(t)
         if t.free:
             return PushResult(t.push, obj.index, tuple(tries), reason)
-    why = f"no free push for detection {obj.index}: " + ", ".join(_blocked(t) for t in tries)
+    why = f"no free push for {obj.label}: " + ", ".join(_blocked(t) for t in tries)
     return PushResult(None, obj.index, tuple(tries), why)
 
 

@@ -210,6 +210,12 @@ class LiftedObject:
     far_side_unseen: bool = False
 
     @property
+    def label(self) -> str:
+        """How reasons name it: ``"detection 3"``, or ``"unknown object 5"`` (the same index
+        space: unknown objects come after the detections)."""
+        return f"unknown object {self.index}" if self.role == "unknown" else f"detection {self.index}"
+
+    @property
     def active(self) -> bool:
         """A grasp candidate / obstacle the planner acts on (not ignored)."""
         return self.role != "ignored"
@@ -270,6 +276,8 @@ class Attempt:
             which was over it (``rigid.clamp_opening``, see :func:`~mgbt.grasping.rigid.rigid_opening`).
         threshold: the C_T the counts were held against (the config's, scaled for the
             frame's point density: ``PlanningScene.scaled_count``); None: not counted.
+        target_label: how reasons name the target (:attr:`LiftedObject.label`; "" for
+            ``"detection <target>"``).
     """
 
     target: int
@@ -285,6 +293,7 @@ class Attempt:
     finger_boxes: tuple[Box3D, ...] = ()
     clamped: bool = False
     threshold: int | None = None
+    target_label: str = ""
 
     @property
     def feasible(self) -> bool:

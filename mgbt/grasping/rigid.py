@@ -286,6 +286,7 @@ def rigid_attempt(
         finger_boxes=boxes,
         clamped=clamped,
         threshold=ct,
+        target_label=obj.label,
     )
 
 
@@ -295,7 +296,7 @@ def final_reason(rotated: bool, n_candidates: int, winner: Attempt | None = None
         how = "rotated 90 degrees, " if rotated else ""
         clamp = f", opening clamped to the gripper's {winner.opening:.4f} m" if winner.clamped else ""
         return (
-            f"detection {winner.target}: {how}sample {winner.sample} is collision free "
+            f"{winner.target_label or f'detection {winner.target}'}: {how}sample {winner.sample} is collision free "
             f"(N(L)={winner.n_left}, N(R)={winner.n_right}){clamp}"
         )
     if n_candidates == 0:

@@ -188,13 +188,16 @@ _MASKS: dict[tuple[str, float], np.ndarray] = {}
 
 
 def load_mask_image(path: str, shape: tuple[int, int]) -> np.ndarray:
-    """(H, W) bool of a mask file (``.npy``, or an image OpenCV reads: nonzero = workspace).
+    """(H, W) bool of a mask file (``.npy``, or an image OpenCV reads: nonzero = workspace;
+    :func:`mgbt.frame.maskfile.read_mask_file`), cached by path and modification time.
 
     Raises:
         ConfigError: one line naming the file: missing, unreadable, of another size than the
             depth, or holding no pixel.
     """
     import os
+
+    from mgbt.frame.maskfile import read_mask_file
 
     try:
         key = (str(path), os.stat(path).st_mtime)
@@ -203,28 +206,13 @@ def load_mask_image(path: str, shape: tuple[int, int]) -> np.ndarray:
     m = _MASKS.get(key)
     if m is None:
         try:
-            if str(path).lower().endswith(".npy"):
-                arr = np.load(path, allow_pickle=False)
-            else:
-                import cv2
-
-                arr = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-                if arr is None:
-                    raise ValueError("not an image OpenCV can read")
-        except (OSError, ValueError) as exc:
+            m = read_mask_file(path)
+        except ValueError as exc:
             raise ConfigError(f"workspace.mask: {path}: {exc}") from None
-        arr = np.asarray(arr)
-        if arr.ndim == 3:
-            arr = arr.max(axis=2)
-        if arr.ndim != 2 or arr.dtype.kind not in "biuf":
-            raise ConfigError(f"workspace.mask: {path}: expected a 2-D mask, got shape {arr.shape} dtype {arr.dtype}")
-        m = np.asarray(arr != 0)
         _MASKS.clear()
         _MASKS[key] = m
     if m.shape != tuple(shape):
         raise ConfigError(
             f"workspace.mask: {path}: size {m.shape[0]}x{m.shape[1]} (HxW) differs from the depth's {shape[0]}x{shape[1]}"
         )
-    if not m.any():
-        raise ConfigError(f"workspace.mask: {path}: holds no pixel (the workspace would be empty)")
     return m
