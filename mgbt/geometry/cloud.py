@@ -98,7 +98,7 @@ def valid_points(depth: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarr
     """
     depth, K, z_img, pixels = _readings(depth, K)
     h, w = depth.shape
-    ax, ay = ray_factors(K, (h, w))
+    ax, ay = _cached_ray_factors(K, (h, w))
     # The products are formed over the whole image and the valid rows taken after: one
     # gather of (M, 3) rows instead of three gathers and three strided column writes
     # (2.3 -> 1.6 ms at 640x480).
@@ -133,6 +133,26 @@ def sampled_valid_points(depth: np.ndarray, K: np.ndarray, max_points: int) -> n
     return points_of_pixels(z_img, pix, K, np.asarray(depth).shape)
 
 
+_RAYS: dict[tuple[bytes, tuple[int, int]], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _cached_ray_factors(K: np.ndarray, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`ray_factors` of the last few cameras: a frame's points are looked up by pixel
+    many times (the scene, every lifted detection, the table's extent), and two gathers
+    cost less than a division and four products per pixel each time."""
+    Kc = _check_K(K)
+    key = (np.asarray(Kc, dtype=np.float64).tobytes(), (int(shape[0]), int(shape[1])))
+    got = _RAYS.get(key)
+    if got is None:
+        got = ray_factors(Kc, key[1])
+        for a in got:
+            a.setflags(write=False)
+        if len(_RAYS) >= 4:
+            _RAYS.pop(next(iter(_RAYS)))
+        _RAYS[key] = got
+    return got
+
+
 def points_of_pixels(z_img: np.ndarray, pixels: np.ndarray, K: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     """Camera-frame points of some pixels, to the bit those rows of :func:`valid_points`.
 
@@ -144,12 +164,9 @@ def points_of_pixels(z_img: np.ndarray, pixels: np.ndarray, K: np.ndarray, shape
     Returns:
         (K, 3) float32.
     """
-    h, w = shape
-    ki = np.linalg.inv(_check_K(K)).astype(np.float32)
-    rows, cols = np.divmod(np.asarray(pixels, dtype=np.int64), w)
-    r, c = rows.astype(np.float32), cols.astype(np.float32)
-    ax = (c * ki[0, 0] + ki[0, 2]) + r * ki[0, 1]  # ray_factors' operations, pixel by pixel
-    ay = r * ki[1, 1] + ki[1, 2] if ki[1, 0] == 0.0 else (r * ki[1, 1] + ki[1, 2]) + c * ki[1, 0]
+    pixels = np.asarray(pixels, dtype=np.int64)
+    ax_img, ay_img = _cached_ray_factors(K, shape)
+    ax, ay = ax_img[pixels], ay_img[pixels]
     z = z_img[pixels]
     out = np.empty((len(z), 3), np.float32)
     with np.errstate(invalid="ignore", over="ignore"):

@@ -86,10 +86,8 @@ def _bare_table_share(scene: PlanningScene, box: np.ndarray) -> float:
     r0, c0, win = rb.rbox_pixel_window(np.asarray(box, dtype=np.float64).reshape(5), scene.shape)
     if win.size == 0 or not win.any():
         return 0.0
-    idx = scene.index_map[r0 : r0 + win.shape[0], c0 : c0 + win.shape[1]][win]
-    valid = idx[idx >= 0]
-    on_table = np.count_nonzero(np.abs(scene.height[valid]) <= np.float32(scene.above_table_m))
-    return float(on_table) / float(len(idx))
+    on_table = np.count_nonzero(scene.on_plane_image[r0 : r0 + win.shape[0], c0 : c0 + win.shape[1]][win])
+    return float(on_table) / float(np.count_nonzero(win))
 
 
 def _far_side(scene: PlanningScene, o: LiftedObject) -> bool:
@@ -196,11 +194,16 @@ def _unknown_objects(
         occ[ij[:, 1], ij[:, 0]] = True
         lab, n = label8(occ)
         part = lab[ij[:, 1], ij[:, 0]]
+        # each part's points (in r's order) and cells, counted once: a noisy region splits
+        # into hundreds of specks, and one pass over all points per speck was most of the time
+        n_points = np.bincount(part, minlength=n + 1)
+        n_cells = np.bincount(lab.ravel(), minlength=n + 1)
+        by_part = np.argsort(part, kind="stable")
+        starts = np.searchsorted(part[by_part], np.arange(n + 2))
         for j in range(1, n + 1):
-            pr = r[part == j]
-            cells = int(np.count_nonzero(lab == j))
-            if len(pr) < min_points or cells * UNKNOWN_CELL_M**2 < uc.min_area_m2:
+            if n_points[j] < min_points or int(n_cells[j]) * UNKNOWN_CELL_M**2 < uc.min_area_m2:
                 continue
+            pr = r[by_part[starts[j] : starts[j + 1]]]
             if float(np.quantile(scene.uvh_above[pr, 2], 0.95)) < min_top:
                 continue
             box = _pixel_box(pix_above[pr], scene.shape[1])

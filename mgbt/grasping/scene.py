@@ -182,6 +182,12 @@ class PlanningScene:
     workspace: "Workspace | None" = None
     on_plane: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
 
+    @cached_property
+    def on_plane_image(self) -> np.ndarray:
+        """(H, W) bool: the pixels whose reading lies on the table plane (``on_plane`` as an
+        image; False where no reading)."""
+        return _on_plane_image(self.pixels, self.on_plane, self.shape)
+
     @property
     def in_workspace(self) -> np.ndarray:
         """(A,) bool: the above-table points in the workspace (every one without a workspace)."""
@@ -239,9 +245,10 @@ class PlanningScene:
         """(3,) table normal toward the camera."""
         return self.basis[2]
 
-    def table_coords(self, index: np.ndarray) -> np.ndarray:
-        """(K,) point indices -> (K, 3) float32 table coordinates ``(u, v, h)``."""
-        return _table_coords(self.points_at(index), self.origin, self.basis)
+    def table_coords(self, index: np.ndarray, axes: int = 3) -> np.ndarray:
+        """(K,) point indices -> (K, 3) float32 table coordinates ``(u, v, h)``; ``axes=2``:
+        (K, 2) ``(u, v)`` alone."""
+        return _table_coords(self.points_at(index), self.origin, self.basis, axes)
 
     @cached_property
     def uvh(self) -> np.ndarray:
@@ -293,13 +300,21 @@ def _dot3(p: np.ndarray, v: np.ndarray, add: float = 0.0) -> np.ndarray:
     return out
 
 
-def _table_coords(p: np.ndarray, origin: np.ndarray, basis: np.ndarray) -> np.ndarray:
-    """(N, 3) camera-frame float32 points -> (N, 3) float32 ``(u, v, h)``."""
+def _table_coords(p: np.ndarray, origin: np.ndarray, basis: np.ndarray, axes: int = 3) -> np.ndarray:
+    """(N, 3) camera-frame float32 points -> (N, axes) float32 ``(u, v, h)`` (``axes=2``:
+    ``(u, v)`` only, the same numbers)."""
     shift = origin @ basis.T
-    out = np.empty((len(p), 3), np.float32)
-    for k in range(3):
+    out = np.empty((len(p), axes), np.float32)
+    for k in range(axes):
         out[:, k] = _dot3(p, basis[k], -float(shift[k]))
     return out
+
+
+def _on_plane_image(pixels: np.ndarray, on_plane: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    img = np.zeros(shape[0] * shape[1], bool)
+    if len(on_plane) == len(pixels):
+        img[pixels] = on_plane  # a scatter of all, 4x faster than one of the selected
+    return img.reshape(shape)
 
 
 def _index_map(pixels: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
@@ -428,8 +443,9 @@ def build_planning_scene(
     uvh_above = _table_coords(points_of_pixels(z_flat, pixels[above_index], K, shape), origin, basis)
     grid = GridIndex.build(uvh_above, above_index, grid_cell_m)
     on_plane = np.abs(height) <= np.float32(threshold)
-    workspace = _workspace(source, cfg, shape, K, pixels, z_flat, on_plane, origin, basis, above_index, uvh_above)
-    return PlanningScene(
+    on_plane_image = _on_plane_image(pixels, on_plane, shape)
+    workspace = _workspace(source, cfg, shape, K, pixels, z_flat, on_plane_image, origin, basis, above_index, uvh_above)
+    scene = PlanningScene(
         valid=True,
         reason="",
         shape=shape,
@@ -450,10 +466,12 @@ def build_planning_scene(
         workspace=workspace,
         on_plane=on_plane,
     )
+    scene.__dict__["on_plane_image"] = on_plane_image  # the cached property, already made
+    return scene
 
 
 def _workspace(
-    source, cfg: "Config", shape, K, pixels, z_flat, on_plane, origin, basis, above_index, uvh_above
+    source, cfg: "Config", shape, K, pixels, z_flat, on_plane_image, origin, basis, above_index, uvh_above
 ) -> "Workspace | None":
     """The frame's workspace (:mod:`mgbt.grasping.workspace`): the table's extent, and the
     user's mask / polygon / base-frame box, all that apply."""
@@ -463,15 +481,13 @@ def _workspace(
     hull = None
     parts: list[str] = []
     if wc.table_extent:
-        inlier = np.zeros(shape[0] * shape[1], bool)
-        inlier[pixels[on_plane]] = True
 
         def uv_of(flat_px: np.ndarray) -> np.ndarray:
             rank = np.searchsorted(pixels, flat_px)
             pts = points_of_pixels(z_flat, pixels[rank], K, shape)
-            return _table_coords(pts, origin, basis)[:, :2].astype(np.float64)
+            return _table_coords(pts, origin, basis, 2).astype(np.float64)
 
-        hull = table_extent_uv(inlier.reshape(shape), uv_of)
+        hull = table_extent_uv(on_plane_image, uv_of)
         if hull is not None:
             inside &= hull_inside(uvh_above[:, :2], hull, float(wc.margin_m))
             parts.append("table")

@@ -158,10 +158,10 @@ def segment_scene(
         return Segmentation.empty(n_above)
     cc = cfg.towel.cloth
     sel = np.flatnonzero(inside)
-    uvh = scene.uvh_above[sel]
+    uvh = scene.uvh_above if len(sel) == n_above else scene.uvh_above[sel]  # no copy when all are inside
     # Bare-table cells: a sample of the points on the plane (|h| within the threshold).
     on_plane = np.flatnonzero(scene.on_plane)[::TABLE_STRIDE]
-    table_uv = scene.table_coords(on_plane)[:, :2] if len(on_plane) else np.zeros((0, 2), np.float32)
+    table_uv = scene.table_coords(on_plane, axes=2) if len(on_plane) else np.zeros((0, 2), np.float32)
     lo = np.array([float(uvh[:, 0].min()), float(uvh[:, 1].min())]) - 2 * cc.cell_m
     hi = np.array([float(uvh[:, 0].max()), float(uvh[:, 1].max())]) + 2 * cc.cell_m
     cell = float(cc.cell_m)
@@ -179,10 +179,11 @@ def segment_scene(
     occ = occ.reshape(ny, nx)
     table = np.zeros((ny, nx), bool)
     if len(table_uv):
-        tx = ((table_uv[:, 0] - lo[0]) / cell).astype(np.int64)
-        ty = ((table_uv[:, 1] - lo[1]) / cell).astype(np.int64)
-        ok = (tx >= 0) & (tx < nx) & (ty >= 0) & (ty < ny)
-        table[ty[ok], tx[ok]] = True
+        fx = (table_uv[:, 0] - lo[0]) / cell
+        fy = (table_uv[:, 1] - lo[1]) / cell
+        # int() truncates toward zero: it lands in [0, n) exactly when -1 < f < n (never NaN)
+        ok = (fx > -1) & (fx < nx) & (fy > -1) & (fy < ny)
+        table.reshape(-1)[fy[ok].astype(np.int64) * nx + fx[ok].astype(np.int64)] = True
     table &= ~occ
     covered = np.zeros(ny * nx, bool)
     rank_pos = np.full(n_above, -1, np.int64)

@@ -89,12 +89,10 @@ def table_extent_uv(
     big = int(np.argmax(sizes))
     if sizes[big] < 3:
         return None
-    r, c = np.nonzero(lab == big)
+    r, c = np.nonzero(lab == big)  # raster order: by row, then column
     # Only the region's outline matters to its hull: its pixels on a row's ends.
     w = inlier.shape[1]
     flat = (r * stride) * w + c * stride
-    order = np.lexsort((c, r))
-    r, flat = r[order], flat[order]
     first = np.r_[True, r[1:] != r[:-1]]
     last = np.r_[r[1:] != r[:-1], True]
     edge = flat[first | last]
