@@ -236,7 +236,11 @@ class BuildScene(MgbtLeaf):
         self.write("scene", scene)
         if not scene.valid:
             return self.give_up(reasons.no_scene(scene.reason))
-        self.feedback_message = f"{scene.n_points} points, {scene.n_above} above the table"
+        ws = scene.workspace
+        where = ""
+        if ws is not None and ws.source != "none":  # what bounds it, and what it leaves out
+            where = f", {scene.n_above - ws.n_outside} in the workspace ({ws.source})"
+        self.feedback_message = f"{scene.n_points} points, {scene.n_above} above the table{where}"
         return Status.SUCCESS
 
 

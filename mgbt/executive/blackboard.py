@@ -157,7 +157,7 @@ _SUMMARIES = {
         f"PlanningScene({s.n_points} points, {s.n_above} above the table)" if s.valid else f"PlanningScene(invalid: {s.reason})"
     ),
     "Detections": lambda d: f"Detections({len(d)} boxes)",
-    "LiftedObject": lambda o: f"LiftedObject(det {o.index}, {'lifted' if o.liftable else 'not liftable'}, {o.n_points} points)",
+    "LiftedObject": lambda o: f"LiftedObject({'unknown' if o.role == 'unknown' else 'det'} {o.index}, {'lifted' if o.liftable else 'not liftable'}, {o.n_points} points)",
     "Attempt": _attempt,
     "RigidResult": _rigid,
     "TowelResult": lambda t: (

@@ -63,6 +63,8 @@ def test_trace_shows_the_tree_and_every_failed_attempt_tick_by_tick(crowded_run)
             assert f"N(L)={att['n_left']}, N(R)={att['n_right']}" in text
         assert "wrote /mgbt/rigid = RigidResult(" in text
     assert "RigidCandidate: RUNNING" in texts[1]
+    # the scene's line says what bounds the workspace (the table's extent found by the fit)
+    assert re.search(r"BuildScene \[✓\] -- \d+ points, (\d+) above the table, (\d+) in the workspace \(table\)", texts[1])
     if plan["branch"] == "rigid":
         assert "RigidCandidate: SUCCESS" in texts[len(plain)]
 
