@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
-    from mgbt.bench.run import Record
+    from mgbt.bench.record import Record
 
 __all__ = ["CLAIMS", "PHYSICS_METRICS", "KIND_ORDER", "failure_names", "summarise", "percentiles", "figure", "effect"]
 

@@ -8,13 +8,14 @@ import os
 import platform
 import tempfile
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 from mgbt.atomic import check_out_dir
 from mgbt.bench import scenes as bench_scenes
 from mgbt.bench.claims import effect, failure_names, percentiles, summarise
+from mgbt.bench.record import Record
 from mgbt.bench.scenes import Scene
 from mgbt.bench.variants import ABLATIONS, Variant, make_variants
 from mgbt.errors import MgbtError
@@ -23,35 +24,6 @@ __all__ = ["SCHEMA", "JUDGES", "Record", "BenchOptions", "judge_models", "run_be
 
 SCHEMA = "mgbt.bench/v1"
 JUDGES = ("geometry", "physics", "both")
-
-
-@dataclass
-class Record:
-    """One variant's plan of one scene, judged."""
-
-    scene: str
-    kind: str
-    hard_case: bool
-    action: str
-    branch: str
-    success: bool
-    failure: str | None
-    failures: list[str]
-    detail: dict
-    timing_ms: dict
-    excluded_points: int | None = None  # points the towel branch removed (None: it did not run)
-    physics: dict | None = None  # the plan executed in MuJoCo (--judge physics | both)
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    def judged(self, physics: bool) -> "Record":
-        """This record with the physics verdict as its success and failure (a ``none``
-        plan runs nothing: the geometric verdict stands)."""
-        if not physics or self.physics is None:
-            return self
-        p = self.physics
-        return replace(self, success=bool(p["success"]), failure=p["failure"], failures=list(p["failures"]))
 
 
 def judge_models(cfg: Any):

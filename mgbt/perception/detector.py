@@ -24,22 +24,7 @@ from .detections import Detections
 
 log = logging.getLogger(__name__)
 
-__all__ = ["YoloDetector", "build_model"]
-
-
-def build_model(meta: dict, device: str | None = None):
-    """The network described by a weights file's metadata (untrained). ``device="meta"``:
-    tensors without storage, for ``load_state_dict(..., assign=True)`` to give them the
-    weights' own (the random init it skips took 20-35 ms of every start)."""
-    from .model import ModelSpec, RotatedYolo
-
-    spec = ModelSpec.from_json(meta["spec"])
-    if device is None:
-        return RotatedYolo(spec)
-    import torch
-
-    with torch.device(device):
-        return RotatedYolo(spec)
+__all__ = ["YoloDetector"]
 
 
 def weights_scale_at(meta: dict) -> str:

@@ -655,7 +655,7 @@ def speed_report(cfg, weights: str | Path | None = None, frames: int = 60, train
     for k2, v2 in parts.items():
         res[f"latency_{k2}_ms_median"] = float(np.median(v2))
     # Training step.
-    from .train import forward_at, resolve_precision
+    from .precision import forward_at, resolve_precision
 
     train_model = RotatedYolo(spec).to(memory_format=torch.channels_last)  # as mgbt train holds it
     train_model.init_biases()

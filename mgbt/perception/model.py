@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass, field
 import torch
 from torch import nn
 
-__all__ = ["ModelSpec", "RotatedYolo", "fuse_conv_bn", "count_parameters"]
+__all__ = ["ModelSpec", "RotatedYolo", "build_model", "fuse_conv_bn", "count_parameters"]
 
 _YOLOV3_CHANNELS = (32, 64, 128, 256, 512, 1024)
 _YOLOV3_BLOCKS = (1, 2, 8, 8, 4)
@@ -248,3 +248,14 @@ def fuse_conv_bn(model: nn.Module) -> nn.Module:
 
 def count_parameters(model: nn.Module) -> int:
     return sum(p.numel() for p in model.parameters())
+
+
+def build_model(meta: dict, device: str | None = None):
+    """The network described by a weights file's metadata (untrained). ``device="meta"``:
+    tensors without storage, for ``load_state_dict(..., assign=True)`` to give them the
+    weights' own (the random init it skips took 20-35 ms of every start)."""
+    spec = ModelSpec.from_json(meta["spec"])
+    if device is None:
+        return RotatedYolo(spec)
+    with torch.device(device):
+        return RotatedYolo(spec)

@@ -248,8 +248,7 @@ def export_onnx(weights: str | Path, out: str | Path | None = None) -> Path:
 
     from mgbt.atomic import atomic_write
 
-    from .detector import build_model
-    from .model import count_parameters
+    from .model import build_model, count_parameters
     from .weights import file_sha256, load_weights
 
     src = Path(weights)
@@ -391,7 +390,7 @@ def _torch_network(p: Path, num_threads: int) -> tuple[Network, dict, str]:
         os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     import torch
 
-    from .detector import build_model
+    from .model import build_model
     from .weights import load_weights
 
     torch.set_num_threads(int(num_threads))

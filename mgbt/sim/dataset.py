@@ -170,7 +170,7 @@ def _frame_scene(index: int, opts: SynthOptions):
     generator its rendering draws from: ``(scene, rng)``."""
     scene, rng = draw_scene(index, opts)
     if opts.settle:  # as a robot sees the table in `mgbt episode`; the drawn frame's own draws follow
-        from mgbt.sim.physics.episode import settled_scene
+        from mgbt.sim.physics.settled import settled_scene
 
         scene = settled_scene(settled_state(scene, index, opts), scene)
     return scene, rng

@@ -30,17 +30,10 @@ from typing import Sequence
 import numpy as np
 
 from mgbt.geometry.rbox import corners, min_area_box
+from mgbt.sim.outline import outline_hull
 from mgbt.sim.scene import COVERED_CLASS, Camera, RigidObject, Scene
 
 # ----------------------------------------------------------------------------- projection
-
-
-def outline_hull(points: np.ndarray) -> np.ndarray:
-    """Convex hull (k, 2) of 2D points, counter-clockwise in (x, y) coordinates."""
-    import cv2
-
-    h = cv2.convexHull(np.asarray(points, np.float32).reshape(-1, 1, 2), clockwise=False)
-    return h.reshape(-1, 2).astype(np.float64)
 
 
 def clip_polygon(poly: np.ndarray, x0: float, y0: float, x1: float, y1: float) -> np.ndarray:

@@ -159,7 +159,7 @@ class RigidObject:
         hull of :meth:`outline_points` in the table plane.
         """
         if abs(self.rotation[2, 2]) < 1.0 - 1e-9:
-            from mgbt.sim.labels import outline_hull  # cv2, imported on first use
+            from mgbt.sim.outline import outline_hull  # cv2, imported on first use
 
             return outline_hull(self.outline_points()[:, :2])
         hl, hw = 0.5 * self.size[0], 0.5 * self.size[1]
