@@ -202,7 +202,7 @@ def test_timings_add_up(results) -> None:
 
 def test_towel_grasp_reuses_the_regions_of_exclude_covered(frames, planner, monkeypatch) -> None:
     """ExcludeCovered computes C(sob), C'(rob) and their points once; TowelGrasp is handed them."""
-    from mgbt.grasping import towel as towel_mod
+    from mgbt.grasping import exclusion as towel_mod
 
     counted = []
     inner = towel_mod._points_in_footprint

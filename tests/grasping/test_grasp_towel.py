@@ -151,7 +151,7 @@ def test_wrinkle_footprint_is_the_grasps(cfg):
 def test_regions_given_are_used_as_given_not_computed_again(cfg, monkeypatch):
     import json
 
-    from mgbt.grasping import towel as towel_mod
+    from mgbt.grasping import exclusion as towel_mod
     from mgbt.grasping.towel import excluded_mask
 
     cam, sc, objs, _ = _setup(cfg, "towel_over_box", 0.0)
