@@ -31,14 +31,15 @@ trace shows every attempt. :class:`TowelGrasp` is handed the regions that
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any, ClassVar
 
 import py_trees
 from py_trees.common import Status
-from py_trees.ports import NoDataAvailable, PortInformation, PortsMixin
+from py_trees.ports import NoDataAvailable, PortsMixin
 
 from mgbt.errors import TreeError
+from mgbt.executive.params import Param, in_port as _in, out_port as _out
 from mgbt.grasping import reasons
 from mgbt.grasping.perceive import no_towel_reason, perceive
 from mgbt.grasping.push import push_search
@@ -46,62 +47,6 @@ from mgbt.grasping.records import Attempt, Outcome
 from mgbt.grasping.rigid import RigidStep, count_candidates, rigid_attempt, rigid_plan_steps, rigid_result
 from mgbt.grasping.scene import build_planning_scene
 from mgbt.grasping.towel import excluded_mask, exclusion_regions, towel_grasp
-
-# ----------------------------------------------------------------------------- parameters
-
-_REQUIRED = object()
-
-
-@dataclass(frozen=True)
-class Param:
-    """A parameter given as an XML attribute (a constant, not a blackboard key)."""
-
-    kind: type
-    default: Any = _REQUIRED
-    help: str = ""
-
-    @property
-    def required(self) -> bool:
-        return self.default is _REQUIRED
-
-    def parse(self, text: Any) -> Any:
-        """``text`` (an XML attribute) -> value; ValueError with a readable message."""
-        if not isinstance(text, str):
-            if isinstance(text, self.kind):
-                return text
-            raise ValueError(f"expected {self.kind.__name__}, got {type(text).__name__}")
-        t = text.strip()
-        if self.kind is bool:
-            low = t.lower()
-            if low in ("true", "1"):
-                return True
-            if low in ("false", "0"):
-                return False
-            raise ValueError(f"{text!r} is not a boolean (true or false)")
-        if self.kind is int:
-            try:
-                return int(t)
-            except ValueError:
-                raise ValueError(f"{text!r} is not an integer") from None
-        if self.kind is float:
-            try:
-                return float(t)
-            except ValueError:
-                raise ValueError(f"{text!r} is not a number") from None
-        if self.kind is str:
-            if not t:
-                raise ValueError("is empty")
-            return t
-        raise ValueError(f"unsupported parameter type {self.kind.__name__}")
-
-
-def _in(description: str, required: bool = True) -> PortInformation:
-    return PortInformation(data_type=object, required=required, description=description)
-
-
-def _out(description: str) -> PortInformation:
-    return PortInformation(data_type=object, required=True, description=description)
-
 
 # ----------------------------------------------------------------------------- base
 
