@@ -44,7 +44,8 @@ def main(argv: list[str] | None = None) -> int:
 
     from mgbt.config import load_config
     from mgbt.frame import validate_arrays
-    from mgbt.perception.evaluate import _detectors, camera_synth_options, evaluate_detections
+    from mgbt.bench.cameras import camera_synth_options
+    from mgbt.perception.evaluate import _detectors, evaluate_detections
     from mgbt.sim.dataset import draw_scene, frame_rng, settled_state
     from mgbt.sim.physics.episode import render_state
     from mgbt.sim.physics.render import mujoco_renderer_available, render_mujoco, shift_rboxes

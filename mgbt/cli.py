@@ -1,10 +1,12 @@
-"""The ``mgbt`` command line (typer).
+"""The ``mgbt`` command line (typer): the options and help texts of every command.
 
-Heavy imports (torch, open3d, py_trees) happen inside the commands that need them, so
-that ``mgbt --help`` stays fast. Every user error (a bad frame, config, tree, weights
-file, data set, scene) is an :class:`~mgbt.errors.MgbtError`: one line on stderr, exit
-code 2. Anything else is a bug and says so in one line (exit code 1); ``--debug`` or
-``MGBT_DEBUG=1`` adds the traceback (:func:`main`).
+Each command's body is a function of :mod:`mgbt.app` (one module per command), imported
+when the command runs: heavy imports (torch, open3d, py_trees) happen only inside the
+commands that need them, so that ``mgbt --help`` stays fast. What stays here is what every
+command shares: logging, the signals and the exit codes. Every user error (a bad frame,
+config, tree, weights file, data set, scene) is an :class:`~mgbt.errors.MgbtError`: one
+line on stderr, exit code 2. Anything else is a bug and says so in one line (exit code
+1); ``--debug`` or ``MGBT_DEBUG=1`` adds the traceback (:func:`main`).
 """
 
 from __future__ import annotations
@@ -77,27 +79,17 @@ def _root(
 @config_app.command("show")
 def config_show(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt) -> None:
     """Print the resolved config (file + overrides) as YAML."""
-    from mgbt.config import dump_config, load_config
+    from mgbt.app.config import show
 
-    cfg = load_config(config, set_ or [])
-    typer.echo(dump_config(cfg), nl=False)
+    show(config=config, overrides=list(set_ or []))
 
 
 @config_app.command("check")
 def config_check(config: Path = typer.Argument(..., readable=False, help="Config YAML to validate.")) -> None:
     """Validate a config file, and the tree and weights files it names; exit 2 with the key path on the first problem."""
-    from mgbt.config import load_config, resolve_tree_path
-    from mgbt.executive.loader import load_tree
+    from mgbt.app.config import check
 
-    cfg = load_config(config)
-    tree = resolve_tree_path(cfg, config)
-    if not tree.is_file():
-        raise MgbtError(f"{config}: planner.tree: {cfg.planner.tree}: no such tree file (looked beside the config and in the package's trees/)")
-    load_tree(tree)  # its own one-line errors name the tree file
-    weights = cfg.detector.weights
-    if weights is not None and not Path(weights).is_file():
-        raise MgbtError(f"{config}: detector.weights: {weights}: no such file")
-    typer.echo(f"{config}: ok")
+    check(config)
 
 
 # ---------------------------------------------------------------------------- plan
@@ -128,11 +120,10 @@ def plan(
     picked depth frame (frame "rec.bag@12.345s", and "stamp"), like a folder. With --average N
     each plan is the mean of N consecutive frames (named after the first).
     """
-    from mgbt.executive.commands import PlanOptions, run_plan
-    from mgbt.recordings import RecordingOptions
+    from mgbt.app.plan import run
 
-    opts = PlanOptions(
-        frames=_expand_frames(frames),
+    code = run(
+        frames,
         config=config,
         overrides=list(set_ or []),
         tree=tree,
@@ -142,26 +133,15 @@ def plan(
         trace_out=trace_out,
         viz=viz,
         rerun=rerun,
-        recording=RecordingOptions(depth_topic, color_topic, info_topic, every=every, at=at, average=average),
+        depth_topic=depth_topic,
+        color_topic=color_topic,
+        info_topic=info_topic,
+        every=every,
+        at=at,
         average=average,
     )
-    code = run_plan(opts)
     if code:
         raise typer.Exit(code)
-
-
-def _expand_frames(items: List[Path]) -> List[Path]:
-    """Files as given; folders become their sorted ``*.npz``."""
-    paths: List[Path] = []
-    for item in items:
-        if item.is_dir() and item.suffix != ".npz" and not (item / "metadata.yaml").is_file():  # "x.npz/" is a broken frame; a ROS 2 bag is a recording
-            found = sorted(item.glob("*.npz"))
-            if not found:
-                raise MgbtError(f"{item}: folder holds no .npz frames")
-            paths.extend(found)
-        else:
-            paths.append(item)
-    return paths
 
 
 # ---------------------------------------------------------------------------- serve
@@ -178,9 +158,9 @@ def serve(
 
     Loads the config, the tree and the weights once; also GET /health, /config, /tree; stops cleanly on SIGINT / SIGTERM.
     """
-    from mgbt.serve import run_server
+    from mgbt.app.serve import run
 
-    code = run_server(host=host, port=port, config=config, overrides=list(set_ or []), tree=tree, rerun=rerun)
+    code = run(host=host, port=port, config=config, overrides=list(set_ or []), tree=tree, rerun=rerun)
     if code:
         raise typer.Exit(code)
 
@@ -209,19 +189,11 @@ def synth(
     set_: Optional[List[str]] = SetOpt,
 ) -> None:
     """Generate synthetic mixed scenes with ground truth (frames, YOLO-OBB and DOTA labels)."""
-    from mgbt.config import load_config
-    from mgbt.sim.command import run_synth
+    from mgbt.app.synth import run
 
-    overrides = list(set_ or [])
-    if camera is not None and (width is not None or height is not None):
-        raise MgbtError("--width/--height: a --camera preset fixes the image size")
-    if width is not None:
-        overrides.append(f"sim.image_width={width}")
-    if height is not None:
-        overrides.append(f"sim.image_height={height}")
-    cfg = load_config(config, overrides)
-    run_synth(
-        cfg,
+    run(
+        config=config,
+        overrides=list(set_ or []),
         n=n,
         seed=seed,
         out=out,
@@ -231,8 +203,10 @@ def synth(
         preview_rows=preview_rows,
         workers=workers,
         fixtures=fixtures,
-        noise=not no_noise,
-        write_frames=not no_frames,
+        no_noise=no_noise,
+        no_frames=no_frames,
+        width=width,
+        height=height,
         tilt_max=tilt_max,
         camera=camera,
         sensor=sensor,
@@ -254,35 +228,20 @@ def train(
     json_out: bool = typer.Option(False, "--json", help="Print the run summary as one JSON object."),
 ) -> None:
     """Train the rotated-box detector (torchrun --nproc_per_node N -m mgbt train ... for DDP)."""
-    import json
+    from mgbt.app.train import run
 
-    from mgbt.perception.train import TrainOptions, run_training
-
-    res = run_training(
-        TrainOptions(
-            data=list(data) if len(data) > 1 else data[0],
-            out=out,
-            config=config,
-            overrides=list(set_ or []),
-            epochs=epochs,
-            minutes=minutes,
-            resume=resume,
-            export=export,
-            init=init,
-        )
+    run(
+        data=data,
+        out=out,
+        epochs=epochs,
+        minutes=minutes,
+        resume=resume,
+        export=export,
+        init=init,
+        config=config,
+        overrides=list(set_ or []),
+        json_out=json_out,
     )
-    if res.rank == 0:
-        if json_out:
-            typer.echo(json.dumps(res.summary, sort_keys=True))
-        else:
-            s = res.summary
-            best = s.get("best_val_map50_ariou")
-            typer.echo(
-                f"trained {s['epochs_done']} epochs ({s['steps']} steps) in {s['elapsed_min']} min; "
-                + (f"best val mAP50 (ArIOU) {best:.3f} at epoch {s['best_epoch']}; " if best is not None else "")
-                + f"weights {out / 'best.pt'}"
-                + (f", exported to {s['exported']}" if s.get("exported") else "")
-            )
 
 
 @app.command("eval")
@@ -308,59 +267,29 @@ def eval_(
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Evaluate a detector on a data set (or per camera preset): mAP50 by ArIOU and by rotated IoU, errors, latency."""
-    import json
+    from mgbt.app.eval import run
 
-    from mgbt.config import load_config
-    from mgbt.perception.evaluate import evaluate_dataset, speed_report
-
-    cfg = load_config(config, set_ or [])
-    per_camera = cameras or camera is not None
-    if settle and not per_camera:
-        raise MgbtError("--settle: only with --cameras (a data set is scored as it was drawn; mgbt synth --settle draws settled ones)")
-    if average > 1 and not per_camera:
-        raise MgbtError("--average: only with --cameras (a data set holds one frame of each scene)")
-    if per_camera:
-        from mgbt.perception.evaluate import evaluate_cameras, format_cameras
-
-        rep = evaluate_cameras(
-            cfg, camera or "all", scenes, seed, detector or "yolo", weights,
-            latency_frames=20 if latency_frames is None else latency_frames, scale=scale, sensor=sensor, data=data,
-            split=split or "all", progress=lambda name, i, n: typer.echo(f"{name}: {i} frames", err=True) if i == n else None,
-            settle=settle, average=average,
-        )
-        typer.echo(json.dumps(rep, sort_keys=True) if json_out else format_cameras(rep, cfg))
-        return
-    if speed:
-        rep = speed_report(cfg, weights)
-        if json_out:
-            typer.echo(json.dumps(rep, sort_keys=True))
-        else:
-            for k, v in rep.items():
-                typer.echo(f"{k}: {round(v, 3) if isinstance(v, float) else v}")
-        return
-    if data is None:
-        raise MgbtError("eval: --data is required (or --speed)")
-    kind = detector or "yolo"
-    if card:  # checked before the evaluation: the card goes beside the weights
-        from mgbt.atomic import check_out_file
-        from mgbt.perception.weights import CARD_NAME, shipped_weights_path
-
-        if kind != "yolo":
-            raise MgbtError("--card: only for --detector yolo")
-        wp = Path(weights or cfg.detector.weights or shipped_weights_path(cfg.detector.input, cfg.detector.angle_mode))
-        check_out_file(wp.parent / CARD_NAME, "--card")
-    res = evaluate_dataset(cfg, data, split or "val", kind, weights, max_frames, 50 if latency_frames is None else latency_frames)
-    if card:
-        from mgbt.perception.weights import read_model_card, write_model_card
-
-        wp = Path(res["weights"])
-        entry = read_model_card(wp) or {}
-        entry["test_metrics"] = res
-        write_model_card(wp, entry)
-    if json_out:
-        typer.echo(json.dumps(res, sort_keys=True))
-        return
-    _print_eval(res, cfg)
+    run(
+        config=config,
+        overrides=list(set_ or []),
+        data=data,
+        split=split,
+        detector=detector,
+        weights=weights,
+        max_frames=max_frames,
+        latency_frames=latency_frames,
+        card=card,
+        speed=speed,
+        cameras=cameras,
+        camera=camera,
+        scenes=scenes,
+        seed=seed,
+        sensor=sensor,
+        scale=scale,
+        settle=settle,
+        average=average,
+        json_out=json_out,
+    )
 
 
 @frame_app.command("pack")
@@ -373,10 +302,9 @@ def frame_pack(
     mask: Optional[Path] = typer.Option(None, "--mask", readable=False, help="Workspace mask (.npy or image, depth's size; nonzero: the robot may act there)."),
 ) -> None:
     """Pack loose images into one frame file that mgbt plan reads."""
-    from mgbt.pack import pack_frame
+    from mgbt.app.frame import pack
 
-    written = pack_frame(depth, K, out, rgb=rgb, depth_scale=depth_scale, mask=mask)
-    typer.echo(str(written))
+    pack(depth=depth, K=K, out=out, rgb=rgb, depth_scale=depth_scale, mask=mask)
 
 
 @weights_app.command("export")
@@ -385,12 +313,9 @@ def weights_export(
     out: Optional[Path] = typer.Option(None, "--out", "-o", readable=False, help="The .onnx to write (default: beside the weights, same stem, where detector.runtime auto finds it)."),
 ) -> None:
     """Export weights to ONNX, for ONNX Runtime (faster on a CPU than torch; needs the onnx package)."""
-    from mgbt.atomic import check_out_file
-    from mgbt.perception.runtime import export_onnx, onnx_path_for
+    from mgbt.app.weights import export
 
-    dst = check_out_file(out if out is not None else onnx_path_for(weights), "--out")
-    written = export_onnx(weights, dst)
-    typer.echo(f"{written} ({written.stat().st_size / 1e6:.1f} MB)")
+    export(weights, out=out)
 
 
 @data_app.command("check")
@@ -401,39 +326,11 @@ def data_check(
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """List every problem of a data set (one line each on stderr), its class counts, image sizes and depth; exit 2 on problems."""
-    from mgbt.perception.datacheck import run_data_check
+    from mgbt.app.data import check
 
-    code = run_data_check(data, config, list(set_ or []), json_out)
+    code = check(data, config=config, overrides=list(set_ or []), json_out=json_out)
     if code:
         raise typer.Exit(code)
-
-
-def _print_eval(res: dict, cfg) -> None:
-    from rich.console import Console
-    from rich.table import Table
-
-    def f(v, fmt="{:.3f}"):
-        return "-" if v is None else fmt.format(v)
-
-    t = Table(title=f"{res['detector']} on {res['data']} ({res['split']}, {res['frames']} frames, {res['gt_boxes']} boxes)")
-    t.add_column("class")
-    t.add_column("AP50 ArIOU", justify="right")
-    t.add_column("AP50 IoU", justify="right")
-    for name in cfg.class_names:
-        t.add_row(name, f(res["ap50_ariou_per_class"].get(name)), f(res["ap50_iou_per_class"].get(name)))
-    t.add_row("[bold]mAP", f(res["map50_ariou"]), f(res["map50_iou"]))
-    con = Console()
-    con.print(t)
-    con.print(
-        f"mAP50 (ArIOU) {f(res['map50_ariou'])} ± {f(res.get('map50_ariou_se'))} (bootstrap s.e. over the frames"
-        + ("; every class a candidate reaches" if res.get("labels") == "every" else "")
-        + "); "
-        f"covered mAP50 (ArIOU) {f(res.get('map50_ariou_covered'))}; at score >= {res['operating_threshold']}: "
-        f"precision {f(res['precision_ariou'])}, recall {f(res['recall_ariou'])}, "
-        f"median angle error {f(res['angle_error_deg_median'], '{:.2f}')} deg, "
-        f"median centre error {f(res['center_error_px_median'], '{:.2f}')} px; "
-        f"latency {f(res['latency_ms_median'], '{:.1f}')} ms/frame (median of {res['latency_frames']})"
-    )
 
 
 @app.command()
@@ -455,47 +352,25 @@ def bench(
     camera: Optional[str] = typer.Option(None, "--camera", help="Camera preset of the generated scenes (d415_640 | d435_848 | hd_1280 | wide_640_far | random; its stereo sensor too); default: the training camera."),
 ) -> None:
     """Benchmark grasp outcomes on held-out synthetic scenes, with the paper's claims as ablations."""
-    import json as _json
+    from mgbt.app.bench import run
 
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    from mgbt.bench import ABLATIONS, BenchOptions, parse_list, public_report, render_rich, run_bench, write_outputs
-    from mgbt.sim.scene import KINDS
-
-    opts = BenchOptions(
+    run(
+        config=config,
+        overrides=list(set_ or []),
         scenes=scenes,
         seed=seed,
         detector=detector,
-        ablations=parse_list(ablations, ABLATIONS, "--ablations") or [],
-        kinds=parse_list(kinds, KINDS, "--kinds") if kinds else None,
-        data=data,
-        config=config,
-        overrides=list(set_ or []),
-        tree=tree,
-        noise=not no_noise,
-        camera=camera,
-        average=average,
-        judge=judge,
         out=out,
+        json_=json_,
+        ablations=ablations,
+        kinds=kinds,
+        data=data,
+        tree=tree,
+        no_noise=no_noise,
+        judge=judge,
+        average=average,
+        camera=camera,
     )
-    err = Console(stderr=True)
-    columns = (TextColumn("bench"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), TextColumn("{task.description}"))
-    with Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bar:
-        task = bar.add_task("", total=scenes)
-
-        def step(done: int, total: int, name: str) -> None:
-            bar.update(task, completed=done, description=name)
-
-        report = run_bench(opts, progress=step)
-    written = write_outputs(report, out) if out is not None else {}
-    if json_:
-        typer.echo(_json.dumps(public_report(report), indent=2, allow_nan=False))
-    else:
-        console = Console()
-        render_rich(report, console if console.is_terminal else Console(width=160))
-    for key, value in written.items():
-        err.print(f"{key}: {value}" if key != "note" else f"note: {value}")
 
 
 @app.command()
@@ -514,44 +389,22 @@ def episode(
     rerun: Optional[Path] = typer.Option(None, "--rerun", readable=False, help="Write a 3D log (.rrd) of every attempt's plan for the Rerun viewer."),
 ) -> None:
     """Clear whole tables in closed loop in the MuJoCo simulator: render, plan, execute, take away, repeat."""
-    import json as _json
+    from mgbt.app.episode import run
 
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    from mgbt.bench import parse_list
-    from mgbt.sim.physics.command import EpisodeOptions, render_episode_table, run_episodes
-    from mgbt.sim.scene import KINDS
-
-    opts = EpisodeOptions(
+    run(
+        config=config,
+        overrides=list(set_ or []),
         scenes=scenes,
         seed=seed,
         detector=detector,
-        config=config,
-        overrides=list(set_ or []),
-        tree=tree,
-        kinds=parse_list(kinds, KINDS, "--kinds") if kinds else None,
         out=out,
         viz=viz,
-        noise=not no_noise,
+        json_=json_,
+        kinds=kinds,
+        tree=tree,
+        no_noise=no_noise,
         rerun=rerun,
     )
-    err = Console(stderr=True)
-    columns = (TextColumn("episode"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), TextColumn("{task.description}"))
-    with Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bar:
-        task = bar.add_task("", total=scenes)
-
-        def step(done: int, total: int, name: str) -> None:
-            bar.update(task, completed=done, description=name)
-
-        report = run_episodes(opts, progress=step)
-    if json_:
-        typer.echo(_json.dumps(report, indent=2, allow_nan=False))
-    else:
-        console = Console()
-        render_episode_table(report, console if console.is_terminal else Console(width=160))
-    if out is not None:
-        err.print(f"episodes: {Path(out) / 'episodes.json'}")
 
 
 @tree_app.command("show")
@@ -563,7 +416,7 @@ def tree_show(
     out: Optional[Path] = typer.Option(None, "--out", "-o", readable=False, help="Write here (svg/png default: <tree>.<format>)."),
 ) -> None:
     """Render the behaviour tree (text, graphviz dot, SVG or PNG)."""
-    from mgbt.executive.commands import show_tree
+    from mgbt.app.tree import show_tree
 
     show_tree(config, list(set_ or []), tree, fmt, out)
 
@@ -575,7 +428,7 @@ def trace_show(
     frame: Optional[str] = typer.Option(None, "--frame", help="Only this frame (traces of several frames)."),
 ) -> None:
     """Replay a tick trace written by ``mgbt plan --trace-out`` (the same text as --trace)."""
-    from mgbt.executive.commands import show_trace
+    from mgbt.app.trace import show_trace
 
     show_trace(trace_file, tick, frame)
 

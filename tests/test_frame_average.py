@@ -45,7 +45,7 @@ def test_averaged_looks_of_a_stereo_camera_have_less_depth_noise():
     """Four looks of one scene by a far stereo camera (noise drawn anew each look): the mean's
     error against the exact depth is about half a single look's, and it keeps the scene."""
     from mgbt.config import load_config
-    from mgbt.perception.evaluate import camera_synth_options
+    from mgbt.bench.cameras import camera_synth_options
     from mgbt.sim.dataset import make_frame, make_looks
 
     opts = camera_synth_options(load_config(None), "wide_640_far", 777, scale=0.5)

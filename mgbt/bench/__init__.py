@@ -36,6 +36,7 @@ The package, by job:
 :mod:`mgbt.bench.run`        every variant on every scene, judged; the report dict
 :mod:`mgbt.bench.claims`     one variant's figures, and whether each ablation shows its claim
 :mod:`mgbt.bench.report`     Markdown, rich tables, the chart, the files of ``--out``
+:mod:`mgbt.bench.cameras`    detector scores per camera preset (``mgbt eval --cameras``)
 =========================== ==========================================================
 
 Latency per frame, from the plan's ``timing_ms``: ``detect`` (the detector), ``plan``

@@ -5,7 +5,9 @@
 * :mod:`~mgbt.executive.blackboard` — the ``/mgbt`` keys and value summaries.
 * :mod:`~mgbt.executive.runner` — :class:`Planner`: tick a frame to a plan.
 * :mod:`~mgbt.executive.trace` — tick-by-tick records, ``--trace`` text, replay.
-* :mod:`~mgbt.executive.commands` — the bodies of ``mgbt plan``, ``tree show``, ``trace show``.
+
+The commands that drive it (``mgbt plan``, ``tree show``, ``trace show``) are above it, in
+:mod:`mgbt.app` (:mod:`~mgbt.app.plan`, :mod:`~mgbt.app.tree`, :mod:`~mgbt.app.trace`).
 
 Nothing here is imported by ``mgbt --help``; py_trees is loaded when a tree is.
 """

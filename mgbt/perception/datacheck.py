@@ -1,11 +1,11 @@
-"""``mgbt data check DIR``: every problem of a data set, one line each, and what it holds.
+"""The checks of ``mgbt data check DIR``: every problem of a data set, one line each, and what it holds.
 
 The data set is read by the one reader (:mod:`mgbt.perception.data`) exactly as ``mgbt
 train`` reads it (the config's classes and ``detector.input``), but every problem is
 collected instead of stopping at the first: data.yaml, label lines, images, depth (missing,
 of another size, unreadable, implausible units), K, frames, the table plane of each
 composed input. Then: samples per split, where each input comes from, class counts, image
-sizes and depth statistics. Exit code 2 when there is any problem, 0 otherwise.
+sizes and depth statistics. The command exits 2 when there is any problem, 0 otherwise.
 
 Beyond what training needs, a ``depth/`` file that is unreadable or of another size than its
 image is a problem even where images/ hold Green-Blue-Depth (training would not read it).
@@ -14,14 +14,14 @@ image is a problem even where images/ hold Green-Blue-Depth (training would not 
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from mgbt.errors import MgbtError
 
-__all__ = ["DataReport", "check_dataset", "format_report", "run_data_check"]
+__all__ = ["DataReport", "check_dataset", "format_report"]
 
 _SOURCES = {
     "gbd": "stored Green-Blue-Depth (images/)",
@@ -242,21 +242,3 @@ def format_report(report: DataReport) -> str:
         lines.append(f"note: {n}")
     lines.append(f"{len(report.problems)} problem(s)" if report.problems else "ok: no problems")
     return "\n".join(lines)
-
-
-def run_data_check(root: Path, config: Path | None, overrides: list[str], json_out: bool = False) -> int:
-    """``mgbt data check``: the report on stdout, each problem on stderr; 2 with problems."""
-    import json
-    import sys
-
-    from mgbt.config import load_config
-
-    cfg = load_config(config, overrides)
-    report = check_dataset(root, cfg)
-    if json_out:
-        print(json.dumps({**asdict(report), "ok": report.ok}, sort_keys=True))
-    else:
-        print(format_report(report))
-    for p in report.problems:
-        print(f"mgbt: error: {p}", file=sys.stderr)
-    return 0 if report.ok else 2

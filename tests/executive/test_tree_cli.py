@@ -137,7 +137,7 @@ def test_refuses_to_write_over_an_input(frames) -> None:
 
 
 def test_tree_show_formats(tmp_path: Path, capsys) -> None:
-    from mgbt.executive.commands import show_tree
+    from mgbt.app.tree import show_tree
 
     text = run_cli("tree", "show")
     assert text.returncode == 0, text.stderr

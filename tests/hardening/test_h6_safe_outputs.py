@@ -215,7 +215,7 @@ def test_plan_whose_write_fails_leaves_no_file(frames, tmp_path, monkeypatch, ca
 
 @pytest.fixture(scope="module")
 def trace_records(tmp_path_factory):
-    from mgbt.executive.commands import PlanOptions, run_plan
+    from mgbt.app.plan import PlanOptions, run_plan
 
     d = tmp_path_factory.mktemp("trace")
     frame = next((p for p in FIXTURE_FILES if p.name.startswith("rigid_crowded")), FIXTURE_FILES[0])

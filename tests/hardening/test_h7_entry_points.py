@@ -267,7 +267,7 @@ def _forbid_work(monkeypatch) -> None:
     """Any scene generated, data set read or frame rendered means the output check came late."""
     import mgbt.bench.scenes
     import mgbt.perception.data
-    import mgbt.sim.command
+    import mgbt.app.synth
 
     def work(*a, **k):
         raise AssertionError("work started before the output path was checked")
@@ -275,7 +275,7 @@ def _forbid_work(monkeypatch) -> None:
     monkeypatch.setattr(mgbt.bench.scenes, "generate_scenes", work)  # where run_bench looks them up
     monkeypatch.setattr(mgbt.bench.scenes, "read_scenes", work)
     monkeypatch.setattr(mgbt.perception.data, "open_dataset", work)
-    monkeypatch.setattr(mgbt.sim.command, "_write_dataset", work)
+    monkeypatch.setattr(mgbt.app.synth, "_write_dataset", work)
 
 
 def test_bench_out_that_cannot_be_written_fails_before_any_work(tmp_path, monkeypatch) -> None:

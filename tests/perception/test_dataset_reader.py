@@ -307,7 +307,7 @@ def test_rgb_input_of_a_gbd_data_set_is_its_colour_images(tmp_path) -> None:
     trains on rgb/, the frame's colour that planning feeds it -- never on the GBD images."""
     from mgbt.frame import load_frame
     from mgbt.sim.dataset import generate_dataset
-    from mgbt.perception.evaluate import camera_synth_options
+    from mgbt.bench.cameras import camera_synth_options
 
     cfg = load_config()
     opts = camera_synth_options(cfg, "d415_640", seed=2, scale=0.25)

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
+from mgbt.bench.cameras import camera_synth_options, evaluate_cameras, format_cameras
 from mgbt.config import load_config
 from mgbt.errors import MgbtError
-from mgbt.perception.evaluate import camera_synth_options, evaluate_cameras, format_cameras
 from mgbt.sim.cameras import CAMERA_PRESETS
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -124,7 +124,7 @@ def test_the_scale_range_is_the_weights_own(tmp_path) -> None:
 
 def _preset_data(tmp_path: Path, name: str, n: int = 2) -> Path:
     from mgbt.config import load_config
-    from mgbt.perception.evaluate import camera_synth_options
+    from mgbt.bench.cameras import camera_synth_options
     from mgbt.sim.dataset import generate_dataset
 
     opts = camera_synth_options(load_config(None, []), name, seed=4, scale=0.5)

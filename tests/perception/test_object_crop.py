@@ -138,7 +138,7 @@ def test_objects_apart_run_the_network_one_window_each() -> None:
     from mgbt.config import load_config
     from mgbt.frame import validate_arrays
     from mgbt.perception.detector import YoloDetector
-    from mgbt.perception.evaluate import camera_synth_options
+    from mgbt.bench.cameras import camera_synth_options
     from mgbt.sim.dataset import make_frame
 
     cfg = load_config(None)  # every window at the frame's scale (crop_window_scale off)
@@ -165,7 +165,7 @@ def test_windows_apart_each_reach_the_network_at_the_scale_it_learned() -> None:
     from mgbt.config import load_config
     from mgbt.frame import validate_arrays
     from mgbt.perception.detector import YoloDetector
-    from mgbt.perception.evaluate import camera_synth_options
+    from mgbt.bench.cameras import camera_synth_options
     from mgbt.perception.inputs import frame_px_per_m, windows_apart
     from mgbt.sim.dataset import make_frame
 

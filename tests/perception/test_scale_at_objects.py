@@ -87,7 +87,7 @@ def test_training_sizes_frames_where_the_detector_measures(tmp_path, monkeypatch
     from mgbt.config import load_config
     from mgbt.perception.data import ObjectsScale, network_long_sides, open_dataset, read_split, sample_frame
     from mgbt.perception.detector import YoloDetector
-    from mgbt.perception.evaluate import camera_synth_options
+    from mgbt.bench.cameras import camera_synth_options
     from mgbt.sim.dataset import generate_dataset
 
     monkeypatch.setenv("MGBT_CACHE_DIR", str(tmp_path / "cache"))

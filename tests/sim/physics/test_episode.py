@@ -106,7 +106,7 @@ def test_a_scene_json_missing_keys_is_one_line_from_the_cli(tmp_path):
 
 
 def test_episode_finds_a_tree_by_name_as_plan_does():
-    from mgbt.sim.physics.command import EpisodeOptions, run_episodes
+    from mgbt.app.episode import EpisodeOptions, run_episodes
 
     opts = EpisodeOptions(scenes=1, seed=9100, detector="labels", tree="mixed_grasp.xml", kinds=["clear_rigid"])
     rep = run_episodes(opts)  # a name in the package's trees/, not a path from here

@@ -8,7 +8,7 @@ import pytest
 pytest.importorskip("mujoco")
 
 from mgbt.config import load_config  # noqa: E402
-from mgbt.perception.evaluate import camera_synth_options  # noqa: E402
+from mgbt.bench.cameras import camera_synth_options  # noqa: E402
 from mgbt.sim.dataset import draw_scene, frame_rng, settled_state  # noqa: E402
 from mgbt.sim.physics.episode import render_state  # noqa: E402
 from mgbt.sim.physics.render import mujoco_K, mujoco_renderer_available, render_mujoco, shift_rboxes  # noqa: E402

@@ -11,9 +11,9 @@ import yaml
 
 pytest.importorskip("mujoco")
 
+from mgbt.app.synth import run_synth  # noqa: E402
+from mgbt.bench.cameras import camera_synth_options  # noqa: E402
 from mgbt.config import load_config  # noqa: E402
-from mgbt.perception.evaluate import camera_synth_options  # noqa: E402
-from mgbt.sim.command import run_synth  # noqa: E402
 from mgbt.sim.dataset import make_frame  # noqa: E402
 
 

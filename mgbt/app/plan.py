@@ -1,10 +1,9 @@
-"""The bodies of ``mgbt plan``, ``mgbt tree show`` and ``mgbt trace show``.
+"""``mgbt plan``: plan one grasp (or push) per frame, file, folder or ROS bag.
 
-Kept apart from :mod:`mgbt.cli` (which only declares the options) so that the command
-line stays fast to import and these functions can be called from tests. Every user
-error is an :class:`~mgbt.errors.MgbtError` (one line, exit code 2); stdout carries only
-the requested output (plan JSON, a rendered tree, a replayed trace); everything else goes
-through ``logging`` to stderr.
+:func:`run` takes the options as the command line gives them (:mod:`mgbt.cli` only declares
+them) and :func:`run_plan` does the work, callable from tests. Every user error is an
+:class:`~mgbt.errors.MgbtError` (one line, exit code 2); stdout carries only the plan JSON;
+everything else goes through ``logging`` to stderr.
 """
 
 from __future__ import annotations
@@ -19,9 +18,13 @@ from mgbt.errors import FrameError, MgbtError
 
 log = logging.getLogger("mgbt.plan")
 
+__all__ = ["PlanOptions", "expand_frames", "run", "run_plan"]
+
 
 @dataclass
 class PlanOptions:
+    """What one ``mgbt plan`` run plans and where its outputs go."""
+
     frames: list[Path]
     config: Path | None = None
     overrides: Sequence[str] = ()
@@ -36,7 +39,66 @@ class PlanOptions:
     average: int = 1  # each plan from the mean of this many consecutive frames (mgbt.frame.average_frames)
 
 
+def run(
+    frames: Sequence[Path],
+    *,
+    config: Path | None = None,
+    overrides: Sequence[str] = (),
+    tree: str | None = None,
+    detector: str | None = None,
+    out: Path | None = None,
+    trace: bool = False,
+    trace_out: Path | None = None,
+    viz: Path | None = None,
+    rerun: Path | None = None,
+    depth_topic: str | None = None,
+    color_topic: str | None = None,
+    info_topic: str | None = None,
+    every: int = 1,
+    at: float | None = None,
+    average: int = 1,
+) -> int:
+    """``mgbt plan`` with its command-line options; the exit code (0, or 2 when a frame was bad).
+
+    Folders among ``frames`` become their frames (:func:`expand_frames`); the ROS bag options
+    (topics, ``every``, ``at``) and ``average`` go to :class:`mgbt.recordings.RecordingOptions`.
+    """
+    from mgbt.recordings import RecordingOptions
+
+    opts = PlanOptions(
+        frames=expand_frames(frames),
+        config=config,
+        overrides=list(overrides),
+        tree=tree,
+        detector=detector,
+        out=out,
+        trace=trace,
+        trace_out=trace_out,
+        viz=viz,
+        rerun=rerun,
+        recording=RecordingOptions(depth_topic, color_topic, info_topic, every=every, at=at, average=average),
+        average=average,
+    )
+    return run_plan(opts)
+
+
+def expand_frames(items: Sequence[Path]) -> list[Path]:
+    """Files as given; folders become their sorted ``*.npz``."""
+    paths: list[Path] = []
+    for item in items:
+        if item.is_dir() and item.suffix != ".npz" and not (item / "metadata.yaml").is_file():  # "x.npz/" is a broken frame; a ROS 2 bag is a recording
+            found = sorted(item.glob("*.npz"))
+            if not found:
+                raise MgbtError(f"{item}: folder holds no .npz frames")
+            paths.extend(found)
+        else:
+            paths.append(item)
+    return paths
+
+
 def _out_is_dir(out: Path, many: bool) -> bool:
+    """Whether ``--out`` names a folder: an existing one, or a new path without a suffix (or with
+    a trailing slash), and always with several plans."""
     if out.exists():
         return out.is_dir()
     return many or out.suffix == "" or str(out).endswith(("/", "\\"))
@@ -267,6 +329,8 @@ class _TraceSink:
 
 
 class _NoProgress:
+    """The progress of a run that shows none (one plan, or plans on stdout)."""
+
     def advance(self) -> None:
         pass
 
@@ -275,6 +339,8 @@ class _NoProgress:
 
 
 class _RichProgress:
+    """A bar on stderr (only on a terminal; gone when done) while plans go to an --out folder."""
+
     def __init__(self, total: int | None) -> None:
         from rich.console import Console
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
@@ -300,102 +366,5 @@ class _RichProgress:
 
 
 def _progress(show: bool, total: int | None) -> Any:
+    """A bar when ``show``, else nothing; ``total`` None: not known yet (a recording)."""
     return _RichProgress(total) if show else _NoProgress()
-
-
-# ----------------------------------------------------------------------------- tree show
-
-FORMATS = ("unicode", "dot", "svg", "png")
-
-
-def _labelled_shadow(tree: Any) -> Any:
-    """A copy of the tree whose leaves read ``name (Type)`` where the two differ."""
-    from mgbt.executive.trace import node_kind, shadow_tree
-
-    nodes = []
-    for node in tree.nodes:
-        kind, memory = node_kind(node)
-        name = node.name
-        if node.mgbt.kind == "leaf" and node.mgbt.explicit_name and node.name != node.mgbt.tag:
-            name = f"{node.name} ({node.mgbt.tag})"
-        nodes.append(
-            {"name": name, "kind": kind, "memory": memory, "depth": node.mgbt.path.count("/"), "status": "INVALID"}
-        )
-    root, _ = shadow_tree(nodes)
-    return root
-
-
-def show_tree(config: Path | None, overrides: Sequence[str], tree: str | None, fmt: str, out: Path | None) -> None:
-    """``mgbt tree show``: the tree as text, graphviz dot, or an SVG / PNG picture."""
-    import py_trees
-
-    from mgbt.config import load_config, resolve_tree_path
-    from mgbt.executive.loader import load_tree
-    from mgbt.plan import write_text_atomic
-
-    if fmt not in FORMATS:
-        raise MgbtError(f"--format {fmt}: unknown format (known: {', '.join(FORMATS)})")
-    cfg = load_config(config, list(overrides))
-    loaded = load_tree(resolve_tree_path(cfg, config, tree))
-    shadow = _labelled_shadow(loaded)
-    if fmt == "unicode":
-        text = f"{loaded.path} ({loaded.main_id})\n" + py_trees.display.unicode_tree(shadow)
-        _emit(text, out)
-        return
-    graph = py_trees.display.dot_tree(shadow)
-    _plain_labels(graph)
-    if fmt == "dot":
-        _emit(graph.to_string(), out)
-        return
-    target = out if out is not None else Path(f"{loaded.path.stem}.{fmt}")
-    if target.suffix.lower() != f".{fmt}":
-        raise MgbtError(f"{target}: --format {fmt} writes a .{fmt} file")
-    try:
-        data = graph.create(prog="dot", format=fmt)
-    except FileNotFoundError:
-        raise MgbtError("graphviz's 'dot' is not installed (apt-get install graphviz)") from None
-    except Exception as exc:  # pydot wraps dot's failures in generic exceptions
-        raise MgbtError(f"graphviz could not render the tree ({' '.join(str(exc).split())[:200]})") from None
-    write_text_atomic(target, data)
-    log.info("wrote %s", target)
-
-
-def _plain_labels(graph: Any) -> None:
-    """Drop py_trees' memory glyph (most graphviz fonts lack it) and the ``*`` it appends
-    to repeated names from the labels; the node shapes already tell the types apart."""
-    import re
-
-    for node in graph.get_nodes():
-        label = node.get_label()
-        if not label:
-            continue
-        quoted = label.startswith('"') and label.endswith('"')
-        text = label[1:-1] if quoted else label
-        text = re.sub(r"^[^\w(]+\s", "", text)
-        text = re.sub(r"\*+($|\\n)", r"\1", text)
-        node.set_label(f'"{text}"' if quoted else text)
-
-
-def _emit(text: str, out: Path | None) -> None:
-    from mgbt.plan import write_text_atomic
-
-    if out is None:
-        sys.stdout.write(text if text.endswith("\n") else text + "\n")
-    else:
-        write_text_atomic(out, text)
-        log.info("wrote %s", out)
-
-
-# ----------------------------------------------------------------------------- trace show
-
-
-def show_trace(path: Path, tick: int | None, frame: str | None) -> None:
-    """``mgbt trace show``: print the ticks of a ``--trace-out`` file as ``--trace`` did."""
-    from mgbt.executive.trace import read_trace, replay
-
-    try:
-        text = replay(read_trace(path), tick=tick, frame=frame)
-    except MgbtError as exc:
-        msg = str(exc)
-        raise MgbtError(msg if msg.startswith(f"{path}:") else f"{path}: {msg}") from None
-    sys.stdout.write(text)

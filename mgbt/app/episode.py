@@ -1,4 +1,11 @@
-"""``mgbt episode``: closed-loop table clearing in the simulator, with a report."""
+"""``mgbt episode``: clear whole tables in closed loop in the simulator, and report how it went.
+
+:func:`run` takes the command line's options and shows a progress bar; :func:`run_episodes`
+plans with the executive (:class:`mgbt.executive.runner.Planner`) on the held-out scenes
+the bench draws (:func:`mgbt.bench.synth_options`) and lets the simulator execute each plan
+(:func:`mgbt.sim.physics.episode.run_episode`). The loop lives here, above the simulator,
+because it ties the planner and the simulator together.
+"""
 
 from __future__ import annotations
 
@@ -7,13 +14,71 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+import typer
+
 from mgbt.atomic import check_out_dir
 from mgbt.errors import MgbtError
 
-__all__ = ["EpisodeOptions", "run_episodes", "render_episode_table", "check_out_dir"]
+__all__ = ["EpisodeOptions", "run", "run_episodes", "render_episode_table"]
+
+
+def run(
+    *,
+    config: Path | None = None,
+    overrides: Sequence[str] = (),
+    scenes: int = 50,
+    seed: int = 9100,
+    detector: str | None = None,
+    out: Path | None = None,
+    viz: bool = False,
+    json_: bool = False,
+    kinds: str | None = None,
+    tree: str | None = None,
+    no_noise: bool = False,
+    rerun: Path | None = None,
+) -> None:
+    """``mgbt episode`` with its command-line options: the episodes with a progress bar on
+    stderr (a terminal only), then the table (or ``--json``) on stdout."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from mgbt.bench import parse_list
+    from mgbt.sim.scene import KINDS
+
+    opts = EpisodeOptions(
+        scenes=scenes,
+        seed=seed,
+        detector=detector,
+        config=config,
+        overrides=list(overrides),
+        tree=tree,
+        kinds=parse_list(kinds, KINDS, "--kinds") if kinds else None,
+        out=out,
+        viz=viz,
+        noise=not no_noise,
+        rerun=rerun,
+    )
+    err = Console(stderr=True)
+    columns = (TextColumn("episode"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), TextColumn("{task.description}"))
+    with Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bar:
+        task = bar.add_task("", total=scenes)
+
+        def step(done: int, total: int, name: str) -> None:
+            bar.update(task, completed=done, description=name)
+
+        report = run_episodes(opts, progress=step)
+    if json_:
+        typer.echo(json.dumps(report, indent=2, allow_nan=False))
+    else:
+        console = Console()
+        render_episode_table(report, console if console.is_terminal else Console(width=160))
+    if out is not None:
+        err.print(f"episodes: {Path(out) / 'episodes.json'}")
 
 
 class EpisodeOptions:
+    """What one ``mgbt episode`` run clears: which scenes, planned how, kept where."""
+
     def __init__(
         self,
         scenes: int = 50,

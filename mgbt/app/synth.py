@@ -1,62 +1,86 @@
-"""The body of ``mgbt synth``: data sets with a progress bar, fixtures, preview grids."""
+"""``mgbt synth``: synthetic data sets with a progress bar, the committed fixtures, preview grids.
+
+:func:`run` takes the command line's options (the image size becomes config overrides),
+:func:`run_synth` does the work on a loaded config. The scenes themselves are drawn by the
+simulator (:mod:`mgbt.sim.dataset`, :mod:`mgbt.sim.fixtures`); this module decides where
+they go and what the console shows.
+"""
 
 from __future__ import annotations
 
 import os
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Sequence
 
 from mgbt.atomic import check_out_dir, check_out_file
 from mgbt.errors import MgbtError
-from mgbt.sim.scene import KINDS, SceneParams
+from mgbt.sim.from_config import scene_params, sensor_of
+from mgbt.sim.scene import KINDS
 
 if TYPE_CHECKING:  # pragma: no cover
     from mgbt.config import Config
 
+__all__ = ["run", "run_synth", "default_fixture_dir", "default_workers"]
 
-def scene_params(cfg: "Config", tilt_max: float | None = None, camera: str | None = None) -> SceneParams:
-    """:class:`SceneParams` from the config's ``sim`` section.
 
-    ``camera`` (``--camera``; else ``sim.camera``) names a preset of :mod:`mgbt.sim.cameras`,
-    which then replaces the camera keys (image size, focal length, height, tilt).
-    """
-    s = cfg.sim
-    tilt = (float(s.tilt_deg[0]), float(s.tilt_deg[1]))
-    if tilt_max is not None:
-        tilt = (min(tilt[0], float(tilt_max)), float(tilt_max))
-    base = SceneParams(
-        width=int(s.image_width),
-        height=int(s.image_height),
-        focal_px=float(s.focal_px),
-        focal_jitter=float(s.focal_jitter),
-        camera_height_m=(float(s.camera_height_m[0]), float(s.camera_height_m[1])),
-        tilt_deg=tilt,
-        kind_weights=tuple((k, float(w)) for k, w in s.kind_weights.items()),
-        hard_case_fraction=float(s.hard_case_fraction),
+def run(
+    *,
+    config: Path | None = None,
+    overrides: Sequence[str] = (),
+    n: int = 20,
+    seed: int = 0,
+    out: Path | None = None,
+    val_fraction: float | None = None,
+    kinds: str | None = None,
+    preview: Path | None = None,
+    preview_rows: int = 6,
+    workers: int | None = None,
+    fixtures: bool = False,
+    no_noise: bool = False,
+    no_frames: bool = False,
+    width: int | None = None,
+    height: int | None = None,
+    tilt_max: float | None = None,
+    camera: str | None = None,
+    sensor: str | None = None,
+    settle: bool = False,
+) -> None:
+    """``mgbt synth`` with its command-line options: ``--width`` / ``--height`` become
+    ``sim.image_width`` / ``sim.image_height`` overrides (a ``--camera`` preset fixes the size,
+    so not both), then :func:`run_synth` on the config."""
+    from mgbt.config import load_config
+
+    overrides = list(overrides)
+    if camera is not None and (width is not None or height is not None):
+        raise MgbtError("--width/--height: a --camera preset fixes the image size")
+    if width is not None:
+        overrides.append(f"sim.image_width={width}")
+    if height is not None:
+        overrides.append(f"sim.image_height={height}")
+    cfg = load_config(config, overrides)
+    run_synth(
+        cfg,
+        n=n,
+        seed=seed,
+        out=out,
+        val_fraction=val_fraction,
+        kinds=kinds,
+        preview=preview,
+        preview_rows=preview_rows,
+        workers=workers,
+        fixtures=fixtures,
+        noise=not no_noise,
+        write_frames=not no_frames,
+        tilt_max=tilt_max,
+        camera=camera,
+        sensor=sensor,
+        settle=settle,
     )
-    name = camera if camera is not None else s.camera
-    if name is None:
-        return base
-    from mgbt.sim.cameras import preset_params
-
-    return preset_params(name, base, tilt_max)
-
-
-def sensor_of(cfg: "Config", camera: str | None = None, sensor: str | None = None) -> str:
-    """The depth-sensor model: ``sensor`` (``--sensor``), else ``sim.sensor``, else the
-    camera's own (a preset's, ``structured`` for the ``sim.*`` camera)."""
-    from mgbt.sim.cameras import camera_preset, check_sensor
-
-    if sensor is not None:
-        return check_sensor(sensor)
-    if cfg.sim.sensor is not None:
-        return check_sensor(cfg.sim.sensor, "sim.sensor")
-    name = camera if camera is not None else cfg.sim.camera
-    return camera_preset(name).sensor if name is not None else "structured"
 
 
 def _parse_kinds(kinds: str | None) -> tuple[str, ...] | None:
+    """``--kinds a,b``: the scene kinds, checked against :data:`mgbt.sim.scene.KINDS`; None: all."""
     if kinds is None:
         return None
     out = tuple(k.strip() for k in kinds.split(",") if k.strip())
@@ -70,13 +94,14 @@ def _parse_kinds(kinds: str | None) -> tuple[str, ...] | None:
 
 def default_fixture_dir() -> Path:
     """The source checkout's ``fixtures/`` (beside ``pyproject.toml``), else ``./fixtures``."""
-    root = Path(__file__).resolve().parents[2]
+    root = Path(__file__).resolve().parents[2]  # mgbt/app/synth.py -> the checkout
     if (root / "pyproject.toml").exists() and (root / "fixtures").is_dir():
         return root / "fixtures"
     return Path("fixtures")
 
 
 def default_workers() -> int:
+    """Two worker processes where there are two cores (drawing is CPU-bound; more did not pay)."""
     return 2 if (os.cpu_count() or 1) >= 2 else 1
 
 
@@ -184,7 +209,8 @@ def run_synth(
         console.print(f"preview of {rows} frames: {preview}")
 
 
-def _write_dataset(console, opts, n: int, workers: int) -> None:
+def _write_dataset(console: Any, opts: Any, n: int, workers: int) -> None:
+    """Draw ``n`` frames into ``opts.out`` with ``workers`` processes, a progress bar and a summary."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     from mgbt.sim.dataset import generate_dataset
