@@ -235,6 +235,7 @@ def test_the_sizing_of_training_frames_is_cached_between_runs(tmp_path, monkeypa
 
     from mgbt.config import load_config
     from mgbt.perception import data as D
+    from mgbt.perception import scales  # where network_long_sides looks sample_frame up
 
     root = _preset_data(tmp_path, "wide_640_far")
     samples = D.read_split(D.open_dataset(root), "all", load_config().class_names, "gbd")
@@ -245,7 +246,7 @@ def test_the_sizing_of_training_frames_is_cached_between_runs(tmp_path, monkeypa
     assert (cache_dir / "table-scale.json").is_file() and all(n > 320 for n in first)
     read = []
     real = D.sample_frame
-    monkeypatch.setattr(D, "sample_frame", lambda s: read.append(s.name) or real(s))
+    monkeypatch.setattr(scales, "sample_frame", lambda s: read.append(s.name) or real(s))
     assert D.network_long_sides(samples, 320, rng) == first and read == []
     assert D.network_long_sides(samples, 320, (100.0, 120.0)) != first and read == []  # another range: no frame read
     f = samples[0].frame if samples[0].source != "depth" and samples[0].frame is not None else samples[0].depth
