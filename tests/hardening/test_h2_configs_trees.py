@@ -111,7 +111,7 @@ def test_a_python_tag_is_never_executed(tmp_path) -> None:
 
 def test_the_package_reads_yaml_with_safe_load_only() -> None:
     """No ``yaml.load`` / ``unsafe_load`` / ``full_load`` / custom Loader anywhere in mgbt/, but
-    the one ``yaml.load(text, Loader=_UniqueKeyLoader)`` of config.py, a SafeLoader subclass."""
+    the one ``yaml.load(text, Loader=_UniqueKeyLoader)`` of config/loading.py, a SafeLoader subclass."""
     from mgbt.config import _UniqueKeyLoader
 
     assert issubclass(_UniqueKeyLoader, yaml.SafeLoader)
@@ -133,7 +133,7 @@ def test_the_package_reads_yaml_with_safe_load_only() -> None:
                     found.append((path.name, node.lineno, f"{path.relative_to(REPO)}:{node.lineno}: yaml.{node.attr}"))
             if isinstance(node, ast.ImportFrom) and node.module == "yaml":
                 found += [(path.name, node.lineno, f"{path.relative_to(REPO)}:{node.lineno}: from yaml import {a.name}") for a in node.names if a.name in unsafe]
-    assert len(allowed) == 1 and next(iter(allowed))[0] == "config.py", allowed
+    assert len(allowed) == 1 and next(iter(allowed))[0] == "loading.py", allowed
     bad = [msg for name, line, msg in found if (name, line) not in allowed]
     assert not bad, bad
 
