@@ -164,6 +164,7 @@ class ClothConfig(_Section):
     min_low_edge_share: float = Field(0.6, ge=0, le=1)  # ... and this share of the rim by the bare table is low
     max_hole_share: float = Field(0.25, ge=0, le=1)  # no ring: enclosed bare table at most this share
     on_towel_share: float = Field(0.5, ge=0, le=1)  # a detection with this share of its points on cloth lies on the towel
+    object_rise_m: float | None = Field(0.03, ge=0, le=1)  # ... and is an object on it when its top stands this far above the cloth (null: never)
 
 
 class TowelConfig(_Section):

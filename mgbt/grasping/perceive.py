@@ -14,8 +14,9 @@ reference policy both call it):
 4. a covered shape counts only inside a towel (``towel.cloth.on_towel_share`` of its
    points on cloth); one with no towel around it is ignored. A rigid class with that
    share of its points on cloth lies in a towel's folds and is ignored too (on a real
-   towel the detector sees boxes in the folds; the scenes it learned from put no object
-   on a towel);
+   towel the detector sees boxes in the folds), unless its top stands
+   ``towel.cloth.object_rise_m`` above the cloth's median height: then it is an object
+   lying on the towel (a can, a box), grasped like any other;
 5. (``unknown.enabled``) each solid region's points that no detection's 2D box holds
    (grown by ``unknown.box_margin_px``), split into connected parts, is an **unknown**
    object when a part stands ``unknown.min_height_m`` high over ``unknown.min_area_m2``:
@@ -90,6 +91,22 @@ def _bare_table_share(scene: PlanningScene, box: np.ndarray) -> float:
     return float(on_table) / float(np.count_nonzero(win))
 
 
+def _rise_over_cloth(seg: Segmentation, o: LiftedObject, ranks: np.ndarray) -> float | None:
+    """How far a lifted detection's top stands above the median height of the cloth its points
+    lie on (the cloth region holding most of them), metres; None when not lifted. A fold the
+    detector took for an object rises no higher than the cloth's wrinkles around it; a can or a
+    box lying on the towel stands clear of them."""
+    if not o.liftable or len(ranks) == 0:
+        return None
+    lab = seg.label[np.asarray(ranks, dtype=np.int64)]
+    cloth = {s.id: s for s in seg.cloth}
+    ids = [int(x) for x in lab if int(x) in cloth]
+    if not ids:
+        return None
+    under = cloth[max(set(ids), key=ids.count)]
+    return float(o.top) - float(under.median_height)
+
+
 def _far_side(scene: PlanningScene, o: LiftedObject) -> bool:
     return bool(o.liftable and o.box is not None and scene.view_angle_deg(o.box.center) > FAR_SIDE_DEG)
 
@@ -122,6 +139,7 @@ def perceive(scene: PlanningScene, detections: "Detections", cfg: "Config") -> P
     covered_ranks = [r[inside[r]] for o, r in zip(objects, ranks) if o.active and o.covered]
     seg = segment_scene(scene, inside, cfg, covered_ranks)
     share_needed = float(cfg.towel.cloth.on_towel_share)
+    object_rise = cfg.towel.cloth.object_rise_m
     for i, (o, r) in enumerate(zip(objects, ranks)):
         if not o.active:
             continue
@@ -129,7 +147,11 @@ def perceive(scene: PlanningScene, detections: "Detections", cfg: "Config") -> P
         if o.covered and on_cloth < share_needed:
             objects[i] = replace(o, role="ignored", note=f"a covered shape with no towel around it ({on_cloth:.0%} of its points on cloth)")
         elif not o.covered and on_cloth >= share_needed:
-            objects[i] = replace(o, role="ignored", note=f"lies on a towel ({on_cloth:.0%} of its points on cloth): a fold, not an object")
+            rise = _rise_over_cloth(seg, o, r)
+            if rise is not None and object_rise is not None and rise >= object_rise:
+                objects[i] = replace(o, note=f"lies on a towel, its top {rise * 1e3:.0f} mm above the cloth")
+            else:
+                objects[i] = replace(o, role="ignored", note=f"lies on a towel ({on_cloth:.0%} of its points on cloth): a fold, not an object")
     if cfg.unknown.enabled:
         objects.extend(_unknown_objects(scene, seg, [o for o in objects if o.index not in outside], len(lifted), cfg))
     objects = [replace(o, far_side_unseen=True) if _far_side(scene, o) else o for o in objects]

@@ -131,3 +131,35 @@ def test_table_extent_leaves_out_what_lies_beyond_the_table(cfg):
     assert sc.workspace.n_outside >= 0.8 * sc.n_above  # all but the margin's strip
     out = plan_reference(sc, Detections(), cfg)
     assert out.action != "grasp_towel", out.reason
+
+
+def test_an_object_standing_on_a_towel_is_an_object_a_fold_is_not(cfg):
+    """A small box standing 50 mm high on a towel (its pixels' depth raised, few enough that the
+    towel still reads as cloth) is an object lying on the towel; a detection on the same towel
+    that rises no higher than the cloth around it lies in the folds and is ignored."""
+    from dataclasses import replace as dc_replace
+
+    towel = _frame("towel_only_wrinkled")
+    sc = build_planning_scene(towel, cfg)
+    seen = perceive(sc, Detections(), cfg)
+    cloth = max(seen.segmentation.cloth, key=lambda s: len(s.ranks))
+    # the middle of the towel, in pixels: its cloth points' median pixel
+    px = sc.pixels[sc.above_index[cloth.ranks]]
+    rows, cols = np.divmod(px, towel.width)
+    r0, c0 = int(np.median(rows)), int(np.median(cols))
+    fold = np.array([[c0, r0, 40.0, 24.0, 0.0]])
+    folded = perceive(sc, Detections(fold, np.array([0]), np.ones(1)), cfg)
+    assert folded.objects[0].role == "ignored" and "fold" in folded.objects[0].note, folded.objects[0].note
+    # a small box standing on the towel there: its pixels read 50 mm nearer
+    depth = np.array(towel.depth, dtype=np.float32)
+    box_px = np.zeros(depth.shape, bool)
+    box_px[r0 - 7 : r0 + 7, c0 - 7 : c0 + 7] = True
+    depth[box_px] -= 0.05 * abs(float(sc.normal[2]))  # a rise along the normal, as depth
+    standing = dc_replace(towel, depth=depth)
+    small = np.array([[c0, r0, 16.0, 16.0, 0.0]])
+    seen2 = perceive(build_planning_scene(standing, cfg), Detections(small, np.array([0]), np.ones(1)), cfg)
+    assert seen2.towel_seen, [s.why for s in seen2.segmentation.segments]
+    box = seen2.objects[0]
+    assert box.role == "object" and "above the cloth" in box.note, box.note
+    off = load_config(None, ["towel.cloth.object_rise_m=null"])
+    assert perceive(build_planning_scene(standing, off), Detections(small, np.array([0]), np.ones(1)), off).objects[0].role == "ignored"

@@ -90,7 +90,8 @@ towel:                         # §III-C "Grasping pose of towels", §IV-B
     edge_top_fraction: 0.6     # ... or this share of the region's height: a folded towel's layers ...
     min_low_edge_share: 0.6    # ... this share of them),
     max_hole_share: 0.25       # and no ring around bare table (a bowl)
-    on_towel_share: 0.5        # a covered shape needs this share of its points on cloth; a rigid class with it lies in the folds
+    on_towel_share: 0.5        # a covered shape needs this share of its points on cloth; a rigid class with it lies in the folds,
+    object_rise_m: 0.03        # ... unless its top stands this far above the cloth's median height: an object lying on the towel
 
 push:                          # §IV-C "The second solution"
   start_offset: 0.5            # placement paper: P_start = P_c + n 0.5 h_r, P_end = P_c
