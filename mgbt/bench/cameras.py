@@ -195,7 +195,8 @@ def evaluate_cameras(
 
 
 def format_cameras(rep: dict, cfg: Any) -> str:
-    """The ``mgbt eval --cameras`` report as a Markdown table (what the README quotes)."""
+    """The ``mgbt eval --cameras`` report as a Markdown table (what docs/results.md, *Per camera
+    preset*, quotes)."""
 
     def f(v, fmt: str = "{:.3f}") -> str:
         return "–" if v is None else fmt.format(v)

@@ -95,7 +95,8 @@ class LiftConfig(_Section):
     # the table and the object's top plane (a cylinder: its axis height), grown by this plus one
     # pixel at the object's depth, are a touching neighbour's (a slanted view's box holds a strip
     # of it); assumes the box outlines the whole object, as mgbt's labels and detector do.
-    # None: keep every point in the box (the paper; the default: README, *A touching neighbour*)
+    # None: keep every point in the box (the paper; the default: docs/results.md, *A touching
+    # neighbour seen through a slanted box*)
     box_cast_tolerance_m: float | None = Field(None, ge=0, le=1)
 
 
@@ -475,7 +476,7 @@ class SimConfig(_Section):
 
 
 class ServeConfig(_Section):
-    """``mgbt serve``: plans over HTTP from one long-lived process (mgbt/serve.py)."""
+    """``mgbt serve``: plans over HTTP from one long-lived process (mgbt/serve/)."""
 
     host: str = Field("127.0.0.1", min_length=1)  # loopback only unless told otherwise
     port: int = Field(8765, ge=0, le=65535)  # 0: any free port (printed at start)

@@ -4,7 +4,7 @@ A depth camera's error is mostly drawn anew each frame (a stereo camera's dispar
 flying pixels and dropouts): the mean of N readings of a still table has about 1/sqrt(N) of it,
 which is what RealSense's own temporal filter does. For a far or wide camera, whose single frame
 is noisiest where it matters (the few-millimetre tent of a towel over a hidden object), this is
-the cheapest detection gain there is; see the README's *Far and wide cameras: average frames*.
+the cheapest detection gain there is; see docs/cameras.md, *Far and wide cameras: average frames*.
 
 Only the camera must be still: the frames must share their size, ``K`` and ``T_base_camera``.
 Depth is the mean of each pixel's readings; a pixel read in fewer than ``min_share`` of the

@@ -16,9 +16,9 @@ camera's holes lie along objects' edges (the projector's shadow, flying-pixel fi
 dark or shiny surfaces), exactly where a finger goes down beside an object. With
 ``rigid.hole_weight`` w > 0, N(.) also counts w for each such pixel whose ray crosses the finger
 box (:func:`holes_in_box_image`), so a finger box seen mostly as holes is not free for want of
-points (README, *Holes in a finger box*); for an object the image's edge cuts, so does each
-pixel the box would cover beyond the edge where the object runs on unseen, as a whole point
-(:func:`unseen_continuation`): there the object is, not maybe.
+points (docs/results.md, *Holes in a finger box*); for an object the image's edge cuts, so
+does each pixel the box would cover beyond the edge where the object runs on unseen, as a whole
+point (:func:`unseen_continuation`): there the object is, not maybe.
 """
 
 from __future__ import annotations

@@ -40,7 +40,8 @@ For one detection (all in table coordinates ``(u, v, h)``):
    (:func:`rbox_footprint_uv`; ``footprint = "rbox"``; the points still give the top).
    At the training camera every object's points cover about 75 % of its box or more; at a
    wide stereo camera a metre off, 5 of 301 covered under 20 %, and footprints from their
-   points gave openings that closed on them (README, *Other cameras*).
+   points gave openings that closed on them (docs/results.md, *What makes another camera
+   work*).
 
 Too few points (``cfg.lift.min_points``) -> ``liftable = False`` with a reason.
 """

@@ -365,8 +365,9 @@ def above_table_threshold(height: np.ndarray, above_table_m: float, noise_sigmas
     The training camera reads the table +-1 mm and keeps ``above_table_m``. A stereo camera a
     metre off reads it +-2-3.5 mm (and a few mm of warp its fitted plane cannot absorb): at
     6 mm, 1-3 % of the table's points rise, a speckle that planned towel grasps on an empty
-    table (README, *Other cameras*). The price at such a camera: a towel's flat body (3-6 mm)
-    sinks below the threshold with the noise, so only its higher wrinkles are seen.
+    table (docs/results.md, *What makes another camera work*). The price at such a camera: a
+    towel's flat body (3-6 mm) sinks below the threshold with the noise, so only its higher
+    wrinkles are seen.
 
     Args:
         height: (M,) heights above the plane of the frame's valid points, metres.

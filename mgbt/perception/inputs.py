@@ -38,8 +38,8 @@ SCALE_AT = ("axis", "objects")
 #: table. Holes that border the table (a projector's shadow, a dropout at an edge) stay 0, so
 #: objects do not grow into them. Off by default (0): on stereo frames it raised mAP50 by
 #: 0.03-0.07 with the previous weights, but grasp outcomes on the bench stayed level; the
-#: shipped weights, trained on stereo holes without it, move by -0.010..+0.013 with 3 (README,
-#: *Detector: mgbt eval*).
+#: shipped weights, trained on stereo holes without it, move by -0.010..+0.013 with 3
+#: (docs/results.md, *The stereo sensor's parts*).
 FILL_HOLES_PX = 0
 FILL_RIM_ON_OBJECTS = 0.9
 
@@ -249,7 +249,8 @@ class ObjectCrop:
         window_scale: windows apart are each letterboxed at the table's px/m where their own
             centre lies (:func:`windows_apart`), not at the frame's one scale: a tilted wide
             view's far side holds the table at half the axis's px/m (off by default: over
-            300 scenes a preset it moved mAP50 by +0.002, README *Detector*).
+            300 scenes a preset it moved mAP50 by +0.002, docs/results.md, *Each window at its
+            own scale*).
     """
 
     min_height_m: float = 0.01

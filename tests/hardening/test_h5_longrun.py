@@ -1,6 +1,7 @@
 """Issue 8, item 5 (light version): ``mgbt plan DIR --out OUTDIR`` over 40 frames in one
 process keeps resident memory and latency flat. The full run (1,000 frames, 24 distinct sim
-frames) is ``python benchmarks/bench_longrun.py``; its numbers are in the README."""
+frames) is ``python benchmarks/bench_longrun.py``; its numbers are in docs/results.md,
+*Hardening and long runs*."""
 
 from __future__ import annotations
 

@@ -19,9 +19,9 @@ What is not: cloth bending and shear stiffness, cloth thickness beyond the verte
 or adhesion of cloth, deformable objects, the arm (only the hand exists and it goes where it is
 told), sensor noise. The world is deterministic: the same state and plan give the same outcome.
 
-The hand frame is the plan's gripper frame (README, "The plan"): x = closing axis, z = approach
-axis (from the gripper toward the table), y = z × x; the origin is between the fingertips. The
-fingers reach from the fingertips (z = 0) up to the palm (z = -finger depth).
+The hand frame is the plan's gripper frame (docs/planning.md, *The plan*): x = closing axis,
+z = approach axis (from the gripper toward the table), y = z × x; the origin is between the
+fingertips. The fingers reach from the fingertips (z = 0) up to the palm (z = -finger depth).
 """
 
 from __future__ import annotations
