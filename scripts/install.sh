@@ -39,7 +39,7 @@ pipq() {  # quiet pip; on failure show its log and stop
 pipq "torch==2.13.0"
 pipq -e ".${extras}"
 # Byte-compile the package once: where PYTHONDONTWRITEBYTECODE is set, every mgbt command
-# would otherwise compile its modules again (0.13 s of each start; README "Fast start").
+# would otherwise compile its modules again (0.13 s of each start; docs/results.md, *Fast start*).
 python -m compileall -q mgbt >/dev/null
 python -c "import mgbt, torch, open3d, py_trees, cv2, mujoco, starlette, uvicorn, rosbags, onnxruntime"
 echo "mgbt installed in .venv (torch $(python -c 'import torch; print(torch.__version__)'))"

@@ -1,4 +1,4 @@
-# mgbt default configuration. Every key is validated (mgbt/config.py): an unknown key,
+# mgbt default configuration. Every key is validated (mgbt/config/schema.py): an unknown key,
 # a wrong type or an out-of-range value fails with the file and the key path.
 # Override any key from the command line: mgbt plan f.npz --set rigid.collision_threshold=80
 # Section numbers refer to the paper (Wang et al., arXiv 1909.09536); docs/paper.md maps them to these keys.
@@ -228,7 +228,7 @@ sim:                           # synthetic scenes (mgbt synth, issue 3)
   sensor: null                 # depth sensor: structured | stereo | ideal; null: the camera's own
                                # (structured for the keys above, stereo for a preset)
 
-serve:                         # mgbt serve: plans over HTTP (README "Serving plans to a robot")
+serve:                         # mgbt serve: plans over HTTP (docs/serving.md)
   host: 127.0.0.1              # listen on the loopback only, unless told otherwise (--host)
   port: 8765                   # 0: any free port, printed at start (--port)
   max_body_mb: 64.0            # a POST /plan body larger than this is refused with 413

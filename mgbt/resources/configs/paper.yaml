@@ -1,6 +1,6 @@
 # The paper exactly (Wang et al.): paper angle mode, the paper's push points (push.placement: paper), no extras beyond what planning needs:
 # finger boxes without a safety clearance (gripper.clearance_m: 0.0), no opening clamp (rigid.clamp_opening: false).
-# Every key is validated (mgbt/config.py): an unknown key,
+# Every key is validated (mgbt/config/schema.py): an unknown key,
 # a wrong type or an out-of-range value fails with the file and the key path.
 # Override any key from the command line: mgbt plan f.npz --set rigid.collision_threshold=80
 # Section numbers refer to the paper (Wang et al., arXiv 1909.09536); docs/paper.md maps them to these keys.
@@ -214,7 +214,7 @@ sim:                           # synthetic scenes (mgbt synth, issue 3)
   val_fraction: 0.1            # share of frames in the val split
   towel_cell_m: 0.0025         # towel height-field grid spacing
 
-serve:                         # mgbt serve: plans over HTTP (README "Serving plans to a robot")
+serve:                         # mgbt serve: plans over HTTP (docs/serving.md)
   host: 127.0.0.1              # listen on the loopback only, unless told otherwise (--host)
   port: 8765                   # 0: any free port, printed at start (--port)
   max_body_mb: 64.0            # a POST /plan body larger than this is refused with 413
