@@ -544,3 +544,61 @@ def test_serve_rerun_must_be_a_writable_rrd(tmp_path) -> None:
                             "--rerun", str(bad)], capture_output=True, text=True, cwd=ROOT, timeout=60)
         lines = r.stderr.strip().splitlines()
         assert r.returncode == 2 and len(lines) == 1 and problem in lines[0], r.stderr
+
+
+def test_busy_slow_stalled_and_heavy_requests_are_refused_and_the_server_goes_on(monkeypatch) -> None:
+    """serve.max_requests, serve.plan_timeout_s, serve.upload_idle_s and serve.max_queued_mb:
+    each limit answers its one-line JSON error (503 / 503 / 408 / 503) naming the setting, and
+    the next request within the limits is planned."""
+    path = ROOT / "fixtures" / "rigid_apart_three.npz"
+    body = path.read_bytes()
+    real = PlanService.plan
+
+    def slow(self, data, name="frame.npz", *a, **k):
+        if name.startswith("slow"):
+            time.sleep(1.5)
+        return real(self, data, name, *a, **k)
+
+    monkeypatch.setattr(PlanService, "plan", slow)
+    base = ["detector.kind=labels"]
+    # a plan that takes longer than plan_timeout_s
+    with start_in_thread(overrides=base + ["serve.plan_timeout_s=0.4"]) as h:
+        status, data = _post(h.url, "/plan?frame=slow.npz", body)
+        assert status == 503 and "serve.plan_timeout_s" in data["error"], data
+        time.sleep(1.6)  # the worker finishes the abandoned plan; the next waits for nothing
+        status, data = _post(h.url, "/plan?frame=fast.npz", body)
+        assert status == 200 and data["action"] == "grasp_rigid"
+    # one request at a time: the second, while the first plans, is told the server is busy
+    with start_in_thread(overrides=base + ["serve.max_requests=1"]) as h:
+        first: dict = {}
+        t = threading.Thread(target=lambda: first.update(r=_post(h.url, "/plan?frame=slow.npz", body)))
+        t.start()
+        deadline = time.monotonic() + 10
+        while h.service.requests == 0 and time.monotonic() < deadline:  # the first is planning
+            time.sleep(0.01)
+        status, data = _post(h.url, "/plan?frame=second.npz", body)
+        assert status == 503 and "serve.max_requests" in data["error"], data
+        t.join(30)
+        assert first["r"][0] == 200
+        assert _post(h.url, "/plan?frame=third.npz", body)[0] == 200
+    # a client that stops sending mid-upload
+    with start_in_thread(overrides=base + ["serve.upload_idle_s=0.5"]) as h:
+        u = urlparse(h.url)
+        with socket.create_connection((u.hostname, u.port), timeout=10) as s:
+            s.sendall(f"POST /plan?frame=stall.npz HTTP/1.1\r\nHost: x\r\nContent-Length: {len(body)}\r\n\r\n".encode() + body[:100])
+            t0 = time.monotonic()
+            answer = ""
+            while "serve." not in answer and time.monotonic() - t0 < 5:  # headers, then the JSON
+                got = s.recv(65536)
+                if not got:
+                    break
+                answer += got.decode("latin-1")
+        assert answer.startswith("HTTP/1.1 408") and "serve.upload_idle_s" in answer, answer[:300]
+        assert time.monotonic() - t0 < 5
+        assert _post(h.url, "/plan?frame=after.npz", body)[0] == 200
+    # more bytes held at once than max_queued_mb
+    small = len(body) / 2**20 / 2
+    with start_in_thread(overrides=base + [f"serve.max_queued_mb={small:.6f}"]) as h:
+        status, data = _post(h.url, "/plan?frame=heavy.npz", body)
+        assert status == 503 and "serve.max_queued_mb" in data["error"], data
+        assert h.service.counts["plans"] == 0

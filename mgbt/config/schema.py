@@ -482,6 +482,10 @@ class ServeConfig(_Section):
     port: int = Field(8765, ge=0, le=65535)  # 0: any free port (printed at start)
     max_body_mb: float = Field(64.0, gt=0, le=4096)  # a larger POST /plan body is refused (413)
     max_planners: int = Field(8, ge=1, le=256)  # planners kept for distinct per-request configs
+    max_requests: int = Field(32, ge=1, le=10000)  # POST /plan requests at once (reading, queued, planning); more: 503
+    max_queued_mb: float = Field(512.0, gt=0, le=65536)  # request bodies held at once (read and waiting); more: 503
+    upload_idle_s: float = Field(10.0, gt=0, le=3600)  # an upload with no byte for this long: 408
+    plan_timeout_s: float = Field(120.0, gt=0, le=86400)  # no answer within this (queue + planning): 503
 
 
 class Config(_Section):

@@ -77,7 +77,13 @@ def create_app(service: PlanService, on_load_failed: Any = None) -> Any:
     def note(request: Any, **kw: Any) -> None:
         request.scope.setdefault("mgbt.log", {}).update(kw)
 
-    async def read_body(request: Any, name: str) -> bytes:
+    # what the requests in flight hold, on the event loop's one thread (no lock needed)
+    load = {"requests": 0, "bytes": 0}
+
+    async def read_body(request: Any, name: str, held: list[int]) -> bytes:
+        """The body, refused with 413 over ``serve.max_body_mb``, 503 when the bodies held at
+        once would pass ``serve.max_queued_mb``, 408 when no byte comes for
+        ``serve.upload_idle_s``. ``held[0]``: the bytes of it counted in ``load`` so far."""
         limit = service.max_body_bytes
         chunks = request.stream().__aiter__()  # one iterator: an over-limit body is drained from it
         declared = request.headers.get("content-length")
@@ -90,13 +96,30 @@ def create_app(service: PlanService, on_load_failed: Any = None) -> Any:
                 await _drain(chunks)
                 raise ServeError(413, _too_large(name, n, service.max_body_mb))
         body = bytearray()
-        async for chunk in chunks:
+        while True:
+            try:
+                chunk = await asyncio.wait_for(chunks.__anext__(), service.upload_idle_s)
+            except StopAsyncIteration:
+                break
+            except asyncio.TimeoutError:
+                raise ServeError(
+                    408, f"{name}: no byte of the upload for {service.upload_idle_s:g} s (serve.upload_idle_s), after {len(body)} bytes"
+                ) from None
             body += chunk
+            held[0] += len(chunk)
+            load["bytes"] += len(chunk)
             if len(body) > limit:
                 n = len(body)
                 del body[:]
                 n += await _drain(chunks)
                 raise ServeError(413, _too_large(name, n, service.max_body_mb, at_least=True))
+            if load["bytes"] > service.max_queued_bytes:
+                await _drain(chunks)
+                raise ServeError(
+                    503,
+                    f"{name}: the server holds {load['bytes'] / 2**20:.1f} MB of requests, over serve.max_queued_mb "
+                    f"({service.max_queued_bytes / 2**20:g} MB); try again",
+                )
         return bytes(body)
 
     async def _drain(chunks: Any) -> int:
@@ -113,13 +136,29 @@ def create_app(service: PlanService, on_load_failed: Any = None) -> Any:
 
     async def plan(request: Any) -> Any:
         t0 = time.perf_counter()
+        held = [0]
+        counted = False
         try:
             detector, sets, name = _query(request, QUERY_KEYS)
             note(request, frame=name)
-            body = await read_body(request, name)
+            if load["requests"] >= service.max_requests:
+                await _drain(request.stream().__aiter__())
+                raise ServeError(
+                    503, f"{name}: the server is busy: {load['requests']} requests in flight (serve.max_requests); try again"
+                )
+            load["requests"] += 1
+            counted = True
+            body = await read_body(request, name, held)
             note(request, bytes=len(body))
             loop = asyncio.get_running_loop()
-            text, info = await loop.run_in_executor(service.executor, service.plan, body, name, detector, sets)
+            job = loop.run_in_executor(service.executor, service.plan, body, name, detector, sets)
+            try:
+                # a plan still waiting in the queue is dropped; one already planning ends unread
+                text, info = await asyncio.wait_for(job, service.plan_timeout_s)
+            except asyncio.TimeoutError:
+                raise ServeError(
+                    503, f"{name}: no plan within {service.plan_timeout_s:g} s (serve.plan_timeout_s): the server is overloaded"
+                ) from None
         except ClientDisconnect:
             note(request, detail="client disconnected during the upload")
             request.scope["mgbt.status"] = 499
@@ -127,6 +166,10 @@ def create_app(service: PlanService, on_load_failed: Any = None) -> Any:
         except ServeError as exc:
             note(request, detail=f"error: {exc.message}")
             return error(exc.status, exc.message)
+        finally:
+            load["bytes"] -= held[0]
+            if counted:
+                load["requests"] -= 1
         note(request, size=info["size"], detail=info["action"], plan_ms=(time.perf_counter() - t0) * 1e3)
         return Response(text, media_type="application/json")
 

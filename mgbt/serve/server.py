@@ -49,7 +49,13 @@ def _url(sock: socket.socket) -> str:
     return f"http://{host}:{port}"
 
 
-def _make_server(app: Any, graceful_s: float = 30.0) -> Any:
+def _backstop(service: PlanService) -> int:
+    """uvicorn's ``limit_concurrency``: room for every allowed POST /plan and as many more
+    connections (health checks, config reads) before the server sheds load itself."""
+    return 2 * int(service.max_requests) + 16
+
+
+def _make_server(app: Any, graceful_s: float = 30.0, limit_concurrency: int | None = None) -> Any:
     import signal
 
     import uvicorn
@@ -77,6 +83,9 @@ def _make_server(app: Any, graceful_s: float = 30.0) -> Any:
         ws="none",
         loop="asyncio",
         timeout_graceful_shutdown=graceful_s,
+        # a backstop over the app's own serve.max_requests (JSON 503s): connections and
+        # tasks beyond it get uvicorn's plain 503, whatever the path
+        limit_concurrency=limit_concurrency,
     )
     logging.getLogger("uvicorn.error").setLevel(logging.WARNING)
     return _Server(config)
@@ -111,7 +120,7 @@ def run_server(
     def stop() -> None:
         server.should_exit = True
 
-    server = _make_server(create_app(service, on_load_failed=stop))
+    server = _make_server(create_app(service, on_load_failed=stop), limit_concurrency=_backstop(service))
     log.info("mgbt serve: listening on %s (loading %s)", _url(sock), service.cfg.detector.kind)
     if service.rerun_path is not None:
         log.info("mgbt serve: 3D log to %s (one request step per answered plan)", service.rerun_path)
@@ -155,7 +164,7 @@ def start_in_thread(
     _require_server_libraries()
     service = service if service is not None else PlanService(**kw)
     sock = bind_socket(host, port)
-    server = _make_server(create_app(service), graceful_s=5.0)
+    server = _make_server(create_app(service), graceful_s=5.0, limit_concurrency=_backstop(service))
     thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, name="mgbt-serve", daemon=True)
     thread.start()
     handle = ServerHandle(url=_url(sock), service=service, server=server, thread=thread)

@@ -70,6 +70,11 @@ class PlanService:
         self.max_body_mb = float(self.cfg.serve.max_body_mb)
         self.max_body_bytes = int(self.max_body_mb * 2**20)
         self.max_planners = int(self.cfg.serve.max_planners)
+        sc = self.cfg.serve
+        self.max_requests = int(sc.max_requests)
+        self.max_queued_bytes = int(float(sc.max_queued_mb) * 2**20)
+        self.upload_idle_s = float(sc.upload_idle_s)
+        self.plan_timeout_s = float(sc.plan_timeout_s)
         self.executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mgbt-plan")
         self.ready = threading.Event()
         self.failed: str | None = None

@@ -219,3 +219,7 @@ serve:                         # mgbt serve: plans over HTTP (docs/serving.md)
   port: 8765                   # 0: any free port, printed at start (--port)
   max_body_mb: 64.0            # a POST /plan body larger than this is refused with 413
   max_planners: 8              # planners kept for distinct per-request configs (?detector=, ?set=)
+  max_requests: 32             # POST /plan requests at once (reading, queued, planning); more get 503
+  max_queued_mb: 512           # request bodies held at once (read and waiting to be planned); more: 503
+  upload_idle_s: 10            # an upload with no byte for this long gets 408 (a stalled client)
+  plan_timeout_s: 120          # no answer within this (queue and planning): 503
