@@ -164,6 +164,8 @@ class ClothConfig(_Section):
     edge_top_fraction: float = Field(0.6, ge=0, le=1)  # ... or at most this share of the region's height
     min_low_edge_share: float = Field(0.6, ge=0, le=1)  # ... and this share of the rim by the bare table is low
     max_hole_share: float = Field(0.25, ge=0, le=1)  # no ring: enclosed bare table at most this share
+    flat_towel_ridges: bool = True  # no cloth region, and only thin low-rimmed ridges above the table: a towel lying flat
+    min_ridge_area_m2: float = Field(0.0005, ge=0, le=100)  # ... one of them at least this wide
     on_towel_share: float = Field(0.5, ge=0, le=1)  # a detection with this share of its points on cloth lies on the towel
     object_rise_m: float | None = Field(0.03, ge=0, le=1)  # ... and is an object on it when its top stands this far above the cloth (null: never)
 

@@ -18,13 +18,18 @@ A region is **cloth** when, outside the footprints of the covered shapes detecte
 * it holds no bare table inside it: enclosed holes make at most ``max_hole_share`` of
   its filled footprint (a bowl's ring around its bottom is no towel).
 
+A towel lying flat shows only its ridges (its body reads within the above-table height):
+when no region is cloth and every region is a thin (``max_median_height_m``), low-rimmed
+(``min_low_edge_share``) ridge, one of them ``min_ridge_area_m2`` wide, and nothing else
+stands above the table, those ridges are the towel's (``flat_towel_ridges``).
+
 Everything else is **solid**. The features are measured on real camera frames and the
 project's scenes (docs/cameras.md#towels-seen-not-assumed).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
@@ -199,6 +204,7 @@ def segment_scene(
     order = [j for j in np.argsort(-counts[1:], kind="stable") + 1 if counts[j] >= MIN_SEGMENT_CELLS]
     label = np.full(n_above, -1, np.int32)
     segments: list[Segment] = []
+    ridges: list[bool] = []  # each region: thin and low-rimmed, as a towel's ridge is
     low_edge = float(scene.above_table_m + cc.edge_rise_m)
     # each label's bounding rows and columns
     ly, lx = np.nonzero(lab)
@@ -239,7 +245,21 @@ def segment_scene(
         ranks = sel[by_seg[starts[j] : starts[j + 1]]]
         label[ranks] = new_id
         segments.append(Segment(new_id, kind, np.sort(ranks), area, top, med, low, hole, why))
-    return Segmentation(label, tuple(segments))
+        ridges.append(len(rim_h) > 0 and low >= cc.min_low_edge_share and med <= cc.max_median_height_m)
+    return Segmentation(label, tuple(_flat_towel(segments, ridges, cc)))
+
+
+def _flat_towel(segments: list[Segment], ridges: list[bool], cc) -> list[Segment]:
+    """A towel lying flat shows only its ridges: its body reads within the above-table height,
+    and each ridge is too small a region for the cloth test. When no region is cloth and every
+    region above the table is such a thin, low-rimmed ridge (nothing stands there: no object),
+    with one of at least ``min_ridge_area_m2``, they are the towel's (``flat_towel_ridges``)."""
+    if not cc.flat_towel_ridges or not segments or any(sg.kind == "cloth" for sg in segments) or not all(ridges):
+        return segments
+    if max(sg.area_m2 for sg in segments) < cc.min_ridge_area_m2:
+        return segments
+    why = f"cloth: {len(segments)} thin low-rimmed ridge{'s' * (len(segments) != 1)} and nothing else above the table (a towel lying flat)"
+    return [replace(sg, kind="cloth", why=why) for sg in segments]
 
 
 def _cloth_test(area: float, median: float, top: float, low: float, n_rim: int, cc) -> str | None:

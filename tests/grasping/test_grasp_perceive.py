@@ -163,3 +163,49 @@ def test_an_object_standing_on_a_towel_is_an_object_a_fold_is_not(cfg):
     assert box.role == "object" and "above the cloth" in box.note, box.note
     off = load_config(None, ["towel.cloth.object_rise_m=null"])
     assert perceive(build_planning_scene(standing, off), Detections(small, np.array([0]), np.ones(1)), off).objects[0].role == "ignored"
+
+
+def _with_ridges(frame, sc, ridges):
+    """``frame`` with each ``(u0, v0, u1, v1, height_m)`` pixel segment raised into a ridge of
+    a Gaussian cross-section (8 mm wide) along the table normal, as a flat towel's fold."""
+    from dataclasses import replace as dc_replace
+
+    depth = np.array(frame.depth, dtype=np.float64)
+    h, w = depth.shape
+    vv, uu = np.mgrid[0:h, 0:w].astype(np.float64)
+    rays = np.stack([uu, vv, np.ones_like(uu)], axis=-1) @ np.linalg.inv(frame.K).T
+    n_dot_r = rays @ np.asarray(sc.normal, dtype=np.float64)  # < 0: the rays go away from the normal
+    rise = np.zeros_like(depth)
+    px_per_m = float(frame.K[0, 0]) / float(np.nanmedian(depth))
+    for u0, v0, u1, v1, top in ridges:
+        a, b = np.array([u0, v0], float), np.array([u1, v1], float)
+        d = b - a
+        t = np.clip(((uu - a[0]) * d[0] + (vv - a[1]) * d[1]) / float(d @ d), 0.0, 1.0)
+        dist_m = np.hypot(uu - (a[0] + t * d[0]), vv - (a[1] + t * d[1])) / px_per_m
+        rise = np.maximum(rise, top * np.exp(-((dist_m / 0.008) ** 2)))
+    depth = depth + rise / n_dot_r
+    return dc_replace(frame, depth=depth.astype(np.float32))
+
+
+def test_a_towel_lying_flat_is_seen_by_its_ridges_alone(cfg):
+    """Only thin low ridges above an empty table (a towel lying flat, its body within the
+    above-table height) are the towel's: a towel grasp. A box beside them means something else
+    stands there: no longer read as a towel. Off by towel.cloth.flat_towel_ridges."""
+    empty = _frame("empty_table")
+    sc0 = build_planning_scene(empty, cfg)
+    flat = _with_ridges(empty, sc0, [(260, 220, 380, 230, 0.02), (280, 280, 360, 300, 0.015)])
+    sc = build_planning_scene(flat, cfg)
+    seen = perceive(sc, Detections(), cfg)
+    assert seen.towel_seen and all("lying flat" in s.why for s in seen.segmentation.segments), [s.why for s in seen.segmentation.segments]
+    out = plan_reference(sc, Detections(), cfg)
+    assert out.action == "grasp_towel", out.reason
+    off = load_config(None, ["towel.cloth.flat_towel_ridges=false"])
+    assert plan_reference(build_planning_scene(flat, off), Detections(), off).action == "none"
+    # a 50 mm box beside the ridges: something stands there, the ridges are no towel
+    from dataclasses import replace as dc_replace
+
+    depth = np.array(flat.depth, dtype=np.float32)
+    depth[100:140, 480:540] -= 0.05 * abs(float(sc.normal[2]))
+    boxed = dc_replace(flat, depth=depth)
+    seen = perceive(build_planning_scene(boxed, cfg), Detections(), cfg)
+    assert not seen.towel_seen, [s.why for s in seen.segmentation.segments]

@@ -80,6 +80,8 @@ towel:                         # §III-C "Grasping pose of towels", §IV-B
     edge_top_fraction: 0.6     # ... or this share of the region's height: a folded towel's layers ...
     min_low_edge_share: 0.6    # ... this share of them),
     max_hole_share: 0.25       # and no ring around bare table (a bowl)
+    flat_towel_ridges: true    # no region is cloth but all above the table are thin low-rimmed ridges: a towel lying flat,
+    min_ridge_area_m2: 0.0005  # ... one ridge at least this wide (its body reads within the above-table height)
     on_towel_share: 0.5        # a covered shape needs this share of its points on cloth; a rigid class with it lies in the folds,
     object_rise_m: 0.03        # ... unless its top stands this far above the cloth's median height: an object lying on the towel
 
