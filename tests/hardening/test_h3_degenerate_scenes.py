@@ -120,11 +120,11 @@ def test_degenerate_rendered_scenes_plan_or_say_why(name, rendered, hplanner, hc
         assert plan["action"] == "grasp_towel", plan["reason"]
     if name == "towel_covers_the_view":
         # Towels are seen, not assumed (mgbt.grasping.segments): with no table in view the plane
-        # is the towel itself and only its two wrinkles (47 and 14 cm2 here) stand above it, too
-        # narrow to tell from a cable or a pen on a table. The plan says so instead of guessing.
-        from mgbt.grasping.reasons import NO_TOWEL
-
-        assert (plan["action"], plan["reason"]) == ("none", NO_TOWEL), plan["reason"]
+        # is the towel itself and only its two wrinkles (47 and 14 cm2 here) stand above it, each
+        # too narrow for the cloth test; thin, low-rimmed and alone above the plane, they are
+        # read as a towel lying flat (towel.cloth.flat_towel_ridges) and one is pinched.
+        assert plan["action"] == "grasp_towel", plan["reason"]
+        assert "towel grasp on the wrinkle" in plan["reason"], plan["reason"]
 
 
 # ----------------------------------------------------------------------------- edited fixtures
