@@ -39,18 +39,12 @@ def parse_intrinsics(text: str) -> np.ndarray:
 
 
 def _imread(path: Path, flags: int) -> np.ndarray:
-    import cv2
+    from mgbt.frame.imagefile import read_image_file
 
-    try:  # OpenCV logs its own line on a broken file; ours is the one line the user gets
-        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
-    except AttributeError:  # pragma: no cover - builds without the logging module
-        pass
-    if not path.is_file():
-        raise MgbtError(f"{path}: is a folder, not an image file" if path.is_dir() else f"{path}: no such file")
-    img = cv2.imread(str(path), flags)
-    if img is None:
-        raise MgbtError(f"{path}: not an image OpenCV can read (truncated or another format)")
-    return img
+    try:
+        return read_image_file(path, flags)
+    except ValueError as exc:
+        raise MgbtError(f"{path}: {exc}") from None
 
 
 def read_depth_image(path: Path) -> np.ndarray:

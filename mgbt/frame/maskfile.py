@@ -21,27 +21,19 @@ def read_mask_file(path: str | Path) -> np.ndarray:
             missing, a folder, unreadable, not 2-D, or holding no pixel.
     """
     p = Path(path)
-    if not p.exists():
-        raise ValueError("no such file")
-    if p.is_dir():
-        raise ValueError("is a folder, not a mask file")
     try:
         if p.suffix.lower() == ".npy":
+            if not p.is_file():
+                raise ValueError("is a folder, not a mask file" if p.is_dir() else "no such file")
             arr = np.load(p, allow_pickle=False)
         else:
             import cv2
 
-            try:  # OpenCV logs its own line on a broken file; the caller's is the one line
-                cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
-            except AttributeError:  # pragma: no cover - builds without the logging module
-                pass
-            arr = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
-            if arr is None:
-                raise ValueError("not an image OpenCV can read (truncated or another format)")
+            from mgbt.frame.imagefile import read_image_file
+
+            arr = read_image_file(p, cv2.IMREAD_UNCHANGED, "a mask file")
     except OSError as exc:
         raise ValueError(exc.strerror or "cannot be read") from None
-    except ValueError as exc:
-        raise ValueError(str(exc)) from None
     arr = np.asarray(arr)
     if arr.ndim == 3:
         arr = (arr != 0).any(axis=2)
