@@ -160,7 +160,11 @@ def points_polygon_distance(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
 def points_in_convex(points: np.ndarray, poly: np.ndarray, margin: float = 0.0) -> np.ndarray:
     """(n,) bool: which points (n, 2) lie in the convex polygon (k >= 3, 2) grown by ``margin``
     (every edge's line moved out by it: a mitred offset, a little more than ``margin`` near
-    sharp corners). A polygon of fewer than three distinct vertices holds nothing."""
+    sharp corners). A polygon of fewer than three distinct vertices holds nothing.
+
+    One pass over the points per edge (no (n, k) temporaries: a table's hull has tens of
+    vertices, a frame 1e5 points), and none when the points' bounding box lies inside: the
+    grown polygon is convex, so then every point does."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     poly = convex_hull(poly)
     if len(poly) < 3:
@@ -168,10 +172,20 @@ def points_in_convex(points: np.ndarray, poly: np.ndarray, margin: float = 0.0) 
     e = np.roll(poly, -1, axis=0) - poly
     ln = np.hypot(e[:, 0], e[:, 1])
     keep = ln > _EPS
-    poly, e, ln = poly[keep], e[keep], ln[keep]
-    r = p[:, None, :] - poly[None]
-    left = (e[None, :, 0] * r[..., 1] - e[None, :, 1] * r[..., 0]) / ln[None]  # the hull is counter-clockwise
-    return np.all(left >= -float(margin), axis=1)
+    edges = list(zip(poly[keep].tolist(), e[keep].tolist(), ln[keep].tolist()))
+
+    def inside(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        ok = np.ones(len(x), bool)
+        for (x0, y0), (ex, ey), el in edges:
+            ok &= (ex * (y - y0) - ey * (x - x0)) / el >= -float(margin)  # the hull is counter-clockwise
+        return ok
+
+    if len(p) == 0:
+        return np.ones(0, bool)
+    x, y = p[:, 0], p[:, 1]
+    if inside(np.array([x.min(), x.max(), x.max(), x.min()]), np.array([y.min(), y.min(), y.max(), y.max()])).all():
+        return np.ones(len(p), bool)
+    return inside(x, y)
 
 
 def rectangle(center: np.ndarray, u: np.ndarray, half_u: float, half_v: float) -> np.ndarray:

@@ -100,10 +100,11 @@ def _rise_over_cloth(seg: Segmentation, o: LiftedObject, ranks: np.ndarray) -> f
         return None
     lab = seg.label[np.asarray(ranks, dtype=np.int64)]
     cloth = {s.id: s for s in seg.cloth}
-    ids = [int(x) for x in lab if int(x) in cloth]
-    if not ids:
+    counts = np.bincount(lab[lab >= 0], minlength=len(seg.segments))  # points per region
+    held = [(int(counts[i]), -i) for i in cloth if counts[i]]  # ties: the lowest id, as before
+    if not held:
         return None
-    under = cloth[max(set(ids), key=ids.count)]
+    under = cloth[-max(held)[1]]
     return float(o.top) - float(under.median_height)
 
 

@@ -29,11 +29,10 @@ import numpy as np
 
 from mgbt.errors import ConfigError
 from mgbt.geometry.components import label8
-from mgbt.geometry.polygon import convex_hull
+from mgbt.geometry.polygon import convex_hull, points_in_convex
 
 if TYPE_CHECKING:  # pragma: no cover
     from mgbt.config import WorkspaceConfig
-    from mgbt.geometry.plane import Plane
 
 __all__ = ["Workspace", "load_mask_image", "table_extent_uv", "user_workspace_pixels", "polygon_mask"]
 
@@ -148,38 +147,12 @@ def box_base_inside(points_cam: np.ndarray, T_base_camera: np.ndarray, box: np.n
 
 
 def hull_inside(uv: np.ndarray, hull: np.ndarray | None, margin: float) -> np.ndarray:
-    """(N,) bool: points (N, 2) in a convex hull (K, 2), counter-clockwise as
-    :func:`table_extent_uv` gives it, grown by ``margin`` (every edge's line moved out by it,
-    as :func:`mgbt.geometry.polygon.points_in_convex`); all True without a hull.
-
-    One pass over the points per edge, so no (N, K) temporaries: a table's hull has 10-30
-    vertices and a frame 10^4-10^5 points above the table."""
+    """(N,) bool: points (N, 2) in the hull (K, 2) grown by ``margin``
+    (:func:`mgbt.geometry.polygon.points_in_convex`); all True without a hull."""
     uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
     if hull is None:
         return np.ones(len(uv), bool)
-    poly = np.asarray(hull, dtype=np.float64).reshape(-1, 2)
-    if len(poly) < 3:
-        return np.zeros(len(uv), bool)
-    e = np.roll(poly, -1, axis=0) - poly
-    ln = np.hypot(e[:, 0], e[:, 1])
-    keep = ln > 1e-12
-    edges = list(zip(poly[keep], e[keep], ln[keep]))
-
-    def test(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        inside = np.ones(len(x), bool)
-        for (x0, y0), (ex, ey), el in edges:
-            inside &= (ex * (y - y0) - ey * (x - x0)) / el >= -float(margin)  # the hull is counter-clockwise
-        return inside
-
-    if len(uv) == 0:
-        return np.ones(0, bool)
-    x, y = uv[:, 0], uv[:, 1]
-    # the grown hull is convex: when the points' bounding box lies in it, so does every point
-    bx = np.array([x.min(), x.max(), x.max(), x.min()])
-    by = np.array([y.min(), y.min(), y.max(), y.max()])
-    if test(bx, by).all():
-        return np.ones(len(uv), bool)
-    return test(x, y)
+    return points_in_convex(uv, hull, margin)
 
 
 _MASKS: dict[tuple[str, float], np.ndarray] = {}
