@@ -23,6 +23,7 @@ __all__ = [
     "polygon_distance",
     "points_polygon_distance",
     "points_in_convex",
+    "lattice_in_hull",
     "point_segment_distances",
     "rectangle",
 ]
@@ -36,7 +37,13 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
     Points are rounded to 1e-12 first, so that corners computed two ways are one vertex;
     fewer than three distinct points are returned as they are (sorted).
     """
-    pts = np.unique(np.round(np.asarray(points, dtype=np.float64).reshape(-1, 2), 12), axis=0)
+    pts = np.round(np.asarray(points, dtype=np.float64).reshape(-1, 2), 12)
+    if len(pts) > _PREFILTER_ABOVE:
+        pts = pts[~_inside_extremes(pts)]
+    # sorted by x, then y, duplicates dropped (np.unique(axis=0), without its structured sort)
+    pts = pts[np.lexsort((pts[:, 1], pts[:, 0]))]
+    if len(pts) > 1:
+        pts = pts[np.r_[True, np.any(pts[1:] != pts[:-1], axis=1)]]
     if len(pts) <= 2:
         return pts
     # Python floats, not numpy scalars: the same float64 arithmetic, several times faster per step
@@ -56,6 +63,34 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
             upper.pop()
         upper.append(p)
     return np.array(lower[:-1] + upper[:-1], dtype=np.float64)
+
+
+#: Above this many points the hull first drops those strictly inside the polygon of the
+#: extreme points (Akl-Toussaint): a region's outline is hundreds of points, its hull tens.
+_PREFILTER_ABOVE = 32
+
+
+def _inside_extremes(pts: np.ndarray) -> np.ndarray:
+    """(n,) bool: points (n, 2) strictly inside the convex polygon of the extreme points
+    along x, y, x + y and x - y (never a hull vertex; points on its edges are kept)."""
+    x, y = pts[:, 0], pts[:, 1]
+    keys = (x, y, x + y, x - y)
+    idx = sorted({int(i) for k in keys for i in (np.argmin(k), np.argmax(k))})
+    ext = pts[idx]
+    c = ext.mean(axis=0)
+    ext = ext[np.argsort(np.arctan2(ext[:, 1] - c[1], ext[:, 0] - c[0]))]  # counter-clockwise
+    ext = ext[np.r_[True, np.any(ext[1:] != ext[:-1], axis=1)]]
+    if len(ext) < 3:
+        return np.zeros(len(pts), bool)
+    inside = np.ones(len(pts), bool)
+    # Clear of every edge by far more than rounding: a point nearly on an edge's line stays,
+    # so that the chain meets the same nearly collinear points with or without the filter.
+    span = float(np.ptp(x) + np.ptp(y))
+    for (x0, y0), (x1, y1) in zip(ext.tolist(), np.roll(ext, -1, axis=0).tolist()):
+        if x0 == x1 and y0 == y1:
+            continue
+        inside &= (x1 - x0) * (y - y0) - (y1 - y0) * (x - x0) > 1e-6 * span * (abs(x1 - x0) + abs(y1 - y0))
+    return inside
 
 
 def clip_convex(subject: np.ndarray, clip: np.ndarray) -> np.ndarray:
@@ -166,26 +201,78 @@ def points_in_convex(points: np.ndarray, poly: np.ndarray, margin: float = 0.0) 
     vertices, a frame 1e5 points), and none when the points' bounding box lies inside: the
     grown polygon is convex, so then every point does."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    poly = convex_hull(poly)
-    if len(poly) < 3:
+    edges = _hull_edges(convex_hull(poly))
+    if edges is None:
         return np.zeros(len(p), bool)
-    e = np.roll(poly, -1, axis=0) - poly
-    ln = np.hypot(e[:, 0], e[:, 1])
-    keep = ln > _EPS
-    edges = list(zip(poly[keep].tolist(), e[keep].tolist(), ln[keep].tolist()))
-
-    def inside(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        ok = np.ones(len(x), bool)
-        for (x0, y0), (ex, ey), el in edges:
-            ok &= (ex * (y - y0) - ey * (x - x0)) / el >= -float(margin)  # the hull is counter-clockwise
-        return ok
-
     if len(p) == 0:
         return np.ones(0, bool)
     x, y = p[:, 0], p[:, 1]
-    if inside(np.array([x.min(), x.max(), x.max(), x.min()]), np.array([y.min(), y.min(), y.max(), y.max()])).all():
-        return np.ones(len(p), bool)
-    return inside(x, y)
+    if len(p) > 64:  # the bounding-box shortcut costs more than it saves on a few points
+        bx, by = np.array([x.min(), x.max(), x.max(), x.min()]), np.array([y.min(), y.min(), y.max(), y.max()])
+        if _in_edges(edges, bx, by, margin).all():
+            return np.ones(len(p), bool)
+    if len(p) > _INNER_BOX_ABOVE:
+        box = _inner_box(_poly_of(edges), edges, margin)
+        if box is not None:  # four comparisons for the points in it, every edge for the rest
+            x0, x1, y0, y1 = box
+            out = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+            rest = np.flatnonzero(~out)
+            out[rest] = _in_edges(edges, x[rest], y[rest], margin)
+            return out
+    return _in_edges(edges, x, y, margin)
+
+
+#: Above this many points, :func:`points_in_convex` first takes those in a box inside the polygon.
+_INNER_BOX_ABOVE = 2048
+
+
+def _poly_of(edges: list) -> np.ndarray:
+    """(k, 2) the vertices of :func:`_hull_edges`' edges."""
+    return np.array([v for v, _, _ in edges], dtype=np.float64)
+
+
+def _inner_box(poly: np.ndarray, edges: list, margin: float) -> tuple[float, float, float, float] | None:
+    """An axis-aligned box ``(x0, x1, y0, y1)`` inside the convex polygon grown by ``margin``:
+    the polygon's bounding box shrunk about its vertices' centroid until its corners lie
+    1e-9 inside (then, the polygon being convex, every point of it does); None if none is."""
+    c = poly.mean(axis=0)
+    lo, hi = poly.min(axis=0), poly.max(axis=0)
+    for s in (0.95, 0.85, 0.7, 0.5, 0.3):
+        a, b = c + s * (lo - c), c + s * (hi - c)
+        if _in_edges(edges, np.array([a[0], b[0], b[0], a[0]]), np.array([a[1], a[1], b[1], b[1]]), margin - 1e-9).all():
+            return float(a[0]), float(b[0]), float(a[1]), float(b[1])
+    return None
+
+
+def lattice_in_hull(hull: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """(len(ys), len(xs)) bool: which lattice points ``(xs[j], ys[i])`` lie in a convex hull
+    (k, 2) as :func:`convex_hull` returns it (counter-clockwise; edges count as inside). The
+    same test as :func:`points_in_convex` on the meshgrid, without building it."""
+    edges = _hull_edges(np.asarray(hull, dtype=np.float64).reshape(-1, 2))
+    x = np.asarray(xs, dtype=np.float64).reshape(1, -1)
+    y = np.asarray(ys, dtype=np.float64).reshape(-1, 1)
+    if edges is None:
+        return np.zeros((y.shape[0], x.shape[1]), bool)
+    return np.broadcast_to(_in_edges(edges, x, y, 0.0), (y.shape[0], x.shape[1]))
+
+
+def _hull_edges(poly: np.ndarray) -> list | None:
+    """A counter-clockwise hull's edges as Python floats ``((x0, y0), (ex, ey), length)``
+    (zero-length ones dropped), or None for fewer than three vertices."""
+    if len(poly) < 3:
+        return None
+    e = np.concatenate([poly[1:], poly[:1]]) - poly
+    ln = np.hypot(e[:, 0], e[:, 1])
+    keep = ln > _EPS
+    return list(zip(poly[keep].tolist(), e[keep].tolist(), ln[keep].tolist()))
+
+
+def _in_edges(edges: list, x: np.ndarray, y: np.ndarray, margin: float) -> np.ndarray:
+    """Left of (or on) every edge's line moved out by ``margin``; x and y broadcast."""
+    ok = np.ones(np.broadcast_shapes(np.shape(x), np.shape(y)), bool)
+    for (x0, y0), (ex, ey), el in edges:
+        ok &= (ex * (y - y0) - ey * (x - x0)) / el >= -float(margin)  # the hull is counter-clockwise
+    return ok
 
 
 def rectangle(center: np.ndarray, u: np.ndarray, half_u: float, half_v: float) -> np.ndarray:

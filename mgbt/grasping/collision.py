@@ -30,7 +30,7 @@ import numpy as np
 
 from mgbt.geometry.box3d import Box3D
 from mgbt.geometry.cloud import project
-from mgbt.geometry.polygon import convex_hull, points_in_convex
+from mgbt.geometry.polygon import convex_hull, lattice_in_hull
 from mgbt.geometry.rbox import corners as rbox_corners
 from mgbt.grasping.scene import PlanningScene, count_points_in_boxes
 
@@ -82,9 +82,8 @@ def _box_image(scene: PlanningScene, box: Box3D, beyond: bool) -> tuple[np.ndarr
         x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w - 1), min(y1, h - 1)
     if x1 < x0 or y1 < y0:
         return None
-    xs, ys = np.meshgrid(np.arange(x0, x1 + 1), np.arange(y0, y1 + 1))
-    inside = points_in_convex(np.stack([xs.ravel(), ys.ravel()], axis=1), hull).reshape(xs.shape)
-    return xs, ys, inside
+    xs, ys = np.arange(x0, x1 + 1)[None, :], np.arange(y0, y1 + 1)[:, None]  # broadcast, not meshed
+    return xs, ys, lattice_in_hull(hull, xs, ys)
 
 
 def holes_in_box_image(scene: PlanningScene, box: Box3D) -> int:

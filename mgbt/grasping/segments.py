@@ -164,15 +164,17 @@ def segment_scene(
     cc = cfg.towel.cloth
     sel = np.flatnonzero(inside)
     uvh = scene.uvh_above if len(sel) == n_above else scene.uvh_above[sel]  # no copy when all are inside
-    # Bare-table cells: a sample of the points on the plane (|h| within the threshold).
-    on_plane = np.flatnonzero(scene.on_plane)[::TABLE_STRIDE]
-    table_uv = scene.table_coords(on_plane, axes=2) if len(on_plane) else np.zeros((0, 2), np.float32)
     lo = np.array([float(uvh[:, 0].min()), float(uvh[:, 1].min())]) - 2 * cc.cell_m
     hi = np.array([float(uvh[:, 0].max()), float(uvh[:, 1].max())]) + 2 * cc.cell_m
     cell = float(cc.cell_m)
     while ((hi[0] - lo[0]) / cell + 1) * ((hi[1] - lo[1]) / cell + 1) > MAX_SEGMENT_CELLS:
         cell *= 2.0
     nx, ny = int((hi[0] - lo[0]) / cell) + 1, int((hi[1] - lo[1]) / cell) + 1
+    # Bare-table cells: a sample of the points on the plane (|h| within the threshold), of
+    # those that can fall on the grid (its cells cover u in (lo - cell, lo + nx * cell)).
+    on_plane = np.flatnonzero(scene.on_plane)[::TABLE_STRIDE]
+    on_plane = _on_grid_pixels(scene, on_plane, lo - cell, lo + np.array([nx, ny]) * cell)
+    table_uv = scene.table_coords(on_plane, axes=2) if len(on_plane) else np.zeros((0, 2), np.float32)
     ix = np.clip(((uvh[:, 0] - lo[0]) / cell).astype(np.int64), 0, nx - 1)
     iy = np.clip(((uvh[:, 1] - lo[1]) / cell).astype(np.int64), 0, ny - 1)
     flat = iy * nx + ix
@@ -242,11 +244,38 @@ def segment_scene(
             hole = float((filled & ~seg).sum()) / float(max(filled.sum(), 1))
             why = _hole_test(area, med, low, hole, cc)
         kind = "cloth" if why.startswith("cloth") else "solid"
-        ranks = sel[by_seg[starts[j] : starts[j + 1]]]
+        ranks = sel[by_seg[starts[j] : starts[j + 1]]]  # ascending: a stable sort of ascending sel
         label[ranks] = new_id
-        segments.append(Segment(new_id, kind, np.sort(ranks), area, top, med, low, hole, why))
+        segments.append(Segment(new_id, kind, ranks, area, top, med, low, hole, why))
         ridges.append(len(rim_h) > 0 and low >= cc.min_low_edge_share and med <= cc.max_median_height_m)
     return Segmentation(label, tuple(_flat_towel(segments, ridges, cc)))
+
+
+def _on_grid_pixels(scene: PlanningScene, index: np.ndarray, uv_lo: np.ndarray, uv_hi: np.ndarray) -> np.ndarray:
+    """The points of ``index`` (K,) on the table plane whose image pixel may hold a point with
+    ``(u, v)`` in the box ``uv_lo .. uv_hi`` (2,) and ``|h|`` within the above-table height:
+    those inside the pixel bounding box of that 3D box's image, grown by a pixel. The rest
+    cannot fall on the segment grid, and their table coordinates are not worth forming."""
+    h, w = scene.shape
+    t = float(scene.above_table_m)
+    corners = np.array([[u, v, z] for u in (uv_lo[0], uv_hi[0]) for v in (uv_lo[1], uv_hi[1]) for z in (-t, t)])
+    cam = scene.to_camera(corners)
+    if len(index) == 0 or not np.all(cam[:, 2] > 1e-6):  # the box reaches behind the camera
+        return index
+    px = cam @ np.asarray(scene.K, dtype=np.float64).T
+    px = px[:, :2] / px[:, 2:3]
+    c0, r0 = np.floor(px.min(axis=0)) - 1.0
+    c1, r1 = np.ceil(px.max(axis=0)) + 1.0
+    c0, r0, c1, r1 = max(c0, 0.0), max(r0, 0.0), min(c1, w - 1.0), min(r1, h - 1.0)
+    if (c1 - c0 + 1) * (r1 - r0 + 1) > 0.7 * h * w:  # nearly the whole image: test nothing
+        return index
+    if c1 < c0 or r1 < r0:
+        return index[:0]
+    flat = scene.pixels[index]
+    keep = (flat >= int(r0) * w) & (flat < (int(r1) + 1) * w)
+    col = flat % w
+    keep &= (col >= int(c0)) & (col <= int(c1))
+    return index[keep]
 
 
 def _flat_towel(segments: list[Segment], ridges: list[bool], cc) -> list[Segment]:
