@@ -42,14 +42,15 @@ def main() -> None:
     T._seed_all(0)
     dist_ = Dist()
     from mgbt.geometry.plane import TableFit
-    from mgbt.perception.data import network_long_sides
+    from mgbt.perception.data import network_scales
 
     ds_, train, _, swap_rb = T._read_one(args.data, cfg, dist_)  # step 2 for the first frames only
     n = min(args.frames, len(train)) // 8 * 8
     train = train[:n]
     dc = cfg.detector
-    sides = network_long_sides(train, dc.image_size, cfg.train.scale_range_px_per_m, TableFit.of(cfg.table), dc.max_image_size)
-    data = T._Data([ds_], train, [], swap_rb, sum(len(s.boxes) for s in train), sides, [])
+    # each frame's network long side and table px/m, as mgbt train sizes them (train_data.read_data)
+    scales = network_scales(train, dc.image_size, cfg.train.scale_range_px_per_m, TableFit.of(cfg.table), dc.max_image_size)
+    data = T._Data([ds_], train, [], swap_rb, sum(len(s.boxes) for s in train), [n for n, _ in scales], [], [p for _, p in scales])
     net = T._build_network(cfg, data, None, {}, dist_)
     ds = T._make_loaders(cfg, data, net.anchors, dist_).train_ds
     batches = [collate([ds[i] for i in range(b, b + 8)]) for b in range(0, n, 8)]
