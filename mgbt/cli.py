@@ -111,6 +111,8 @@ def plan(
     every: int = typer.Option(1, "--every", min=1, help="ROS bags: plan every Nth depth frame."),
     at: Optional[float] = typer.Option(None, "--at", min=0.0, help="ROS bags: plan only the depth frame nearest this many seconds from the start."),
     average: int = typer.Option(1, "--average", min=1, help="Plan the mean of N consecutive frames of a still camera (frame files in the order given; ROS bags: runs of N depth frames): less depth noise."),
+    mask: Optional[Path] = typer.Option(None, "--mask", readable=False, help="The workspace of every frame and recording: a mask (.npy, or an image: nonzero = workspace) of the depth's size (workspace.mask)."),
+    workspace: Optional[str] = typer.Option(None, "--workspace", help="The workspace of every frame and recording as a pixel polygon x0,y0,x1,y1,... (workspace.polygon_px)."),
 ) -> None:
     """Plan one grasp (or push) per frame and print the plan JSON (schema mgbt.plan/v1).
 
@@ -139,6 +141,8 @@ def plan(
         every=every,
         at=at,
         average=average,
+        mask=mask,
+        workspace=workspace,
     )
     if code:
         raise typer.Exit(code)

@@ -98,3 +98,38 @@ def test_sigterm_stops_a_run_as_ctrl_c_does_with_one_line_and_exit_143(tmp_path)
     lines = [ln for ln in err.replace("\r", "\n").splitlines() if ln.strip() and not ln.startswith("synth ")]
     assert lines == ["mgbt: terminated"], err
     assert not list(out.rglob(".*.tmp")) and len(list(frames.glob("*.npz"))) < 300
+
+
+def test_plan_mask_and_workspace_bound_every_frame(tmp_path: Path) -> None:
+    """``--mask`` / ``--workspace``: the config's workspace for every frame given (a
+    recording's too). The fixture's towel and its covered shapes lie right of the image's
+    centre: a mask of its left half changes the plan, a polygon holding nothing above the
+    table makes it none; bad ones are one line and exit 2."""
+    import json
+
+    import numpy as np
+
+    from mgbt.frame import load_frame
+
+    fx = "fixtures/covered_box_can.npz"
+    h, w = load_frame(ROOT / fx).depth.shape
+    left = np.zeros((h, w), bool)
+    left[:, : w // 2] = True
+    np.save(tmp_path / "left.npy", left)
+    whole = run("plan", fx)
+    masked = run("plan", fx, "--mask", str(tmp_path / "left.npy"))
+    tiny = run("plan", fx, "--workspace", "0,0,10,0,10,10")
+    assert whole.returncode == masked.returncode == tiny.returncode == 0, (whole.stderr, masked.stderr, tiny.stderr)
+    a, b, c = (json.loads(r.stdout) for r in (whole, masked, tiny))
+    assert a["action"] == "grasp_towel" and b != a  # the mask took part of the scene away
+    assert c["action"] == "none"
+    for args, msg in (
+        (("--mask", str(tmp_path / "nope.npy")), "--mask: "),
+        (("--workspace", "1,2,x"), "--workspace 1,2,x: expected pixel coordinates"),
+        (("--workspace", "1,2,3,4"), "at least three points"),
+    ):
+        r = run("plan", fx, *args)
+        assert r.returncode == 2 and msg in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    np.save(tmp_path / "small.npy", np.ones((10, 10), bool))
+    r = run("plan", fx, "--mask", str(tmp_path / "small.npy"))
+    assert r.returncode == 2 and "small.npy: size 10x10" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr

@@ -57,18 +57,22 @@ def run(
     every: int = 1,
     at: float | None = None,
     average: int = 1,
+    mask: Path | None = None,
+    workspace: str | None = None,
 ) -> int:
     """``mgbt plan`` with its command-line options; the exit code (0, or 2 when a frame was bad).
 
     Folders among ``frames`` become their frames (:func:`expand_frames`); the ROS bag options
-    (topics, ``every``, ``at``) and ``average`` go to :class:`mgbt.recordings.RecordingOptions`.
+    (topics, ``every``, ``at``) and ``average`` go to :class:`mgbt.recordings.RecordingOptions`;
+    ``mask`` and ``workspace`` are the config's ``workspace.mask`` and ``workspace.polygon_px``
+    for every frame (they win over ``overrides``: they come last).
     """
     from mgbt.recordings import RecordingOptions
 
     opts = PlanOptions(
         frames=expand_frames(frames),
         config=config,
-        overrides=list(overrides),
+        overrides=list(overrides) + workspace_overrides(mask, workspace),
         tree=tree,
         detector=detector,
         out=out,
@@ -102,6 +106,29 @@ def _out_is_dir(out: Path, many: bool) -> bool:
     if out.exists():
         return out.is_dir()
     return many or out.suffix == "" or str(out).endswith(("/", "\\"))
+
+
+def workspace_overrides(mask: Path | None, workspace: str | None) -> list[str]:
+    """The config overrides of ``--mask`` and ``--workspace``.
+
+    Raises:
+        MgbtError: one line: a mask path that is no file, a polygon that is none.
+    """
+    import json
+
+    from mgbt.config import workspace_polygon_override
+
+    out = []
+    if mask is not None:
+        if not Path(mask).is_file():
+            raise MgbtError(f"--mask: {mask}: {'is a folder' if Path(mask).is_dir() else 'no such file'}")
+        out.append(f"workspace.mask={json.dumps(str(Path(mask).resolve()))}")
+    if workspace is not None:
+        try:
+            out.append(workspace_polygon_override(workspace))
+        except ValueError as exc:
+            raise MgbtError(f"--workspace {workspace[:80]}: {exc}") from None
+    return out
 
 
 def run_plan(opts: PlanOptions) -> int:

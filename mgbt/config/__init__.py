@@ -32,6 +32,7 @@ from mgbt.config.loading import (
     safe_load_unique,
     TREE_DIR,
     with_detector,
+    workspace_polygon_override,
     yaml_problem,
 )
 from mgbt.config.schema import (

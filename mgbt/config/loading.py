@@ -147,6 +147,26 @@ def with_detector(overrides: Iterable[str], detector: str | None) -> list[str]:
     return out
 
 
+def workspace_polygon_override(text: str) -> str:
+    """The ``workspace.polygon_px`` override of a pixel polygon written ``x0,y0,x1,y1,...``
+    (``;`` may separate points; at least three, finite): ``mgbt plan --workspace`` and
+    ``mgbt serve``'s ``?workspace=``.
+
+    Raises:
+        ValueError: why the text is no such polygon (one clause, without the text).
+    """
+    import math
+
+    try:
+        vals = [float(t) for t in text.replace(";", ",").split(",") if t.strip()]
+    except ValueError:
+        raise ValueError("expected pixel coordinates x0,y0,x1,y1,... (numbers)") from None
+    if len(vals) < 6 or len(vals) % 2 or not all(math.isfinite(v) for v in vals):
+        raise ValueError("expected at least three points x0,y0,x1,y1,x2,y2 (finite pixels)")
+    pts = ",".join(f"[{x!r},{y!r}]" for x, y in zip(vals[0::2], vals[1::2]))
+    return f"workspace.polygon_px=[{pts}]"
+
+
 def load_config(path: str | Path | None = None, overrides: Iterable[str] = ()) -> Config:
     """Load and validate a config file (default: the packaged ``default.yaml``).
 

@@ -27,16 +27,12 @@ ENDPOINTS = "POST /plan, GET /health, GET /config, GET /tree"
 def workspace_override(text: str) -> str:
     """The ``workspace.polygon_px`` override of a ``?workspace=x0,y0,x1,y1,...`` query value
     (pixels of the frame, at least three points); one-line :class:`ServeError` otherwise."""
-    import math
+    from mgbt.config import workspace_polygon_override
 
     try:
-        vals = [float(t) for t in text.replace(";", ",").split(",") if t.strip()]
-    except ValueError:
-        raise ServeError(400, f"workspace={one_line(text, 80)}: expected pixel coordinates x0,y0,x1,y1,... (numbers)") from None
-    if len(vals) < 6 or len(vals) % 2 or not all(math.isfinite(v) for v in vals):
-        raise ServeError(400, f"workspace={one_line(text, 80)}: expected at least three points x0,y0,x1,y1,x2,y2 (finite pixels)")
-    pts = ",".join(f"[{x!r},{y!r}]" for x, y in zip(vals[0::2], vals[1::2]))
-    return f"workspace.polygon_px=[{pts}]"
+        return workspace_polygon_override(text)
+    except ValueError as exc:
+        raise ServeError(400, f"workspace={one_line(text, 80)}: {exc}") from None
 
 
 def _query(request: Any, allowed: Sequence[str]) -> tuple[str | None, list[str], str]:
