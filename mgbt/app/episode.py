@@ -163,12 +163,14 @@ def render_episode_table(report: dict, console: Any) -> None:
         ("declutter rate", f"{pct(report['declutter_rate'])} ({report['objects_removed']}/{report['objects_present']} objects, "
          f"{report['towels_removed']}/{report['towels_present']} towels)"),
         ("towel drags", str(report["towel_drags"])),
+        ("fell off the table", str(report["fell_off"])),
         ("pushes", f"{report['pushes']} ({pct(report['push_success_rate'])} moved their target)"),
         ("push then grasp", pct(report["push_then_grasp_rate"])),
         ("attempts", str(report["attempts"])),
         ("ends", ", ".join(f"{k} {v}" for k, v in report["ends"].items())),
         ("failures", ", ".join(f"{k} {v}" for k, v in report["failures"].items()) or "—"),
         ("s per attempt (p50 / p90)", f"{report['seconds_per_attempt']['p50']} / {report['seconds_per_attempt']['p90']}"),
+        ("of it coming to rest (mean / p90)", f"{report['rest_seconds_per_attempt']['mean']} / {report['rest_seconds_per_attempt']['p90']}"),
         ("wall time", f"{report['seconds']} s"),
     ]
     for k, v in rows:

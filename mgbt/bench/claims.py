@@ -70,7 +70,8 @@ def failure_names(physics: bool) -> tuple[str, ...]:
         return FAILURE_NAMES
     from mgbt.sim.physics.execute import PUSH_OUTCOMES, RIGID_OUTCOMES, SIM_FAILURES, TOWEL_OUTCOMES
 
-    return RIGID_OUTCOMES + TOWEL_OUTCOMES + PUSH_OUTCOMES + NONE_FAILURES + ("bad_plan",) + SIM_FAILURES
+    # one name once: fell_off is both a grasp's and a push's
+    return tuple(dict.fromkeys(RIGID_OUTCOMES + TOWEL_OUTCOMES + PUSH_OUTCOMES + NONE_FAILURES + ("bad_plan",) + SIM_FAILURES))
 
 
 def summarise(records: Sequence[Record], names: Sequence[str] | None = None) -> dict:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -188,6 +188,8 @@ class Scene:
         hard_case: white objects on a white table under a white towel.
         pixel_noise: scale of the per-pixel colour noise (texture grain, sensor noise);
             the committed fixtures use less, so that they compress well.
+        table_extent: the table top's rectangle (:class:`mgbt.sim.physics.table.TableExtent`);
+            None: derived from the camera and what lies there when the scene is written.
     """
 
     kind: str
@@ -200,6 +202,7 @@ class Scene:
     light: np.ndarray = field(default_factory=lambda: np.array([0.3, 0.2, 0.93]))
     hard_case: bool = False
     pixel_noise: float = 1.0
+    table_extent: Any = None
 
 
 @dataclass(frozen=True)

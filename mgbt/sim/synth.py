@@ -288,6 +288,12 @@ def scene_json(
                 ],
             }
         )
+    from mgbt.sim.physics.table import derive_table
+
+    # the generator's table: what the camera sees and everything placed on it (old JSONs get the same)
+    table = scene.table_extent or derive_table(
+        cam.to_json(), [o.corners3d()[:, :2] for o in scene.objects] + [tw.rect_corners() for tw in scene.towels]
+    )
     js = {
         "schema": SCENE_SCHEMA,
         "kind": scene.kind,
@@ -300,6 +306,7 @@ def scene_json(
             "offset": _r(plane.offset, 8),
             "color": _r(scene.table_color, 4),
             "pattern": scene.table_pattern,
+            "extent": table.to_json(),
         },
         "light": _r(Rt @ np.asarray(scene.light, float)),
         "class_names": names,

@@ -11,15 +11,22 @@ or 2 × (objects + towels) attempts were made:
 2. the tree plans it (``--detector labels`` reads that ground truth; the learned detector
    reads depth and colour only);
 3. the plan is executed (:func:`~mgbt.sim.physics.execute.execute_plan`);
-4. what was lifted is taken away: the object(s) a rigid grasp lifted, the towel a pinch
+4. the world comes to rest (:meth:`~mgbt.sim.physics.world.World.rest`): the hand lets go and
+   leaves, what it took away stops colliding, and the rest moves on from its velocities until
+   still (at most 1 s) — an object knocked over or dropped lands, one shoved over the edge
+   falls — after a failed attempt as after a success;
+5. what was lifted is taken away: the object(s) a rigid grasp lifted, the towel a pinch
    caught (with whatever it dragged along staying where physics left it); objects that fell
-   off the table (more than 5 cm below it) are gone too, but do not count as cleared.
+   off the table (centre below its top or past its edge) are gone too, counted in ``fell``
+   and not as cleared.
 
 Figures (:func:`summarise_episodes`): ``grasp_success_rate`` = successful grasps / grasp
 attempts (pushes are attempts of their own, ``push_success_rate``); ``declutter_rate`` =
 objects and towels taken away / those present at the start (objects whose centre the camera
 sees, and every towel); ``towel_drags`` = towel grasps that moved a rigid object more than
-1 cm; ``push_then_grasp_rate`` = pushes whose next attempt is a successful grasp / pushes.
+1 cm; ``push_then_grasp_rate`` = pushes whose next attempt is a successful grasp / pushes;
+``fell_off`` = objects that left the table; ``rest_seconds_per_attempt`` = wall-clock seconds
+of step 4 (its simulated seconds: ``rest_sim_s`` of each attempt).
 """
 
 from __future__ import annotations
@@ -38,7 +45,6 @@ from mgbt.sim.physics.world import GripperSpec, PhysicsParams, World, WorldState
 
 __all__ = ["Attempt", "EpisodeResult", "run_episode", "summarise_episodes", "render_state"]
 
-FELL_BELOW_M = -0.05
 CONSECUTIVE_FAILURES = 3
 
 
@@ -56,6 +62,9 @@ class Attempt:
     removed_towel: int | None
     wall_s: float
     outcome: dict = field(default_factory=dict)
+    fell: list[int] = field(default_factory=list)  # object ids off the table after it came to rest
+    rest_sim_s: float = 0.0  # simulated seconds until the world was still
+    rest_wall_s: float = 0.0
 
     def to_dict(self) -> dict:
         return {
@@ -68,6 +77,9 @@ class Attempt:
             "removed_objects": self.removed_objects,
             "removed_towel": self.removed_towel,
             "wall_s": round(self.wall_s, 3),
+            "fell": self.fell,
+            "rest_sim_s": round(self.rest_sim_s, 3),
+            "rest_wall_s": round(self.rest_wall_s, 4),
             "outcome": self.outcome,
         }
 
@@ -120,16 +132,19 @@ def render_state(
     )
 
 
-def _take_away(world: World, outcome: PhysicsOutcome) -> tuple[WorldState, list[int], int | None, int]:
-    """The world's state after this attempt, without what was lifted; also what was removed."""
-    state = world.snapshot()
+def _take_away(world: World, outcome: PhysicsOutcome) -> tuple[WorldState, list[int], int | None, list[int], float]:
+    """Let ``world`` come to rest after this attempt; its state then, without what was lifted or
+    fell off; also what was removed, what fell and the simulated seconds of the rest."""
     removed = set(outcome.lifted)
     towel = outcome.removed_towel if outcome.action == "grasp_towel" else None
-    fell = [o.id for o in state.objects if o.id not in removed and o.pos[2] < FELL_BELOW_M]
-    state.objects = [o for o in state.objects if o.id not in removed and o.id not in fell]
+    rest_s = world.rest(sorted(removed), [towel] if towel is not None else [])
+    off = set(world.off_table())
+    state = world.snapshot()
+    fell = sorted(o.id for o in state.objects if o.id not in removed and o.id in off)
+    state.objects = [o for o in state.objects if o.id not in removed and o.id not in off]
     if towel is not None:
         state.towels = [c for c in state.towels if c.id != towel]
-    return state, sorted(removed), towel, len(fell)
+    return state, sorted(removed), towel, fell, rest_s
 
 
 def run_episode(
@@ -189,14 +204,12 @@ def run_episode(
             break
         world = World(state, gripper, params)
         outcome = execute_plan(world, plan)
-        state, removed, towel, fell = _take_away(world, outcome)
-        if removed or towel is not None:  # let what is left come to rest before the next look
-            w2 = World(state, gripper, params)
-            w2.settle(0.3)
-            state = w2.snapshot()
+        t_rest = time.perf_counter()
+        state, removed, towel, fell, rest_s = _take_away(world, outcome)
+        rest_wall = time.perf_counter() - t_rest
         ep.removed_objects += len([k for k in removed if k in in_view])
         ep.removed_towels += int(towel is not None)
-        ep.fell += fell
+        ep.fell += len(fell)
         success = bool(outcome.success)
         ep.attempts.append(
             Attempt(
@@ -210,6 +223,9 @@ def run_episode(
                 towel,
                 time.perf_counter() - t0,
                 outcome.to_dict(),
+                fell,
+                rest_s,
+                rest_wall,
             )
         )
         if ep_dir is not None:
@@ -282,6 +298,7 @@ def summarise_episodes(episodes: Sequence[EpisodeResult]) -> dict:
     removed = sum(e.removed_objects + e.removed_towels for e in episodes)
     drags = sum(1 for a in attempts if a.action == "grasp_towel" and a.failure == "dragged_object")
     walls = [a.wall_s for a in attempts]
+    rests = [a.rest_wall_s for a in attempts]
     failures: dict[str, int] = {}
     for a in attempts:
         if a.failure:
@@ -310,5 +327,10 @@ def summarise_episodes(episodes: Sequence[EpisodeResult]) -> dict:
         "seconds_per_attempt": {
             "p50": round(float(np.median(walls)), 3) if walls else None,
             "p90": round(float(np.percentile(walls, 90)), 3) if walls else None,
+        },
+        "rest_seconds_per_attempt": {
+            "mean": round(float(np.mean(rests)), 4) if rests else None,
+            "p50": round(float(np.median(rests)), 4) if rests else None,
+            "p90": round(float(np.percentile(rests, 90)), 4) if rests else None,
         },
     }

@@ -9,6 +9,8 @@ lifts 10 cm and holds. Outcomes, first that holds in this order:
 
 * ``collision``     a finger or the palm touched an object on the way down (a neighbour, or the
   target itself: a finger landing on it);
+* ``fell_off``      an object that was on the table is off it at the end (centre below the top
+  or past its edge: :meth:`World.off_table`), dropped or knocked off;
 * ``multi_object``  more than one object was lifted;
 * ``slipped``       the fingers closed on an object but it was not held up at the end;
 * ``miss``          nothing was lifted and nothing was between the fingers when they closed;
@@ -21,13 +23,15 @@ a finger depth above the fingertips) are attached to the hand — a pinch — wh
 objects caught between the fingers stay physical; lift 15 cm. Outcomes:
 
 * ``missed_cloth``  no cloth vertex was caught;
-* ``dragged_object`` a rigid object moved more than 1 cm (``detail.dragged`` names them);
+* ``dragged_object`` a rigid object moved more than 1 cm (``detail.dragged`` names them; one
+  dragged off the table is also in ``detail.fell_off``);
 * success: the cloth near the grasp came up with the hand and nothing else moved.
 
 ``push``: the closed fingers (closing axis ``push.closing_axis``, else the push direction) come
 down at ``start`` from 8 cm above, move to ``end``, and go up. Outcomes:
 
 * ``landed``        a finger or the palm touched an object on the way down;
+* ``fell_off``      an object was shoved (or knocked) off the table;
 * ``lifted_object`` an object ended more than 2 cm higher than it started;
 * ``not_moved``     the target (the object whose footprint holds ``end``, else the nearest to
   it) moved less than 1 cm along the push direction;
@@ -60,9 +64,9 @@ __all__ = [
     "hand_rotation",
 ]
 
-RIGID_OUTCOMES = ("collision", "multi_object", "slipped", "miss")
+RIGID_OUTCOMES = ("collision", "fell_off", "multi_object", "slipped", "miss")
 TOWEL_OUTCOMES = ("missed_cloth", "dragged_object")
-PUSH_OUTCOMES = ("landed", "lifted_object", "not_moved")
+PUSH_OUTCOMES = ("landed", "fell_off", "lifted_object", "not_moved")
 SIM_FAILURES = ("sim_unstable",)
 
 APPROACH_HEIGHT_M = 0.08
@@ -370,6 +374,7 @@ def _grasp_rigid(run: _Run, R: np.ndarray, t: np.ndarray, grasp: Mapping[str, An
     o = min(o, w.gripper.max_opening_m)
     up = -Rh[:, 2]
     before = w.object_positions()
+    was_off = set(w.off_table())
     run.place(p + APPROACH_HEIGHT_M * up, Rh, o)
     touched: set[int] = set()
     run.move(p, DESCENT_SPEED, touched)
@@ -382,9 +387,12 @@ def _grasp_rigid(run: _Run, R: np.ndarray, t: np.ndarray, grasp: Mapping[str, An
     # lifted = up with the hand and still touching a finger (an object flung up is not held)
     touching = set(run.touching_fingers())
     lifted = sorted(oid for oid, dz in rise.items() if dz >= LIFTED_M and oid in touching)
+    fell = sorted(set(w.off_table()) - was_off - set(lifted))  # a held object is above the table, not off it
     fails = []
     if touched:
         fails.append("collision")
+    if fell:
+        fails.append("fell_off")
     if len(lifted) > 1:
         fails.append("multi_object")
     if not lifted:
@@ -394,6 +402,7 @@ def _grasp_rigid(run: _Run, R: np.ndarray, t: np.ndarray, grasp: Mapping[str, An
         "between_fingers": held,
         "rise": {str(k): round(v, 4) for k, v in rise.items() if abs(v) > 1e-3},
         "closed_opening": round(run.opening(), 4),
+        "fell_off": fell,
     }
     target = lifted[0] if len(lifted) == 1 else (held[0] if held else None)
     return _outcome("grasp_rigid", fails, RIGID_OUTCOMES, target=target, lifted=tuple(lifted), detail=detail)
@@ -409,6 +418,7 @@ def _grasp_towel(run: _Run, R: np.ndarray, t: np.ndarray, grasp: Mapping[str, An
     if p[2] < lowest:
         p = p + (lowest - p[2]) / max(float(up[2]), 1e-6) * up
     before = w.object_positions()
+    was_off = set(w.off_table())
     run.place(p + APPROACH_HEIGHT_M * up, Rh, o)
     run.move(p, DESCENT_SPEED)
     # A compliant pinch: where the cloth lies lower than planned, press on down to it
@@ -439,11 +449,19 @@ def _grasp_towel(run: _Run, R: np.ndarray, t: np.ndarray, grasp: Mapping[str, An
         "caught_vertices": {str(k): v for k, v in caught.items()},
         "dragged": dragged,
         "moved": {str(k): round(v, 4) for k, v in moved.items() if v > 1e-3},
+        "fell_off": sorted(set(w.off_table()) - was_off),
     }
     lifted = tuple(oid for oid, dz in _rise(w, before).items() if dz >= LIFTED_M)
     return _outcome(
         "grasp_towel", fails, TOWEL_OUTCOMES, target=None, lifted=lifted, removed_towel=towel, detail=detail
     )
+
+
+def _edge_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """Distance of the point ``p`` (2,) to the segment ``a``-``b`` (2,)."""
+    ab = b - a
+    t = float(np.clip((p - a) @ ab / max(float(ab @ ab), 1e-18), 0.0, 1.0))
+    return float(np.linalg.norm(p - (a + t * ab)))
 
 
 def _push_target(world: World, end: np.ndarray) -> int | None:
@@ -452,7 +470,8 @@ def _push_target(world: World, end: np.ndarray) -> int | None:
         fp = o.footprint()
         if points_in_polygon(end[None, :2], fp)[0]:
             return o.id
-        d = float(np.min(np.linalg.norm(fp - end[:2], axis=1)))
+        # to its outline's edges: a long box's corners lie far from a push ending beside its middle
+        d = min(float(_edge_distance(end[:2], fp[i], fp[(i + 1) % len(fp)])) for i in range(len(fp)))
         if d < best:
             best, target = d, o.id
     return target if best < 0.05 else None
@@ -471,6 +490,7 @@ def _push(run: _Run, R: np.ndarray, t: np.ndarray, push: Mapping[str, Any]) -> P
     up = -Rh[:, 2]
     target = _push_target(w, end)
     before = w.object_positions()
+    was_off = set(w.off_table())
     run.place(start + APPROACH_HEIGHT_M * up, Rh, 0.0)
     landed: set[int] = set()
     run.move(start, DESCENT_SPEED, landed)
@@ -480,9 +500,12 @@ def _push(run: _Run, R: np.ndarray, t: np.ndarray, push: Mapping[str, Any]) -> P
     now = w.object_positions()
     rise = _rise(w, before)
     moved_along = float((now[target] - before[target]) @ direction) if target is not None else 0.0
+    fell = sorted(set(w.off_table()) - was_off)
     fails = []
     if landed:
         fails.append("landed")
+    if fell:
+        fails.append("fell_off")
     if any(dz > PUSH_LIFTED_M for dz in rise.values()):
         fails.append("lifted_object")
     if moved_along < PUSH_MOVED_M:
@@ -490,6 +513,7 @@ def _push(run: _Run, R: np.ndarray, t: np.ndarray, push: Mapping[str, Any]) -> P
     detail = {
         "landed_on": sorted(landed),
         "moved_along": round(moved_along, 4),
+        "fell_off": fell,
         "moved": {str(k): round(float(np.linalg.norm(now[k] - before[k])), 4) for k in before if np.linalg.norm(now[k] - before[k]) > 1e-3},
     }
     return _outcome("push", fails, PUSH_OUTCOMES, target=target, detail=detail)

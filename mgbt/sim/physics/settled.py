@@ -41,4 +41,5 @@ def settled_scene(state: WorldState, template: Any) -> Any:
         look = towel_looks.get(c.id)
         colour = look.color if look is not None else c.color
         towels.append(towel_from_mesh(c.vertices, c.triangles, 2.0 * c.radius, colour))
-    return replace(template, objects=_rigid_objects(state, template), towels=towels)
+    table = state.table if state.table is not None else template.table_extent  # the table physics has
+    return replace(template, objects=_rigid_objects(state, template), towels=towels, table_extent=table)

@@ -5,7 +5,8 @@ frame of ``camera.T_base_camera`` in a ``mgbt.scene/v1`` dict.
 
 What is modelled:
 
-* the table: a plane at z = 0;
+* the table: a slab of the scene's extent (:mod:`mgbt.sim.physics.table`) whose top is z = 0,
+  over a floor plane ``PhysicsParams.floor_depth_m`` below it: what leaves the table top falls;
 * each rigid object: one box or cylinder geom with a free joint, its pose and size from the
   scene, a mass from a density (:class:`PhysicsParams`), Coulomb friction;
 * each towel: a MuJoCo flex (``flexcomp type="direct"``, dim 2): a grid of vertex spheres with
@@ -35,6 +36,7 @@ import numpy as np
 from mgbt.errors import MgbtError
 from mgbt.geometry.polygon import convex_hull
 from mgbt.sim.judge import GripperModel
+from mgbt.sim.physics.table import TableExtent, derive_table, read_table_extent
 from mgbt.sim.scene_format import SceneFormatError, SceneRecord, missing, read_scene
 
 __all__ = [
@@ -44,6 +46,7 @@ __all__ = [
     "ClothState",
     "WorldState",
     "World",
+    "TableExtent",
     "state_from_scene",
     "flat_cloth",
 ]
@@ -83,6 +86,14 @@ class PhysicsParams:
     towel_damping: float = 0.002  # edge damping
     settle_s: float = 0.6  # cloth settling before planning
     solver_iterations: int = 30
+    table_thickness_m: float = 0.04  # the slab under the table top
+    floor_depth_m: float = 0.75  # the floor, this far below the table top
+    # coming to rest after an attempt (World.rest): still = every rigid object on the table
+    # slower than these, every cloth vertex slower than rest_cloth_mps; at most rest_max_s
+    rest_max_s: float = 1.0
+    rest_mps: float = 0.005
+    rest_radps: float = 0.05
+    rest_cloth_mps: float = 0.02
 
 
 #: The physical gripper (the config's ``gripper`` section): the geometric judge's model, one
@@ -155,6 +166,7 @@ class WorldState:
     towels: list[ClothState] = field(default_factory=list)
     camera: dict = field(default_factory=dict)  # the scene's camera dict (K, T_base_camera, width, height)
     kind: str = ""
+    table: TableExtent | None = None  # None: derived from the camera and what lies here (World does)
 
     def copy(self) -> "WorldState":
         return WorldState(
@@ -162,7 +174,15 @@ class WorldState:
             [replace(t, vertices=t.vertices.copy(), triangles=t.triangles.copy()) for t in self.towels],
             dict(self.camera),
             self.kind,
+            self.table,
         )
+
+    def derived_table(self) -> TableExtent:
+        """The recorded table, else the one :func:`~mgbt.sim.physics.table.derive_table` gives."""
+        if self.table is not None:
+            return self.table
+        prints = [o.footprint() for o in self.objects] + [t.vertices[:, :2] for t in self.towels]
+        return derive_table(self.camera, prints)
 
 
 # ----------------------------------------------------------------------------- geometry helpers
@@ -279,7 +299,11 @@ def state_from_scene(scene: Mapping[str, Any], params: PhysicsParams = PhysicsPa
         MgbtError: a missing or malformed key, named with ``source``.
     """
     try:
-        return _state_from_record(read_scene(scene), params)
+        state = _state_from_record(read_scene(scene), params)
+        # the scene's table.extent, else the generator's table derived (old scene JSONs)
+        state.table = read_table_extent(scene.get("table"))
+        state.table = state.derived_table()
+        return state
     except SceneFormatError as exc:  # names the key and the object
         raise MgbtError(f"{source}: scene: {exc}") from None
 
@@ -359,7 +383,7 @@ def geom_shape(o: BodyState) -> str:
     return f"type='box' size='{0.5 * L:.9g} {0.5 * W:.9g} {0.5 * H:.9g}'"
 
 
-def _mjcf(state: WorldState, gripper: GripperSpec, p: PhysicsParams) -> str:
+def _mjcf(state: WorldState, gripper: GripperSpec, p: PhysicsParams, table: TableExtent) -> str:
     t, w, d = gripper.finger_thickness_m, gripper.finger_width_m, gripper.finger_depth_m
     half_open = 0.5 * gripper.max_opening_m
     parts = [
@@ -372,7 +396,11 @@ def _mjcf(state: WorldState, gripper: GripperSpec, p: PhysicsParams) -> str:
         # trial and change no outcome); a pinching finger's conaffinity drops to 1: no cloth.
         "<default><geom solref='0.004 1' solimp='0.95 0.99 0.001' contype='1' conaffinity='3'/></default>",
         "<worldbody>",
-        f"<geom name='table' type='plane' size='3 3 0.1' friction='{p.friction_table} 0.005 0.0001'/>",
+        # the table top is the slab's upper face, z = 0; the floor catches what falls off
+        f"<geom name='table' type='box' size='{0.5 * table.size[0]:.9g} {0.5 * table.size[1]:.9g} {0.5 * p.table_thickness_m:.9g}' "
+        f"pos='{table.center[0]:.9g} {table.center[1]:.9g} {-0.5 * p.table_thickness_m:.9g}' euler='0 0 {math.degrees(table.yaw):.9g}' "
+        f"friction='{p.friction_table} 0.005 0.0001'/>",
+        f"<geom name='floor' type='plane' size='0 0 0.1' pos='0 0 {-p.floor_depth_m:.9g}' friction='{p.friction_table} 0.005 0.0001'/>",
     ]
     for o in state.objects:
         geom = geom_shape(o)
@@ -416,6 +444,14 @@ def _mjcf(state: WorldState, gripper: GripperSpec, p: PhysicsParams) -> str:
     return "\n".join(parts)
 
 
+def _flex_speed(m: Any, d: Any, f: int) -> float:
+    """Fastest vertex of flex ``f`` (m/s): each vertex body has three slide joints."""
+    a, n = int(m.flex_vertadr[f]), int(m.flex_vertnum[f])
+    j0 = m.body_jntadr[m.flex_vertbodyid[a : a + n]]
+    v = d.qvel[m.jnt_dofadr[j0][:, None] + np.arange(3)]
+    return float(np.sqrt((v**2).sum(1)).max()) if len(v) else 0.0
+
+
 def _route_warnings(mujoco: Any) -> None:
     """MuJoCo's warnings go to the ``mgbt.physics`` logger, not to MUJOCO_LOG.TXT in the working
     folder (nothing may be written where the user did not ask). Instability is read from
@@ -437,7 +473,9 @@ class World:
         self.state = state
         self.gripper = gripper
         self.params = params
-        self.model = mujoco.MjModel.from_xml_string(_mjcf(state, gripper, params))
+        self.table = state.derived_table()
+        self.state.table = self.table
+        self.model = mujoco.MjModel.from_xml_string(_mjcf(state, gripper, params, self.table))
         self.data = mujoco.MjData(self.model)
         m = self.model
         self.object_ids = [o.id for o in state.objects]
@@ -489,6 +527,47 @@ class World:
         for c in s.towels:
             c.vertices = self.towel_vertices(c.id)
         return s
+
+    def off_table(self) -> list[int]:
+        """Object ids that have left the table: centre below the table top, or beyond its extent
+        (an object whose centre is past the edge tips over it)."""
+        pos = self.data.xpos[[self.object_body[o] for o in self.object_ids]] if self.object_ids else np.zeros((0, 3))
+        on = self.table.contains(pos[:, :2]) & (pos[:, 2] > -0.01)
+        return [oid for oid, ok in zip(self.object_ids, on) if not ok]
+
+    def rest(self, ignore_objects: Sequence[int] = (), ignore_towels: Sequence[int] = ()) -> float:
+        """Let the world come to rest as a robot leaves it after an attempt: the hand opens and
+        goes (its geoms stop colliding, so what it held drops), what the attempt took away
+        (``ignore_objects``, ``ignore_towels``) stops colliding, and the rest moves on from its
+        current velocities until still (:class:`PhysicsParams` ``rest_*``) or ``rest_max_s``.
+        Objects that left the table are not waited for. Returns the simulated seconds."""
+        m, d, p = self.model, self.data, self.params
+        for g in self.hand_geoms + tuple(self.object_geom[o] for o in ignore_objects):
+            m.geom_contype[g] = 0
+            m.geom_conaffinity[g] = 0
+        for t in ignore_towels:
+            m.flex_contype[self.flex_of[t]] = 0
+            m.flex_conaffinity[self.flex_of[t]] = 0
+        keep = [o for o in self.object_ids if o not in set(ignore_objects)]
+        cloth = [self.flex_of[t] for t in self.towel_ids if t not in set(ignore_towels)]
+        dofs = [int(m.jnt_dofadr[m.body_jntadr[self.object_body[o]]]) for o in keep]
+        check = max(1, int(round(0.05 / p.settle_timestep)))  # look every 50 ms
+        m.opt.timestep = p.settle_timestep  # nothing is gripped any more
+        steps, limit = 0, int(round(p.rest_max_s / p.settle_timestep))
+        try:
+            while steps < limit:
+                self.step(check)
+                steps += check
+                off = set(self.off_table())
+                v = [d.qvel[a : a + 6] for a, o in zip(dofs, keep) if o not in off]
+                if any(float(np.linalg.norm(q[:3])) > p.rest_mps or float(np.linalg.norm(q[3:])) > p.rest_radps for q in v):
+                    continue
+                if any(_flex_speed(m, d, f) > p.rest_cloth_mps for f in cloth):
+                    continue
+                break
+        finally:
+            m.opt.timestep = p.timestep
+        return steps * p.settle_timestep
 
     @property
     def unstable(self) -> bool:

@@ -109,3 +109,52 @@ def test_nothing_is_written_to_the_working_folder(tmp_path, monkeypatch):
     w.step(2)
     assert w.unstable
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+def test_the_table_is_the_scene_s_extent_and_an_old_scene_gets_the_generator_s():
+    s = _scene()
+    s["table"] = {"extent": {"center_base": [0.1, 0.0], "size": [0.6, 0.4], "yaw_base_deg": 90.0}}
+    t = state_from_scene(s).table
+    assert t.center == (0.1, 0.0) and t.size == (0.6, 0.4)
+    assert t.contains(np.array([[0.1, 0.29], [0.31, 0.0]])).tolist() == [True, False]  # turned 90 degrees: 0.4 m along x
+    old = state_from_scene(_scene()).table  # no extent, no intrinsics: a 1 m square under the camera, grown
+    assert old.contains(np.array([[0.0, 0.0], [0.54, 0.0], [0.56, 0.0]])).tolist() == [True, True, False]
+
+
+def test_a_synthetic_scene_records_the_table_its_old_json_would_derive():
+    from mgbt.bench import synth_options
+    from mgbt.config import load_config
+    from mgbt.sim.dataset import make_frame
+
+    js = make_frame(0, synth_options(9000, load_config(None, []))).scene_json
+    rec = state_from_scene(js).table
+    js["table"].pop("extent")
+    old = state_from_scene(js).table
+    assert np.allclose(rec.center, old.center, atol=1e-5) and np.allclose(rec.size, old.size, atol=1e-5)
+    assert 0.4 < min(rec.size) and max(rec.size) < 2.0  # a table top, not a floor
+
+
+@pytest.mark.parametrize(
+    "extent, message",
+    [({"size": [0.5, 0.5]}, "table: extent: center_base: missing"), ({"center_base": [0, 0], "size": [0.5, -1]}, "table: extent: size"),
+     ({"center_base": [0, "a"], "size": [0.5, 0.5]}, "table: extent: center_base"), ("big", "table: extent: not a JSON object")],
+)
+def test_a_bad_table_extent_is_one_line(extent, message):
+    s = _scene()
+    s["table"] = {"extent": extent}
+    with pytest.raises(MgbtError) as e:
+        state_from_scene(s, source="f.npz")
+    assert message in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_world_comes_to_rest_and_what_is_past_the_edge_falls():
+    s = _scene()
+    s["towels"] = []
+    s["table"] = {"extent": {"center_base": [0.0, 0.0], "size": [0.5, 0.5]}}
+    s["objects"][0]["center_base"] = [0, 0, 0.12]  # dropped from 10 cm
+    s["objects"][1]["center_base"] = [0.26, 0, 0.03]  # the can's centre 1 cm past the edge
+    w = World(state_from_scene(s))
+    sim_s = w.rest()
+    assert 0.1 < sim_s <= PhysicsParams().rest_max_s
+    assert abs(w.object_pos(0)[2] - 0.0225) < 2e-3  # landed, not frozen mid-fall
+    assert w.off_table() == [3]  # over the edge: gone (rest does not wait for it to reach the floor)

@@ -1,0 +1,149 @@
+"""The table's extent: a rectangle of the table top (z = 0, base frame) that objects can fall off.
+
+A scene records it as ``table.extent`` (``center_base`` (2,), ``size`` (2,) = length along
+``yaw_base_deg`` and width across it, metres). ``mgbt synth`` writes it; a scene without it
+(every JSON written before the extent was recorded) gets the same rectangle derived here
+(:func:`derive_table`): the generator's table is whatever the camera sees (every pixel of a
+rendered frame shows table) and whatever it placed, so the derived table is the smallest
+rectangle, aligned with the image's x axis on the table, that covers
+
+* the camera's view of the table (the four image corners' rays on z = 0, each at most
+  :data:`VIEW_RANGE_M` from the camera's foot) when the camera gives ``K``, ``width`` and
+  ``height``, else a :data:`DEFAULT_SIDE_M` square centred under the camera;
+* every object's and towel's footprint;
+
+grown by :data:`MARGIN_M` on each side (a rim the camera does not see).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from mgbt.sim.scene_format import SceneFormatError, numbers
+
+__all__ = ["TableExtent", "derive_table", "read_table_extent", "view_on_table", "MARGIN_M", "VIEW_RANGE_M", "DEFAULT_SIDE_M"]
+
+MARGIN_M = 0.05  # the unseen rim beyond the view and the objects
+VIEW_RANGE_M = 2.0  # a corner ray at or above the horizon meets the table no farther than this
+DEFAULT_SIDE_M = 1.0  # a camera without intrinsics: a 1 m square under it
+
+
+@dataclass(frozen=True)
+class TableExtent:
+    """A rectangle of the table top: ``center`` (2,) base xy, ``size`` (2,) = (length along
+    ``yaw``, width across it), ``yaw`` radians from base x."""
+
+    center: tuple[float, float]
+    size: tuple[float, float]
+    yaw: float = 0.0
+
+    def local(self, xy: np.ndarray) -> np.ndarray:
+        """(n, 2) base xy -> (n, 2) table coordinates (along, across the rectangle's sides)."""
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        d = np.asarray(xy, float).reshape(-1, 2) - np.asarray(self.center, float)
+        return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
+
+    def contains(self, xy: np.ndarray, grow: float = 0.0) -> np.ndarray:
+        """(n,) bool: (n, 2) base xy on the table top grown by ``grow`` metres."""
+        q = np.abs(self.local(xy))
+        return (q[:, 0] <= 0.5 * self.size[0] + grow) & (q[:, 1] <= 0.5 * self.size[1] + grow)
+
+    def corners(self) -> np.ndarray:
+        """(4, 2) base xy corners, counter-clockwise."""
+        hl, hw = 0.5 * self.size[0], 0.5 * self.size[1]
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        local = np.array([[-hl, -hw], [hl, -hw], [hl, hw], [-hl, hw]])
+        return np.asarray(self.center, float) + local @ np.array([[c, -s], [s, c]]).T
+
+    def to_json(self) -> dict:
+        return {
+            "center_base": [round(float(v), 6) for v in self.center],
+            "size": [round(float(v), 6) for v in self.size],
+            "yaw_base_deg": round(math.degrees(self.yaw), 4),
+        }
+
+
+def view_on_table(K: np.ndarray, T_base_camera: np.ndarray, width: int, height: int, max_range: float = VIEW_RANGE_M) -> np.ndarray:
+    """(4, 2) base xy where the rays of the image corners meet the table z = 0.
+
+    ``K`` (3, 3), ``T_base_camera`` (4, 4). A ray that never meets the table in front of the
+    camera (at or above the horizon), or meets it farther than ``max_range`` from the
+    camera's foot, stops at ``max_range`` along its horizontal direction.
+    """
+    K = np.asarray(K, float)
+    R, pos = np.asarray(T_base_camera, float)[:3, :3], np.asarray(T_base_camera, float)[:3, 3]
+    u = np.array([0.0, width - 1.0, width - 1.0, 0.0])
+    v = np.array([0.0, 0.0, height - 1.0, height - 1.0])
+    y = (v - K[1, 2]) / K[1, 1]
+    x = (u - K[0, 2] - K[0, 1] * y) / K[0, 0]
+    d = np.stack([x, y, np.ones_like(x)], axis=-1) @ R.T  # (4, 3) base-frame directions
+    out = np.empty((4, 2))
+    for i, di in enumerate(d):
+        horiz = di[:2]
+        hn = float(np.hypot(*horiz))
+        if di[2] < -1e-9 and pos[2] > 0:
+            t = -pos[2] / di[2]
+            if t * hn <= max_range:
+                out[i] = pos[:2] + t * horiz
+                continue
+        out[i] = pos[:2] + (max_range * horiz / hn if hn > 1e-9 else 0.0)
+    return out
+
+
+def _image_yaw(T_base_camera: np.ndarray) -> float:
+    """Direction of the camera's x axis on the table (radians); 0 when it points straight up or down."""
+    x = np.asarray(T_base_camera, float)[:3, 0]
+    return math.atan2(x[1], x[0]) if np.hypot(x[0], x[1]) > 1e-6 else 0.0
+
+
+def derive_table(camera: Mapping[str, Any] | None, footprints: Sequence[np.ndarray], margin: float = MARGIN_M) -> TableExtent:
+    """The table of a scene that does not record one (see the module docstring).
+
+    ``camera``: the scene's camera dict (``T_base_camera`` (4, 4), optionally ``K`` (3, 3),
+    ``width``, ``height``); ``footprints``: (k, 2) base-xy outlines of what lies on the table.
+    """
+    T = np.eye(4)
+    if camera is not None and camera.get("T_base_camera") is not None:
+        T = np.asarray(camera["T_base_camera"], float).reshape(4, 4)
+    yaw = _image_yaw(T)
+    try:
+        view = view_on_table(np.asarray(camera["K"], float).reshape(3, 3), T, int(camera["width"]), int(camera["height"]))  # type: ignore[index]
+    except (KeyError, TypeError, ValueError):  # no intrinsics: a square under the camera
+        h = 0.5 * DEFAULT_SIDE_M
+        c, s = math.cos(yaw), math.sin(yaw)
+        view = T[:2, 3] + np.array([[-h, -h], [h, -h], [h, h], [-h, h]]) @ np.array([[c, -s], [s, c]]).T
+    pts = np.concatenate([view] + [np.asarray(f, float).reshape(-1, 2) for f in footprints if len(f)])
+    probe = TableExtent((0.0, 0.0), (0.0, 0.0), yaw)
+    q = probe.local(pts)
+    lo, hi = q.min(0) - margin, q.max(0) + margin
+    mid = 0.5 * (lo + hi)
+    c, s = math.cos(yaw), math.sin(yaw)
+    center = (float(c * mid[0] - s * mid[1]), float(s * mid[0] + c * mid[1]))
+    return TableExtent(center, (float(hi[0] - lo[0]), float(hi[1] - lo[1])), yaw)
+
+
+def read_table_extent(table: Any) -> TableExtent | None:
+    """The ``table.extent`` of a scene, or None when it records none.
+
+    Raises:
+        SceneFormatError: a malformed extent (``table: extent: size: ...``).
+    """
+    if not isinstance(table, Mapping) or table.get("extent") is None:
+        return None
+    ext = table["extent"]
+    w = "table: extent: "
+    if not isinstance(ext, Mapping):
+        raise SceneFormatError(f"{w[:-2]}: not a JSON object")
+    for key in ("center_base", "size"):
+        if ext.get(key) is None:
+            raise SceneFormatError(f"{w}{key}: missing")
+    center = numbers(ext["center_base"], (2,), w + "center_base")
+    size = numbers(ext["size"], (2,), w + "size")
+    if not np.all(size > 0.05) or np.any(size > 20.0):
+        raise SceneFormatError(f"{w}size: each side must be in (0.05, 20] m")
+    yaw = float(numbers(ext.get("yaw_base_deg", 0.0), (), w + "yaw_base_deg"))
+    return TableExtent((float(center[0]), float(center[1])), (float(size[0]), float(size[1])), math.radians(yaw))

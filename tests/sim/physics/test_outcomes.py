@@ -1,0 +1,156 @@
+"""Every outcome the physics judge can name, produced by a small world (one or two bodies) where
+the physics decides it: friction, mass, the table's edge, the servo's gains.
+
+``CASES`` holds one world per failure name; a test checks that its names are exactly the module's
+outcome tuples, so a new outcome without a case here fails.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+from mgbt.sim.physics.execute import PUSH_OUTCOMES, RIGID_OUTCOMES, SIM_FAILURES, TOWEL_OUTCOMES, execute_plan  # noqa: E402
+from mgbt.sim.physics.world import GripperSpec, PhysicsParams, World, state_from_scene  # noqa: E402
+
+EDGE = {"center_base": [0.0, 0.0], "size": [0.4, 0.4], "yaw_base_deg": 0.0}  # a 40 cm table: edges at +-0.2 m
+TALL = [0.09, 0.06, 0.09]  # 0.29 kg: held at the pads' friction 1.0, not at 0.05
+SLIPPERY = {"friction_finger": 0.05, "friction_object": 0.05}
+
+
+def _scene(objects, towels=(), table=None):
+    s = {"camera": {"T_base_camera": np.eye(4).tolist()}, "objects": list(objects), "towels": list(towels)}
+    if table is not None:
+        s["table"] = {"extent": table}
+    return s
+
+
+def _box(i, xy, size):
+    return {"id": i, "shape": "box", "size": list(size), "center_base": [xy[0], xy[1], size[2] / 2], "rotation_base": np.eye(3).tolist()}
+
+
+def _can(i, xy, length=0.1, diameter=0.06):
+    """A can lying with its axis along base y (it rolls along x)."""
+    return {"id": i, "shape": "cylinder", "size": [length, diameter, diameter], "center_base": [xy[0], xy[1], diameter / 2],
+            "rotation_base": [[0, -1, 0], [1, 0, 0], [0, 0, 1]]}
+
+
+def _grasp(p, closing=(0, 1, 0), opening=0.085, approach=(0, 0, -1), action="grasp_rigid"):
+    return {"action": action, "grasp": {"position": list(p), "closing_axis": list(closing), "approach_axis": list(approach), "opening": opening}}
+
+
+def _push(start, end):
+    d = list(np.subtract(end, start))
+    return {"action": "push", "push": {"start": list(start), "end": list(end), "direction": d, "closing_axis": d}}
+
+
+def _towel_over_can():
+    can = {**_can(0, (0.0, 0.0)), "rotation_base": np.eye(3).tolist()}  # its axis along x, as in test_execute
+    return _scene([can], [{"id": 0, "size": [0.34, 0.30], "center_base": [0.03, 0.0, 0.0], "yaw_base_deg": 0.0}])
+
+
+def _run(scene, plan, **params):
+    w = World(state_from_scene(scene), GripperSpec(), PhysicsParams(**params))
+    w.settle()
+    return w, execute_plan(w, plan)
+
+
+_TILT = (math.sin(math.radians(45)), 0.0, -math.cos(math.radians(45)))  # approach leaning +x: the lift goes up and toward -x
+
+#: failure name -> (scene, plan, physics params): the world that produces it
+CASES = {
+    # two boxes touching side by side; the fingers come down on the gap between them
+    "collision": (_scene([_box(0, (0, -0.0301), [0.09, 0.06, 0.045]), _box(1, (0, 0.0301), [0.09, 0.06, 0.045])]),
+                  _grasp((0, 0, 0.0225)), {}),
+    # a box 3 cm inside the table's edge, grasped on a 45-degree approach at low friction: carried out
+    # past the edge as the hand lifts, it slips and drops to the floor
+    "fell_off": (_scene([_box(0, (-0.17, 0), [0.09, 0.06, 0.045])], table=EDGE), _grasp((-0.17, 0, 0.0225), approach=_TILT), SLIPPERY),
+    # two 3.5 cm boxes pressed together fit the opening: both come up
+    "multi_object": (_scene([_box(0, (0, -0.0176), [0.06, 0.035, 0.05]), _box(1, (0, 0.0176), [0.06, 0.035, 0.05])]),
+                     _grasp((0, 0, 0.025)), {}),
+    "slipped": (_scene([_box(0, (0, 0), TALL)]), _grasp((0, 0, 0.06)), SLIPPERY),
+    "miss": (_scene([_box(0, (0, 0), TALL)]), _grasp((0.2, 0.2, 0.02)), {}),
+    "missed_cloth": (_towel_over_can(), _grasp((0.4, 0.4, 0.005), (1, 0, 0), 0.03, action="grasp_towel"), {}),
+    "dragged_object": (_towel_over_can(), _grasp((0.0, 0.0, 0.0546), (1, 0, 0), 0.03, action="grasp_towel"), {}),
+    # the closed fingers come down on the end of a toothpaste
+    "landed": (_scene([_box(0, (0, 0), [0.18, 0.04, 0.035])]), _push((0.09, 0, 0.0175), (0, 0, 0.0175)), {}),
+    # a can rolled against a heavy 2.5 cm steel plate climbs onto it (centre up 2.5 cm); the pads at
+    # 0.5 (at 1.0 their friction holds the can down as it must slide up the finger to climb)
+    "lifted_object": (_scene([_can(0, (0, 0), diameter=0.08), _box(1, (0.141, 0), [0.2, 0.3, 0.025])]),
+                      _push((-0.052, 0, 0.02), (0.06, 0, 0.02)), {"density_box": 7800.0, "max_mass": 20.0, "friction_finger": 0.5}),
+    # the fingers pass 3 cm beside a box: it is the push's target (nearest to the end) but nothing touches it
+    "not_moved": (_scene([_box(0, (0, 0), [0.06, 0.06, 0.05])]), _push((-0.06, 0.06, 0.01), (0.03, 0.06, 0.01)), {}),
+    # a finger servo of 1e12 N/m at a 2 ms step: MuJoCo meets huge accelerations and resets
+    "sim_unstable": (_scene([_box(0, (0, 0), [0.09, 0.06, 0.045])]), _grasp((0, 0, 0.0225)), {"finger_kp": 1e12, "grip_force_n": 1e12}),
+}
+
+
+def test_every_outcome_name_has_a_world_that_produces_it():
+    assert set(CASES) == set(RIGID_OUTCOMES + TOWEL_OUTCOMES + PUSH_OUTCOMES + SIM_FAILURES)
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_the_world_produces_its_outcome(name):
+    scene, plan, params = CASES[name]
+    _, out = _run(scene, plan, **params)
+    assert out.failure == name, out.to_dict()
+    assert not out.success
+
+
+@pytest.mark.parametrize(
+    "scene, plan",
+    [
+        (_scene([_box(0, (0, 0), TALL)]), _grasp((0, 0, 0.06))),
+        (_towel_over_can(), _grasp((0.12, 0.06, 0.0), (1, 0, 0), 0.03, action="grasp_towel")),
+        (_scene([_box(0, (0, 0), [0.06, 0.06, 0.05])]), _push((-0.042, 0, 0.01), (0.03, 0, 0.01))),
+    ],
+    ids=["grasp_rigid", "grasp_towel", "push"],
+)
+def test_each_action_succeeds_where_it_should(scene, plan):
+    _, out = _run(scene, plan)
+    assert out.success and out.failure is None, out.to_dict()
+
+
+def test_friction_decides_whether_a_box_is_held():
+    scene, plan = _scene([_box(0, (0, 0), TALL)]), _grasp((0, 0, 0.06))
+    _, held = _run(scene, plan)
+    assert held.success and held.detail["rise"]["0"] > 0.09
+    _, slid = _run(scene, plan, **SLIPPERY)
+    assert slid.failure == "slipped" and slid.detail["between_fingers"] == [0]  # closed on it, could not hold it
+
+
+def test_the_same_tilted_grasp_holds_at_normal_friction_and_drops_off_the_edge_at_low():
+    scene, plan, params = CASES["fell_off"]
+    w, out = _run(scene, plan, **params)
+    assert out.detail["fell_off"] == [0] and w.object_pos(0)[2] < -0.5  # on the floor, 75 cm down
+    w, out = _run(scene, plan)
+    assert out.success and out.lifted == (0,)
+
+
+def test_a_push_over_the_edge_is_fell_off_and_one_short_of_it_succeeds():
+    box = _box(0, (0.16, 0), [0.06, 0.06, 0.05])  # 1 cm from the edge at x = 0.2
+    w, out = _run(_scene([box], table=EDGE), _push((0.118, 0, 0.02), (0.2, 0, 0.02)))
+    assert out.failure == "fell_off" and out.detail["fell_off"] == [0] and w.off_table() == [0]
+    box = _box(0, (0.0, 0), [0.06, 0.06, 0.05])
+    _, out = _run(_scene([box], table=EDGE), _push((-0.042, 0, 0.02), (0.04, 0, 0.02)))
+    assert out.success and out.detail["fell_off"] == []
+
+
+def test_the_can_climbs_the_plate_and_the_pads_friction_decides():
+    scene, plan, params = CASES["lifted_object"]
+    w, out = _run(scene, plan, **params)
+    assert w.object_pos(0)[2] > 0.04 + 0.02  # its centre: the plate's 2.5 cm top plus most of its 4 cm radius
+    w, out = _run(scene, plan, **{**params, "friction_finger": 1.0})
+    assert out.failure != "lifted_object" and w.object_pos(0)[2] < 0.045
+
+
+@pytest.mark.xfail(strict=True, reason="the hand is kinematic with no force limit: a push into a heavy block squeezes the "
+                   "target out at metres per second instead of stopping (issue 37, a real hand)")
+def test_a_push_into_a_heavy_block_does_not_move_its_target():
+    can, wall = _can(0, (0, 0)), _box(1, (0.056, 0), [0.05, 0.4, 0.1])  # the wall 100 kg, 1 mm beyond the can
+    w, out = _run(_scene([can, wall]), _push((-0.042, 0, 0.01), (0.03, 0, 0.01)), density_box=5e4, max_mass=100.0)
+    assert out.failure == "not_moved" and float(np.linalg.norm(w.object_pos(0)[:2])) < 0.01
