@@ -122,7 +122,10 @@ def test_plan_mask_and_workspace_bound_every_frame(tmp_path: Path) -> None:
     assert whole.returncode == masked.returncode == tiny.returncode == 0, (whole.stderr, masked.stderr, tiny.stderr)
     a, b, c = (json.loads(r.stdout) for r in (whole, masked, tiny))
     assert a["action"] == "grasp_towel" and b != a  # the mask took part of the scene away
-    assert c["action"] == "none"
+    assert c["action"] == "none" and c["reason"] == "nothing above the table in the workspace"
+    off = run("plan", fx, "--workspace=-100,-100,-50,-100,-50,-50")  # wholly off the image
+    d = json.loads(off.stdout)
+    assert d["action"] == "none" and d["reason"].startswith("the workspace holds no pixel of the frame"), off.stdout
     for args, msg in (
         (("--mask", str(tmp_path / "nope.npy")), "--mask: "),
         (("--workspace", "1,2,x"), "--workspace 1,2,x: expected pixel coordinates"),

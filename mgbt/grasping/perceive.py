@@ -244,6 +244,10 @@ def no_towel_reason(scene: PlanningScene, objects, others_failed: bool) -> str |
     branches that tried an object: nothing above the table in the workspace, or no cloth."""
     if others_failed and any(o.active for o in objects):
         return None
-    if not scene.valid or not np.any(scene.in_workspace):
+    if not scene.valid or scene.n_above == 0:
         return reasons.NOTHING_ABOVE
+    if scene.workspace is not None and scene.workspace.user_pixels == 0:
+        return reasons.EMPTY_WORKSPACE
+    if not np.any(scene.in_workspace):
+        return reasons.NOTHING_IN_WORKSPACE
     return reasons.NO_TOWEL

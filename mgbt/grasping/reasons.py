@@ -8,10 +8,14 @@ the path that led to it ("every grasp failed; push ...").
 
 from __future__ import annotations
 
-__all__ = ["NOTHING_ABOVE", "NO_TOWEL", "no_scene", "towel_reason", "rotated_reason", "push_reason"]
+__all__ = ["NOTHING_ABOVE", "NOTHING_IN_WORKSPACE", "EMPTY_WORKSPACE", "NO_TOWEL", "no_scene", "towel_reason", "rotated_reason", "push_reason"]
 
 #: The towel search's reason on a table with nothing on it (the plan says only that).
 NOTHING_ABOVE = "nothing above the table"
+#: ... on a table whose only objects lie beyond the workspace (the table's edge, the user's region).
+NOTHING_IN_WORKSPACE = "nothing above the table in the workspace"
+#: ... when the user's region (a polygon or mask) holds no pixel of the frame.
+EMPTY_WORKSPACE = "the workspace holds no pixel of the frame: its polygon or mask lies outside the image"
 #: Why there is no towel grasp when nothing in the workspace is cloth (towels are seen, not assumed).
 NO_TOWEL = "no towel in view: nothing above the table in the workspace is cloth, and nothing rigid could be grasped"
 

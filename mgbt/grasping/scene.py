@@ -495,6 +495,7 @@ def _workspace(
     frame_mask = source.mask if isinstance(source, Frame) else None
     config_mask = load_mask_image(wc.mask, shape) if wc.mask is not None else None
     px = user_workspace_pixels(shape, frame_mask, wc, config_mask)
+    user_pixels = None if px is None else int(np.count_nonzero(px))
     if px is not None:
         inside &= px.reshape(-1)[pixels[above_index]]
         parts.append("mask")
@@ -502,7 +503,7 @@ def _workspace(
     if wc.box_base is not None and T is not None:
         inside &= box_base_inside(points_of_pixels(z_flat, pixels[above_index], K, shape), T, np.asarray(wc.box_base))
         parts.append("box")
-    return Workspace(inside=inside, hull_uv=hull, source="+".join(parts) or "none")
+    return Workspace(inside=inside, hull_uv=hull, source="+".join(parts) or "none", user_pixels=user_pixels)
 
 
 def _box_in_table(scene: PlanningScene, box: Box3D) -> tuple[np.ndarray, np.ndarray]:

@@ -49,12 +49,14 @@ class Workspace:
         hull_uv: (K, 2) the table's extent in table coordinates (before the margin), or
             None when not bounded by it.
         source: what bounds it: ``"table"``, ``"mask"``, ``"table+mask"`` or ``"none"``.
+        user_pixels: pixels of the image in the user's region (mask, polygon), None without one.
         n_outside: above-table points outside it.
     """
 
     inside: np.ndarray
     hull_uv: np.ndarray | None = None
     source: str = "none"
+    user_pixels: int | None = None
 
     @property
     def n_outside(self) -> int:

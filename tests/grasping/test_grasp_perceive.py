@@ -13,6 +13,7 @@ from mgbt.errors import ConfigError, FrameError
 from mgbt.frame import load_frame
 from mgbt.frame.validate import validate_arrays
 from mgbt.grasping.perceive import perceive
+from mgbt.grasping import reasons
 from mgbt.grasping.reference import plan_reference
 from mgbt.grasping.scene import build_planning_scene
 from mgbt.grasping.workspace import load_mask_image, polygon_mask
@@ -107,7 +108,7 @@ def test_polygon_off_the_image_plans_none(cfg):
     fr = _frame("rigid_apart_three")
     off = load_config(None, ["workspace.polygon_px=[[-50, -50], [-10, -50], [-10, -10]]"])
     out = plan_reference(build_planning_scene(fr, off), _gt(fr), off)
-    assert out.action == "none" and out.reason == "nothing above the table"
+    assert out.action == "none" and out.reason == reasons.EMPTY_WORKSPACE
 
 
 def test_polygon_mask_even_odd():
