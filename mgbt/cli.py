@@ -185,6 +185,7 @@ def synth(
     camera: Optional[str] = typer.Option(None, "--camera", help="Camera preset: d415_640 | d435_848 | hd_1280 | wide_640_far | random (default: sim.camera; none: the sim.* camera)."),
     sensor: Optional[str] = typer.Option(None, "--sensor", help="Depth sensor: structured | stereo | ideal (default: sim.sensor, else the camera's own: stereo for presets)."),
     settle: bool = typer.Option(False, "--settle", help="Let each scene settle in MuJoCo first (towels fall and drape as simulated cloth, objects come to rest), then draw it: the tables `mgbt episode` plans on."),
+    appearance: Optional[str] = typer.Option(None, "--appearance", help="Looks beyond the plain scenes (colour only, seeded, recorded in data.yaml): real (all) | plain (none, the default) | some of objects,towels,tables,light. See docs/simulator.md#appearance."),
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
 ) -> None:
@@ -211,6 +212,7 @@ def synth(
         camera=camera,
         sensor=sensor,
         settle=settle,
+        appearance=appearance,
     )
 
 

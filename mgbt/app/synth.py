@@ -45,6 +45,7 @@ def run(
     camera: str | None = None,
     sensor: str | None = None,
     settle: bool = False,
+    appearance: str | None = None,
 ) -> None:
     """``mgbt synth`` with its command-line options: ``--width`` / ``--height`` become
     ``sim.image_width`` / ``sim.image_height`` overrides (a ``--camera`` preset fixes the size,
@@ -76,6 +77,7 @@ def run(
         camera=camera,
         sensor=sensor,
         settle=settle,
+        appearance=appearance,
     )
 
 
@@ -123,6 +125,7 @@ def run_synth(
     camera: str | None = None,
     sensor: str | None = None,
     settle: bool = False,
+    appearance: str | None = None,
 ) -> None:
     """What ``mgbt synth`` does (see its ``--help``)."""
     from rich.console import Console
@@ -144,9 +147,17 @@ def run_synth(
 
         camera_preset(camera)
     sensor_name = sensor_of(cfg, camera, sensor)
+    from mgbt.sim.appearance import parse_appearance
+
+    try:
+        looks = parse_appearance(appearance)
+    except ValueError as e:
+        raise MgbtError(str(e)) from None
     if fixtures:
-        if camera is not None or sensor is not None or settle:
-            raise MgbtError("--fixtures: the fixtures have their own cameras and scenes; drop --camera / --sensor / --settle")
+        if camera is not None or sensor is not None or settle or looks.on:
+            raise MgbtError(
+                "--fixtures: the fixtures have their own cameras and scenes; drop --camera / --sensor / --settle / --appearance"
+            )
         from mgbt.sim.fixtures import FIXTURES, make_fixture, write_fixtures
 
         target = check_out_dir(out if out is not None else default_fixture_dir())
@@ -193,6 +204,7 @@ def run_synth(
         sensor=sensor_name,
         camera=preset_name,
         settle=bool(settle),
+        appearance=looks,
     )
 
     if not preview_only:

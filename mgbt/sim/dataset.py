@@ -38,6 +38,8 @@ run resumes). Temporary files (``.NAME.*.tmp``) are never read.
                                  # the random one has K, width, height null and resolutions: [[w, h], ...]
       sensor: stereo             # only when not the default structured-light model
       settled: true              # only with --settle: the world settled in MuJoCo before it was drawn
+      appearance: [objects, towels, tables, light]   # only with --appearance: the parts with looks
+                                 # (mgbt.sim.appearance; drawn from default_rng([s, i, 35, part]))
 
 Every data set ``mgbt synth`` has written carries ``input: gbd`` (since the first version of
 this writer), so sets made before the reader changed are read exactly as before.
@@ -56,6 +58,7 @@ import yaml
 
 from mgbt.atomic import atomic_write
 from mgbt.errors import MgbtError
+from mgbt.sim.appearance import Appearance
 from mgbt.sim.labels import format_dota, format_yolo_obb
 from mgbt.sim.scene import KINDS, SceneParams, sample_scene
 
@@ -105,6 +108,7 @@ class SynthOptions:
     sensor: str = "structured"  # depth-sensor model (mgbt.sim.render.SENSORS)
     camera: str | None = None  # the camera preset params were made from (recorded, not applied)
     settle: bool = False  # the world settled in MuJoCo first: towels drawn as simulated cloth
+    appearance: Appearance = Appearance()  # the looks' parts (mgbt.sim.appearance); off: plain
 
 
 def frame_name(index: int) -> str:
@@ -140,6 +144,7 @@ def _synth_kw(opts: SynthOptions) -> dict:
         covered_visible_fraction=opts.covered_visible_fraction,
         towel_cell_m=opts.towel_cell_m,
         sensor=opts.sensor,
+        appearance=opts.appearance,
     )
 
 
@@ -323,6 +328,8 @@ def data_yaml(out: Path, opts: SynthOptions, extra: dict | None = None) -> dict:
         doc["mgbt"]["sensor"] = opts.sensor
     if opts.settle:
         doc["mgbt"]["settled"] = True
+    if opts.appearance.on:
+        doc["mgbt"]["appearance"] = opts.appearance.parts
     if extra:
         doc["mgbt"].update(extra)
     return doc

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mgbt.sim.appearance import SceneLooks
 from mgbt.sim.cameras import SENSORS
 from mgbt.sim.raycast import cast_camera_rays
 from mgbt.sim.scene_records import Scene
@@ -112,6 +113,7 @@ def render_scene(
     noise: bool = True,
     cell: float = DEFAULT_CELL_M,
     sensor: str = "structured",
+    looks: SceneLooks | None = None,
 ) -> RenderResult:
     """Raycast ``scene``; shade colour; add depth noise when ``noise``.
 
@@ -121,13 +123,15 @@ def render_scene(
         noise: apply the depth-noise model (False: exact depth whatever ``sensor`` says).
         cell: towel grid spacing.
         sensor: depth-sensor model, one of :data:`SENSORS` (module docstring).
+        looks: the scene's looks (:func:`mgbt.sim.appearance.draw_looks`, their base colours
+            already in ``scene``: :func:`~mgbt.sim.appearance.apply_looks`); None: plain.
     """
     if sensor not in SENSORS:
         raise ValueError(f"unknown sensor {sensor!r}; expected one of {', '.join(SENSORS)}")
     cam = scene.camera
     geo = build_geometry(scene, cell)
     hits, sc = cast_camera_rays(scene, geo)
-    rgb = shade(scene, geo, hits, sc, rng)
+    rgb = shade(scene, geo, hits, sc, rng, looks)
     if noise and sensor == "stereo":
         depth = stereo_depth(hits, scene, sc, rng)
     elif noise and sensor == "structured":

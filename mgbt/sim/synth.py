@@ -41,7 +41,9 @@ frame (OpenCV), metres, unless a key says ``_base``; the base frame is the table
         "folded": bool, "max_height": h, # highest point of the cloth above the table
         "wrinkles": [{"crest": [[x, y, z], ...], "height": h, "width": w}]   # ridge crest on the cloth
       }],
-      "fixture": {"name", "expect_branch", "expect_action"}   # committed fixtures only
+      "fixture": {"name", "expect_branch", "expect_action"},  # committed fixtures only
+      "appearance": {"parts": [...], "table", "objects", "towels", "light"}  # only with --appearance:
+                                         # the looks drawn (mgbt.sim.appearance); colours and light above are theirs
     }
 
 ``rbox`` is the object's ground-truth rotated box in pixels (docs/conventions.md#rotated-boxes), null where it is
@@ -61,6 +63,7 @@ from typing import Sequence
 import numpy as np
 
 from mgbt.geometry.plane import Plane
+from mgbt.sim.appearance import Appearance, apply_looks, draw_looks, looks_json
 from mgbt.sim.labels import ObjectTruth, annotate
 from mgbt.sim.render import TOWEL_ID0, RenderResult, render_scene
 from mgbt.sim.scene import Scene
@@ -155,6 +158,7 @@ def synthesize(
     covered_visible_fraction: float = 1.0,
     towel_cell_m: float = 0.0025,
     sensor: str = "structured",
+    appearance: Appearance | None = None,
 ) -> SynthFrame:
     """Render ``scene`` and build its ground truth and scene JSON.
 
@@ -162,8 +166,16 @@ def synthesize(
     scene JSON unless it is the default, so that default frames stay byte for byte as they
     were. (The camera preset is the data set's, in data.yaml: a frame's camera is its K and
     pose, and ``--camera d415_640`` with the default's tilt and sensor is the default's frame.)
+
+    ``appearance`` (:mod:`mgbt.sim.appearance`; None or all off: the plain scenes, byte for byte)
+    draws the scene's looks from their own generators, puts their colours and light into the
+    scene (the frame's :attr:`SynthFrame.scene` and JSON) and records them under ``appearance``.
     """
-    render = render_scene(scene, rng, noise=noise, cell=towel_cell_m, sensor=sensor)
+    looks = None
+    if appearance is not None and appearance.on:
+        looks = draw_looks(scene, appearance)
+        scene = apply_looks(scene, looks)
+    render = render_scene(scene, rng, noise=noise, cell=towel_cell_m, sensor=sensor, looks=looks)
     covers = [s.covers for s in render.geometry.towels]
     truth = annotate(scene, render.instance_ids, covers, covered_visible_fraction)
     names = list(class_names)
@@ -187,6 +199,8 @@ def synthesize(
         keys = list(js)
         at = keys.index("noise") + 1
         js = {**{k: js[k] for k in keys[:at]}, "sensor": sensor, **{k: js[k] for k in keys[at:]}}
+    if looks is not None:
+        js["appearance"] = looks_json(looks)
     return SynthFrame(scene, render, truth, gt_rboxes, gt_classes, gt_objects, plane, js)
 
 
