@@ -186,6 +186,7 @@ def synth(
     sensor: Optional[str] = typer.Option(None, "--sensor", help="Depth sensor: structured | stereo | ideal (default: sim.sensor, else the camera's own: stereo for presets)."),
     settle: bool = typer.Option(False, "--settle", help="Let each scene settle in MuJoCo first (towels fall and drape as simulated cloth, objects come to rest), then draw it: the tables `mgbt episode` plans on."),
     appearance: Optional[str] = typer.Option(None, "--appearance", help="Looks beyond the plain scenes (colour only, seeded, recorded in data.yaml): real (all) | plain (none, the default) | some of objects,towels,tables,light. See docs/simulator.md#appearance."),
+    preview_real: Optional[Path] = typer.Option(None, "--preview-real", readable=False, help="With --preview: also write PREVIEW_vs_real.png, the preview frames' colour beside the colour of the .npz frames in this folder (real cameras')."),
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
 ) -> None:
@@ -213,6 +214,7 @@ def synth(
         sensor=sensor,
         settle=settle,
         appearance=appearance,
+        preview_real=preview_real,
     )
 
 

@@ -46,6 +46,7 @@ def run(
     sensor: str | None = None,
     settle: bool = False,
     appearance: str | None = None,
+    preview_real: Path | None = None,
 ) -> None:
     """``mgbt synth`` with its command-line options: ``--width`` / ``--height`` become
     ``sim.image_width`` / ``sim.image_height`` overrides (a ``--camera`` preset fixes the size,
@@ -78,6 +79,7 @@ def run(
         sensor=sensor,
         settle=settle,
         appearance=appearance,
+        preview_real=preview_real,
     )
 
 
@@ -126,6 +128,7 @@ def run_synth(
     sensor: str | None = None,
     settle: bool = False,
     appearance: str | None = None,
+    preview_real: Path | None = None,
 ) -> None:
     """What ``mgbt synth`` does (see its ``--help``)."""
     from rich.console import Console
@@ -141,6 +144,8 @@ def run_synth(
     # where things go, checked before any frame is drawn
     if preview is not None:
         check_out_file(preview, "--preview")
+    if preview_real is not None and preview is None:
+        raise MgbtError("--preview-real: give --preview too (the comparison is written beside it)")
 
     if camera is not None:  # an unknown name is one line before anything is written
         from mgbt.sim.cameras import camera_preset
@@ -219,6 +224,12 @@ def run_synth(
         titles = [f"{i:06d} {f.scene.kind}{' hard' if f.scene.hard_case else ''}" for i, f in zip(range(rows), frames)]
         write_preview(preview, frames, names, depth_range, titles)
         console.print(f"preview of {rows} frames: {preview}")
+        if preview_real is not None:  # synthetic colour beside real cameras' (docs/simulator.md#appearance)
+            from mgbt.sim.preview import real_frame_rgbs, write_comparison
+
+            side = Path(preview).with_name(Path(preview).stem + "_vs_real.png")
+            write_comparison(side, [(t, f.render.rgb) for t, f in zip(titles, frames)], real_frame_rgbs(preview_real))
+            console.print(f"beside the real frames of {preview_real}: {side}")
 
 
 def _write_dataset(console: Any, opts: Any, n: int, workers: int) -> None:

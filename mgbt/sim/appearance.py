@@ -254,7 +254,7 @@ def _towel_look(rng: np.random.Generator, base: RGB, hard: bool) -> TowelLook:
     hem = float(rng.uniform(0.012, 0.04)) if rng.random() < 0.75 else 0.0
     return TowelLook(
         weave, color, color2, float(rng.uniform(0.015, 0.08)), float(rng.uniform(0.2, 0.5)),  # type: ignore[arg-type]
-        bool(rng.random() < 0.5), hem, float(rng.uniform(0.06, 0.16)), _seed(rng),
+        bool(rng.random() < 0.5), hem, float(rng.uniform(0.03, 0.09)), _seed(rng),
     )
 
 

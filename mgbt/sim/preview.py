@@ -135,3 +135,53 @@ def write_preview(path: str | Path, frames: Sequence, names: Sequence[str], dept
         p.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(p, buf.tobytes())
     return p
+
+
+def real_frame_rgbs(folder: str | Path) -> list[tuple[str, np.ndarray]]:
+    """``(name, (H, W, 3) uint8 RGB)`` of every ``.npz`` frame with colour in ``folder``, by name."""
+    from mgbt.errors import MgbtError
+    from mgbt.frame import load_frame
+
+    d = Path(folder)
+    if not d.is_dir():
+        raise MgbtError(f"--preview-real: no such folder: {d}")
+    out = []
+    for p in sorted(d.glob("*.npz")):
+        f = load_frame(p)
+        if f.rgb is not None:
+            out.append((p.stem, np.asarray(f.rgb)))
+    if not out:
+        raise MgbtError(f"--preview-real: no frames with colour in {d}")
+    return out
+
+
+def comparison_grid(synth: Sequence[tuple[str, np.ndarray]], real: Sequence[tuple[str, np.ndarray]]) -> np.ndarray:
+    """Synthetic and real colour side by side: each row two synthetic tiles, then two real ones
+    (``(caption, (H, W, 3) uint8 RGB)`` each, any size). (rows * TILE_H, 4 * TILE_W, 3) RGB."""
+    rows = max((len(synth) + 1) // 2, (len(real) + 1) // 2, 1)
+    blank = np.zeros((TILE_H, TILE_W, 3), np.uint8)
+
+    def tile(items: Sequence[tuple[str, np.ndarray]], i: int, tag: str) -> np.ndarray:
+        if i >= len(items):
+            return blank
+        name, rgb = items[i]
+        t = np.ascontiguousarray(_tile(rgb))
+        _caption(t, f"{tag} {name}")
+        return t
+
+    grid = [
+        np.concatenate([tile(synth, 2 * r, "synth"), tile(synth, 2 * r + 1, "synth"), tile(real, 2 * r, "real"), tile(real, 2 * r + 1, "real")], axis=1)
+        for r in range(rows)
+    ]
+    return np.concatenate(grid, axis=0)
+
+
+def write_comparison(path: str | Path, synth: Sequence[tuple[str, np.ndarray]], real: Sequence[tuple[str, np.ndarray]]) -> Path:
+    """Write :func:`comparison_grid` as a PNG."""
+    from mgbt.sim.dataset import atomic_write_bytes
+
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(comparison_grid(synth, real)[..., ::-1]))
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(p, buf.tobytes())
+    return p

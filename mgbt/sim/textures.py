@@ -80,7 +80,7 @@ def table_albedo(look: TableLook, X: np.ndarray, Y: np.ndarray, m_per_px: float)
         g = 1 + f32(0.14) * fine + f32(0.12) * blotch
         fleck = np.clip(_noise(look.noise_seed, (H, W), 1) - 1.6, 0, 1)
         return [(f32(look.color[c]) + f32(look.color2[c] - look.color[c]) * fleck) * g for c in range(3)]
-    g = 1 + f32(0.02) * fine + f32(0.035) * blotch  # white / grey laminate
+    g = 1 + f32(0.015) * fine + f32(0.015) * blotch  # white / grey laminate
     return [f32(c) * g for c in look.color]
 
 
