@@ -116,3 +116,14 @@ def test_cli_rejects_unknown_appearance(tmp_path):
 
     with pytest.raises(MgbtError, match="--appearance: unknown part"):
         run(n=1, out=tmp_path / "d", appearance="shiny", width=160, height=120)
+
+
+def test_comparison_grid_and_preview_real_needs_preview(tmp_path):
+    from mgbt.app.synth import run
+    from mgbt.sim.preview import TILE_H, TILE_W, comparison_grid
+
+    rgb = np.zeros((120, 160, 3), np.uint8)
+    grid = comparison_grid([("a", rgb)] * 3, [("r", rgb)])
+    assert grid.shape == (2 * TILE_H, 4 * TILE_W, 3)
+    with pytest.raises(MgbtError, match="--preview-real: give --preview"):
+        run(n=1, out=tmp_path / "d", preview_real=tmp_path, width=160, height=120)
