@@ -38,6 +38,11 @@ run resumes). Temporary files (``.NAME.*.tmp``) are never read.
                                  # the random one has K, width, height null and resolutions: [[w, h], ...]
       sensor: stereo             # only when not the default structured-light model
       settled: true              # only with --settle: the world settled in MuJoCo before it was drawn
+      world:                     # only with --distractors / --beyond-table (issue 35)
+        distractors: 3           # at most this many a frame; distractor_kinds: the kinds drawn
+        beyond_table: true       # a finite table, the floor, walls, a robot's base or a box
+        stream: ...              # the generators they draw from: default_rng([seed, i, 35, part])
+      label_towels: true         # only with --label-towels: names then end with towel (6 classes)
 
 Every data set ``mgbt synth`` has written carries ``input: gbd`` (since the first version of
 this writer), so sets made before the reader changed are read exactly as before.
@@ -58,6 +63,8 @@ from mgbt.atomic import atomic_write
 from mgbt.errors import MgbtError
 from mgbt.sim.labels import format_dota, format_yolo_obb
 from mgbt.sim.scene import KINDS, SceneParams, sample_scene
+from mgbt.sim.scene_meshes import TOWEL_ID0
+from mgbt.sim.world_records import WorldOptions
 
 DATASET_SCHEMA = "mgbt.dataset/v1"
 SPLITS = ("train", "val")
@@ -105,6 +112,8 @@ class SynthOptions:
     sensor: str = "structured"  # depth-sensor model (mgbt.sim.render.SENSORS)
     camera: str | None = None  # the camera preset params were made from (recorded, not applied)
     settle: bool = False  # the world settled in MuJoCo first: towels drawn as simulated cloth
+    world: WorldOptions = WorldOptions()  # distractors, the world beyond the table (issue 35)
+    label_towels: bool = False  # a towel row per towel (class "towel", which class_names must hold)
 
 
 def frame_name(index: int) -> str:
@@ -140,6 +149,7 @@ def _synth_kw(opts: SynthOptions) -> dict:
         covered_visible_fraction=opts.covered_visible_fraction,
         towel_cell_m=opts.towel_cell_m,
         sensor=opts.sensor,
+        label_towels=opts.label_towels,
     )
 
 
@@ -147,8 +157,12 @@ def draw_scene(index: int, opts: SynthOptions):
     """Scene ``index`` of ``opts``, as :func:`make_frame` draws it. Returns ``(scene, rng)``:
     the :class:`~mgbt.sim.scene.Scene` and the frame's generator after the draw (rendering
     the frame goes on drawing from it)."""
+    from mgbt.sim.world_sampling import add_world
+
     rng = frame_rng(opts.seed, index)
-    return sample_scene(rng, opts.params, seed=(opts.seed, index)), rng
+    scene = sample_scene(rng, opts.params, seed=(opts.seed, index))
+    # the world's own generators, after the scene's draws: the scene and its rendering's draws stay
+    return add_world(scene, opts.seed, index, opts.world), rng
 
 
 def settled_state(scene, index: int, opts: SynthOptions):
@@ -237,7 +251,7 @@ def write_frame_files(out: Path, split: str, name: str, sf: Any, opts: SynthOpti
     gbd = sf.gbd(opts.depth_range_m)
     depth_mm = np.nan_to_num(sf.render.depth, nan=0.0) * 1000.0
     depth_mm = np.clip(np.rint(depth_mm), 0, 65535).astype(np.uint16)
-    difficult = [sf.truth[int(k)].difficult for k in sf.gt_objects]
+    difficult = [sf.truth[int(k)].difficult if k < TOWEL_ID0 else False for k in sf.gt_objects]
     atomic_write_bytes(p["image"], _png_bytes(gbd))
     atomic_write_bytes(p["rgb"], _png_bytes(sf.render.rgb))
     atomic_write_bytes(p["depth"], _png_bytes(depth_mm, rgb_order=False))
@@ -323,6 +337,10 @@ def data_yaml(out: Path, opts: SynthOptions, extra: dict | None = None) -> dict:
         doc["mgbt"]["sensor"] = opts.sensor
     if opts.settle:
         doc["mgbt"]["settled"] = True
+    if opts.world.any:
+        doc["mgbt"]["world"] = opts.world.to_yaml()
+    if opts.label_towels:
+        doc["mgbt"]["label_towels"] = True
     if extra:
         doc["mgbt"].update(extra)
     return doc

@@ -187,6 +187,32 @@ def annotate(
     return out
 
 
+#: fewer visible pixels than this and a towel is not labelled (a sliver under an object or
+#: at the image's border says nothing a detector could learn)
+TOWEL_LABEL_MIN_PIXELS = 64
+
+
+def visible_rbox(instance_ids: np.ndarray, instance_id: int, min_pixels: int = TOWEL_LABEL_MIN_PIXELS) -> np.ndarray | None:
+    """The minimum-area rotated box (5,) covering every pixel (whole squares, not only their
+    centres) where the instance map shows ``instance_id``: a towel's visible part, whatever
+    lies over it and wherever the image border cuts it; None below ``min_pixels`` pixels.
+
+    Args:
+        instance_ids: (H, W) int rendered instance ids.
+        instance_id: the id to box (a towel's ``1000 + j``).
+    """
+    import cv2
+
+    mask = (np.asarray(instance_ids) == instance_id).astype(np.uint8)
+    if int(mask.sum()) < min_pixels:
+        return None
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    centres = np.concatenate([c.reshape(-1, 2) for c in contours]).astype(np.float64)  # (col, row)
+    # the outline's pixel centres, each grown to its square's four corners
+    corners_ = (centres[:, None, :] + np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])[None]).reshape(-1, 2)
+    return min_area_box(corners_)
+
+
 # ----------------------------------------------------------------------------- label files
 
 

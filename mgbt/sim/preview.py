@@ -107,7 +107,7 @@ def preview_row(sf, names: Sequence[str], depth_range_m: float = 0.15, title: st
 
     hmap = height_map(sf.render.depth, sf.K, sf.plane)
     cols = [_tile(rgb), _tile(height_colormap(hmap)), _tile(sf.gbd(depth_range_m))]
-    covered = [sf.truth[int(k)].covered for k in sf.gt_objects]
+    covered = [int(k) < len(sf.truth) and sf.truth[int(k)].covered for k in sf.gt_objects]  # towel rows: 1000 + j
     cols.append(draw_labels(_tile(rgb), sf.gt_rboxes, sf.gt_classes, names, covered, scale=s))
     _caption(cols[0], title or f"{sf.scene.kind}{' hard' if sf.scene.hard_case else ''}")
     _caption(cols[1], "depth: height 0-8 cm")

@@ -54,6 +54,11 @@ def cast_camera_rays(scene: Scene, geo: SceneGeometry) -> tuple[Hits, object | N
         D[i] = R[i, 0] * x + R[i, 1] * y + R[i, 2]
     with np.errstate(divide="ignore"):
         t_table = np.where(D[2] < -1e-9, -o[2] / D[2], np.inf).astype(f32)
+    if scene.world is not None:  # a finite table: past its edge the rays go on to the floor's meshes
+        ext = scene.world.extent
+        with np.errstate(invalid="ignore"):
+            on = ext.contains(np.stack([o[0] + t_table * D[0], o[1] + t_table * D[1]], -1))
+        t_table = np.where(on, t_table, np.inf).astype(f32)
     inst = np.full((H, W), -1, np.int32)
     N = np.zeros((3, H, W), f32)
     N[2] = 1.0

@@ -181,6 +181,10 @@ class SceneRecord:
         T_base_camera: (4, 4), or None when the scene gives no camera pose.
         table_normal: (3,) the plane ``table.normal``, or None; table_offset: ``table.offset``.
         objects, towels: in stored order.
+        table_extent: the finite table top (:class:`~mgbt.sim.world_records.TableExtent`,
+            base frame) of ``table_extent``; None when absent: the table is unbounded, as in
+            every scene before issue 35.
+        distractors: ``distractors`` (objects of none of the classes), () when absent.
     """
 
     frame: str
@@ -191,6 +195,8 @@ class SceneRecord:
     table_offset: float
     objects: tuple[SceneObject, ...]
     towels: tuple[SceneTowel, ...]
+    table_extent: Any = None
+    distractors: tuple = ()
 
 
 def _object(k: int, ob: Any) -> SceneObject:
@@ -269,6 +275,8 @@ def read_scene(scene: Any) -> SceneRecord:
     table = scene.get("table")
     if table is not None and not isinstance(table, Mapping):
         raise SceneFormatError("table: not a JSON object")
+    from mgbt.sim.world_json import read_distractors, read_table_extent
+
     normal, offset = None, 0.0
     if table is not None and "normal" in table:
         normal = numbers(table["normal"], (3,), "table: normal")
@@ -282,4 +290,6 @@ def read_scene(scene: Any) -> SceneRecord:
         table_offset=offset,
         objects=tuple(_object(k, ob) for k, ob in enumerate(_list(scene, "objects"))),
         towels=tuple(_towel(j, tw) for j, tw in enumerate(_list(scene, "towels"))),
+        table_extent=read_table_extent(scene),
+        distractors=read_distractors(scene),
     )

@@ -217,4 +217,17 @@ def build_geometry(scene: Scene, cell: float = DEFAULT_CELL_M) -> SceneGeometry:
         surfaces.append(surf)
         meshes.append((surf.vertices, surf.triangles))
         ids.append(TOWEL_ID0 + j)
+    # issue 35's world after the towels (the towels lie on the table, never on it), so that the
+    # meshes and ids of a scene without it are what they were
+    if scene.distractors or scene.world is not None:
+        from mgbt.sim.world_meshes import distractor_mesh, world_meshes
+        from mgbt.sim.world_records import DISTRACTOR_ID0
+
+        for d, dis in enumerate(scene.distractors):
+            meshes.append(distractor_mesh(dis))
+            ids.append(DISTRACTOR_ID0 + d)
+        if scene.world is not None:
+            for v, t, iid in world_meshes(scene.world):
+                meshes.append((v, t))
+                ids.append(iid)
     return SceneGeometry(meshes=meshes, instance_ids=ids, towels=surfaces)

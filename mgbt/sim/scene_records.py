@@ -21,6 +21,7 @@ import numpy as np
 from mgbt.geometry.rbox import min_area_box
 
 from .camera_model import Camera
+from .world_records import Distractor, World
 
 __all__ = [
     "KINDS", "DEFAULT_KIND_WEIGHTS", "RIGID_SHAPES", "COVERED_CLASS", "rot_z", "RigidObject", "Wrinkle", "Towel",
@@ -188,6 +189,9 @@ class Scene:
         hard_case: white objects on a white table under a white towel.
         pixel_noise: scale of the per-pixel colour noise (texture grain, sensor noise);
             the committed fixtures use less, so that they compress well.
+        distractors: objects of none of the classes on the table, never labelled; index d
+            is instance id 2000 + d (:mod:`mgbt.sim.world_records`).
+        world: a finite table and what lies beyond it; None: the unbounded plane z = 0.
     """
 
     kind: str
@@ -200,6 +204,8 @@ class Scene:
     light: np.ndarray = field(default_factory=lambda: np.array([0.3, 0.2, 0.93]))
     hard_case: bool = False
     pixel_noise: float = 1.0
+    distractors: list[Distractor] = field(default_factory=list)
+    world: World | None = None
 
 
 @dataclass(frozen=True)

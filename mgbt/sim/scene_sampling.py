@@ -45,18 +45,41 @@ def sample_camera(rng: np.random.Generator, p: SceneParams) -> Camera:
     fy = fx * (1.0 + rng.uniform(-0.004, 0.004))
     cx = (p.width - 1) / 2.0 + rng.uniform(-4.0, 4.0)
     cy = (p.height - 1) / 2.0 + rng.uniform(-4.0, 4.0)
-    return camera_from_pose(
-        p.width,
-        p.height,
-        fx,
-        fy,
-        cx,
-        cy,
-        height_m=rng.uniform(*p.camera_height_m),
-        tilt_deg=rng.uniform(*p.tilt_deg),
-        azimuth_rad=rng.uniform(0.0, 2.0 * math.pi),
-        look_at=rng.uniform(-0.02, 0.02, size=2),
-    )
+    # the draws in the order they always were (the arguments of one call, left to right)
+    height_m = rng.uniform(*p.camera_height_m)
+    tilt = rng.uniform(*p.tilt_deg)
+    azimuth = rng.uniform(0.0, 2.0 * math.pi)
+    look_at = rng.uniform(-0.02, 0.02, size=2)
+
+    def make(t: float) -> Camera:
+        return camera_from_pose(p.width, p.height, fx, fy, cx, cy, height_m=height_m, tilt_deg=t, azimuth_rad=azimuth, look_at=look_at)
+
+    cam = make(tilt)
+    if tilt > OLD_TILT_LIMIT_DEG and corner_depression_deg(cam) < STEEP_MIN_CORNER_DEPRESSION_DEG:
+        cam = make(_largest_tilt(make, OLD_TILT_LIMIT_DEG, tilt, STEEP_MIN_CORNER_DEPRESSION_DEG))
+    return cam
+
+
+#: tilts up to this were all the fixed camera ever drew, unguarded (its frames stay as they
+#: were); beyond it (``--tilt-max`` up to 50) its image corners are held this far below the
+#: horizon -- fx 600 at 50 degrees keeps 16, a wide lens is tilted less (the random camera
+#: keeps its own ``SceneParams.min_corner_depression_deg``)
+OLD_TILT_LIMIT_DEG = 40.0
+STEEP_MIN_CORNER_DEPRESSION_DEG = 12.0
+
+
+def _largest_tilt(make, lo: float, hi: float, min_depression_deg: float) -> float:
+    """The largest tilt in [lo, hi] whose camera ``make(tilt)`` keeps every image corner
+    ``min_depression_deg`` below the horizon (bisection, no draws; ``lo`` if none does)."""
+    if corner_depression_deg(make(lo)) < min_depression_deg:
+        return lo
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        if corner_depression_deg(make(mid)) >= min_depression_deg:
+            lo = mid
+        else:
+            hi = mid
+    return lo
 
 
 def _sample_random_camera(rng: np.random.Generator, p: SceneParams) -> Camera:

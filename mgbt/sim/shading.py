@@ -120,6 +120,11 @@ def shade(scene: Scene, geo: SceneGeometry, hits: Hits, sc, rng: np.random.Gener
             col[(e > 0.02) & (e < 0.035)] *= 0.85
         paint(win, m, col * grain[:, None])
 
+    if scene.distractors or scene.world is not None:  # issue 35's world (mgbt.sim.world_shading)
+        from mgbt.sim.world_shading import paint_world
+
+        paint_world(scene, inst, A, tex)
+
     L = np.asarray(scene.light, np.float64)
     L = (L / np.linalg.norm(L)).astype(f32)
     lam = np.clip(N[0] * L[0] + N[1] * L[1] + N[2] * L[2], 0.0, 1.0)

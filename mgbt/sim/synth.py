@@ -39,8 +39,10 @@ frame (OpenCV), metres, unless a key says ``_base``; the base frame is the table
         "size": [length, width], "thickness": t, "color": [3],
         "covers": [object ids],          # objects (partly) under this towel
         "folded": bool, "max_height": h, # highest point of the cloth above the table
-        "wrinkles": [{"crest": [[x, y, z], ...], "height": h, "width": w}]   # ridge crest on the cloth
+        "wrinkles": [{"crest": [[x, y, z], ...], "height": h, "width": w}],  # ridge crest on the cloth
+        "label_class": "towel" | null, "gt_index": row | null, "rbox": [5] | null  # only with label_towels
       }],
+      "table_extent", "surroundings", "distractors"   # only with the world options: mgbt.sim.world_json
       "fixture": {"name", "expect_branch", "expect_action"}   # committed fixtures only
     }
 
@@ -67,6 +69,8 @@ from mgbt.sim.scene import Scene
 
 SCENE_SCHEMA = "mgbt.scene/v1"
 DEFAULT_CLASS_NAMES = ("toothpaste", "box", "can", "covered_rectangle", "covered_cylinder")
+#: the class of a towel's visible part (``label_towels``; not in the default class list)
+TOWEL_CLASS = "towel"
 
 
 @dataclass
@@ -79,7 +83,8 @@ class SynthFrame:
         truth: per-object :class:`~mgbt.sim.labels.ObjectTruth`.
         gt_rboxes: (N, 5) float32, labelled objects in object order.
         gt_classes: (N,) int64.
-        gt_objects: (N,) object index of each row.
+        gt_objects: (N,) instance id of each row: object k -> k, towel j -> 1000 + j
+            (towel rows only with ``label_towels``).
         plane: the true table plane, camera frame.
         scene_json: the ``scene`` dict (see the module docstring).
     """
@@ -155,6 +160,7 @@ def synthesize(
     covered_visible_fraction: float = 1.0,
     towel_cell_m: float = 0.0025,
     sensor: str = "structured",
+    label_towels: bool = False,
 ) -> SynthFrame:
     """Render ``scene`` and build its ground truth and scene JSON.
 
@@ -162,6 +168,10 @@ def synthesize(
     scene JSON unless it is the default, so that default frames stay byte for byte as they
     were. (The camera preset is the data set's, in data.yaml: a frame's camera is its K and
     pose, and ``--camera d415_640`` with the default's tilt and sensor is the default's frame.)
+
+    ``label_towels`` adds a ``towel`` row per towel showing enough of itself
+    (:func:`mgbt.sim.labels.visible_rbox` of its pixels), after the objects' rows; the class
+    list must then name ``towel``. Distractors are never labelled.
     """
     render = render_scene(scene, rng, noise=noise, cell=towel_cell_m, sensor=sensor)
     covers = [s.covers for s in render.geometry.towels]
@@ -177,12 +187,34 @@ def synthesize(
         rows.append(t.rbox)
         cls.append(idx[t.label_class])
         objs.append(k)
+    towel_rows: dict[int, int] = {}
+    if label_towels:
+        if TOWEL_CLASS not in idx:
+            raise ValueError(f"label_towels: class {TOWEL_CLASS!r} is not in the class list {names}")
+        from mgbt.sim.labels import visible_rbox
+
+        for j in range(len(scene.towels)):
+            box = visible_rbox(render.instance_ids, TOWEL_ID0 + j)
+            if box is not None:
+                towel_rows[j] = len(rows)
+                rows.append(box)
+                cls.append(idx[TOWEL_CLASS])
+                objs.append(TOWEL_ID0 + j)
     gt_rboxes = np.array(rows, np.float32).reshape(-1, 5)
     gt_classes = np.array(cls, np.int64)
     gt_objects = np.array(objs, np.int64)
     plane = table_plane(scene)
     bumps = bump_heights(scene, render, truth, plane)
-    js = scene_json(scene, render, truth, names, objs, plane, noise, bumps)
+    js = scene_json(scene, render, truth, names, [k for k in objs if k < TOWEL_ID0], plane, noise, bumps)
+    if label_towels:  # keys only a towel-labelled frame has, so that other frames stay as they were
+        for j, tw in enumerate(js["towels"]):
+            row = towel_rows.get(j)
+            tw.update(label_class=TOWEL_CLASS if row is not None else None, gt_index=row,
+                      rbox=_r(rows[row], 3) if row is not None else None)
+    if scene.distractors or scene.world is not None:
+        from mgbt.sim.world_json import world_json
+
+        js.update(world_json(scene, render.instance_ids))
     if sensor != "structured":  # after "noise", where a reader looks for how the depth was made
         keys = list(js)
         at = keys.index("noise") + 1

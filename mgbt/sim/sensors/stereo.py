@@ -126,6 +126,13 @@ def stereo_depth(hits: Hits, scene: Scene, sc, rng: np.random.Generator, m: Ster
         lum[n_obj + j] = _luminance(t.color)
     idx = np.where(inst >= TOWEL_ID0, inst - TOWEL_ID0 + n_obj, inst)
     idx = np.where(inst < 0, len(lum) - 1, idx)
+    if scene.distractors or scene.world is not None:  # issue 35's world: each id its own colour
+        from mgbt.sim.world_shading import world_albedo
+
+        extra = world_albedo(scene)
+        lum = np.concatenate([lum, np.array([_luminance(c) for c in extra.values()], f32)])
+        for at, iid in enumerate(extra, start=len(lum) - len(extra)):
+            idx = np.where(inst == iid, at, idx)
     dark = np.clip((f32(m.dark_luminance) - lum[idx]) / f32(0.12), 0.0, 1.0)
     patch = 0.5 + lowfreq_noise(rng, (H, W), 10)  # about 0..1, blotches a few tens of pixels wide
     v = rng.random((H, W), dtype=f32)
