@@ -181,10 +181,13 @@ def synth(
     no_frames: bool = typer.Option(False, "--no-frames", help="Skip frames/*.npz (labels and PNGs only; smaller, faster)."),
     width: Optional[int] = typer.Option(None, "--width", help="Image width (default: sim.image_width)."),
     height: Optional[int] = typer.Option(None, "--height", help="Image height (default: sim.image_height)."),
-    tilt_max: Optional[float] = typer.Option(None, "--tilt-max", min=0.0, max=40.0, help="Largest camera tilt from straight down, degrees (default: sim.tilt_deg, or the preset's)."),
+    tilt_max: Optional[float] = typer.Option(None, "--tilt-max", min=0.0, max=50.0, help="Largest camera tilt from straight down, degrees, at most 50 (default: sim.tilt_deg, or the preset's)."),
     camera: Optional[str] = typer.Option(None, "--camera", help="Camera preset: d415_640 | d435_848 | hd_1280 | wide_640_far | random (default: sim.camera; none: the sim.* camera)."),
     sensor: Optional[str] = typer.Option(None, "--sensor", help="Depth sensor: structured | stereo | ideal (default: sim.sensor, else the camera's own: stereo for presets)."),
     settle: bool = typer.Option(False, "--settle", help="Let each scene settle in MuJoCo first (towels fall and drape as simulated cloth, objects come to rest), then draw it: the tables `mgbt episode` plans on."),
+    distractors: int = typer.Option(0, "--distractors", min=0, max=12, help="Up to N objects of none of the classes a frame (bowls, mugs, bottles, fruit, tools, toys), never labelled (default 0: none)."),
+    beyond_table: bool = typer.Option(False, "--beyond-table", help="A finite table with its edge, the floor below, walls, a robot's base or a box beside it (table_extent in the scene JSON)."),
+    label_towels: bool = typer.Option(False, "--label-towels", help="Label each towel's visible part as a rotated box of class 'towel' (appended to the class list: 6 classes)."),
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
 ) -> None:
@@ -211,6 +214,9 @@ def synth(
         camera=camera,
         sensor=sensor,
         settle=settle,
+        distractors=distractors,
+        beyond_table=beyond_table,
+        label_towels=label_towels,
     )
 
 

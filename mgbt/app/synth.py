@@ -17,6 +17,7 @@ from mgbt.atomic import check_out_dir, check_out_file
 from mgbt.errors import MgbtError
 from mgbt.sim.from_config import scene_params, sensor_of
 from mgbt.sim.scene import KINDS
+from mgbt.sim.world_records import WorldOptions
 
 if TYPE_CHECKING:  # pragma: no cover
     from mgbt.config import Config
@@ -45,6 +46,9 @@ def run(
     camera: str | None = None,
     sensor: str | None = None,
     settle: bool = False,
+    distractors: int = 0,
+    beyond_table: bool = False,
+    label_towels: bool = False,
 ) -> None:
     """``mgbt synth`` with its command-line options: ``--width`` / ``--height`` become
     ``sim.image_width`` / ``sim.image_height`` overrides (a ``--camera`` preset fixes the size,
@@ -76,6 +80,9 @@ def run(
         camera=camera,
         sensor=sensor,
         settle=settle,
+        distractors=distractors,
+        beyond_table=beyond_table,
+        label_towels=label_towels,
     )
 
 
@@ -123,6 +130,9 @@ def run_synth(
     camera: str | None = None,
     sensor: str | None = None,
     settle: bool = False,
+    distractors: int = 0,
+    beyond_table: bool = False,
+    label_towels: bool = False,
 ) -> None:
     """What ``mgbt synth`` does (see its ``--help``)."""
     from rich.console import Console
@@ -134,6 +144,11 @@ def run_synth(
     for needed in ("toothpaste", "box", "can", "covered_rectangle", "covered_cylinder"):
         if needed not in names:
             raise MgbtError(f"config: classes: mgbt synth needs a class named {needed!r}")
+    if label_towels and "towel" not in names:  # the towel class goes last: the five keep their ids
+        names = names + ("towel",)
+    if distractors < 0:
+        raise MgbtError(f"--distractors: expected 0 or more, got {distractors}")
+    world = WorldOptions(distractors=int(distractors), beyond_table=bool(beyond_table))
     depth_range = float(cfg.detector.depth_range_m)
     # where things go, checked before any frame is drawn
     if preview is not None:
@@ -145,6 +160,8 @@ def run_synth(
         camera_preset(camera)
     sensor_name = sensor_of(cfg, camera, sensor)
     if fixtures:
+        if world.any or label_towels:
+            raise MgbtError("--fixtures: the fixtures have their own scenes; drop --distractors / --beyond-table / --label-towels")
         if camera is not None or sensor is not None or settle:
             raise MgbtError("--fixtures: the fixtures have their own cameras and scenes; drop --camera / --sensor / --settle")
         from mgbt.sim.fixtures import FIXTURES, make_fixture, write_fixtures
@@ -193,6 +210,8 @@ def run_synth(
         sensor=sensor_name,
         camera=preset_name,
         settle=bool(settle),
+        world=world,
+        label_towels=bool(label_towels),
     )
 
     if not preview_only:

@@ -411,7 +411,7 @@ class SimConfig(_Section):
     focal_px: float = Field(600.0, gt=0)  # fx = fy about this, jittered by focal_jitter
     focal_jitter: float = Field(0.03, ge=0, le=0.3)  # relative
     camera_height_m: list[float] = Field(default_factory=lambda: [0.6, 0.8])  # camera above the table [min, max]
-    tilt_deg: list[float] = Field(default_factory=lambda: [0.0, 25.0])  # from straight down [min, max], at most 40 (docs/conventions.md#table-plane)
+    tilt_deg: list[float] = Field(default_factory=lambda: [0.0, 25.0])  # from straight down [min, max], at most 50 (docs/conventions.md#table-plane)
     kind_weights: dict[str, float] = Field(
         default_factory=lambda: {
             "clear_rigid": 0.30,
@@ -459,8 +459,8 @@ class SimConfig(_Section):
     @field_validator("tilt_deg")
     @classmethod
     def _tilt_limit(cls, v: list[float]) -> list[float]:
-        if v[1] > 40.0:
-            raise ValueError(f"tilt above 40 degrees is outside what the planner supports, got {v[1]}")
+        if v[1] > 50.0:
+            raise ValueError(f"tilt above 50 degrees is outside what the planner supports, got {v[1]}")
         return v
 
     @field_validator("kind_weights")

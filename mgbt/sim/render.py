@@ -24,7 +24,8 @@ The steps, one module each (this module gathers their public names):
 
 ``sensor="ideal"`` is the exact depth (as ``noise=False``).
 
-Instance ids: -1 table, object k -> k, towel j -> 1000 + j (:data:`TOWEL_ID0`).
+Instance ids: -1 table, object k -> k, towel j -> 1000 + j (:data:`TOWEL_ID0`); distractor d -> 2000 + d,
+the floor, walls and blocks beyond a finite table from 3000 (:mod:`mgbt.sim.world_records`).
 
 A towel with a cloth mesh (``Towel.mesh``, a simulator's state) is drawn as that mesh
 (:func:`mgbt.sim.towel.mesh_surface`) instead of the draped height field, and the objects it
@@ -71,7 +72,7 @@ class RenderResult:
         depth: (H, W) float32 metres with noise and NaN where there is no reading
             (equals ``depth_clean`` without noise).
         rgb: (H, W, 3) uint8 RGB.
-        instance_ids: (H, W) int32 (-1 table, k object, 1000 + j towel).
+        instance_ids: (H, W) int32 (-1 table, k object, 1000 + j towel, 2000 + d distractor, 3000+ beyond the table).
         normals_planar: (3, H, W) float32 unit surface normals, base frame, facing the
             camera (:attr:`normals_base` as (H, W, 3); :attr:`normals` in the camera frame).
         R_base_camera: (3, 3) camera-to-base rotation.

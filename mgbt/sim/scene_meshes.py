@@ -4,7 +4,8 @@ over what lies beneath it, found by rays cast straight down (:func:`support_func
 which objects a cloth mesh lies over (:func:`cloth_covers`).
 
 open3d is imported here on first use only (``mgbt --help`` stays fast): :func:`load_open3d`.
-Instance ids: -1 table, object k -> k, towel j -> 1000 + j (:data:`TOWEL_ID0`).
+Instance ids: -1 table, object k -> k, towel j -> 1000 + j (:data:`TOWEL_ID0`); distractor d -> 2000 + d,
+the floor, walls and blocks beyond a finite table from 3000 (:mod:`mgbt.sim.world_records`).
 """
 
 from __future__ import annotations

@@ -241,7 +241,8 @@ def bump_heights(scene: Scene, render: RenderResult, truth: list[ObjectTruth], p
             continue
         if hmap is None:
             hmap = height_map(render.depth_clean, scene.camera.K, plane)
-        m = rbox_pixel_mask(box, hmap.shape) & (render.instance_ids >= TOWEL_ID0)
+        ids = render.instance_ids  # towels only (distractors and the world have ids from 2000 on)
+        m = rbox_pixel_mask(box, hmap.shape) & (ids >= TOWEL_ID0) & (ids < TOWEL_ID0 + len(scene.towels))
         out.append(float(np.percentile(hmap[m], 95)) if m.sum() >= 5 else None)
     return out
 

@@ -9,7 +9,7 @@ Keys (base frame, metres; all absent from a scene without them)::
       "half_size": [hx, hy],                      # half its length and width, along its own axes
       "corners_base": [[x, y] x 4],               # the same rectangle, counter-clockwise
       "thickness": t},
-    "surroundings": {"floor_z_base": z, "floor_color": [3], "floor_instance_id": -2,
+    "surroundings": {"floor_z_base": z, "floor_color": [3], "floor_instance_id": 3000,
       "walls": [{"instance_id", "point_base": [2], "normal_base": [2], "color": [3]}],
       "blocks": [{"instance_id", "kind": "robot_base" | "box", "shape": "cylinder" | "box",
                   "center_base": [2], "yaw_base_deg", "size": [3], "top_z_base", "color": [3]}]},
@@ -74,9 +74,9 @@ def world_json(scene: Scene, instance_ids: np.ndarray) -> dict:
             ],
         }
     if scene.distractors:
-        counts = np.bincount(
-            (instance_ids[instance_ids >= DISTRACTOR_ID0] - DISTRACTOR_ID0).ravel(), minlength=len(scene.distractors)
-        )
+        n = len(scene.distractors)
+        mine = (instance_ids >= DISTRACTOR_ID0) & (instance_ids < DISTRACTOR_ID0 + n)
+        counts = np.bincount((instance_ids[mine] - DISTRACTOR_ID0).ravel(), minlength=n)
         out["distractors"] = [
             {
                 "id": d,

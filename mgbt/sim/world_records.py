@@ -7,9 +7,10 @@ is the unbounded table every scene before issue 35 was: the analytic plane z = 0
 
 Instance ids (beside -1 table, k object, 1000 + j towel): distractor d -> 2000 + d
 (:data:`DISTRACTOR_ID0`); the table's slab edge and legs -> -1 (they are the table); the
-surfaces beyond it -> :data:`FLOOR_ID` (-2), then each wall w -> -3 - w, then each block b
-(a robot's base or a box beside the table) -> -3 - len(walls) - b (:func:`surround_ids`).
-Negative ids are never labelled; ids from 2000 on are never labelled either.
+surfaces beyond it -> :data:`FLOOR_ID` (3000), then each wall w -> 3001 + w, then each block b
+(a robot's base or a box beside the table) -> 3001 + len(walls) + b (:func:`surround_ids`).
+(Not negative: a frame's instance ids are -1 or more, docs/formats.md.) Ids from 2000 on
+are never labelled.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ __all__ = [
 ]
 
 DISTRACTOR_ID0 = 2000
-FLOOR_ID = -2
+FLOOR_ID = 3000
 #: the world's draws come from ``default_rng([seed, index, WORLD_STREAM, part])``, apart from
 #: the scene's own generator (streams 1: split, 2: settle, 3: looks are taken)
 WORLD_STREAM = 35
@@ -141,8 +142,8 @@ class World:
 
 def surround_ids(world: World) -> tuple[int, list[int], list[int]]:
     """Instance ids of the floor, of each wall and of each block (module docstring)."""
-    walls = [FLOOR_ID - 1 - w for w in range(len(world.walls))]
-    blocks = [FLOOR_ID - 1 - len(world.walls) - b for b in range(len(world.blocks))]
+    walls = [FLOOR_ID + 1 + w for w in range(len(world.walls))]
+    blocks = [FLOOR_ID + 1 + len(world.walls) + b for b in range(len(world.blocks))]
     return FLOOR_ID, walls, blocks
 
 

@@ -39,7 +39,7 @@ def test_preview_only_writes_just_the_picture(tmp_path: Path) -> None:
 def test_bad_options_exit_2_with_one_line(tmp_path: Path) -> None:
     r = run("synth", "--n", "1", "--kinds", "picnic", "--out", str(tmp_path / "x"), cwd=tmp_path)
     assert r.returncode == 2 and "unknown scene kind 'picnic'" in r.stderr
-    r = run("synth", "--n", "1", "--set", "sim.tilt_deg=[0,50]", "--out", str(tmp_path / "x"), cwd=tmp_path)
+    r = run("synth", "--n", "1", "--set", "sim.tilt_deg=[0,60]", "--out", str(tmp_path / "x"), cwd=tmp_path)
     assert r.returncode == 2 and "sim.tilt_deg" in r.stderr
 
 
