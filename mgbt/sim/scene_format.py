@@ -20,6 +20,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from mgbt.sim.scene_fields import MAX_SCENE_VALUE, SceneFormatError, missing, numbers  # noqa: F401 (re-exported)
+
 __all__ = [
     "MAX_SCENE_VALUE",
     "SceneFormatError",
@@ -31,47 +33,6 @@ __all__ = [
     "integer",
     "missing",
 ]
-
-#: Largest magnitude a scene number may have (sizes and positions in metres, boxes in pixels):
-#: beyond it products overflow and the geometry means nothing.
-MAX_SCENE_VALUE = 1e6
-
-
-class SceneFormatError(ValueError):
-    """A scene JSON that cannot be read; the message names the key and the object
-    (``objects[2]: center: missing``)."""
-
-
-def missing(where: str, key: str) -> SceneFormatError:
-    """The error for a key a reader needs and the scene lacks."""
-    return SceneFormatError(f"{where}{key}: missing")
-
-
-def numbers(value: Any, shape: tuple[int, ...], where: str) -> np.ndarray:
-    """``value`` as finite float64 numbers of ``shape`` (``(-1,)``: any length).
-
-    Raises:
-        SceneFormatError: not numbers, another count, not finite, or beyond
-            :data:`MAX_SCENE_VALUE`.
-    """
-    if isinstance(value, (str, bytes, Mapping)) or isinstance(value, bool):
-        raise SceneFormatError(f"{where}: expected numbers")
-    try:
-        a = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError, OverflowError):
-        raise SceneFormatError(f"{where}: expected numbers") from None
-    n = math.prod(shape)
-    if shape == (-1,):
-        a = a.reshape(-1)
-    elif a.size != n:
-        raise SceneFormatError(f"{where}: expected {n} number{'s' if n != 1 else ''}, got {a.size}")
-    else:
-        a = a.reshape(shape)
-    if not np.isfinite(a).all():
-        raise SceneFormatError(f"{where}: not finite")
-    if a.size and float(np.abs(a).max()) > MAX_SCENE_VALUE:  # metres, pixels, unit vectors: nothing a table holds
-        raise SceneFormatError(f"{where}: a value beyond {MAX_SCENE_VALUE:g} (not a table-top scene)")
-    return a
 
 
 def integer(value: Any, where: str) -> int:
@@ -181,6 +142,10 @@ class SceneRecord:
         T_base_camera: (4, 4), or None when the scene gives no camera pose.
         table_normal: (3,) the plane ``table.normal``, or None; table_offset: ``table.offset``.
         objects, towels: in stored order.
+        table_extent: the finite table top (:class:`~mgbt.sim.world_records.TableExtent`,
+            base frame) of ``table_extent``; None when absent: the table is unbounded, as in
+            every scene before issue 35.
+        distractors: ``distractors`` (objects of none of the classes), () when absent.
     """
 
     frame: str
@@ -191,6 +156,8 @@ class SceneRecord:
     table_offset: float
     objects: tuple[SceneObject, ...]
     towels: tuple[SceneTowel, ...]
+    table_extent: Any = None
+    distractors: tuple = ()
 
 
 def _object(k: int, ob: Any) -> SceneObject:
@@ -269,6 +236,8 @@ def read_scene(scene: Any) -> SceneRecord:
     table = scene.get("table")
     if table is not None and not isinstance(table, Mapping):
         raise SceneFormatError("table: not a JSON object")
+    from mgbt.sim.world_json import read_distractors, read_table_extent
+
     normal, offset = None, 0.0
     if table is not None and "normal" in table:
         normal = numbers(table["normal"], (3,), "table: normal")
@@ -282,4 +251,6 @@ def read_scene(scene: Any) -> SceneRecord:
         table_offset=offset,
         objects=tuple(_object(k, ob) for k, ob in enumerate(_list(scene, "objects"))),
         towels=tuple(_towel(j, tw) for j, tw in enumerate(_list(scene, "towels"))),
+        table_extent=read_table_extent(scene),
+        distractors=read_distractors(scene),
     )

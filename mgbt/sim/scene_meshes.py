@@ -4,7 +4,8 @@ over what lies beneath it, found by rays cast straight down (:func:`support_func
 which objects a cloth mesh lies over (:func:`cloth_covers`).
 
 open3d is imported here on first use only (``mgbt --help`` stays fast): :func:`load_open3d`.
-Instance ids: -1 table, object k -> k, towel j -> 1000 + j (:data:`TOWEL_ID0`).
+Instance ids: -1 table, object k -> k, towel j -> 1000 + j (:data:`TOWEL_ID0`); distractor d -> 2000 + d,
+the floor, walls and blocks beyond a finite table from 3000 (:mod:`mgbt.sim.world_records`).
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
+
+from mgbt.sim.world_meshes import UNIT_BOX_T, UNIT_BOX_V, distractor_mesh, world_meshes
 
 from mgbt.sim.scene_records import RigidObject, Scene
 from mgbt.sim.towel import DEFAULT_CELL_M, SupportFn, TowelSurface, build_towel, mesh_surface
@@ -40,21 +43,6 @@ def load_open3d():
 
 # ----------------------------------------------------------------------------- meshes
 
-_BOX_V = np.array(
-    [[-1, -1, -1], [1, -1, -1], [1, 1, -1], [-1, 1, -1], [-1, -1, 1], [1, -1, 1], [1, 1, 1], [-1, 1, 1]], float
-) * 0.5
-_BOX_T = np.array(
-    [
-        [0, 2, 1], [0, 3, 2],  # bottom
-        [4, 5, 6], [4, 6, 7],  # top
-        [0, 1, 5], [0, 5, 4],
-        [1, 2, 6], [1, 6, 5],
-        [2, 3, 7], [2, 7, 6],
-        [3, 0, 4], [3, 4, 7],
-    ],
-    np.int32,
-)
-
 
 def object_mesh(obj: RigidObject, segments: int = 32) -> tuple[np.ndarray, np.ndarray]:
     """(V, 3) float32 base-frame vertices and (T, 3) int32 triangles of a rigid object.
@@ -62,8 +50,8 @@ def object_mesh(obj: RigidObject, segments: int = 32) -> tuple[np.ndarray, np.nd
     Boxes: 8 vertices. Cylinders (lying, axis = length axis): ``segments`` around, capped.
     """
     if obj.shape == "box":
-        local = _BOX_V * obj.size
-        tris = _BOX_T
+        local = UNIT_BOX_V * obj.size
+        tris = UNIT_BOX_T
     else:
         L, r = obj.size[0], 0.5 * obj.size[1]
         a = np.linspace(0, 2 * math.pi, segments, endpoint=False)
@@ -217,4 +205,16 @@ def build_geometry(scene: Scene, cell: float = DEFAULT_CELL_M) -> SceneGeometry:
         surfaces.append(surf)
         meshes.append((surf.vertices, surf.triangles))
         ids.append(TOWEL_ID0 + j)
+    # issue 35's world after the towels (the towels lie on the table, never on it), so that the
+    # meshes and ids of a scene without it are what they were
+    if scene.distractors or scene.world is not None:
+        from mgbt.sim.world_records import DISTRACTOR_ID0
+
+        for d, dis in enumerate(scene.distractors):
+            meshes.append(distractor_mesh(dis))
+            ids.append(DISTRACTOR_ID0 + d)
+        if scene.world is not None:
+            for v, t, iid in world_meshes(scene.world):
+                meshes.append((v, t))
+                ids.append(iid)
     return SceneGeometry(meshes=meshes, instance_ids=ids, towels=surfaces)

@@ -39,11 +39,13 @@ frame (OpenCV), metres, unless a key says ``_base``; the base frame is the table
         "size": [length, width], "thickness": t, "color": [3],
         "covers": [object ids],          # objects (partly) under this towel
         "folded": bool, "max_height": h, # highest point of the cloth above the table
-        "wrinkles": [{"crest": [[x, y, z], ...], "height": h, "width": w}]   # ridge crest on the cloth
+        "wrinkles": [{"crest": [[x, y, z], ...], "height": h, "width": w}],  # ridge crest on the cloth
+        "label_class": "towel" | null, "gt_index": row | null, "rbox": [5] | null  # only with label_towels
       }],
       "fixture": {"name", "expect_branch", "expect_action"},  # committed fixtures only
       "appearance": {"parts": [...], "table", "objects", "towels", "light"}  # only with --appearance:
                                          # the looks drawn (mgbt.sim.appearance); colours and light above are theirs
+      "table_extent", "surroundings", "distractors"   # only with the world options: mgbt.sim.world_json
     }
 
 ``rbox`` is the object's ground-truth rotated box in pixels (docs/conventions.md#rotated-boxes), null where it is
@@ -67,9 +69,12 @@ from mgbt.sim.appearance import Appearance, apply_looks, draw_looks, looks_json
 from mgbt.sim.labels import ObjectTruth, annotate
 from mgbt.sim.render import TOWEL_ID0, RenderResult, render_scene
 from mgbt.sim.scene import Scene
+from mgbt.sim.scene_fields import round_json as _r
 
 SCENE_SCHEMA = "mgbt.scene/v1"
 DEFAULT_CLASS_NAMES = ("toothpaste", "box", "can", "covered_rectangle", "covered_cylinder")
+#: the class of a towel's visible part (``label_towels``; not in the default class list)
+TOWEL_CLASS = "towel"
 
 
 @dataclass
@@ -82,7 +87,8 @@ class SynthFrame:
         truth: per-object :class:`~mgbt.sim.labels.ObjectTruth`.
         gt_rboxes: (N, 5) float32, labelled objects in object order.
         gt_classes: (N,) int64.
-        gt_objects: (N,) object index of each row.
+        gt_objects: (N,) instance id of each row: object k -> k, towel j -> 1000 + j
+            (towel rows only with ``label_towels``).
         plane: the true table plane, camera frame.
         scene_json: the ``scene`` dict (see the module docstring).
     """
@@ -135,20 +141,6 @@ def table_plane(scene: Scene) -> Plane:
     return Plane(normal=R[2, :].astype(np.float64).copy(), offset=float(scene.camera.position[2]))
 
 
-def _r(x, nd: int = 6):
-    """Round floats (recursively) so the JSON stays small and stable."""
-    if isinstance(x, np.ndarray):
-        x = x.tolist()
-    if isinstance(x, (list, tuple)):
-        return [_r(v, nd) for v in x]
-    if isinstance(x, (float, np.floating)):
-        v = round(float(x), nd)
-        return 0.0 if v == 0 else v
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    return x
-
-
 def synthesize(
     scene: Scene,
     rng: np.random.Generator,
@@ -159,6 +151,7 @@ def synthesize(
     towel_cell_m: float = 0.0025,
     sensor: str = "structured",
     appearance: Appearance | None = None,
+    label_towels: bool = False,
 ) -> SynthFrame:
     """Render ``scene`` and build its ground truth and scene JSON.
 
@@ -170,6 +163,9 @@ def synthesize(
     ``appearance`` (:mod:`mgbt.sim.appearance`; None or all off: the plain scenes, byte for byte)
     draws the scene's looks from their own generators, puts their colours and light into the
     scene (the frame's :attr:`SynthFrame.scene` and JSON) and records them under ``appearance``.
+    ``label_towels`` adds a ``towel`` row per towel showing enough of itself
+    (:func:`mgbt.sim.labels.visible_rbox` of its pixels), after the objects' rows; the class
+    list must then name ``towel``. Distractors are never labelled.
     """
     looks = None
     if appearance is not None and appearance.on:
@@ -189,12 +185,34 @@ def synthesize(
         rows.append(t.rbox)
         cls.append(idx[t.label_class])
         objs.append(k)
+    towel_rows: dict[int, int] = {}
+    if label_towels:
+        if TOWEL_CLASS not in idx:
+            raise ValueError(f"label_towels: class {TOWEL_CLASS!r} is not in the class list {names}")
+        from mgbt.sim.labels import visible_rbox
+
+        for j in range(len(scene.towels)):
+            box = visible_rbox(render.instance_ids, TOWEL_ID0 + j)
+            if box is not None:
+                towel_rows[j] = len(rows)
+                rows.append(box)
+                cls.append(idx[TOWEL_CLASS])
+                objs.append(TOWEL_ID0 + j)
     gt_rboxes = np.array(rows, np.float32).reshape(-1, 5)
     gt_classes = np.array(cls, np.int64)
     gt_objects = np.array(objs, np.int64)
     plane = table_plane(scene)
     bumps = bump_heights(scene, render, truth, plane)
-    js = scene_json(scene, render, truth, names, objs, plane, noise, bumps)
+    js = scene_json(scene, render, truth, names, [k for k in objs if k < TOWEL_ID0], plane, noise, bumps)
+    if label_towels:  # keys only a towel-labelled frame has, so that other frames stay as they were
+        for j, tw in enumerate(js["towels"]):
+            row = towel_rows.get(j)
+            tw.update(label_class=TOWEL_CLASS if row is not None else None, gt_index=row,
+                      rbox=_r(rows[row], 3) if row is not None else None)
+    if scene.distractors or scene.world is not None:
+        from mgbt.sim.world_json import world_json
+
+        js.update(world_json(scene, render.instance_ids))
     if sensor != "structured":  # after "noise", where a reader looks for how the depth was made
         keys = list(js)
         at = keys.index("noise") + 1
@@ -223,7 +241,8 @@ def bump_heights(scene: Scene, render: RenderResult, truth: list[ObjectTruth], p
             continue
         if hmap is None:
             hmap = height_map(render.depth_clean, scene.camera.K, plane)
-        m = rbox_pixel_mask(box, hmap.shape) & (render.instance_ids >= TOWEL_ID0)
+        ids = render.instance_ids  # towels only (distractors and the world have ids from 2000 on)
+        m = rbox_pixel_mask(box, hmap.shape) & (ids >= TOWEL_ID0) & (ids < TOWEL_ID0 + len(scene.towels))
         out.append(float(np.percentile(hmap[m], 95)) if m.sum() >= 5 else None)
     return out
 
@@ -302,12 +321,6 @@ def scene_json(
                 ],
             }
         )
-    from mgbt.sim.physics.table import derive_table
-
-    # the generator's table: what the camera sees and everything placed on it (old JSONs get the same)
-    table = scene.table_extent or derive_table(
-        cam.to_json(), [o.corners3d()[:, :2] for o in scene.objects] + [tw.rect_corners() for tw in scene.towels]
-    )
     js = {
         "schema": SCENE_SCHEMA,
         "kind": scene.kind,
@@ -320,7 +333,6 @@ def scene_json(
             "offset": _r(plane.offset, 8),
             "color": _r(scene.table_color, 4),
             "pattern": scene.table_pattern,
-            "extent": table.to_json(),
         },
         "light": _r(Rt @ np.asarray(scene.light, float)),
         "class_names": names,

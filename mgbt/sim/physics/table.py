@@ -1,11 +1,11 @@
 """The table's extent: a rectangle of the table top (z = 0, base frame) that objects can fall off.
 
-A scene records it as ``table.extent`` (``center_base`` (2,), ``size`` (2,) = length along
-``yaw_base_deg`` and width across it, metres). ``mgbt synth`` writes it; a scene without it
-(every JSON written before the extent was recorded) gets the same rectangle derived here
-(:func:`derive_table`): the generator's table is whatever the camera sees (every pixel of a
-rendered frame shows table) and whatever it placed, so the derived table is the smallest
-rectangle, aligned with the image's x axis on the table, that covers
+A scene records it as ``table_extent`` (``center_base`` (2,), ``half_size`` (2,) along and
+across ``yaw_base_deg``, metres) when ``mgbt synth --beyond-table`` drew a finite table
+(:mod:`mgbt.sim.world_json`). A scene without it (the plain scenes, whose table runs out of
+view) gets a rectangle derived here (:func:`derive_table`): that generator's table is whatever
+the camera sees (every pixel of a rendered frame shows table) and whatever it placed, so the
+derived table is the smallest rectangle, aligned with the image's x axis on the table, that covers
 
 * the camera's view of the table (the four image corners' rays on z = 0, each at most
   :data:`VIEW_RANGE_M` from the camera's foot) when the camera gives ``K``, ``width`` and
@@ -126,24 +126,20 @@ def derive_table(camera: Mapping[str, Any] | None, footprints: Sequence[np.ndarr
     return TableExtent(center, (float(hi[0] - lo[0]), float(hi[1] - lo[1])), yaw)
 
 
-def read_table_extent(table: Any) -> TableExtent | None:
-    """The ``table.extent`` of a scene, or None when it records none.
+def read_table_extent(scene: Mapping[str, Any]) -> TableExtent | None:
+    """The table top a scene JSON records (``table_extent``, written by ``mgbt synth
+    --beyond-table``: :func:`mgbt.sim.world_json.read_table_extent`), or None when it records
+    none (then :func:`derive_table`).
 
     Raises:
-        SceneFormatError: a malformed extent (``table: extent: size: ...``).
+        SceneFormatError: a malformed extent (``table_extent: half_size: ...``).
     """
-    if not isinstance(table, Mapping) or table.get("extent") is None:
+    from mgbt.sim.world_json import read_table_extent as read_world_extent
+
+    te = read_world_extent(scene)
+    if te is None:
         return None
-    ext = table["extent"]
-    w = "table: extent: "
-    if not isinstance(ext, Mapping):
-        raise SceneFormatError(f"{w[:-2]}: not a JSON object")
-    for key in ("center_base", "size"):
-        if ext.get(key) is None:
-            raise SceneFormatError(f"{w}{key}: missing")
-    center = numbers(ext["center_base"], (2,), w + "center_base")
-    size = numbers(ext["size"], (2,), w + "size")
-    if not np.all(size > 0.05) or np.any(size > 20.0):
-        raise SceneFormatError(f"{w}size: each side must be in (0.05, 20] m")
-    yaw = float(numbers(ext.get("yaw_base_deg", 0.0), (), w + "yaw_base_deg"))
-    return TableExtent((float(center[0]), float(center[1])), (float(size[0]), float(size[1])), math.radians(yaw))
+    size = (2.0 * float(te.half_size[0]), 2.0 * float(te.half_size[1]))
+    if min(size) <= 0.05 or max(size) > 20.0:
+        raise SceneFormatError("table_extent: half_size: each side must be in (0.05, 20] m")
+    return TableExtent((float(te.center[0]), float(te.center[1])), size, float(te.yaw))

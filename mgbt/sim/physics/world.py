@@ -300,8 +300,8 @@ def state_from_scene(scene: Mapping[str, Any], params: PhysicsParams = PhysicsPa
     """
     try:
         state = _state_from_record(read_scene(scene), params)
-        # the scene's table.extent, else the generator's table derived (old scene JSONs)
-        state.table = read_table_extent(scene.get("table"))
+        # the scene's finite table (table_extent), else the generator's table derived
+        state.table = read_table_extent(scene)
         state.table = state.derived_table()
         return state
     except SceneFormatError as exc:  # names the key and the object

@@ -17,7 +17,7 @@ pytest.importorskip("mujoco")
 from mgbt.sim.physics.execute import PUSH_OUTCOMES, RIGID_OUTCOMES, SIM_FAILURES, TOWEL_OUTCOMES, execute_plan  # noqa: E402
 from mgbt.sim.physics.world import GripperSpec, PhysicsParams, World, state_from_scene  # noqa: E402
 
-EDGE = {"center_base": [0.0, 0.0], "size": [0.4, 0.4], "yaw_base_deg": 0.0}  # a 40 cm table: edges at +-0.2 m
+EDGE = {"center_base": [0.0, 0.0], "half_size": [0.2, 0.2], "yaw_base_deg": 0.0}  # a 40 cm table: edges at +-0.2 m
 TALL = [0.09, 0.06, 0.09]  # 0.29 kg: held at the pads' friction 1.0, not at 0.05
 SLIPPERY = {"friction_finger": 0.05, "friction_object": 0.05}
 
@@ -25,7 +25,7 @@ SLIPPERY = {"friction_finger": 0.05, "friction_object": 0.05}
 def _scene(objects, towels=(), table=None):
     s = {"camera": {"T_base_camera": np.eye(4).tolist()}, "objects": list(objects), "towels": list(towels)}
     if table is not None:
-        s["table"] = {"extent": table}
+        s["table_extent"] = table
     return s
 
 

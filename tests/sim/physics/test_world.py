@@ -111,9 +111,13 @@ def test_nothing_is_written_to_the_working_folder(tmp_path, monkeypatch):
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
 
 
+def _extent(center, half, yaw=0.0) -> dict:
+    return {"center_base": list(center), "yaw_base_deg": yaw, "half_size": list(half)}
+
+
 def test_the_table_is_the_scene_s_extent_and_an_old_scene_gets_the_generator_s():
     s = _scene()
-    s["table"] = {"extent": {"center_base": [0.1, 0.0], "size": [0.6, 0.4], "yaw_base_deg": 90.0}}
+    s["table_extent"] = _extent([0.1, 0.0], [0.3, 0.2], 90.0)
     t = state_from_scene(s).table
     assert t.center == (0.1, 0.0) and t.size == (0.6, 0.4)
     assert t.contains(np.array([[0.1, 0.29], [0.31, 0.0]])).tolist() == [True, False]  # turned 90 degrees: 0.4 m along x
@@ -121,27 +125,40 @@ def test_the_table_is_the_scene_s_extent_and_an_old_scene_gets_the_generator_s()
     assert old.contains(np.array([[0.0, 0.0], [0.54, 0.0], [0.56, 0.0]])).tolist() == [True, True, False]
 
 
-def test_a_synthetic_scene_records_the_table_its_old_json_would_derive():
+def test_a_synthetic_table_is_the_one_drawn_or_covers_the_view():
+    """--beyond-table records the finite table physics then uses; a plain scene's table runs
+    out of view, so physics derives one over the view and what lies on it."""
     from mgbt.bench import synth_options
     from mgbt.config import load_config
     from mgbt.sim.dataset import make_frame
+    from mgbt.sim.world_records import WorldOptions
 
-    js = make_frame(0, synth_options(9000, load_config(None, []))).scene_json
-    rec = state_from_scene(js).table
-    js["table"].pop("extent")
-    old = state_from_scene(js).table
-    assert np.allclose(rec.center, old.center, atol=1e-5) and np.allclose(rec.size, old.size, atol=1e-5)
-    assert 0.4 < min(rec.size) and max(rec.size) < 2.0  # a table top, not a floor
+    opts = synth_options(9000, load_config(None, []))
+    plain = make_frame(0, opts).scene_json
+    assert "table_extent" not in plain
+    old = state_from_scene(plain).table
+    assert 0.4 < min(old.size) and max(old.size) < 2.0  # a table top, not a floor
+    from dataclasses import replace
+
+    js = make_frame(0, replace(opts, world=WorldOptions(beyond_table=True))).scene_json
+    t = state_from_scene(js).table
+    half = js["table_extent"]["half_size"]
+    assert np.allclose(t.size, [2 * half[0], 2 * half[1]]) and np.allclose(t.center, js["table_extent"]["center_base"])
+    on = [o["center_base"][:2] for o in js["objects"]]
+    assert not on or t.contains(np.array(on)).all()
 
 
 @pytest.mark.parametrize(
     "extent, message",
-    [({"size": [0.5, 0.5]}, "table: extent: center_base: missing"), ({"center_base": [0, 0], "size": [0.5, -1]}, "table: extent: size"),
-     ({"center_base": [0, "a"], "size": [0.5, 0.5]}, "table: extent: center_base"), ("big", "table: extent: not a JSON object")],
+    [({"half_size": [0.5, 0.5], "yaw_base_deg": 0}, "table_extent: center_base"),
+     (_extent([0, 0], [0.25, -1]), "table_extent: half_size"),
+     (_extent([0, 0], [0.01, 0.3]), "table_extent: half_size: each side"),
+     ({"center_base": [0, "a"], "half_size": [0.5, 0.5], "yaw_base_deg": 0}, "table_extent: center_base"),
+     ("big", "table_extent: not a JSON object")],
 )
 def test_a_bad_table_extent_is_one_line(extent, message):
     s = _scene()
-    s["table"] = {"extent": extent}
+    s["table_extent"] = extent
     with pytest.raises(MgbtError) as e:
         state_from_scene(s, source="f.npz")
     assert message in str(e.value) and "\n" not in str(e.value)
@@ -150,7 +167,7 @@ def test_a_bad_table_extent_is_one_line(extent, message):
 def test_a_world_comes_to_rest_and_what_is_past_the_edge_falls():
     s = _scene()
     s["towels"] = []
-    s["table"] = {"extent": {"center_base": [0.0, 0.0], "size": [0.5, 0.5]}}
+    s["table_extent"] = _extent([0.0, 0.0], [0.25, 0.25])
     s["objects"][0]["center_base"] = [0, 0, 0.12]  # dropped from 10 cm
     s["objects"][1]["center_base"] = [0.26, 0, 0.03]  # the can's centre 1 cm past the edge
     w = World(state_from_scene(s))
