@@ -26,11 +26,20 @@ class _Section(BaseModel):
 
 
 class ClassSpec(_Section):
-    """One detection class. ``covered`` marks the paper's "specific objects" (sob)."""
+    """One detection class. ``covered`` marks the paper's "specific objects" (sob); ``cloth``
+    a towel class: its detections are evidence of cloth where they lie, never a rigid target
+    or an obstacle (towels are seen, not assumed: docs/cameras.md#towels-seen-not-assumed)."""
 
     name: str = Field(min_length=1)
     covered: bool = False
     shape: Literal["box", "cylinder"] = "box"
+    cloth: bool = False
+
+    @model_validator(mode="after")
+    def _cloth_is_not_covered(self) -> "ClassSpec":
+        if self.cloth and self.covered:
+            raise ValueError(f"class {self.name!r}: a cloth class is the towel itself, not a shape it covers (covered: false)")
+        return self
 
 
 def _px_per_m_range(v, top: float, expected: str):
@@ -521,6 +530,9 @@ class Config(_Section):
 
     def is_covered_class(self, index: int) -> bool:
         return 0 <= index < len(self.classes) and self.classes[index].covered
+
+    def is_cloth_class(self, index: int) -> bool:
+        return 0 <= index < len(self.classes) and self.classes[index].cloth
 
     def class_shape(self, index: int) -> str:
         """``classes[index].shape``; ``box`` for an index the config does not list."""
