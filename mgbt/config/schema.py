@@ -74,6 +74,11 @@ class TableConfig(_Section):
     # a fitted plane holding fewer of the readings (within ransac_distance_m) is no table: depth of
     # something else (a wall, noise); the plan is then `none`. Synthetic tables of every preset, covered or settled: >= 0.59.
     min_inlier_fraction: float = Field(0.1, ge=0, le=1)
+    # The table is the nearest of the parallel planes in view: a plane parallel to the dominant
+    # one, this much nearer the camera and holding nearer_plane_share of its inliers, is the
+    # table (a tilted view whose floor outsizes the table top). None: the dominant plane.
+    nearer_plane_gap_m: float | None = Field(0.2, gt=0, le=10)
+    nearer_plane_share: float = Field(0.3, gt=0, le=1)
     # The point counts (C_T, lift.min_points, towel.wrinkle.min_points) hold for a camera whose
     # table shows at this many image pixels per metre (where the optical axis meets it); a frame
     # outside the range scales them by (its px/m / the nearest end)^2. None: fixed counts.
@@ -177,6 +182,7 @@ class ClothConfig(_Section):
     min_ridge_area_m2: float = Field(0.0005, ge=0, le=100)  # ... one of them at least this wide
     on_towel_share: float = Field(0.5, ge=0, le=1)  # a detection with this share of its points on cloth lies on the towel
     object_rise_m: float | None = Field(0.03, ge=0, le=1)  # ... and is an object on it when its top stands this far above the cloth (null: never)
+    detected_share: float | None = Field(0.5, gt=0, le=1)  # a thin region with this share of its points in towel-class boxes is cloth (null: geometry only)
 
 
 class TowelConfig(_Section):

@@ -74,8 +74,15 @@ def fit_plane(
     iterations: int = 200,
     sample_points: int = 20000,
     seed: int = 0,
+    nearer_gap: float | None = None,
+    nearer_share: float = 0.3,
 ) -> Plane:
     """Dominant plane of a point cloud by vectorised RANSAC, refined by least squares.
+
+    With ``nearer_gap``, the plane kept is the nearest to the camera among the dominant one and
+    the triplets' planes parallel to it (within :data:`PARALLEL_DEG`) that lie at least
+    ``nearer_gap`` closer and hold ``nearer_share`` of its inliers: a table seen from above,
+    with the floor below it filling more of a tilted view, is the table.
 
     Args:
         points: (M, 3) camera-frame points, metres (finite).
@@ -83,6 +90,7 @@ def fit_plane(
         iterations: number of random triplets.
         sample_points: RANSAC scores triplets on a seeded subsample of this size.
         seed: random seed (the same input gives the same plane).
+        nearer_gap, nearer_share: the nearer parallel plane's rule (None: the dominant plane).
 
     Returns:
         The plane with its normal toward the camera origin.
@@ -112,6 +120,8 @@ def fit_plane(
     np.abs(dist, out=dist)
     counts = np.count_nonzero(dist < np.float32(distance), axis=1)
     best = int(np.argmax(counts))
+    if nearer_gap is not None:
+        best = _nearer_parallel(normals, offsets, counts, best, float(nearer_gap), float(nearer_share))
     n, d = normals[best], offsets[best]
     # Least-squares refinement on the inliers of the whole cloud (twice: inliers move).
     for _ in range(2):
@@ -125,6 +135,25 @@ def fit_plane(
     n, d = _plane_from_normal(n, -d * n)
     frac = float((np.abs(pts @ n + d) < distance).mean())
     return Plane(normal=n, offset=float(d), inlier_fraction=frac)
+
+
+#: Planes within this angle of the dominant one count as parallel to it (a floor under a table).
+PARALLEL_DEG = 10.0
+
+
+def _nearer_parallel(normals: np.ndarray, offsets: np.ndarray, counts: np.ndarray, best: int, gap: float, share: float) -> int:
+    """The candidate (of T: normals (T, 3) unit, offsets (T,), inlier counts (T,)) that
+    :func:`fit_plane` keeps under its nearer-plane rule: the most-supported plane parallel to
+    ``best``, ``gap`` nearer the camera (its offset, with the camera on its positive side) and
+    holding ``share`` of ``best``'s inliers; ``best`` when there is none."""
+    sign = np.where(offsets < 0, -1.0, 1.0)  # orient each plane with the camera on its positive side
+    n_o, d_o = normals * sign[:, None], offsets * sign
+    parallel = np.abs(n_o @ n_o[best]) >= np.cos(np.radians(PARALLEL_DEG))
+    nearer = parallel & (d_o <= d_o[best] - gap) & (counts >= share * counts[best])
+    if not nearer.any():
+        return best
+    cand = np.flatnonzero(nearer)
+    return int(cand[np.argmax(counts[cand])])
 
 
 @dataclass(frozen=True)
@@ -142,11 +171,17 @@ class TableFit:
     iterations: int = 200
     sample_points: int = 5000
     seed: int = 0
+    nearer_gap: float | None = 0.2
+    nearer_share: float = 0.3
 
     @classmethod
     def of(cls, table) -> "TableFit":
         """The fit of a config's ``table`` section (:class:`mgbt.config.TableConfig`)."""
-        return cls(float(table.ransac_distance_m), int(table.ransac_iterations), int(table.sample_points), int(table.seed))
+        gap = table.nearer_plane_gap_m
+        return cls(
+            float(table.ransac_distance_m), int(table.ransac_iterations), int(table.sample_points), int(table.seed),
+            None if gap is None else float(gap), float(table.nearer_plane_share),
+        )
 
 
 def fit_table_plane(points: np.ndarray, fit: TableFit = TableFit()) -> Plane:
@@ -167,7 +202,7 @@ def fit_table_plane(points: np.ndarray, fit: TableFit = TableFit()) -> Plane:
         ValueError: fewer than 3 points, or all of them on one line.
     """
     stride = max(1, -(-len(points) // max(int(fit.sample_points), 3)))
-    return fit_plane(points[::stride], fit.distance, fit.iterations, fit.sample_points, fit.seed)
+    return fit_plane(points[::stride], fit.distance, fit.iterations, fit.sample_points, fit.seed, fit.nearer_gap, fit.nearer_share)
 
 
 def table_plane(depth: np.ndarray, K: np.ndarray, fit: TableFit = TableFit()) -> Plane:

@@ -533,6 +533,18 @@ def lift_detections(scene: PlanningScene, detections: "Detections", cfg: "Config
         N :class:`LiftedObject` records (unliftable ones included, ``liftable=False``).
     """
     return [
-        lift_detection(scene, i, detections.rboxes[i], int(detections.classes[i]), float(detections.scores[i]), cfg)
+        towel_detection(i, detections.rboxes[i], int(detections.classes[i]), float(detections.scores[i]))
+        if cfg.is_cloth_class(int(detections.classes[i]))
+        else lift_detection(scene, i, detections.rboxes[i], int(detections.classes[i]), float(detections.scores[i]), cfg)
         for i in range(len(detections))
     ]
+
+
+def towel_detection(index: int, rbox: np.ndarray, class_id: int, score: float) -> LiftedObject:
+    """The record of a towel-class detection: not lifted (a towel is no rigid body), its box
+    evidence of cloth for :func:`mgbt.grasping.segments.segment_scene`."""
+    return LiftedObject(
+        index=int(index), class_id=int(class_id), score=float(score), covered=False,
+        rbox=np.asarray(rbox, dtype=np.float64).reshape(5), role="towel", reason="a towel class: not lifted",
+        note="the detector's towel: evidence of cloth where it lies",
+    )

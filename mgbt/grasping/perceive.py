@@ -129,6 +129,9 @@ def perceive(scene: PlanningScene, detections: "Detections", cfg: "Config") -> P
     outside: set[int] = set()  # detections beyond the workspace explain no point in it
     max_bare = cfg.detections.max_bare_table_share
     for o, r in zip(lifted, ranks):
+        if o.role == "towel":  # evidence of cloth (below), never a target: not judged as one
+            objects.append(o)
+            continue
         if len(r) and float(inside[r].mean()) < IN_WORKSPACE_SHARE:
             o = replace(o, role="ignored", note="outside the workspace (beyond the table's edge or the user's region)")
             outside.add(o.index)
@@ -138,7 +141,8 @@ def perceive(scene: PlanningScene, detections: "Detections", cfg: "Config") -> P
                 o = replace(o, role="ignored", note=f"{bare:.0%} of its box reads the bare table: nothing stands there")
         objects.append(o)
     covered_ranks = [r[inside[r]] for o, r in zip(objects, ranks) if o.active and o.covered]
-    seg = segment_scene(scene, inside, cfg, covered_ranks)
+    towel_ranks = [r[inside[r]] for o, r in zip(objects, ranks) if o.role == "towel"]
+    seg = segment_scene(scene, inside, cfg, covered_ranks, towel_ranks)
     share_needed = float(cfg.towel.cloth.on_towel_share)
     object_rise = cfg.towel.cloth.object_rise_m
     for i, (o, r) in enumerate(zip(objects, ranks)):
@@ -153,8 +157,9 @@ def perceive(scene: PlanningScene, detections: "Detections", cfg: "Config") -> P
                 objects[i] = replace(o, note=f"lies on a towel, its top {rise * 1e3:.0f} mm above the cloth")
             else:
                 objects[i] = replace(o, role="ignored", note=f"lies on a towel ({on_cloth:.0%} of its points on cloth): a fold, not an object")
-    if cfg.unknown.enabled:
-        objects.extend(_unknown_objects(scene, seg, [o for o in objects if o.index not in outside], len(lifted), cfg))
+    if cfg.unknown.enabled:  # a detection's box explains its points (a towel's does not: it may lie around an object)
+        explaining = [o for o in objects if o.index not in outside and o.role != "towel"]
+        objects.extend(_unknown_objects(scene, seg, explaining, len(lifted), cfg))
     objects = [replace(o, far_side_unseen=True) if _far_side(scene, o) else o for o in objects]
     return Perception(tuple(objects), seg)
 

@@ -71,7 +71,8 @@ class LiftedObject:
         box_coverage: share of the 2D box's pixels (in the image) whose points stand above
             the table.
         point_index: (n_points,) int64 indices into the scene's points (kept, trimmed).
-        role: ``"object"`` (a grasp candidate and an obstacle), ``"unknown"`` (an
+        role: ``"object"`` (a grasp candidate and an obstacle), ``"towel"`` (a towel-class
+            box: evidence of cloth, not lifted), ``"unknown"`` (an
             above-table region no detection explains, lifted from its points: a candidate
             after the detected ones), or ``"ignored"`` (a detection the planner does not act
             on: outside the workspace, a covered shape with no towel around it, a rigid
@@ -111,8 +112,9 @@ class LiftedObject:
 
     @property
     def active(self) -> bool:
-        """A grasp candidate / obstacle the planner acts on (not ignored)."""
-        return self.role != "ignored"
+        """A grasp candidate / obstacle the planner acts on: an object or an unknown one (not
+        ignored, not a towel-class box, which is evidence of cloth)."""
+        return self.role in ("object", "unknown")
 
     @property
     def minor_uv(self) -> np.ndarray:

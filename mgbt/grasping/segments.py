@@ -145,6 +145,7 @@ def segment_scene(
     inside: np.ndarray,
     cfg: "Config",
     covered_ranks: Sequence[np.ndarray] = (),
+    towel_ranks: Sequence[np.ndarray] = (),
 ) -> Segmentation:
     """Split the above-table points in the workspace into regions; mark the cloth ones.
 
@@ -154,6 +155,8 @@ def segment_scene(
         cfg: reads ``towel.cloth``.
         covered_ranks: per covered shape detected, the ranks (in ``above_index``) of its
             points; their cells are left out of the cloth test.
+        towel_ranks: per towel-class detection, the ranks of the points in its box: a thin
+            region holding ``towel.cloth.detected_share`` of its points in them is cloth.
 
     Returns:
         A :class:`Segmentation`.
@@ -219,6 +222,11 @@ def segment_scene(
     np.maximum.at(y_hi, lv, ly + 1)
     np.minimum.at(x_lo, lv, lx)
     np.maximum.at(x_hi, lv, lx + 1)
+    in_towel_box = None
+    if len(towel_ranks) and cc.detected_share is not None:
+        in_towel_box = np.zeros(n_above, bool)
+        for r in towel_ranks:
+            in_towel_box[np.asarray(r, dtype=np.int64)] = True
     by_seg = np.argsort(point_seg, kind="stable")
     starts = np.searchsorted(point_seg[by_seg], np.arange(n + 2))
     for new_id, j in enumerate(order):
@@ -237,14 +245,16 @@ def segment_scene(
         rim_h = h[rim]
         low_here = max(low_edge, float(cc.edge_top_fraction) * top)
         low = float((rim_h <= low_here).mean()) if len(rim_h) else 0.0
-        why = _cloth_test(area, med, top_free, low, len(rim_h), cc)
+        ranks = sel[by_seg[starts[j] : starts[j + 1]]]  # ascending: a stable sort of ascending sel
         hole = float("nan")  # measured only where it decides (the last test)
+        why = _detected_towel(in_towel_box, ranks, med, cc)
+        if why is None:
+            why = _cloth_test(area, med, top_free, low, len(rim_h), cc)
         if why is None:
             filled = morphology.fill_holes(seg)
             hole = float((filled & ~seg).sum()) / float(max(filled.sum(), 1))
             why = _hole_test(area, med, low, hole, cc)
         kind = "cloth" if why.startswith("cloth") else "solid"
-        ranks = sel[by_seg[starts[j] : starts[j + 1]]]  # ascending: a stable sort of ascending sel
         label[ranks] = new_id
         segments.append(Segment(new_id, kind, ranks, area, top, med, low, hole, why))
         ridges.append(len(rim_h) > 0 and low >= cc.min_low_edge_share and med <= cc.max_median_height_m)
@@ -289,6 +299,18 @@ def _flat_towel(segments: list[Segment], ridges: list[bool], cc) -> list[Segment
         return segments
     why = f"cloth: {len(segments)} thin low-rimmed ridge{'s' * (len(segments) != 1)} and nothing else above the table (a towel lying flat)"
     return [replace(sg, kind="cloth", why=why) for sg in segments]
+
+
+def _detected_towel(in_towel_box: np.ndarray | None, ranks: np.ndarray, median: float, cc) -> str | None:
+    """``"cloth: ..."`` when the detector's towel boxes hold ``detected_share`` of a thin
+    region's points (positive evidence: a flat towel's ridges, a towel filling the view, its
+    shape no longer matters), else None (the geometric tests decide)."""
+    if in_towel_box is None or len(ranks) == 0 or median > cc.max_median_height_m:
+        return None
+    share = float(np.count_nonzero(in_towel_box[ranks])) / len(ranks)
+    if share < cc.detected_share:
+        return None
+    return f"cloth: {share:.0%} of it in the detector's towel boxes, median height {median * 1e3:.0f} mm"
 
 
 def _cloth_test(area: float, median: float, top: float, low: float, n_rim: int, cc) -> str | None:

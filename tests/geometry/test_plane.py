@@ -63,3 +63,29 @@ def test_table_noise_sigma_reads_the_noise_below_the_plane() -> None:
     floor = np.full(3000, -0.7)  # past the table's edge
     assert table_noise_sigma(np.concatenate([table, things, floor])) == pytest.approx(0.002, rel=0.03)
     assert table_noise_sigma(things) is None  # nothing below: no estimate
+
+
+def test_the_nearer_parallel_plane_is_the_table_not_a_bigger_floor():
+    """A tilted view whose floor (0.7 m below) holds more points than the table top: the
+    dominant plane is the floor, the table is the parallel one nearer the camera. A plate 2 cm
+    up (a robot's base) is no nearer table: within the gap. Off (nearer_gap None): the floor."""
+    from mgbt.geometry.plane import fit_plane
+
+    rng = np.random.default_rng(4)
+    n = np.array([0.0, -0.6, -0.8])  # toward the camera at the origin
+
+    def plane_points(k, offset, lo, hi):
+        u = np.cross(n, [1.0, 0.0, 0.0])
+        u /= np.linalg.norm(u)
+        v = np.cross(n, u)
+        a, b = rng.uniform(lo, hi, (2, k))
+        return -offset * n + a[:, None] * u + b[:, None] * v + rng.normal(0, 0.001, (k, 1)) * n
+
+    table = plane_points(3000, 0.7, -0.3, 0.3)
+    floor = plane_points(6000, 1.4, -1.0, 1.0)
+    plate = plane_points(1200, 0.68, 0.35, 0.5)
+    pts = np.concatenate([table, floor, plate])
+    assert abs(fit_plane(pts, nearer_gap=None).offset - 1.4) < 0.01
+    got = fit_plane(pts, nearer_gap=0.2, nearer_share=0.3)
+    assert abs(got.offset - 0.7) < 0.01 and abs(abs(got.normal @ n) - 1) < 1e-3
+    assert abs(fit_plane(np.concatenate([table, plate]), nearer_gap=0.2).offset - 0.7) < 0.01  # the plate: no

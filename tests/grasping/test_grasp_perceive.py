@@ -210,3 +210,37 @@ def test_a_towel_lying_flat_is_seen_by_its_ridges_alone(cfg):
     boxed = dc_replace(flat, depth=depth)
     seen = perceive(build_planning_scene(boxed, cfg), Detections(), cfg)
     assert not seen.towel_seen, [s.why for s in seen.segmentation.segments]
+
+
+def test_a_towel_class_box_is_evidence_of_cloth_not_an_object():
+    """The flat towel's ridges beside a box read as no towel by geometry (something else stands
+    there); a towel-class detection over the ridges makes them cloth. The towel box is never an
+    object, explains no unknown object (the box stays one), and over a tall solid or the bare
+    table it makes no cloth."""
+    from dataclasses import replace as dc_replace
+
+    six = load_config(None, [
+        "classes=[{name: toothpaste}, {name: box}, {name: can, shape: cylinder}, {name: covered_rectangle, covered: true},"
+        " {name: covered_cylinder, covered: true, shape: cylinder}, {name: towel, cloth: true}]"
+    ])
+    empty = _frame("empty_table")
+    sc0 = build_planning_scene(empty, six)
+    flat = _with_ridges(empty, sc0, [(260, 220, 380, 230, 0.02), (280, 280, 360, 300, 0.015)])
+    depth = np.array(flat.depth, dtype=np.float32)
+    depth[100:140, 480:540] -= 0.05 * abs(float(sc0.normal[2]))  # a 50 mm box beside them
+    sc = build_planning_scene(dc_replace(flat, depth=depth), six)
+    assert not perceive(sc, Detections(), six).towel_seen
+    towel = Detections(np.array([[320.0, 260.0, 170.0, 120.0, 0.0]]), np.array([5]), np.array([0.9]))
+    seen = perceive(sc, towel, six)
+    assert seen.towel_seen
+    assert all("towel boxes" in s.why for s in seen.segmentation.cloth), [s.why for s in seen.segmentation.segments]
+    t = seen.objects[0]
+    assert t.role == "towel" and not t.active and not t.liftable
+    assert [o.role for o in seen.objects[1:]] == ["unknown"] and seen.objects[1].top > 0.04  # the box
+    assert plan_reference(sc, towel, six).action == "grasp_rigid"  # the box first; the towel is seen
+    over_box = Detections(np.array([[510.0, 120.0, 80.0, 60.0, 0.0]]), np.array([5]), np.array([0.9]))
+    assert not perceive(sc, over_box, six).towel_seen  # 50 mm high: no sheet, whatever the box says
+    bare = Detections(np.array([[120.0, 400.0, 80.0, 60.0, 0.0]]), np.array([5]), np.array([0.9]))
+    assert not perceive(sc, bare, six).towel_seen
+    off = six.model_copy(update={"towel": six.towel.model_copy(update={"cloth": six.towel.cloth.model_copy(update={"detected_share": None})})})
+    assert not perceive(sc, towel, off).towel_seen  # geometry only
