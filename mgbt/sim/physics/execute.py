@@ -15,14 +15,23 @@ lifts 10 cm and holds. Outcomes, first that holds in this order:
 * success: exactly one object lifted 5 cm or more and still touching a finger: the *target*.
 
 ``grasp_towel``: open to ``opening``, come down to ``position`` (never below 1 mm above the
-table: a real controller stops on it), close; the cloth vertices caught between the fingers
-(between their inner faces, across the finger width grown by half the vertex spacing, at most
-a finger depth above the fingertips) are attached to the hand — a pinch — while rigid
-objects caught between the fingers stay physical; lift 15 cm. Outcomes:
+table: a real controller stops on it; where no cloth lies between the fingers yet, a guarded
+move presses on at most 3 cm), close, lift until the towel can hang free below the pinch (its
+reach from the pinch plus 5 cm, 15-50 cm) and hold 0.3 s. The fingers collide with the cloth
+all along; the pads hold the cloth that both of them touch across the closing axis, by a
+connect constraint per vertex switched on and off by contact and by friction's limit
+(:mod:`mgbt.sim.physics.cloth_grasp`: why, and the rules). Rigid objects stay physical.
+Outcomes, in this order:
 
-* ``missed_cloth``  no cloth vertex was caught;
+* ``missed_cloth``  the pads never held any cloth (they closed beside it, over it, or pressed
+  on flat cloth from above);
 * ``dragged_object`` a rigid object moved more than 1 cm (``detail.dragged`` names them);
-* success: the cloth near the grasp came up with the hand and nothing else moved.
+* ``dropped_cloth`` the pads held cloth, but at the end less than
+  ``PhysicsParams.towel_held_fraction`` (70%) of the towel's vertices hang free of the table and
+  everything but the hand: the pinch slipped, the cloth was pulled out of it, or a corner came
+  up and the rest stayed;
+* success: a towel held up that way and nothing else moved. ``removed_towel`` is the towel held
+  up (also when it dragged an object: it left the table); a towel that is not held up stays.
 
 ``push``: the closed fingers (closing axis ``push.closing_axis``, else the push direction) come
 down at ``start`` from 8 cm above, move to ``end``, and go up. Outcomes:
@@ -49,6 +58,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from mgbt.geometry.gripper_frame import gripper_frame
+from mgbt.sim.physics.cloth_grasp import Pinch, cloth_between, held_fractions, lift_height
 from mgbt.sim.physics.world import World, points_in_polygon
 
 __all__ = [
@@ -61,7 +71,7 @@ __all__ = [
 ]
 
 RIGID_OUTCOMES = ("collision", "multi_object", "slipped", "miss")
-TOWEL_OUTCOMES = ("missed_cloth", "dragged_object")
+TOWEL_OUTCOMES = ("missed_cloth", "dragged_object", "dropped_cloth")
 PUSH_OUTCOMES = ("landed", "lifted_object", "not_moved")
 SIM_FAILURES = ("sim_unstable",)
 
@@ -149,9 +159,7 @@ class _Run:
         self.w = world
         self.m, self.d = world.model, world.data
         self.dt = float(self.m.opt.timestep)
-        # pinched cloth: (qpos addresses (k, 3), dof addresses (k, 3), reference positions (k, 3),
-        # hand-frame offsets (k, 3)) of the caught vertices
-        self.pins: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        self.pinch: Pinch | None = None  # a towel grasp's pins, updated after every step
         self.R = np.eye(3)
         self.steps = 0
 
@@ -197,13 +205,10 @@ class _Run:
     def _advance(self, watch: set[int] | None) -> None:
         import mujoco
 
-        if self.pins:  # pinched cloth vertices follow the hand (a kinematic attachment)
-            hp = self.hand_pos()
-            for qadr, dadr, ref, local in self.pins:
-                self.d.qpos[qadr] = hp + local @ self.R.T - ref
-                self.d.qvel[dadr] = 0.0
         mujoco.mj_step(self.m, self.d)
         self.steps += 1
+        if self.pinch is not None:
+            self.pinch.update()
         if watch is not None:
             watch |= self.objects_touching(self.w.hand_geoms)
 
@@ -247,7 +252,7 @@ class _Run:
         for i in range(1, n + 1):
             self.d.mocap_pos[self.w.hand_mocap] = start + (to - start) * (i / n)
             self._advance(None)
-            if self.cloth_between(opening):
+            if cloth_between(self, opening):
                 return True
             if self.fingers_touch_solid():
                 return False
@@ -262,46 +267,9 @@ class _Run:
         fl, fr = self.w.finger_geoms
         return sorted(self.objects_touching((fl,)) & self.objects_touching((fr,)))
 
-    def fingers_touch_cloth(self, on: bool) -> None:
-        for g in self.w.finger_geoms:  # see World's collision bits
-            self.m.geom_conaffinity[g] = 3 if on else 1
-
     def touching_fingers(self) -> list[int]:
         """Object ids that touch either finger now."""
         return sorted(self.objects_touching(self.w.finger_geoms))
-
-    def pinch_masks(self, opening: float) -> dict[int, tuple[np.ndarray, np.ndarray]]:
-        """Per towel: ((V,) bool: vertices between the fingers, (V, 3) their hand coordinates)."""
-        g = self.w.gripper
-        hp = self.hand_pos()
-        spacing, r = self.w.params.towel_spacing_m, self.w.params.towel_radius_m
-        out = {}
-        for tid in self.w.towel_ids:
-            local = (self.w.towel_vertices(tid) - hp) @ self.R  # hand coordinates (z toward the table)
-            m = (
-                (np.abs(local[:, 0]) <= 0.5 * opening + r)
-                & (np.abs(local[:, 1]) <= 0.5 * g.finger_width_m + 0.5 * spacing)
-                & (local[:, 2] <= r + 0.004)  # down to just below the fingertips
-                & (local[:, 2] >= -g.finger_depth_m)
-            )
-            out[tid] = (m, local)
-        return out
-
-    def cloth_between(self, opening: float) -> bool:
-        return any(m.any() for m, _ in self.pinch_masks(opening).values())
-
-    def pin_cloth(self, opening: float) -> dict[int, int]:
-        """Attach the cloth vertices between the fingers to the hand; {towel id: vertices caught}."""
-        caught: dict[int, int] = {}
-        for tid, (m, local) in self.pinch_masks(opening).items():
-            if not m.any():
-                continue
-            qadr, dadr = self.w.vertex_joints(tid)
-            qadr, dadr = qadr[m], dadr[m]
-            ref = self.w.towel_vertices(tid)[m] - self.d.qpos[qadr]  # a vertex is at its reference + its slide displacement
-            self.pins.append((qadr, dadr, ref, local[m]))
-            caught[tid] = int(m.sum())
-        return caught
 
 
 def _camera_to_base(world: World) -> tuple[np.ndarray, np.ndarray]:
@@ -413,34 +381,50 @@ def _grasp_towel(run: _Run, R: np.ndarray, t: np.ndarray, grasp: Mapping[str, An
     run.move(p, DESCENT_SPEED)
     # A compliant pinch: where the cloth lies lower than planned, press on down to it
     # (at most GUARDED_M further, never below 1 mm above the table), as a robot does with a
-    # guarded move.
-    if not run.cloth_between(o):
+    # guarded move. The fingers touch the cloth all along (they push it as they come down).
+    if not cloth_between(run, o):
         down = -up
         room = (p[2] - lowest) / max(-float(down[2]), 1e-6)
         run.guarded_move(p + min(GUARDED_M, max(room, 0.0)) * down, 0.5 * DESCENT_SPEED, o)
-    caught = run.pin_cloth(o)
-    # the caught cloth now moves with the hand; the fingers stop touching cloth, or they would
-    # crush the vertices beside the pinch between them and fling what the cloth lies over
-    run.fingers_touch_cloth(False)
+    # close: the pads hold what both touch (cloth_grasp.Pinch), from now until the end
+    run.pinch = pinch = Pinch(run)
     run.set_opening(0.0)
     run.wait(CLOSE_S)
-    run.move(p + TOWEL_LIFT_M * up, LIFT_SPEED)
+    closed = pinch.pinned()
+    # lift until the pinched towel can hang free below the pinch (a towel lifted 15 cm by its
+    # middle still lies half on the table)
+    grip = max(closed, key=lambda k: closed[k]) if closed else None
+    height = lift_height(pinch.reach(grip), TOWEL_LIFT_M) if grip is not None else TOWEL_LIFT_M
+    run.move(run.hand_pos() + height * up, LIFT_SPEED)
     run.wait(HOLD_S)
+    held = held_fractions(run)
+    need = float(w.params.towel_held_fraction)
+    up_towels = [tid for tid, f in held.items() if f >= need]
+    towel = max(up_towels, key=lambda k: held[k]) if up_towels else None
     now = w.object_positions()
     moved = {oid: float(np.linalg.norm(now[oid] - before[oid])) for oid in before}
     dragged = sorted(oid for oid, dist in moved.items() if dist > DRAG_M)
+    ever = pinch.ever_pinned()
     fails = []
-    if not caught:
+    if not ever:
         fails.append("missed_cloth")
     if dragged:
         fails.append("dragged_object")
-    towel = max(caught, key=lambda k: caught[k]) if caught else None
+    if ever and towel is None:
+        fails.append("dropped_cloth")
     detail = {
-        "caught_vertices": {str(k): v for k, v in caught.items()},
+        "pinched_vertices": {str(k): v for k, v in ever.items()},
+        "pinned_at_close": {str(k): v for k, v in closed.items()},
+        "pinned_at_end": {str(k): v for k, v in pinch.pinned().items()},
+        "held_fraction": {str(k): round(v, 3) for k, v in held.items()},
+        "lift_m": round(height, 3),
+        "slips": pinch.slips,
         "dragged": dragged,
         "moved": {str(k): round(v, 4) for k, v in moved.items() if v > 1e-3},
     }
     lifted = tuple(oid for oid, dz in _rise(w, before).items() if dz >= LIFTED_M)
+    pinch.release_all()
+    run.pinch = None
     return _outcome(
         "grasp_towel", fails, TOWEL_OUTCOMES, target=None, lifted=lifted, removed_towel=towel, detail=detail
     )

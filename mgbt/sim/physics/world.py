@@ -15,8 +15,10 @@ What is modelled:
   joints closed by position servos under a force limit, and a palm above them. Its sizes are the
   config's ``gripper`` section (finger thickness, width, depth, opening limit).
 
+Towels collide with the table, objects, the fingers and each other (never with themselves).
+
 What is not: cloth bending and shear stiffness, cloth thickness beyond the vertex radius, suction
-or adhesion of cloth, deformable objects, the arm (only the hand exists and it goes where it is
+or adhesion of cloth (a pinch holds by per-vertex constraints, :mod:`~mgbt.sim.physics.cloth_grasp`), deformable objects, the arm (only the hand exists and it goes where it is
 told), sensor noise. The world is deterministic: the same state and plan give the same outcome.
 
 The hand frame is the plan's gripper frame (docs/planning.md, *The plan*): x = closing axis,
@@ -82,6 +84,12 @@ class PhysicsParams:
     towel_radius_m: float = 0.003  # vertex sphere radius (half the cloth's collision thickness)
     towel_damping: float = 0.002  # edge damping
     settle_s: float = 0.6  # cloth settling before planning
+    # a towel grasp succeeds when at least this share of the towel's vertices is held up off
+    # the table (:mod:`mgbt.sim.physics.cloth_grasp`)
+    towel_held_fraction: float = 0.7
+    # towels collide with each other (stacked towels lie on each other, not through); off only
+    # to measure what it costs
+    towel_towel_contacts: bool = True
     solver_iterations: int = 30
 
 
@@ -367,9 +375,9 @@ def _mjcf(state: WorldState, gripper: GripperSpec, p: PhysicsParams) -> str:
         f"<option timestep='{p.timestep}' integrator='implicitfast' cone='elliptic' impratio='10' "
         f"solver='CG' iterations='{p.solver_iterations}'/>",
         # Collisions (MuJoCo: a pair collides when contype1 & conaffinity2 or contype2 & conaffinity1):
-        # solids (table, objects, fingers) contype 1, conaffinity 3; cloth contype 2, conaffinity 0,
-        # so cloth meets solids but not other cloth (towel-on-towel contacts cost 5x the time of a
-        # trial and change no outcome); a pinching finger's conaffinity drops to 1: no cloth.
+        # solids (table, objects, fingers) contype 1, conaffinity 3; cloth contype 2, conaffinity 2,
+        # so cloth meets solids and other towels (a flex never meets itself: selfcollide none);
+        # a finger whose conaffinity drops to 1 no longer meets cloth.
         "<default><geom solref='0.004 1' solimp='0.95 0.99 0.001' contype='1' conaffinity='3'/></default>",
         "<worldbody>",
         f"<geom name='table' type='plane' size='3 3 0.1' friction='{p.friction_table} 0.005 0.0001'/>",
@@ -380,16 +388,19 @@ def _mjcf(state: WorldState, gripper: GripperSpec, p: PhysicsParams) -> str:
             f"<body name='obj{o.id}' pos='{_f(o.pos)}' quat='{_f(o.quat)}'><freejoint/>"
             f"<geom name='obj{o.id}' {geom} mass='{o.mass(p):.6g}' friction='{p.friction_object} 0.005 {p.rolling_friction_m}' condim='6'/></body>"
         )
+    cloth_aff = 2 if p.towel_towel_contacts else 0
     for c in state.towels:
         parts.append(
             f"<flexcomp name='towel{c.id}' type='direct' dim='2' radius='{c.radius:.6g}' mass='{c.mass:.6g}' "
             f"point='{_f(c.vertices)}' element='{' '.join(str(int(i)) for i in c.triangles.reshape(-1))}'>"
             f"<edge equality='true' damping='{p.towel_damping}'/>"
-            f"<contact condim='3' selfcollide='none' contype='2' conaffinity='0' friction='{p.friction_cloth}' priority='1' solref='0.01 1'/></flexcomp>"
+            f"<contact condim='3' selfcollide='none' contype='2' conaffinity='{cloth_aff}' friction='{p.friction_cloth}' priority='1' solref='0.01 1'/></flexcomp>"
         )
     # The hand: a free body welded to a mocap target. A mocap body itself would teleport, and
     # contacts would see fingers with no velocity (nothing could be lifted by friction).
-    fl = f"friction='{p.friction_finger} 0.005 0.0001' mass='{p.finger_mass}'"
+    # priority 2: a pad's contact with cloth (priority 1) takes the pad's rubber friction, not
+    # cotton's; against objects (priority 0) nothing changes (the larger friction, equal solref)
+    fl = f"friction='{p.friction_finger} 0.005 0.0001' mass='{p.finger_mass}' priority='2'"
     parts += [
                 "<body name='hand_target' mocap='true' pos='0 0 1.5'/>",
         "<body name='hand' pos='0 0 1.5' gravcomp='1'><freejoint name='hand'/>",
@@ -404,7 +415,16 @@ def _mjcf(state: WorldState, gripper: GripperSpec, p: PhysicsParams) -> str:
         f"<geom name='finger_right' type='box' size='{0.5 * t:.9g} {0.5 * w:.9g} {0.5 * d:.9g}' {fl}/></body>",
         "</body>",
         "</worldbody>",
-        f"<equality><weld body1='hand_target' body2='hand' solref='{p.weld_timeconst} 1'/></equality>",
+        "<equality>",
+        f"<weld body1='hand_target' body2='hand' solref='{p.weld_timeconst} 1'/>",
+        # one inactive connect per cloth vertex: the pinch (cloth_grasp.Pinch) switches on those
+        # of the vertices both fingers touch and off when they stop touching or slip
+        *(
+            f"<connect name='pin{c.id}_{k}' body1='towel{c.id}_{k}' body2='hand' anchor='0 0 0' active='false' solref='0.005 1'/>"
+            for c in state.towels
+            for k in range(len(c.vertices))
+        ),
+        "</equality>",
         "<actuator>",
         f"<position name='left' joint='left' kp='{p.finger_kp}' forcerange='{-p.grip_force_n} {p.grip_force_n}' "
         f"ctrlrange='0 {half_open:.9g}'/>",
@@ -453,6 +473,11 @@ class World:
         self.hand_qpos, self.hand_dof = int(m.jnt_qposadr[hj]), int(m.jnt_dofadr[hj])
         self.towel_ids = [c.id for c in state.towels]
         self.flex_of = {c.id: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_FLEX, f"towel{c.id}") for c in state.towels}
+        # the pin equalities of a towel's vertices are consecutive: (V,) equality ids
+        self.pin_eq = {
+            c.id: m.equality(f"pin{c.id}_0").id + np.arange(len(c.vertices)) for c in state.towels
+        }
+        self.hand_body = m.body("hand").id
         self.finger_qpos = (m.jnt_qposadr[m.joint("left").id], m.jnt_qposadr[m.joint("right").id])
         self.finger_dof = (m.jnt_dofadr[m.joint("left").id], m.jnt_dofadr[m.joint("right").id])
         self.time_steps = 0

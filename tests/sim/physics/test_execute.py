@@ -87,16 +87,18 @@ def _cloth_top(w, xy):
     return float(v[d < 0.02, 2].max())
 
 
-def test_a_towel_pinched_over_a_hidden_can_drags_it_and_one_pinched_aside_does_not():
+def test_a_towel_pinched_over_a_hidden_can_drags_it_and_one_pinched_on_flat_cloth_aside_misses():
     w = _world(_towel_over_can())
     z = _cloth_top(w, (0.0, 0.0))
     assert z > 0.06  # the cloth settled over the can
     over = execute_plan(w, _grasp((0.0, 0.0, z - 0.01), (1, 0, 0), 0.03, "grasp_towel"))
     assert over.failure == "dragged_object" and over.detail["dragged"] == [0]
+    # beside the can the towel lies flat: the fingertips press on it and close over it, and
+    # no pad touches cloth across the closing axis (the box test of old counted it caught)
     w = _world(_towel_over_can())
     aside = execute_plan(w, _grasp((0.12, 0.06, _cloth_top(w, (0.12, 0.06)) - 0.01), (1, 0, 0), 0.03, "grasp_towel"))
-    assert aside.success, aside.to_dict()
-    assert aside.removed_towel == 0 and sum(aside.detail["caught_vertices"].values()) >= 1
+    assert aside.failure == "missed_cloth" and aside.removed_towel is None, aside.to_dict()
+    assert aside.detail["moved"] == {}
 
 
 def test_a_pinch_beside_the_towel_catches_no_cloth():
