@@ -1,10 +1,12 @@
 """Wall time of one physics trial (build the world, settle the towels, execute the plan).
 
-    python benchmarks/bench_physics.py [--scenes 60] [--seed 9000]
+    python benchmarks/bench_physics.py [--scenes 60] [--seed 9000] [--no-towel-contacts]
 
 Plans every scene with ground-truth boxes, then times, per scene, building the MuJoCo world
-from the scene JSON, settling it and executing the plan, apart for scenes with and without
-towels. Targets (issue 12): a cloth scene's trial <= 2 s, a rigid-only trial <= 0.3 s.
+from the scene JSON, settling it and executing the plan: towel grasps, other plans in scenes
+with towels, scenes without. Targets (issues 12, 37): a towel trial <= 2 s (p50), a rigid-only
+trial <= 0.3 s. ``--no-towel-contacts`` builds worlds whose towels pass through each other
+(what towel-on-towel contacts cost). The towel grasps' outcomes are printed below the table.
 """
 
 from __future__ import annotations
@@ -21,30 +23,40 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", type=int, default=60)
     ap.add_argument("--seed", type=int, default=9000)
+    ap.add_argument("--no-towel-contacts", action="store_true")
     args = ap.parse_args()
 
     from mgbt.bench import generate_scenes
     from mgbt.config import load_config, resolve_tree_path
     from mgbt.executive.runner import Planner
     from mgbt.sim.physics.execute import execute_plan
-    from mgbt.sim.physics.world import GripperSpec, World, state_from_scene
+    from collections import Counter
+
+    from mgbt.sim.physics.world import GripperSpec, PhysicsParams, World, state_from_scene
 
     cfg = load_config(None, ["detector.kind=labels"])
     planner = Planner(cfg, resolve_tree_path(cfg))
     gripper = GripperSpec.from_config(cfg)
-    rows: dict[str, list[tuple[float, float, float]]] = {"cloth": [], "rigid": []}
+    params = PhysicsParams(towel_towel_contacts=not args.no_towel_contacts)
+    rows: dict[str, list[tuple[float, float, float]]] = {"towel grasp": [], "other, with towels": [], "rigid only": []}
+    outcomes: Counter = Counter()
     for scene in generate_scenes(args.scenes, args.seed, cfg):
         plan = planner.run(scene.frame).plan.to_dict()
         if plan["action"] == "none":
             continue
         t0 = time.perf_counter()
-        world = World(state_from_scene(scene.frame.scene, source=scene.name), gripper)
+        world = World(state_from_scene(scene.frame.scene, source=scene.name), gripper, params)
         t1 = time.perf_counter()
         world.settle()
         t2 = time.perf_counter()
-        execute_plan(world, plan)
+        out = execute_plan(world, plan)
         t3 = time.perf_counter()
-        rows["cloth" if world.towel_ids else "rigid"].append((t1 - t0, t2 - t1, t3 - t2))
+        if plan["action"] == "grasp_towel":
+            key = "towel grasp"
+            outcomes[out.failure or "success"] += 1
+        else:
+            key = "other, with towels" if world.towel_ids else "rigid only"
+        rows[key].append((t1 - t0, t2 - t1, t3 - t2))
     print(f"| trial ({args.scenes} scenes, seed {args.seed}) | n | build ms | settle ms | execute ms | total s p50 | total s max |")
     print("|---|---|---|---|---|---|---|")
     for name, rs in rows.items():
@@ -53,6 +65,7 @@ def main() -> None:
         tot = [sum(r) for r in rs]
         med = [statistics.median(c) * 1e3 for c in zip(*rs)]
         print(f"| {name} | {len(rs)} | {med[0]:.1f} | {med[1]:.0f} | {med[2]:.0f} | {statistics.median(tot):.3f} | {max(tot):.3f} |")
+    print("\ntowel grasps: " + ", ".join(f"{k} {v}" for k, v in outcomes.most_common()))
 
 
 if __name__ == "__main__":

@@ -35,12 +35,13 @@ import numpy as np
 if TYPE_CHECKING:  # execute imports this module
     from mgbt.sim.physics.execute import _Run
 
-__all__ = ["Pinch", "held_fractions", "cloth_between", "pinch_masks", "lift_height", "RELEASE_STEPS", "OFF_TABLE_M"]
+__all__ = ["Pinch", "held_fractions", "cloth_between", "pads_press_cloth", "pad_cloth_force", "pinch_masks", "lift_height", "RELEASE_STEPS", "OFF_TABLE_M"]
 
 RELEASE_STEPS = 10  # 20 ms at the 2 ms step: a contact that flickers for a step does not let go
 OFF_TABLE_M = 0.02  # a vertex this high above the table and touching nothing but the hand is up
 SLIP_EVERY = 10  # read the pins' forces every 20 ms (reading MuJoCo's constraint rows costs ~1 ms)
-SIDE_COS = 0.5  # a pad contact whose normal is within 60° of the closing axis is on its face
+SIDE_COS = 0.5
+GUARD_FORCE_N = 1.0  # the guarded descent stops when the fingers press on cloth this hard  # a pad contact whose normal is within 60° of the closing axis is on its face
 
 
 @dataclass
@@ -133,17 +134,16 @@ class Pinch:
     def pin_force(self, t: _Towel) -> float:
         """The load (N) that towel ``t``'s active pins carry now along the pad faces: their net
         force without its component along the closing axis (that one is the squeeze itself)."""
-        d, m = self.run.d, self.run.m
-        n = d.nefc
+        d = self.run.d
+        n = int(d.ne)  # equality rows come first in MuJoCo's constraint list
         if not n or not t.pinned.any():
             return 0.0
-        eq_rows = np.asarray(d.efc_type[:n]) == self.run.w.mj.mjtConstraint.mjCNSTR_EQUALITY
         ids = np.asarray(d.efc_id[:n])
-        rows = np.nonzero(eq_rows & np.isin(ids, t.eq[t.pinned]))[0]
+        rows = np.nonzero(np.isin(ids, t.eq[t.pinned]))[0]
         if not len(rows):
             return 0.0
         # a connect's 3 rows are its world-frame force components, in order
-        f = np.asarray(d.efc_force)[rows].reshape(-1, 3).sum(axis=0)
+        f = np.asarray(d.efc_force[:n])[rows].reshape(-1, 3).sum(axis=0)
         x = self.run.R[:, 0]
         return float(np.linalg.norm(f - (f @ x) * x))
 
@@ -259,6 +259,24 @@ def pinch_masks(run: "_Run", opening: float) -> dict[int, np.ndarray]:
             & (local[:, 2] >= -g.finger_depth_m)
         )
     return out
+
+
+def pad_cloth_force(run: "_Run") -> float:
+    """The summed normal force (N) of the fingers' contacts with cloth now."""
+    import mujoco
+
+    i, _, _, g, _ = _flex_contacts(run.d, run.d.ncon)
+    f6, total = np.zeros(6), 0.0
+    for ci in i[np.isin(g, run.w.finger_geoms)]:
+        mujoco.mj_contactForce(run.m, run.d, int(ci), f6)
+        total += abs(float(f6[0]))
+    return total
+
+
+def pads_press_cloth(run: "_Run") -> bool:
+    """The fingers press on cloth with at least ``GUARD_FORCE_N``: the guarded descent stops
+    (cloth hanging in the air gives way; cloth on the table or an object pushes back)."""
+    return pad_cloth_force(run) >= GUARD_FORCE_N
 
 
 def cloth_between(run: "_Run", opening: float) -> bool:

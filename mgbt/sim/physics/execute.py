@@ -53,12 +53,12 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
 from mgbt.geometry.gripper_frame import gripper_frame
-from mgbt.sim.physics.cloth_grasp import Pinch, cloth_between, held_fractions, lift_height
+from mgbt.sim.physics.cloth_grasp import Pinch, held_fractions, lift_height, pads_press_cloth
 from mgbt.sim.physics.world import World, points_in_polygon
 
 __all__ = [
@@ -80,6 +80,7 @@ RIGID_LIFT_M = 0.10
 TOWEL_LIFT_M = 0.15
 DESCENT_SPEED = 0.25  # m/s
 LIFT_SPEED = 0.25
+TOWEL_LIFT_SPEED = 0.4  # a towel is lifted 15-50 cm (until it hangs free): an arm's usual speed
 PUSH_SPEED = 0.15
 CLOSE_S = 0.35
 HOLD_S = 0.3
@@ -243,16 +244,16 @@ class _Run:
         other = self.contacts_of(self.w.finger_geoms)[:, 1]
         return bool(np.any((other >= 0) & ~np.isin(other, self.w.hand_geoms)))
 
-    def guarded_move(self, to: np.ndarray, speed: float, opening: float) -> bool:
-        """Move toward ``to`` until cloth lies between the fingers (True) or a finger meets the
-        table or an object (False)."""
+    def guarded_move(self, to: np.ndarray, speed: float, stop: Callable[[], bool]) -> bool:
+        """Move toward ``to`` until ``stop()`` (True) or a finger meets the table or an object
+        (False)."""
         start = self.hand_pos()
         to = np.asarray(to, float)
         n = max(1, int(math.ceil(float(np.linalg.norm(to - start)) / (speed * self.dt))))
         for i in range(1, n + 1):
             self.d.mocap_pos[self.w.hand_mocap] = start + (to - start) * (i / n)
             self._advance(None)
-            if cloth_between(self, opening):
+            if stop():
                 return True
             if self.fingers_touch_solid():
                 return False
@@ -377,15 +378,20 @@ def _grasp_towel(run: _Run, R: np.ndarray, t: np.ndarray, grasp: Mapping[str, An
     if p[2] < lowest:
         p = p + (lowest - p[2]) / max(float(up[2]), 1e-6) * up
     before = w.object_positions()
+    # the towel grasp's own step (PhysicsParams.towel_timestep): the cloth costs most per step
+    run.m.opt.timestep = run.dt = float(w.params.towel_timestep)
     run.place(p + APPROACH_HEIGHT_M * up, Rh, o)
     run.move(p, DESCENT_SPEED)
-    # A compliant pinch: where the cloth lies lower than planned, press on down to it
-    # (at most GUARDED_M further, never below 1 mm above the table), as a robot does with a
-    # guarded move. The fingers touch the cloth all along (they push it as they come down).
-    if not cloth_between(run, o):
+    # A compliant pinch: where the cloth lies lower than planned, press on down until the
+    # fingers press on it (1 N: cloth on the table or an object pushes back, a grazed crest
+    # gives way), at most GUARDED_M further and never below 1 mm above the table, as a robot
+    # does with a force-guarded move. The fingers touch the cloth all along (they push it).
+    z0 = float(run.hand_pos()[2])
+    if not pads_press_cloth(run):
         down = -up
         room = (p[2] - lowest) / max(-float(down[2]), 1e-6)
-        run.guarded_move(p + min(GUARDED_M, max(room, 0.0)) * down, 0.5 * DESCENT_SPEED, o)
+        run.guarded_move(p + min(GUARDED_M, max(room, 0.0)) * down, 0.5 * DESCENT_SPEED, lambda: pads_press_cloth(run))
+    pressed = z0 - float(run.hand_pos()[2])
     # close: the pads hold what both touch (cloth_grasp.Pinch), from now until the end
     run.pinch = pinch = Pinch(run)
     run.set_opening(0.0)
@@ -395,7 +401,7 @@ def _grasp_towel(run: _Run, R: np.ndarray, t: np.ndarray, grasp: Mapping[str, An
     # middle still lies half on the table)
     grip = max(closed, key=lambda k: closed[k]) if closed else None
     height = lift_height(pinch.reach(grip), TOWEL_LIFT_M) if grip is not None else TOWEL_LIFT_M
-    run.move(run.hand_pos() + height * up, LIFT_SPEED)
+    run.move(run.hand_pos() + height * up, TOWEL_LIFT_SPEED)
     run.wait(HOLD_S)
     held = held_fractions(run)
     need = float(w.params.towel_held_fraction)
@@ -418,6 +424,7 @@ def _grasp_towel(run: _Run, R: np.ndarray, t: np.ndarray, grasp: Mapping[str, An
         "pinned_at_end": {str(k): v for k, v in pinch.pinned().items()},
         "held_fraction": {str(k): round(v, 3) for k, v in held.items()},
         "lift_m": round(height, 3),
+        "guarded_m": round(pressed, 4),
         "slips": pinch.slips,
         "dragged": dragged,
         "moved": {str(k): round(v, 4) for k, v in moved.items() if v > 1e-3},
@@ -425,6 +432,7 @@ def _grasp_towel(run: _Run, R: np.ndarray, t: np.ndarray, grasp: Mapping[str, An
     lifted = tuple(oid for oid, dz in _rise(w, before).items() if dz >= LIFTED_M)
     pinch.release_all()
     run.pinch = None
+    run.m.opt.timestep = w.params.timestep
     return _outcome(
         "grasp_towel", fails, TOWEL_OUTCOMES, target=None, lifted=lifted, removed_towel=towel, detail=detail
     )

@@ -60,6 +60,7 @@ class PhysicsParams:
 
     timestep: float = 0.002  # executing plans: at 4 ms, boxes squeezed between the fingers were flung out
     settle_timestep: float = 0.004  # the cloth settling (nothing is gripped yet)
+    towel_timestep: float = 0.002  # executing a towel grasp
     density_box: float = 600.0  # kg/m^3 (filled cartons): a toothpaste 0.15 kg, a 9x6x4.5 cm box 0.15 kg
     density_cylinder: float = 900.0  # a full 6 cm x 10 cm can 0.25 kg
     min_mass: float = 0.03
