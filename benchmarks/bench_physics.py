@@ -19,6 +19,40 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
+def pinch_site(world, plan) -> str:
+    """Where a towel pinch lands in the settled world: over an object (its class), within 3 cm of
+    one, or on free cloth; whether the cloth there stands out (prominence: the highest cloth
+    within 2 cm of the pinch above the lowest tenth within 6 cm; <= 7 mm is flat); and how far
+    across the closing axis the settled crest lies from the pinch centre."""
+    import numpy as np
+
+    from mgbt.sim.physics.world import points_in_polygon
+
+    T = np.asarray(world.state.camera["T_base_camera"], float).reshape(4, 4)
+    p = T[:3, :3] @ np.asarray(plan["grasp"]["position"], float) + T[:3, 3]
+    where = "free cloth"
+    for o in world.snapshot().objects:
+        fp = o.footprint()
+        if points_in_polygon(p[None, :2], fp)[0]:
+            where = f"over a {o.cls}"
+            break
+        if points_in_polygon(p[None, :2], fp, grow=0.03)[0]:
+            where = f"beside a {o.cls}"
+    v = np.concatenate([world.towel_vertices(t) for t in world.towel_ids])
+    d = np.hypot(v[:, 0] - p[0], v[:, 1] - p[1])
+    near, around = v[d < 0.02, 2], v[d < 0.06, 2]
+    prom = float(near.max() - np.quantile(around, 0.1)) if len(near) and len(around) else 0.0
+    if prom <= 0.007:
+        return f"{where}, flat"
+    # the settled crest: the highest cloth within 3 cm, measured across the closing axis (the
+    # bench's frames draw the towel unsettled, so the planner's crest and physics' can differ)
+    x = T[:3, :3] @ np.asarray(plan["grasp"]["closing_axis"], float)
+    x = x[:2] / max(float(np.linalg.norm(x[:2])), 1e-9)
+    c = v[d < 0.03]
+    off = abs(float((c[np.argmax(c[:, 2]), :2] - p[:2]) @ x))
+    return f"{where}, wrinkle, crest {'< 1 cm' if off < 0.01 else '1-3 cm'} across from the pinch centre"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", type=int, default=60)
@@ -29,9 +63,9 @@ def main() -> None:
     from mgbt.bench import generate_scenes
     from mgbt.config import load_config, resolve_tree_path
     from mgbt.executive.runner import Planner
-    from mgbt.sim.physics.execute import execute_plan
     from collections import Counter
 
+    from mgbt.sim.physics.execute import execute_plan
     from mgbt.sim.physics.world import GripperSpec, PhysicsParams, World, state_from_scene
 
     cfg = load_config(None, ["detector.kind=labels"])
@@ -49,11 +83,12 @@ def main() -> None:
         t1 = time.perf_counter()
         world.settle()
         t2 = time.perf_counter()
+        site = pinch_site(world, plan) if plan["action"] == "grasp_towel" else ""
         out = execute_plan(world, plan)
         t3 = time.perf_counter()
         if plan["action"] == "grasp_towel":
             key = "towel grasp"
-            outcomes[out.failure or "success"] += 1
+            outcomes[(site, out.failure or "success")] += 1
         else:
             key = "other, with towels" if world.towel_ids else "rigid only"
         rows[key].append((t1 - t0, t2 - t1, t3 - t2))
@@ -65,7 +100,9 @@ def main() -> None:
         tot = [sum(r) for r in rs]
         med = [statistics.median(c) * 1e3 for c in zip(*rs)]
         print(f"| {name} | {len(rs)} | {med[0]:.1f} | {med[1]:.0f} | {med[2]:.0f} | {statistics.median(tot):.3f} | {max(tot):.3f} |")
-    print("\ntowel grasps: " + ", ".join(f"{k} {v}" for k, v in outcomes.most_common()))
+    print("\n| towel grasps: where the pinch lands | outcome | n |\n|---|---|---|")
+    for (site, outcome), n in sorted(outcomes.items()):
+        print(f"| {site} | {outcome} | {n} |")
 
 
 if __name__ == "__main__":

@@ -425,7 +425,7 @@ def _grasp_towel(run: _Run, R: np.ndarray, t: np.ndarray, grasp: Mapping[str, An
         "held_fraction": {str(k): round(v, 3) for k, v in held.items()},
         "lift_m": round(height, 3),
         "guarded_m": round(pressed, 4),
-        "slips": pinch.slips,
+        "slips": pinch.slips[:5],  # the first (each slip releases every pin: few follow)
         "dragged": dragged,
         "moved": {str(k): round(v, 4) for k, v in moved.items() if v > 1e-3},
     }
