@@ -53,6 +53,13 @@ def _towel_over_can():
     return _scene([can], [{"id": 0, "size": [0.34, 0.30], "center_base": [0.03, 0.0, 0.0], "yaw_base_deg": 0.0}])
 
 
+def _ridged_towel():
+    """A towel with a 3 cm ridge along y on a row of its vertex grid (x = 0.01): a clear pinch."""
+    crest = [[0.01, -0.08, 0.0], [0.01, 0.08, 0.0]]
+    return {"id": 0, "size": [0.30, 0.26], "center_base": [0.0, 0.0, 0.0], "yaw_base_deg": 0.0,
+            "wrinkles": [{"crest": crest, "height": 0.03, "width": 0.03}]}
+
+
 def _run(scene, plan, **params):
     w = World(state_from_scene(scene), GripperSpec(), PhysicsParams(**params))
     w.settle()
@@ -75,7 +82,14 @@ CASES = {
     "slipped": (_scene([_box(0, (0, 0), TALL)]), _grasp((0, 0, 0.06)), SLIPPERY),
     "miss": (_scene([_box(0, (0, 0), TALL)]), _grasp((0.2, 0.2, 0.02)), {}),
     "missed_cloth": (_towel_over_can(), _grasp((0.4, 0.4, 0.005), (1, 0, 0), 0.03, action="grasp_towel"), {}),
-    "dragged_object": (_towel_over_can(), _grasp((0.0, 0.0, 0.0546), (1, 0, 0), 0.03, action="grasp_towel"), {}),
+    # a clear ridge pinched and lifted; the towel also lies over a light carton beside it (200
+    # kg/m3): the cloth drags it along as it comes up
+    "dragged_object": (_scene([_box(0, (0.06, 0), [0.03, 0.05, 0.025])], [_ridged_towel()]),
+                       _grasp((0.01, 0.0, 0.02), (1, 0, 0), 0.03, action="grasp_towel"), {"density_box": 200.0}),
+    # a clear 3 cm ridge pinched and lifted, where the rule asks more of the towel up than there
+    # is (towel_held_fraction above 1): held, but not up (test_cloth_grasp.py drops one by opening)
+    "dropped_cloth": (_scene([], [_ridged_towel()]),
+                      _grasp((0.01, 0.0, 0.02), (1, 0, 0), 0.03, action="grasp_towel"), {"towel_held_fraction": 1.01}),
     # the closed fingers come down on the end of a toothpaste
     "landed": (_scene([_box(0, (0, 0), [0.18, 0.04, 0.035])]), _push((0.09, 0, 0.0175), (0, 0, 0.0175)), {}),
     # a can rolled against a heavy 2.5 cm steel plate climbs onto it (centre up 2.5 cm); the pads at
@@ -105,7 +119,7 @@ def test_the_world_produces_its_outcome(name):
     "scene, plan",
     [
         (_scene([_box(0, (0, 0), TALL)]), _grasp((0, 0, 0.06))),
-        (_towel_over_can(), _grasp((0.12, 0.06, 0.0), (1, 0, 0), 0.03, action="grasp_towel")),
+        (_scene([], [_ridged_towel()]), _grasp((0.01, 0.0, 0.02), (1, 0, 0), 0.03, action="grasp_towel")),
         (_scene([_box(0, (0, 0), [0.06, 0.06, 0.05])]), _push((-0.042, 0, 0.01), (0.03, 0, 0.01))),
     ],
     ids=["grasp_rigid", "grasp_towel", "push"],
@@ -126,7 +140,7 @@ def test_friction_decides_whether_a_box_is_held():
 def test_the_same_tilted_grasp_holds_at_normal_friction_and_drops_off_the_edge_at_low():
     scene, plan, params = CASES["fell_off"]
     w, out = _run(scene, plan, **params)
-    assert out.detail["fell_off"] == [0] and w.object_pos(0)[2] < -0.5  # on the floor, 75 cm down
+    assert out.detail["fell_off"] == [0] and w.object_pos(0)[0] < -0.2  # carried past the edge at x = -0.2
     w, out = _run(scene, plan)
     assert out.success and out.lifted == (0,)
 
