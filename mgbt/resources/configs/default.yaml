@@ -18,6 +18,8 @@ table:                         # table plane found by RANSAC, never assumed (cam
   above_table_noise_sigmas: 3.5   # ... or this many sigmas of the table's depth noise (measured below the plane), if more
   seed: 0
   min_inlier_fraction: 0.1      # a fitted plane holding fewer of the readings is no table (a wall, noise): plan `none`
+  nearer_plane_gap_m: 0.2       # a plane parallel to the dominant one this much nearer the camera ...
+  nearer_plane_share: 0.3       # ... holding this share of its inliers is the table (the floor outsizing a tilted view's table); null gap: off
   reference_px_per_m: [660, 1040]  # the point counts below (C_T, lift/wrinkle min_points) hold at this density: the
                                # training camera, fx 600 at 0.6-0.8 m, tilt 0-25; other cameras scale them by
                                # (px/m / nearest end)^2. null: the counts as written (the paper's one camera)
@@ -94,6 +96,7 @@ towel:                         # §III-C "Grasping pose of towels", §IV-B
     min_ridge_area_m2: 0.0005  # ... one ridge at least this wide (its body reads within the above-table height)
     on_towel_share: 0.5        # a covered shape needs this share of its points on cloth; a rigid class with it lies in the folds,
     object_rise_m: 0.03        # ... unless its top stands this far above the cloth's median height: an object lying on the towel
+    detected_share: 0.5        # a thin region (median height as above) with this share of its points in towel-class boxes is cloth, whatever its shape
 
 push:                          # §IV-C "The second solution"
   start_offset: 0.5            # placement paper: P_start = P_c + n 0.5 h_r, P_end = P_c

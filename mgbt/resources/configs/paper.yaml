@@ -20,6 +20,8 @@ table:                         # table plane found by RANSAC, never assumed (cam
   above_table_noise_sigmas: null  # (default.yaml 3.5: or this many sigmas of the table's depth noise, if more; the paper: a fixed threshold)
   seed: 0
   min_inlier_fraction: 0.1      # not in the paper: a plane holding fewer of the readings is no table (plan `none`)
+  nearer_plane_gap_m: 0.2       # a plane parallel to the dominant one this much nearer the camera ...
+  nearer_plane_share: 0.3       # ... holding this share of its inliers is the table (the floor outsizing a tilted view's table); null gap: off
   reference_px_per_m: null    # the paper's fixed point counts (default.yaml scales them for other cameras)
 
 lift:                          # §III-C: "2D position information is mapped to the 3D point cloud"
@@ -84,6 +86,7 @@ towel:                         # §III-C "Grasping pose of towels", §IV-B
     min_ridge_area_m2: 0.0005  # ... one ridge at least this wide (its body reads within the above-table height)
     on_towel_share: 0.5        # a covered shape needs this share of its points on cloth; a rigid class with it lies in the folds,
     object_rise_m: 0.03        # ... unless its top stands this far above the cloth's median height: an object lying on the towel
+    detected_share: 0.5        # a thin region (median height as above) with this share of its points in towel-class boxes is cloth, whatever its shape
 
 push:                          # §IV-C "The second solution"
   start_offset: 0.5            # placement paper: P_start = P_c + n 0.5 h_r, P_end = P_c

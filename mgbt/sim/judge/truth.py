@@ -113,7 +113,32 @@ class GroundTruth:
                     in_view=ob.in_view,
                 )
             )
+        objects.extend(_distractor_solids(rec.distractors, None if frame == "base" else T, R_to, t_to))
         return cls(R=R_tc, t=t_tc, objects=tuple(objects), towels=tuple(towels), kind=rec.kind)
+
+
+#: Ground-truth ids of distractors (``mgbt synth --distractors``), as their instance ids.
+DISTRACTOR_ID0 = 2000
+
+
+def _distractor_solids(distractors, T_base_camera: np.ndarray | None, R_to: np.ndarray, t_to: np.ndarray) -> list[Solid]:
+    """The scene's distractors (objects of none of the classes, recorded in the base frame)
+    as solids of class ``distractor:<kind>``: their bounding boxes (a bowl, a mug, a toy: a
+    box around it; the judge is coarse there), obstacles and grasp targets as any object.
+    ``T_base_camera`` moves them into the scene's camera frame first; None: the scene is in
+    the base frame."""
+    R_bc, t_bc = (np.eye(3), np.zeros(3)) if T_base_camera is None else (T_base_camera[:3, :3], T_base_camera[:3, 3])
+    out = []
+    for d, dis in enumerate(distractors):
+        c, s = math.cos(dis.yaw), math.sin(dis.yaw)
+        rot_base = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        centre_base = np.asarray(dis.center, dtype=np.float64) + np.array([0.0, 0.0, 0.5 * float(dis.size[2])])
+        centre_cam = R_bc.T @ (centre_base - t_bc)  # the scene's distractors are in the base frame
+        out.append(Solid(
+            id=DISTRACTOR_ID0 + d, cls=f"distractor:{dis.kind}", shape="box",
+            center=R_to @ centre_cam + t_to, axes=R_to @ (R_bc.T @ rot_base), size=np.asarray(dis.size, dtype=np.float64),
+        ))
+    return out
 
 
 def _table_frame_from_plane(normal: Any, offset: float, T_base_camera: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
