@@ -31,6 +31,7 @@ def run(
     max_frames: int | None = None,
     latency_frames: int | None = None,
     card: bool = False,
+    choose_thresholds: str | None = None,
     speed: bool = False,
     cameras: bool = False,
     camera: str | None = None,
@@ -52,6 +53,8 @@ def run(
     per_camera = cameras or camera is not None
     if settle and not per_camera:
         raise MgbtError("--settle: only with --cameras (a data set is scored as it was drawn; mgbt synth --settle draws settled ones)")
+    if choose_thresholds is not None and (per_camera or speed):
+        raise MgbtError("--choose-thresholds: only with --data (the thresholds are chosen on a data set's frames)")
     if average > 1 and not per_camera:
         raise MgbtError("--average: only with --cameras (a data set holds one frame of each scene)")
     if per_camera:
@@ -84,7 +87,10 @@ def run(
             raise MgbtError("--card: only for --detector yolo")
         wp = Path(weights or cfg.detector.weights or shipped_weights_path(cfg.detector.input, cfg.detector.angle_mode))
         check_out_file(wp.parent / CARD_NAME, "--card")
-    res = evaluate_dataset(cfg, data, split or "val", kind, weights, max_frames, 50 if latency_frames is None else latency_frames)
+    res = evaluate_dataset(
+        cfg, data, split or "val", kind, weights, max_frames, 50 if latency_frames is None else latency_frames,
+        choose_thresholds=choose_thresholds,
+    )
     if card:
         from mgbt.perception.weights import read_model_card, write_model_card
 
@@ -120,9 +126,15 @@ def _print_eval(res: dict, cfg: Any) -> None:
         f"mAP50 (ArIOU) {f(res['map50_ariou'])} ± {f(res.get('map50_ariou_se'))} (bootstrap s.e. over the frames"
         + ("; every class a candidate reaches" if res.get("labels") == "every" else "")
         + "); "
-        f"covered mAP50 (ArIOU) {f(res.get('map50_ariou_covered'))}; at score >= {res['operating_threshold']}: "
+        f"covered mAP50 (ArIOU) {f(res.get('map50_ariou_covered'))}; "
+        + (f"towel mAP50 (ArIOU) {f(res['map50_ariou_cloth'])}; " if "map50_ariou_cloth" in res else "")
+        + f"at score >= {res['operating_threshold'] if 'operating_class_thresholds' not in res else 'each class threshold'}: "
         f"precision {f(res['precision_ariou'])}, recall {f(res['recall_ariou'])}, "
         f"median angle error {f(res['angle_error_deg_median'], '{:.2f}')} deg, "
         f"median centre error {f(res['center_error_px_median'], '{:.2f}')} px; "
         f"latency {f(res['latency_ms_median'], '{:.1f}')} ms/frame (median of {res['latency_frames']})"
     )
+    if res.get("chosen_class_thresholds"):
+        from mgbt.perception.thresholds import format_thresholds
+
+        typer.echo(format_thresholds(res["chosen_class_thresholds"]))

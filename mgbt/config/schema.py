@@ -258,6 +258,10 @@ class DetectorConfig(_Section):
     anchor_angles_deg: list[float] = Field(default_factory=lambda: [10.0 + 20.0 * i for i in range(9)])
     image_size: int = Field(320, ge=32, le=2048)
     score_threshold: float = Field(0.3, ge=0, le=1)
+    # per class: the score a detection of that class needs instead of score_threshold (a map
+    # by class name, classes it omits keeping score_threshold, or one value per class in
+    # order); null: score_threshold for all. `mgbt eval --choose-thresholds` picks them.
+    class_score_thresholds: dict[str, float] | list[float] | None = None
     nms_threshold: float = Field(0.45, ge=0, le=1)  # rotated NMS by ArIOU (YOLOv3: 0.45)
     nms_metric: Literal["ariou", "iou"] = "ariou"
     num_threads: int = Field(2, ge=1, le=256)
@@ -313,6 +317,14 @@ class DetectorConfig(_Section):
     @classmethod
     def _scale_range_ok(cls, v):
         return v if not isinstance(v, tuple) else _px_per_m_range(v, 1e5, "auto, null or [lo, hi] network pixels per metre")
+
+    @field_validator("class_score_thresholds")
+    @classmethod
+    def _class_thresholds_ok(cls, v):
+        vals = list(v.values()) if isinstance(v, dict) else (v or [])
+        if any(not 0 <= float(t) <= 1 for t in vals):
+            raise ValueError("scores lie in [0, 1]")
+        return v
 
     @field_validator("strides")
     @classmethod
@@ -521,6 +533,11 @@ class Config(_Section):
         names = [c.name for c in self.classes]
         if len(set(names)) != len(names):
             raise ValueError(f"classes: duplicate names in {names}")
+        th = self.detector.class_score_thresholds
+        if isinstance(th, dict) and set(th) - set(names):
+            raise ValueError(f"detector.class_score_thresholds: {sorted(set(th) - set(names))} not among the classes {names}")
+        if isinstance(th, list) and len(th) != len(names):
+            raise ValueError(f"detector.class_score_thresholds: {len(th)} values for {len(names)} classes (one each, in order)")
         return self
 
     # ---- convenience -------------------------------------------------------------

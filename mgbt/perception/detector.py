@@ -21,6 +21,7 @@ from mgbt.errors import WeightsError
 from mgbt.geometry.rbox import normalize
 
 from .detections import Detections
+from .thresholds import resolve_class_thresholds
 
 log = logging.getLogger(__name__)
 
@@ -102,6 +103,7 @@ class YoloDetector:
         scale_at: str = "axis",
         object_finder=None,
         multi_label: bool = False,
+        class_score_thresholds: Sequence[float] | None = None,
         source: str = "",
     ) -> None:
         """``network``: a :class:`~mgbt.perception.runtime.Network`, or a torch
@@ -142,6 +144,12 @@ class YoloDetector:
         self.scale_at = str(scale_at)
         self.object_finder = object_finder if object_finder is not None else (object_crop or ObjectCrop())
         self.multi_label = bool(multi_label)
+        # (C,) each class's own score threshold (detector.class_score_thresholds); None: score_threshold
+        self.class_score_thresholds = (
+            None if class_score_thresholds is None else np.asarray(class_score_thresholds, np.float64).reshape(-1)
+        )
+        if self.class_score_thresholds is not None and self.class_score_thresholds.size != len(self.class_names):
+            raise ValueError(f"class_score_thresholds: {self.class_score_thresholds.size} values for {len(self.class_names)} classes")
         self.angle_output = bool(meta["spec"]["angle_output"])
         self.network_file = source
         self.last_timing_ms: dict[str, float] = {}
@@ -169,12 +177,17 @@ class YoloDetector:
             "scale_at": self.scale_at,
             "object_finder": self.object_finder,
             "multi_label": self.multi_label,
+            "class_score_thresholds": self.class_score_thresholds,
             "source": self.source,
             **kw,
         }
         det = YoloDetector(self.network, self.meta, **args)
         det.network_file = self.network_file
         return det
+
+    def _floor(self) -> float:
+        """The lowest score any class may pass at: the anchors decoded are those that can reach it."""
+        return self.score_threshold if self.class_score_thresholds is None else float(self.class_score_thresholds.min())
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -225,6 +238,7 @@ class YoloDetector:
                 "scale_at": weights_scale_at(meta) if d.scale_at == "auto" else d.scale_at,
                 "object_finder": ObjectCrop.of(d),
                 "multi_label": d.multi_label,
+                "class_score_thresholds": resolve_class_thresholds(d.class_score_thresholds, cfg.class_names, d.score_threshold),
                 **kw,
             }
         det = cls(network, meta, source=str(path), **kw)
@@ -420,7 +434,7 @@ class YoloDetector:
             np.divide(x, np.float32(255.0), out=x)
             tn = time.perf_counter()
             raw = self.network(x)
-            for j, (b, o, c) in zip(group, decode_candidates(raw, self.anchors, self.angle_output, self.score_threshold)):
+            for j, (b, o, c) in zip(group, decode_candidates(raw, self.anchors, self.angle_output, self._floor())):
                 if len(b):
                     b = np.array(b, np.float32)
                     b[:, 0] += jobs[j][1][0]  # window -> whole canvas
@@ -444,6 +458,7 @@ class YoloDetector:
             self.nms_metric,
             self.max_detections,
             multi_label=self.multi_label,
+            class_thresholds=self.class_score_thresholds,
         )
         out = []
         for (b, c, s), lb in zip(res, lbs):

@@ -400,6 +400,7 @@ def postprocess(
     max_detections: int = 100,
     pre_nms: int = 300,
     multi_label: bool = False,
+    class_thresholds: np.ndarray | None = None,
 ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Scores, threshold, class-aware rotated NMS, per image.
 
@@ -408,6 +409,11 @@ def postprocess(
     best-scored boxes enter NMS. ``multi_label``: a candidate stands for every class whose
     score reaches ``score_threshold``, not only its best (how YOLOv5 and Ultralytics score
     mAP: an object whose best class is wrong still ranks, lower, under its own).
+    ``class_thresholds`` ((C,), ``detector.class_score_thresholds`` resolved): a box of class
+    c needs ``class_thresholds[c]`` instead of ``score_threshold`` (candidates are still
+    pre-selected by objectness at the lowest of them); a candidate whose best class misses
+    its own threshold is dropped, not demoted to another class. None: ``score_threshold``
+    for all, the same code as before they existed.
 
     Args:
         boxes, obj, cls: batched outputs of :func:`decode_outputs` ((B, T, 5), (B, T), (B, T, C)),
@@ -427,22 +433,27 @@ def postprocess(
         per_image = [(bb[i], oo[i], cc[i]) for i in range(bb.shape[0])]
     empty = (np.zeros((0, 5)), np.zeros((0,), np.int64), np.zeros((0,)))
     out = []
+    ct = None if class_thresholds is None else np.asarray(class_thresholds, np.float64).reshape(-1)
+    floor = score_threshold if ct is None else float(ct.min())
     for bx, ob, cl in per_image:
         pobj = _sigmoid(ob)
-        cand = np.flatnonzero(pobj >= score_threshold)
+        cand = np.flatnonzero(pobj >= floor)
         if cand.size == 0:
             out.append(empty)
             continue
         pc = _sigmoid(cl[cand])
+        if ct is not None and ct.size != pc.shape[1]:
+            raise ValueError(f"class_thresholds: {ct.size} values for {pc.shape[1]} classes")
         if multi_label:
-            ci, best_c = np.nonzero(pobj[cand, None] * pc >= score_threshold)
+            need = score_threshold if ct is None else ct[None, :]
+            ci, best_c = np.nonzero(pobj[cand, None] * pc >= need)
             sc = pobj[cand[ci]] * pc[ci, best_c]
             cand = cand[ci]
         else:
             best_c = np.argmax(pc, axis=1)
             best_p = pc[np.arange(len(cand)), best_c]
             sc = pobj[cand] * best_p
-            ok = sc >= score_threshold
+            ok = sc >= (score_threshold if ct is None else ct[best_c])
             cand, sc, best_c = cand[ok], sc[ok], best_c[ok]
         if cand.size > pre_nms:
             top = np.argsort(-sc, kind="stable")[:pre_nms]

@@ -147,6 +147,8 @@ def evaluate_detections(
     covered: Sequence[bool] | None = None,
     operating_threshold: float = 0.3,
     iou_threshold: float = 0.5,
+    cloth: Sequence[bool] | None = None,
+    class_thresholds: np.ndarray | None = None,
 ) -> dict:
     """Scores of a detector on frames with ground truth.
 
@@ -157,6 +159,10 @@ def evaluate_detections(
         covered: per class, whether it is a covered ("specific") object.
         operating_threshold: score of the detections that planning uses (errors, P/R).
         iou_threshold: 0.5.
+        cloth: per class, whether it is a towel class (``classes[i].cloth``): scored apart
+            (``map50_ariou_cloth``), neither rigid nor covered.
+        class_thresholds: (C,) each class's operating score instead of
+            ``operating_threshold`` (``detector.class_score_thresholds``).
 
     Returns:
         A JSON-able dict (keys in the module docstring and ``mgbt eval --json``).
@@ -181,17 +187,22 @@ def evaluate_detections(
         if metric == "ariou":  # how far another draw of as many frames would move it
             res["map50_ariou_se"] = bootstrap_map_se(matches, gt_per_frame)
     if covered is not None:
+        towel = list(cloth) if cloth is not None else [False] * nc
         cov = [res["ap50_ariou_per_class"][class_names[c]] for c in range(nc) if covered[c]]
         cov = [v for v in cov if v is not None]
-        rig = [res["ap50_ariou_per_class"][class_names[c]] for c in range(nc) if not covered[c]]
+        rig = [res["ap50_ariou_per_class"][class_names[c]] for c in range(nc) if not covered[c] and not towel[c]]
         rig = [v for v in rig if v is not None]
         res["map50_ariou_covered"] = float(np.mean(cov)) if cov else None
         res["map50_ariou_rigid"] = float(np.mean(rig)) if rig else None
+        if any(towel):  # a towel class: its own figure (a 5-class result keeps its keys)
+            clo = [res["ap50_ariou_per_class"][class_names[c]] for c in range(nc) if towel[c]]
+            clo = [v for v in clo if v is not None]
+            res["map50_ariou_cloth"] = float(np.mean(clo)) if clo else None
     # Errors and precision/recall at the operating threshold.
     ang, cen = [], []
     tp_ar = n_det = 0
     for d, (gb, gc) in zip(dets, gts):
-        keep = d.scores >= operating_threshold
+        keep = d.scores >= (operating_threshold if class_thresholds is None else class_thresholds[d.classes])
         db, dc = d.rboxes[keep], d.classes[keep]
         n_det += len(db)
         if len(db) == 0 or len(gb) == 0:
@@ -213,6 +224,8 @@ def evaluate_detections(
                         tp_ar += 1
     n_gt = res["gt_boxes"]
     res["operating_threshold"] = float(operating_threshold)
+    if class_thresholds is not None:
+        res["operating_class_thresholds"] = {n: float(t) for n, t in zip(class_names, class_thresholds)}
     res["precision_ariou"] = float(tp_ar / n_det) if n_det else None
     res["recall_ariou"] = float(tp_ar / n_gt) if n_gt else None
     res["matched"] = len(ang)
@@ -234,6 +247,7 @@ def evaluate_dataset(
     max_frames: int | None = None,
     latency_frames: int = 50,
     progress=None,
+    choose_thresholds: str | None = None,
 ) -> dict:
     """Run a detector over a data set split and score it (``mgbt eval``).
 
@@ -242,6 +256,9 @@ def evaluate_dataset(
     ``depth/`` + K, is run through ``detect(frame)``: the detector sees exactly what it sees
     in planning. Images that hold Green-Blue-Depth (``mgbt: {input: gbd}``) without frames
     go through ``detect_images``. Ground truth comes from the label files (or the frames).
+    ``choose_thresholds`` (``f1`` | ``precision[=P]``): also pick each class's score threshold
+    on these frames (:mod:`mgbt.perception.thresholds`), from detections decoded as planning
+    decodes them (best class); the result's ``chosen_class_thresholds``.
     """
     from .data import check_depth_range, load_input, open_dataset, read_split, sample_frame
     from .detections import LabelsDetector
@@ -254,7 +271,19 @@ def evaluate_dataset(
         samples = samples[:max_frames]
     names = cfg.class_names
     covered = [c.covered for c in cfg.classes]
+    cloth = [c.cloth for c in cfg.classes]
+    rule = None
+    if choose_thresholds is not None:
+        from .thresholds import parse_rule
+
+        rule = parse_rule(choose_thresholds)  # a bad rule is refused before any frame is run
     cfg, det, eval_det = _detectors(cfg, detector, weights)
+    # thresholds are chosen on what planning would decode (best class only); AP's detector
+    # may score every class a candidate reaches, then a second pass is needed
+    choose_det = None
+    if rule is not None:
+        one_label = isinstance(eval_det, LabelsDetector) or not eval_det.multi_label
+        choose_det = eval_det if one_label else eval_det.with_thresholds(multi_label=False)
 
     def as_frame(s):
         """The frame planning would see for a sample (None: only stored images)."""
@@ -268,13 +297,24 @@ def evaluate_dataset(
             return d.detect(fr)
         return d.detect_images([load_input(s, d.input_mode, depth_range_m=d.depth_range_m, fill_holes_px=d.fill_holes_px)])[0]
 
-    dets, gts = [], []
+    dets, gts, best_dets = [], [], []
     for i, s in enumerate(samples):
         dets.append(run_one(eval_det, s))
         gts.append((s.boxes, s.classes))
+        if choose_det is not None:
+            best_dets.append(dets[-1] if choose_det is eval_det else run_one(choose_det, s))
         if progress is not None:
             progress(i + 1, len(samples))
-    res = evaluate_detections(dets, gts, names, covered, cfg.detector.score_threshold)
+    res = evaluate_detections(
+        dets, gts, names, covered, cfg.detector.score_threshold, cloth=cloth,
+        class_thresholds=getattr(det, "class_score_thresholds", None),
+    )
+    if rule is not None:
+        from .thresholds import choose_class_thresholds
+
+        res["chosen_class_thresholds"] = choose_class_thresholds(
+            best_dets, gts, names, rule[0], rule[1], cfg.detector.score_threshold
+        )
     # Latency: the detector as planning uses it (operating thresholds), after warm-up.
     lat, parts = [], {"compose": [], "prepare": [], "network": [], "post": []}
     n_lat = min(latency_frames, len(samples))
@@ -333,7 +373,10 @@ def _detectors(cfg, detector: str, weights: str | Path | None):
         cfg = cfg.model_copy(update={"detector": cfg.detector.model_copy(update={"weights": str(weights)})})
     det = YoloDetector.from_config(cfg)
     low = min(cfg.detector.score_threshold, cfg.train.eval_score_threshold)
-    return cfg, det, det.with_thresholds(score_threshold=low, multi_label=det.multi_label or cfg.train.eval_multi_label)
+    # AP ranks every score down to the low threshold: no class's own threshold cuts it short
+    return cfg, det, det.with_thresholds(
+        score_threshold=low, multi_label=det.multi_label or cfg.train.eval_multi_label, class_score_thresholds=None
+    )
 
 
 def _timed(det, x) -> float:

@@ -45,5 +45,6 @@ def validate(model, dataset, anchors, cfg, batch_size: int = 16, device=None) ->
                 dets.append(Detections(b, c, sc))
                 gts.append((it[1], it[2]))
     return evaluate_detections(
-        dets, gts, cfg.class_names, [c.covered for c in cfg.classes], cfg.detector.score_threshold
+        dets, gts, cfg.class_names, [c.covered for c in cfg.classes], cfg.detector.score_threshold,
+        cloth=[c.cloth for c in cfg.classes],
     )

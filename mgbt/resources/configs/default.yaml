@@ -128,6 +128,7 @@ detector:                      # §III-B, §IV-A
   anchor_angles_deg: [10, 30, 50, 70, 90, 110, 130, 150, 170]   # §III-B
   image_size: 320
   score_threshold: 0.3
+  class_score_thresholds: null # per class {name: score} (or a list in class order) instead of score_threshold; mgbt eval --choose-thresholds picks them
   nms_threshold: 0.45          # rotated NMS by ArIOU (eq. 2); 0.45 as YOLOv3 (best of 0.3-0.6 on seed 778; paper.yaml: 0.3)
   nms_metric: ariou
   num_threads: 2

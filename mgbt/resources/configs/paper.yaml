@@ -118,6 +118,7 @@ detector:                      # §III-B, §IV-A
   anchor_angles_deg: [10, 30, 50, 70, 90, 110, 130, 150, 170]   # §III-B
   image_size: 320
   score_threshold: 0.3
+  class_score_thresholds: null # per class {name: score} (or a list in class order) instead of score_threshold; mgbt eval --choose-thresholds picks them
   nms_threshold: 0.3           # rotated NMS by ArIOU (eq. 2); for its 20-degree anchor angles 0.3 beat 0.45 on seed 778
   nms_metric: ariou
   num_threads: 2
