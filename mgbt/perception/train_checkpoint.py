@@ -94,16 +94,19 @@ def _read_init(path: Path, cfg) -> tuple[object, _Init]:
     """``--init``: the weights a new run starts from (fine-tuning, say the shipped detector on
     your own camera's frames), checked against the config, and the config they train with:
     their network and anchors replace ``detector.*``'s architecture and the k-means of the
-    boxes; with ``train.scale_range_px_per_m`` unset, frames are held to the network scale the
+    boxes, and classes are matched by name (the weights' five into a config with a towel:
+    :mod:`mgbt.perception.init_transfer`); with ``train.scale_range_px_per_m`` unset, frames are held to the network scale the
     weights were trained at (what the detector will hold them to).
 
     Returns:
         ``(cfg, the weights)``.
 
     Raises:
-        WeightsError: not readable weights. MgbtError: input mode, angle mode or classes
-            differ from the config's.
+        WeightsError: not readable weights. MgbtError: input mode, angle mode, image size
+            or anchors differ from the config's; no class in common
+            (:mod:`mgbt.perception.init_transfer`).
     """
+    from .init_transfer import check_anchors, class_sources
     from .weights import file_sha256, load_weights
 
     sd, meta = load_weights(path)
@@ -115,13 +118,11 @@ def _read_init(path: Path, cfg) -> tuple[object, _Init]:
     ):
         if theirs != ours:
             raise MgbtError(f"--init {path}: the weights' {what} is {theirs}, the config's {ours} (--set {key}={theirs})")
-    if list(meta["classes"]) != list(cfg.class_names):
-        raise MgbtError(
-            f"--init {path}: the weights' classes ({', '.join(meta['classes'])}) are not the config's"
-            f" ({', '.join(cfg.class_names)}); fine-tuning keeps the classes"
-        )
     if int(meta["image_size"]) != int(dc.image_size):
         raise MgbtError(f"--init {path}: the weights' image size is {meta['image_size']}, the config's {dc.image_size}")
+    check_anchors(path, meta, dc)
+    # classes matched by name: the shared ones keep their channels, new ones start fresh
+    src = class_sources(path, meta, cfg)
     held = meta.get("scale_range_px_per_m")
     if cfg.train.scale_range_px_per_m is None and held is not None:
         cfg = _with_train(cfg, scale_range_px_per_m=(float(held[0]), float(held[1])))
@@ -133,7 +134,15 @@ def _read_init(path: Path, cfg) -> tuple[object, _Init]:
         "elapsed_min": meta.get("elapsed_min"),
         "init": (meta.get("init") or None),  # what those weights started from, if anything
     }
-    return cfg, _Init(path, sd, meta, record)
+    if src is not None:  # the tensors copied are added when the network is built
+        theirs = list(meta["classes"])
+        record["classes"] = {
+            "copied": [n for n, s in zip(cfg.class_names, src) if s is not None],
+            "fresh": [n for n, s in zip(cfg.class_names, src) if s is None],
+            "dropped": [n for n in theirs if n not in cfg.class_names],
+        }
+        log.info("--init: classes copied %s, fresh %s", record["classes"]["copied"], record["classes"]["fresh"])
+    return cfg, _Init(path, sd, meta, record, src)
 
 
 def _export_finished_run(opts: TrainOptions, out: Path, run: _Run, dist_: Dist) -> TrainResult | None:

@@ -4,6 +4,7 @@ its EMA and the AdamW optimiser, wrapped for DDP and compiled as the config says
 
 from __future__ import annotations
 
+import dataclasses
 import random
 
 import numpy as np
@@ -58,9 +59,11 @@ def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist,
     if ckpt is not None:
         anchors = AnchorSet.from_json(meta["anchors"])
         spec = ModelSpec.from_json(meta["spec"])
-    elif init is not None:  # --init: the weights' own network and anchors
+    elif init is not None:  # --init: the weights' own network and anchors (the config's classes)
         anchors = AnchorSet.from_json(init.meta["anchors"])
         spec = ModelSpec.from_json(init.meta["spec"])
+        if init.class_src is not None:
+            spec = dataclasses.replace(spec, num_classes=len(cfg.class_names))
     else:
         ns = len(dc.strides)
         k = dc.anchors_per_scale * ns
@@ -75,7 +78,17 @@ def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist,
     for m in model.modules():
         if isinstance(m, torch.nn.BatchNorm2d):
             m.momentum = tc.bn_momentum
-    if init is not None and ckpt is None:
+    if init is not None and ckpt is None and init.class_src is not None:
+        from .init_transfer import transfer_state
+
+        # a fresh network first (its class priors are the new classes' start), then the weights
+        model.init_biases(objects_per_image=max(1.0, data.n_boxes / len(data.train_samples)), image_size=dc.image_size)
+        try:
+            done = transfer_state(model, init.state_dict, ModelSpec.from_json(init.meta["spec"]), init.class_src)
+        except MgbtError as exc:
+            raise MgbtError(f"--init {init.path}: {exc}") from None
+        init.record["tensors"] = done
+    elif init is not None and ckpt is None:
         try:
             model.load_state_dict(init.state_dict, strict=True)  # every tensor is the file's
         except RuntimeError as exc:

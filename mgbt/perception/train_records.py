@@ -48,6 +48,9 @@ class _Init:
     state_dict: dict
     meta: dict  # their metadata (network spec, anchors, ...)
     record: dict  # what the card's training.init_from says of them
+    # per config class, its index among the weights' classes (None: a fresh channel);
+    # None: the same classes, every tensor loads as it is
+    class_src: list | None = None
 
 
 @dataclass
