@@ -116,7 +116,7 @@ def transfer_state(model, state_dict: dict, old_spec, src: list[int | None]) -> 
 
     new_spec = model.spec
     k_old, k_new = old_spec.outputs_per_anchor, new_spec.outputs_per_anchor
-    io = 4 + int(old_spec.angle_output)  # channels before the classes: box, [angle], objectness
+    io = 5 + int(old_spec.angle_output)  # channels before the classes: box (4), [angle], objectness
     # heads[j][-1] of the coarsest scale first (model.py): their conv's names
     head_convs = {f"heads.{j}.{len(h) - 1}" for j, h in enumerate(model.heads)}
     own = model.state_dict()
