@@ -154,3 +154,30 @@ def test_no_class_in_common_and_a_covered_flag_that_differs_are_one_line(five):
     with pytest.raises(MgbtError, match="'box' is not covered in the weights, covered in the config") as e:
         _network_from_init(weights, ["classes=[{name: box, covered: true}, {name: towel, cloth: true}]"])
     assert "\n" not in str(e.value)
+
+
+def test_a_detector_without_class_thresholds_decodes_as_one_with_the_global_one_for_each(five):
+    """Unset, ``detector.class_score_thresholds`` leaves detect(frame) as it was: the same
+    bytes as every class at the global threshold; a class set above every score loses its boxes."""
+    from mgbt.frame import load_frame
+    from mgbt.perception.detector import YoloDetector
+
+    data, weights = five
+    frames = [load_frame(p) for p in sorted((data / "frames" / "train").glob("*.npz"))]
+    base = TINY + ["detector.score_threshold=0.0001", "detector.runtime=torch"]
+    plain = YoloDetector.from_weights(weights, load_config(None, base))
+    assert plain.class_score_thresholds is None
+    flat = YoloDetector.from_weights(weights, load_config(None, base + ["detector.class_score_thresholds=[0.0001,0.0001,0.0001,0.0001,0.0001]"]))
+    n = 0
+    for fr in frames:
+        a, b = plain.detect(fr), flat.detect(fr)
+        n += len(a)
+        assert a.rboxes.tobytes() == b.rboxes.tobytes() and a.classes.tobytes() == b.classes.tobytes()
+        assert a.scores.tobytes() == b.scores.tobytes()
+    assert n > 0
+    top = int(np.bincount(np.concatenate([plain.detect(f).classes for f in frames])).argmax())
+    name = load_config(None, TINY).class_names[top]
+    cut = YoloDetector.from_weights(weights, load_config(None, base + [f"detector.class_score_thresholds={{{name}: 1.0}}"]))
+    for fr in frames:
+        b = cut.detect(fr)
+        assert top not in b.classes.tolist() and len(b) > 0  # the others still there (max_detections caps both)
