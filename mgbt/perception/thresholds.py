@@ -9,7 +9,8 @@ score of that class means there:
 
 - ``precision=P`` (default P = 0.9): the lowest score at which the detections of that class,
   from that score up, are at least P precise: the most recall that precision allows. A class
-  that never reaches P gets its max-F1 threshold instead, and says so (``reached: false``).
+  that never reaches P gets its max-F1 threshold instead, and says so (``reached: false``);
+  one with no true positive at all gets 1.0 (its boxes held back).
 - ``f1``: the score of the highest F1 (precision and recall weighed alike).
 
 A detection is a true positive when it overlaps an unmatched ground-truth box of its class by
@@ -125,6 +126,13 @@ def choose_class_thresholds(
             reached = bool(ok.size)
             if ok.size:
                 i = int(ok[-1])  # the lowest score that keeps precision >= target: most recall
+        if float(f1[best_f1]) == 0.0 and not reached:
+            # not one detection of the class is right here: it is held back (1.0), not let through
+            per[name] = {"threshold": 1.0, "precision": 0.0, "recall": 0.0, "f1": 0.0, "gt": int(n_gt),
+                         "source": "no true positive: held back"}
+            if reached is not None:
+                per[name]["reached"] = False
+            continue
         per[name] = {
             "threshold": float(t[i]),
             "precision": float(p[i]),

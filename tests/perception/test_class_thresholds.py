@@ -71,7 +71,7 @@ def test_the_config_takes_a_map_or_a_list_and_refuses_the_wrong_one_in_one_line(
 
 def _frame(scores_tp):
     """One frame per (score, is-true-positive) list of class 0: TPs lie on their own gt box,
-    false positives far from any."""
+    false positives far from any (None: a false positive whose box was missed)."""
     gts, dets = [], []
     for items in scores_tp:
         gb, db, sc = [], [], []
@@ -80,7 +80,9 @@ def _frame(scores_tp):
             if tp:
                 gb.append(box)
                 db.append(box)
-            else:
+            else:  # None: a box missed, its detection elsewhere
+                if tp is None:
+                    gb.append(box)
                 db.append([box[0], 200.0, 12.0, 6.0, 10.0])
             sc.append(s)
         gts.append((np.array(gb).reshape(-1, 5), np.zeros(len(gb), np.int64)))
@@ -103,6 +105,8 @@ def test_choosing_thresholds_by_precision_and_by_f1():
     assert strict["thresholds"]["toothpaste"] == 0.8  # three right, nothing wrong, from 0.8 up
     never = choose_class_thresholds(*_frame([[(0.9, False), (0.8, True)]]), names, "precision", 0.9)
     assert never["per_class"]["toothpaste"]["reached"] is False and "f1" in never["per_class"]["toothpaste"]["source"]
+    wrong = choose_class_thresholds(*_frame([[(0.9, False), (0.05, False), (0.8, None)]]), names, "f1", None)
+    assert wrong["thresholds"]["toothpaste"] == 1.0 and "held back" in wrong["per_class"]["toothpaste"]["source"]
     assert parse_rule("precision=0.95") == ("precision", 0.95) and parse_rule("f1") == ("f1", None)
     with pytest.raises(MgbtError, match="expected f1, precision or precision=P"):
         parse_rule("recall")
