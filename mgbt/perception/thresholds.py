@@ -15,7 +15,7 @@ score of that class means there:
 
 A detection is a true positive when it overlaps an unmatched ground-truth box of its class by
 ArIOU >= 0.5 (paper eq. 2), matched greedily by score as AP matches them
-(:func:`mgbt.perception.evaluate._match_class`).
+(:func:`mgbt.perception.matching.match_class`).
 """
 
 from __future__ import annotations
@@ -107,12 +107,12 @@ def choose_class_thresholds(
     """
     from mgbt.geometry.iou import ariou
 
-    from .evaluate import _match_class
+    from .matching import match_class
 
     gts = [(np.asarray(b, np.float64).reshape(-1, 5), np.asarray(c, np.int64).reshape(-1)) for b, c in gts]
     per: dict[str, dict] = {}
     for c, name in enumerate(class_names):
-        scores, tp, n_gt, _ = _match_class(dets, gts, c, ariou, 0.5)
+        scores, tp, n_gt, _ = match_class(dets, gts, c, ariou, 0.5)
         if n_gt == 0 or len(scores) == 0:
             # nothing to measure on: the global threshold, said as such
             per[name] = {"threshold": float(default), "gt": int(n_gt), "source": "no ground truth" if n_gt == 0 else "no detections"}
