@@ -28,14 +28,24 @@ objects caught between the fingers stay physical; lift 15 cm. Outcomes:
 * success: the cloth near the grasp came up with the hand and nothing else moved.
 
 ``push``: the closed fingers (closing axis ``push.closing_axis``, else the push direction) come
-down at ``start`` from 8 cm above, move to ``end``, and go up. Outcomes:
+down at ``start`` from 8 cm above, move to ``end`` as a guarded move under a force limit (the
+hand stops where the mean contact force over 50 ms exceeds 30 N: :mod:`mgbt.sim.physics.push`;
+``detail.force`` says whether it stopped), and go up. Outcomes:
 
 * ``landed``        a finger or the palm touched an object on the way down;
 * ``fell_off``      an object was shoved (or knocked) off the table;
 * ``lifted_object`` an object ended more than 2 cm higher than it started;
+* ``out_of_view``   an object the camera saw before the push is out of its view after it
+  (its centre projected outside the image; not judged where the camera has no ``K``);
+* ``shoved_neighbour`` an object other than the target moved more than 2 cm
+  (``detail.shoved`` names them);
 * ``not_moved``     the target (the object whose footprint holds ``end``, else the nearest to
-  it) moved less than 1 cm along the push direction;
-* success: otherwise.
+  it) moved less than 1 cm along the push direction (a push stopped by the force limit
+  before it moved its target is this);
+* success: otherwise. A push is for the grasp after it: where a planner is at hand (the
+  bench, :mod:`mgbt.sim.physics.after_push`), a push that passes these rules is then
+  ``no_grasp_after`` unless the planner's next plan, on a frame of the world at rest after
+  the push, is a rigid grasp of the target.
 
 ``none``: nothing is executed; the outcome is ``none`` and not counted as an attempt.
 
@@ -53,6 +63,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from mgbt.geometry.gripper_frame import gripper_frame
+from mgbt.sim.physics.push import PushLimits, force_limited_move, in_camera_view, shoved
 from mgbt.sim.physics.world import World, points_in_polygon
 
 __all__ = [
@@ -66,7 +77,7 @@ __all__ = [
 
 RIGID_OUTCOMES = ("collision", "fell_off", "multi_object", "slipped", "miss")
 TOWEL_OUTCOMES = ("missed_cloth", "dragged_object")
-PUSH_OUTCOMES = ("landed", "fell_off", "lifted_object", "not_moved")
+PUSH_OUTCOMES = ("landed", "fell_off", "lifted_object", "out_of_view", "shoved_neighbour", "not_moved")
 SIM_FAILURES = ("sim_unstable",)
 
 APPROACH_HEIGHT_M = 0.08
@@ -477,7 +488,7 @@ def _push_target(world: World, end: np.ndarray) -> int | None:
     return target if best < 0.05 else None
 
 
-def _push(run: _Run, R: np.ndarray, t: np.ndarray, push: Mapping[str, Any]) -> PhysicsOutcome:
+def _push(run: _Run, R: np.ndarray, t: np.ndarray, push: Mapping[str, Any], limits: PushLimits = PushLimits()) -> PhysicsOutcome:
     w = run.w
     start = _point(R, t, push["start"])
     end = _point(R, t, push["end"])
@@ -491,16 +502,23 @@ def _push(run: _Run, R: np.ndarray, t: np.ndarray, push: Mapping[str, Any]) -> P
     target = _push_target(w, end)
     before = w.object_positions()
     was_off = set(w.off_table())
+    ids = sorted(before)
+    seen = in_camera_view(w.state.camera, np.array([before[k] for k in ids]).reshape(-1, 3))
     run.place(start + APPROACH_HEIGHT_M * up, Rh, 0.0)
     landed: set[int] = set()
     run.move(start, DESCENT_SPEED, landed)
-    run.move(end, PUSH_SPEED)
-    run.move(end + APPROACH_HEIGHT_M * up, DESCENT_SPEED)
+    force = force_limited_move(run, end, PUSH_SPEED, limits)
+    run.move(run.hand_pos() + APPROACH_HEIGHT_M * up, DESCENT_SPEED)
     run.wait(0.1)
     now = w.object_positions()
     rise = _rise(w, before)
     moved_along = float((now[target] - before[target]) @ direction) if target is not None else 0.0
     fell = sorted(set(w.off_table()) - was_off)
+    left_view: list[int] = []
+    if seen is not None:
+        still = in_camera_view(w.state.camera, np.array([now[k] for k in ids]).reshape(-1, 3))
+        left_view = [k for k, a, b in zip(ids, seen, still) if a and not b and k not in fell]
+    pushed_aside = shoved({k: v for k, v in before.items() if k not in was_off}, now, target, limits)
     fails = []
     if landed:
         fails.append("landed")
@@ -508,12 +526,19 @@ def _push(run: _Run, R: np.ndarray, t: np.ndarray, push: Mapping[str, Any]) -> P
         fails.append("fell_off")
     if any(dz > PUSH_LIFTED_M for dz in rise.values()):
         fails.append("lifted_object")
+    if left_view:
+        fails.append("out_of_view")
+    if pushed_aside:
+        fails.append("shoved_neighbour")
     if moved_along < PUSH_MOVED_M:
         fails.append("not_moved")
     detail = {
         "landed_on": sorted(landed),
         "moved_along": round(moved_along, 4),
         "fell_off": fell,
+        "out_of_view": left_view,
+        "shoved": {str(k): v for k, v in pushed_aside.items()},
+        "force": force,
         "moved": {str(k): round(float(np.linalg.norm(now[k] - before[k])), 4) for k in before if np.linalg.norm(now[k] - before[k]) > 1e-3},
     }
     return _outcome("push", fails, PUSH_OUTCOMES, target=target, detail=detail)

@@ -48,6 +48,24 @@ def _push(start, end):
     return {"action": "push", "push": {"start": list(start), "end": list(end), "direction": d, "closing_axis": d}}
 
 
+#: a camera 0.7 m above the table looking straight down (image x = base x, image y = base -y)
+T_DOWN = np.array([[1.0, 0, 0, 0], [0, -1, 0, 0], [0, 0, -1, 0.7], [0, 0, 0, 1]])
+CAMERA = {"K": [[600.0, 0, 319.5], [0, 600.0, 239.5], [0, 0, 1]], "width": 640, "height": 480, "T_base_camera": T_DOWN.tolist()}
+WIDE = {"center_base": [0.0, 0.0], "size": [1.2, 1.2], "yaw_base_deg": 0.0}
+
+
+def _viewed(scene):
+    return {**scene, "camera": CAMERA}
+
+
+def _viewed_push(start, end):
+    """A push given in the base frame, as the plan of CAMERA's frame."""
+    R, t = T_DOWN[:3, :3], T_DOWN[:3, 3]
+    s, e = (R.T @ (np.asarray(p, float) - t) for p in (start, end))
+    return {"action": "push", "push": {"start": s.tolist(), "end": e.tolist(), "direction": (e - s).tolist(),
+                                       "closing_axis": (e - s).tolist(), "approach_axis": (R.T @ np.array([0, 0, -1.0])).tolist()}}
+
+
 def _towel_over_can():
     can = {**_can(0, (0.0, 0.0)), "rotation_base": np.eye(3).tolist()}  # its axis along x, as in test_execute
     return _scene([can], [{"id": 0, "size": [0.34, 0.30], "center_base": [0.03, 0.0, 0.0], "yaw_base_deg": 0.0}])
@@ -78,10 +96,19 @@ CASES = {
     "dragged_object": (_towel_over_can(), _grasp((0.0, 0.0, 0.0546), (1, 0, 0), 0.03, action="grasp_towel"), {}),
     # the closed fingers come down on the end of a toothpaste
     "landed": (_scene([_box(0, (0, 0), [0.18, 0.04, 0.035])]), _push((0.09, 0, 0.0175), (0, 0, 0.0175)), {}),
-    # a can rolled against a heavy 2.5 cm steel plate climbs onto it (centre up 2.5 cm); the pads at
-    # 0.5 (at 1.0 their friction holds the can down as it must slide up the finger to climb)
+    # an empty 50 g can rolled against a heavy 2.5 cm steel plate climbs onto it (centre up 2.5 cm);
+    # the pads at 0.5 (at 1.0 their friction holds the can down as it must slide up the finger to
+    # climb). A full 0.45 kg can is stopped by the push's force limit before it climbs
     "lifted_object": (_scene([_can(0, (0, 0), diameter=0.08), _box(1, (0.141, 0), [0.2, 0.3, 0.025])]),
-                      _push((-0.052, 0, 0.02), (0.06, 0, 0.02)), {"density_box": 7800.0, "max_mass": 20.0, "friction_finger": 0.5}),
+                      _push((-0.052, 0, 0.02), (0.04, 0, 0.02)),
+                      {"density_box": 7800.0, "max_mass": 20.0, "friction_finger": 0.5, "density_cylinder": 100.0}),
+    # a box pushed 7 cm toward another 1 cm beyond it strikes it and shoves it on by 6 cm
+    "shoved_neighbour": (_scene([_box(0, (0, 0), [0.06, 0.06, 0.05]), _box(1, (0.07, 0), [0.06, 0.06, 0.05])]),
+                         _push((-0.042, 0, 0.01), (0.03, 0, 0.01)), {}),
+    # a box 4 cm inside the image's edge (a camera 0.7 m above, 640 x 480, f = 600: the view ends at
+    # x = 0.373 m) pushed 7 cm toward it: its centre leaves the view, still on the (1.2 m) table
+    "out_of_view": (_viewed(_scene([_box(0, (0.33, 0), [0.06, 0.06, 0.05])], table=WIDE)),
+                    _viewed_push((0.288, 0, 0.01), (0.36, 0, 0.01)), {}),
     # the fingers pass 3 cm beside a box: it is the push's target (nearest to the end) but nothing touches it
     "not_moved": (_scene([_box(0, (0, 0), [0.06, 0.06, 0.05])]), _push((-0.06, 0.06, 0.01), (0.03, 0.06, 0.01)), {}),
     # a finger servo of 1e12 N/m at a 2 ms step: MuJoCo meets huge accelerations and resets
@@ -148,9 +175,31 @@ def test_the_can_climbs_the_plate_and_the_pads_friction_decides():
     assert out.failure != "lifted_object" and w.object_pos(0)[2] < 0.045
 
 
-@pytest.mark.xfail(strict=True, reason="the hand is kinematic with no force limit: a push into a heavy block squeezes the "
-                   "target out at metres per second instead of stopping (issue 37, a real hand)")
-def test_a_push_into_a_heavy_block_does_not_move_its_target():
+def test_a_push_into_a_heavy_block_stops_at_the_force_limit_and_does_not_move_its_target():
     can, wall = _can(0, (0, 0)), _box(1, (0.056, 0), [0.05, 0.4, 0.1])  # the wall 100 kg, 1 mm beyond the can
     w, out = _run(_scene([can, wall]), _push((-0.042, 0, 0.01), (0.03, 0, 0.01)), density_box=5e4, max_mass=100.0)
-    assert out.failure == "not_moved" and float(np.linalg.norm(w.object_pos(0)[:2])) < 0.01
+    assert out.failure == "not_moved" and float(np.linalg.norm(w.object_pos(0)[:2])) < 0.01, out.to_dict()
+    f = out.detail["force"]
+    assert f["stopped"] and f["travel_m"] < 0.03  # it stopped on the can, 7 cm short of the end
+    assert w.object_pos(0)[2] < 0.031  # the can stays on the table (without the limit it came out 2.5 cm up)
+    # the same push with the block 10 cm away runs to its end and moves the can
+    w, out = _run(_scene([can, _box(1, (0.2, 0), [0.05, 0.4, 0.1])]), _push((-0.042, 0, 0.01), (0.03, 0, 0.01)),
+                  density_box=5e4, max_mass=100.0)
+    assert out.success and not out.detail["force"]["stopped"], out.to_dict()
+
+
+def test_a_full_can_is_stopped_by_the_force_limit_where_an_empty_one_climbs():
+    scene, plan, params = CASES["lifted_object"]
+    _, out = _run(scene, plan, **{**params, "density_cylinder": 900.0})  # 0.45 kg
+    assert out.failure == "not_moved" and out.detail["force"]["stopped"], out.to_dict()
+
+
+def test_a_neighbour_out_of_the_push_s_way_is_not_shoved():
+    _, out = _run(_scene([_box(0, (0, 0), [0.06, 0.06, 0.05]), _box(1, (0.2, 0), [0.06, 0.06, 0.05])]),
+                  _push((-0.042, 0, 0.01), (0.03, 0, 0.01)))
+    assert out.success and out.detail["shoved"] == {}, out.to_dict()
+
+
+def test_a_push_that_keeps_its_box_in_view_succeeds():
+    _, out = _run(_viewed(_scene([_box(0, (0.2, 0), [0.06, 0.06, 0.05])], table=WIDE)), _viewed_push((0.158, 0, 0.01), (0.23, 0, 0.01)))
+    assert out.success and out.detail["out_of_view"] == [], out.to_dict()
