@@ -68,10 +68,13 @@ def failure_names(physics: bool) -> tuple[str, ...]:
 
     if not physics:
         return FAILURE_NAMES
+    from mgbt.sim.physics.after_push import AFTER_PUSH_OUTCOMES
     from mgbt.sim.physics.execute import PUSH_OUTCOMES, RIGID_OUTCOMES, SIM_FAILURES, TOWEL_OUTCOMES
 
     # one name once: fell_off is both a grasp's and a push's
-    return tuple(dict.fromkeys(RIGID_OUTCOMES + TOWEL_OUTCOMES + PUSH_OUTCOMES + NONE_FAILURES + ("bad_plan",) + SIM_FAILURES))
+    return tuple(dict.fromkeys(
+        RIGID_OUTCOMES + TOWEL_OUTCOMES + PUSH_OUTCOMES + AFTER_PUSH_OUTCOMES + NONE_FAILURES + ("bad_plan",) + SIM_FAILURES
+    ))
 
 
 def summarise(records: Sequence[Record], names: Sequence[str] | None = None) -> dict:

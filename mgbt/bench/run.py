@@ -34,21 +34,45 @@ def judge_models(cfg: Any):
     return GripperModel.from_config(cfg), GraspFamily(), JudgeMargins()
 
 
-def _physics_verdict(plan: dict, settled: Any, gripper: Any, geometric: Any) -> dict:
-    """Execute ``plan`` in a world built from the scene's settled state."""
+def _physics_verdict(plan: dict, settled: Any, gripper: Any, geometric: Any, after: Any = None) -> dict:
+    """Execute ``plan`` in a world built from the scene's settled state; a push that passes the
+    physical rules is then judged by the next plan, ``after`` (a
+    :data:`~mgbt.sim.physics.after_push.PlanState`; None: not judged, ``detail.after_push``
+    says so)."""
+    from mgbt.sim.physics.after_push import judge_after_push
     from mgbt.sim.physics.execute import execute_plan
     from mgbt.sim.physics.world import World
 
     if plan.get("action") == "none":  # nothing to execute: whether none was right is the judge's call
         return {"success": bool(geometric.success), "failure": geometric.failure, "failures": list(geometric.failures),
                 "detail": {"executed": False}, "wall_s": 0.0}
-    out = execute_plan(World(settled.copy(), gripper), plan)
+    world = World(settled.copy(), gripper)
+    out = execute_plan(world, plan)
+    if out.action == "push" and out.success:
+        if after is not None:
+            out = judge_after_push(world, out, after)
+        else:  # frames read from --data: no scene to render the state after the push with
+            out.detail["after_push"] = "not judged: the scene cannot be rendered again (frames read with --data)"
     d = out.to_dict()
     return {"success": d["success"], "failure": d["failure"], "failures": d["failures"], "detail": d["detail"],
             "target": d["target"], "wall_s": d["wall_s"]}
 
 
-def _run_one(variant: Variant, scene: Scene, gt: Any, models: tuple, settled: Any = None, gripper: Any = None) -> Record:
+def _after_push(variant: Variant, scene: Scene, render: dict | None) -> Any:
+    """The variant's own planner on a frame of a state of ``scene``'s world (rendered as the
+    bench drew the scene: ``render`` = its cfg, noise and sensor), None where the scene cannot
+    be rendered again. Every variant gets the same generator, ``(seed, index, 37)``."""
+    if render is None or scene.template is None or scene.seed_index is None:
+        return None
+    from mgbt.sim.physics.after_push import frame_planner
+
+    seed, index = scene.seed_index
+    return frame_planner(variant.planner, scene.template, render["cfg"], [seed, index, 37], render["noise"], render["sensor"])
+
+
+def _run_one(
+    variant: Variant, scene: Scene, gt: Any, models: tuple, settled: Any = None, gripper: Any = None, render: dict | None = None
+) -> Record:
     from mgbt.sim.judge import judge_plan
 
     t0 = time.perf_counter()
@@ -72,7 +96,7 @@ def _run_one(variant: Variant, scene: Scene, gt: Any, models: tuple, settled: An
         "tree": float(t.get("plan", 0.0)),
     }
     outcome = judge_plan(plan, gt, *models)
-    physics = _physics_verdict(plan, settled, gripper, outcome) if settled is not None else None
+    physics = _physics_verdict(plan, settled, gripper, outcome, _after_push(variant, scene, render)) if settled is not None else None
     excluded = plan.get("excluded")
     n_excl = None
     if isinstance(excluded, dict) and excluded.get("regions"):  # the covered-towel branch excluded something
@@ -200,10 +224,13 @@ def _run_scenes(
     from mgbt.sim.judge import GroundTruth, SceneFormatError
 
     gripper = None
+    render = None
     if physics:
         from mgbt.sim.physics.world import GripperSpec, World, state_from_scene
 
         gripper = GripperSpec.from_config(cfg)
+        sensor = bench_scenes.synth_options(opts.seed, cfg, opts.kinds, opts.noise, opts.camera).sensor
+        render = {"cfg": cfg, "noise": opts.noise, "sensor": sensor}
     records: dict[str, list[Record]] = {v.name: [] for v in live}
     done = 0
     gen_ms: list[float] = []
@@ -227,7 +254,7 @@ def _run_scenes(
             for v in live:
                 _run_one(v, scene, gt, models)
         for v in live:
-            records[v.name].append(_run_one(v, scene, gt, models, settled, gripper))
+            records[v.name].append(_run_one(v, scene, gt, models, settled, gripper, render))
         done += 1
         if progress is not None:
             progress(done, opts.scenes, scene.name)

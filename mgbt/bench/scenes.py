@@ -17,12 +17,17 @@ __all__ = ["Scene", "synth_options", "generate_scenes", "read_scenes"]
 
 @dataclass
 class Scene:
-    """One benchmark scene: a frame with its ground truth."""
+    """One benchmark scene: a frame with its ground truth; a generated one also keeps the
+    drawn :class:`~mgbt.sim.scene.Scene` (``template``: camera, table, looks) and its
+    ``(seed, index)``, so that a state of its world can be rendered again (the physics judge
+    plans the frame after a push: :mod:`mgbt.sim.physics.after_push`)."""
 
     name: str
     kind: str
     hard_case: bool
     frame: Any
+    template: Any = None
+    seed_index: tuple[int, int] | None = None
 
 
 def _class_names(cfg: Any) -> tuple[str, ...]:
@@ -75,7 +80,7 @@ def generate_scenes(
     for i in range(int(n)):
         name = f"seed{seed}_{i:06d}.npz"
         sf, frame = looks_frame(i, opts, average, name)
-        yield Scene(name, str(sf.scene.kind), bool(sf.scene.hard_case), frame)
+        yield Scene(name, str(sf.scene.kind), bool(sf.scene.hard_case), frame, sf.scene, (int(seed), i))
 
 
 def read_scenes(data: Path, n: int | None = None, kinds: Sequence[str] | None = None) -> Iterator[Scene]:
