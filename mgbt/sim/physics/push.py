@@ -4,9 +4,10 @@
 **The force limit.** The hand is a body welded to a mocap target that moves along straight
 lines: left alone, the weld drives it wherever it is told with whatever force it takes, so a
 push into a heavy or blocked object squeezes the target out at metres per second (measured:
-a can 1 mm from a 100 kg block saw 1.2 kN over 50 ms and came out 2.5 cm up). A real arm
+a can 1 mm from a 100 kg block saw 1.2 kN over 50 ms and came out more than 2 cm up). A real arm
 pushing under position control stops when its wrist force passes a threshold (a guarded move;
-a Franka arm's default collision thresholds are 20-40 N). So the push moves as a guarded move:
+libfranka's examples set a Franka arm's Cartesian collision
+thresholds at 20-25 N). So the push moves as a guarded move:
 each step the normal forces of every contact between the hand (fingers, palm) and anything but
 the table are summed (:func:`hand_contact_force`, what a wrist force sensor reads, less the
 hand's own weight); when their mean over the last :attr:`PushLimits.window_s` exceeds
@@ -18,7 +19,7 @@ it meets is struck, flies ahead and is struck again, each strike one or two step
 (a 1.5 kg box met at 0.15 m/s: 219 N for one 2 ms step); over 50 ms these average to 3 N (a
 0.25 kg can) and 13 N (the 1.5 kg box, whose sliding friction alone is 7.4 N), while a blocked
 push averages hundreds of newtons within 10 ms. 30 N over 50 ms passes every free push of the
-outcome tests and stops the blocked one after ~2 mm.
+outcome tests and stops the blocked one 6 mm after it first touched the can.
 
 **What a push may disturb** (:func:`shoved`, :func:`in_camera_view`): a neighbour (any object
 but the target) displaced more than :attr:`PushLimits.neighbour_m` (2 cm), and any object

@@ -181,7 +181,7 @@ def test_a_push_into_a_heavy_block_stops_at_the_force_limit_and_does_not_move_it
     assert out.failure == "not_moved" and float(np.linalg.norm(w.object_pos(0)[:2])) < 0.01, out.to_dict()
     f = out.detail["force"]
     assert f["stopped"] and f["travel_m"] < 0.03  # it stopped on the can, 7 cm short of the end
-    assert w.object_pos(0)[2] < 0.031  # the can stays on the table (without the limit it came out 2.5 cm up)
+    assert w.object_pos(0)[2] < 0.031  # the can stays on the table (without the limit it came out more than 2 cm up)
     # the same push with the block 10 cm away runs to its end and moves the can
     w, out = _run(_scene([can, _box(1, (0.2, 0), [0.05, 0.4, 0.1])]), _push((-0.042, 0, 0.01), (0.03, 0, 0.01)),
                   density_box=5e4, max_mass=100.0)
