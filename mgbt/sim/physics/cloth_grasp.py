@@ -28,29 +28,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Protocol
 
 import numpy as np
 
+from mgbt.sim.physics.hand_run import HandRun as _Run
 
-class _Run(Protocol):
-    """What a pinch reads of a plan's execution (:class:`mgbt.sim.physics.execute._Run`, which
-    imports this module): the world, MuJoCo's model and data, the hand's rotation and place."""
-
-    w: Any  # the mgbt.sim.physics.world.World
-    m: Any  # mujoco.MjModel
-    d: Any  # mujoco.MjData
-    R: np.ndarray  # (3, 3) the hand's rotation, base frame
-
-    def hand_pos(self) -> np.ndarray: ...
 
 __all__ = ["Pinch", "held_fractions", "cloth_between", "pads_press_cloth", "pad_cloth_force", "pinch_masks", "lift_height", "RELEASE_STEPS", "OFF_TABLE_M"]
 
 RELEASE_STEPS = 10  # 20 ms at the 2 ms step: a contact that flickers for a step does not let go
 OFF_TABLE_M = 0.02  # a vertex this high above the table and touching nothing but the hand is up
 SLIP_EVERY = 10  # read the pins' forces every 20 ms (reading MuJoCo's constraint rows costs ~1 ms)
-SIDE_COS = 0.5
-GUARD_FORCE_N = 1.0  # the guarded descent stops when the fingers press on cloth this hard  # a pad contact whose normal is within 60° of the closing axis is on its face
+SIDE_COS = 0.5  # a pad contact whose normal is within 60° of the closing axis is on its face
+GUARD_FORCE_N = 1.0  # the guarded descent stops when the fingers press on cloth this hard
 
 
 @dataclass
