@@ -112,7 +112,7 @@ def workspace_overrides(mask: Path | None, workspace: str | None) -> list[str]:
     """The config overrides of ``--mask`` and ``--workspace``.
 
     Raises:
-        MgbtError: one line: a mask path that is no file, a polygon that is none.
+        MgbtError: one line: a mask the mask reader refuses, a polygon that is none.
     """
     import json
 
@@ -120,8 +120,12 @@ def workspace_overrides(mask: Path | None, workspace: str | None) -> list[str]:
 
     out = []
     if mask is not None:
-        if not Path(mask).is_file():
-            raise MgbtError(f"--mask: {mask}: {'is a folder' if Path(mask).is_dir() else 'no such file'}")
+        from mgbt.frame.maskfile import read_mask_file
+
+        try:  # the mask reader's own checks, here once before any frame, as frame pack --mask
+            read_mask_file(mask)
+        except ValueError as exc:
+            raise MgbtError(f"--mask: {mask}: {exc}") from None
         out.append(f"workspace.mask={json.dumps(str(Path(mask).resolve()))}")
     if workspace is not None:
         try:

@@ -201,7 +201,8 @@ def points_in_convex(points: np.ndarray, poly: np.ndarray, margin: float = 0.0) 
     vertices, a frame 1e5 points), and none when the points' bounding box lies inside: the
     grown polygon is convex, so then every point does."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    edges = _hull_edges(convex_hull(poly))
+    hull = convex_hull(poly)
+    edges = _hull_edges(hull)
     if edges is None:
         return np.zeros(len(p), bool)
     if len(p) == 0:
@@ -212,7 +213,7 @@ def points_in_convex(points: np.ndarray, poly: np.ndarray, margin: float = 0.0) 
         if _in_edges(edges, bx, by, margin).all():
             return np.ones(len(p), bool)
     if len(p) > _INNER_BOX_ABOVE:
-        box = _inner_box(_poly_of(edges), edges, margin)
+        box = _inner_box(hull, edges, margin)
         if box is not None:  # four comparisons for the points in it, every edge for the rest
             x0, x1, y0, y1 = box
             out = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
@@ -224,11 +225,6 @@ def points_in_convex(points: np.ndarray, poly: np.ndarray, margin: float = 0.0) 
 
 #: Above this many points, :func:`points_in_convex` first takes those in a box inside the polygon.
 _INNER_BOX_ABOVE = 2048
-
-
-def _poly_of(edges: list) -> np.ndarray:
-    """(k, 2) the vertices of :func:`_hull_edges`' edges."""
-    return np.array([v for v, _, _ in edges], dtype=np.float64)
 
 
 def _inner_box(poly: np.ndarray, edges: list, margin: float) -> tuple[float, float, float, float] | None:

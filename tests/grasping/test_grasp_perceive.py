@@ -219,10 +219,9 @@ def test_a_towel_class_box_is_evidence_of_cloth_not_an_object():
     table it makes no cloth."""
     from dataclasses import replace as dc_replace
 
-    six = load_config(None, [
-        "classes=[{name: toothpaste}, {name: box}, {name: can, shape: cylinder}, {name: covered_rectangle, covered: true},"
-        " {name: covered_cylinder, covered: true, shape: cylinder}, {name: towel, cloth: true}]"
-    ])
+    from tests.perception.yolo_tinydata import SIX_CLASSES
+
+    six = load_config(None, [SIX_CLASSES])
     empty = _frame("empty_table")
     sc0 = build_planning_scene(empty, six)
     flat = _with_ridges(empty, sc0, [(260, 220, 380, 230, 0.02), (280, 280, 360, 300, 0.015)])

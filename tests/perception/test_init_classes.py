@@ -13,26 +13,14 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from tests.perception.yolo_tinydata import write_dataset  # noqa: E402
+from tests.perception.yolo_tinydata import SIX_CLASSES, TINY_NETWORK, write_dataset  # noqa: E402
 
 from mgbt.config import load_config  # noqa: E402
 from mgbt.errors import MgbtError  # noqa: E402
 from mgbt.perception.train import TrainOptions, run_training  # noqa: E402
 
-TINY = [
-    "detector.image_size=96",
-    "detector.strides=[8,16]",
-    "detector.width_multiple=0.125",
-    "detector.num_threads=1",
-    "train.batch_size=2",
-    "train.warmup_steps=0",
-    "train.val_max_frames=2",
-]
-SIX = [
-    "classes=[{name: toothpaste, shape: box}, {name: box, shape: box}, {name: can, shape: cylinder},"
-    " {name: covered_rectangle, covered: true, shape: box}, {name: covered_cylinder, covered: true, shape: cylinder},"
-    " {name: towel, cloth: true, shape: box}]"
-]
+TINY = TINY_NETWORK + ["train.val_max_frames=2"]
+SIX = [SIX_CLASSES]
 # the same six in another order: names, not places, decide which channel is which
 SHUFFLED = [
     "classes=[{name: towel, cloth: true, shape: box}, {name: can, shape: cylinder}, {name: toothpaste, shape: box},"

@@ -12,7 +12,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from tests.perception.yolo_tinydata import write_dataset  # noqa: E402
+from tests.perception.yolo_tinydata import TINY_NETWORK, write_dataset  # noqa: E402
 
 from mgbt.config import load_config  # noqa: E402
 from mgbt.errors import MgbtError  # noqa: E402
@@ -22,13 +22,7 @@ from mgbt.perception.detector import YoloDetector  # noqa: E402
 from mgbt.perception.evaluate import evaluate_dataset  # noqa: E402
 from mgbt.perception.train import TrainOptions, run_training  # noqa: E402
 
-TINY = [
-    "detector.image_size=96",
-    "detector.strides=[8,16]",
-    "detector.width_multiple=0.125",
-    "detector.num_threads=1",
-    "train.batch_size=2",
-    "train.warmup_steps=0",
+TINY = TINY_NETWORK + [
     "train.lr=0.01",
     "train.final_lr_fraction=0.2",
     "train.bn_momentum=0.3",

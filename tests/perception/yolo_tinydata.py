@@ -15,6 +15,21 @@ from pathlib import Path
 import numpy as np
 
 CLASSES = ["toothpaste", "box", "can", "covered_rectangle", "covered_cylinder"]
+#: The config of a tiny network for this data (96 px images) that trains in seconds.
+TINY_NETWORK = [
+    "detector.image_size=96",
+    "detector.strides=[8,16]",
+    "detector.width_multiple=0.125",
+    "detector.num_threads=1",
+    "train.batch_size=2",
+    "train.warmup_steps=0",
+]
+#: The default five classes and a towel class last: a detector's class list once it knows towels.
+SIX_CLASSES = (
+    "classes=[{name: toothpaste, shape: box}, {name: box, shape: box}, {name: can, shape: cylinder},"
+    " {name: covered_rectangle, covered: true, shape: box}, {name: covered_cylinder, covered: true, shape: cylinder},"
+    " {name: towel, cloth: true, shape: box}]"
+)
 # (length, width) in pixels at a 96 px image, and height above the table (m), per class.
 SHAPES = {0: (40.0, 11.0, 0.03), 1: (26.0, 18.0, 0.06), 2: (30.0, 16.0, 0.09), 3: (34.0, 20.0, 0.02), 4: (22.0, 12.0, 0.12)}
 

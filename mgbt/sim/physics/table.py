@@ -18,53 +18,18 @@ grown by :data:`MARGIN_M` on each side (a rim the camera does not see).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from mgbt.sim.scene_format import SceneFormatError, numbers
+from mgbt.sim.scene_fields import SceneFormatError
+from mgbt.sim.world_records import TableExtent  # the one table record: the world's, read back by physics
 
 __all__ = ["TableExtent", "derive_table", "read_table_extent", "view_on_table", "MARGIN_M", "VIEW_RANGE_M", "DEFAULT_SIDE_M"]
 
 MARGIN_M = 0.05  # the unseen rim beyond the view and the objects
 VIEW_RANGE_M = 2.0  # a corner ray at or above the horizon meets the table no farther than this
 DEFAULT_SIDE_M = 1.0  # a camera without intrinsics: a 1 m square under it
-
-
-@dataclass(frozen=True)
-class TableExtent:
-    """A rectangle of the table top: ``center`` (2,) base xy, ``size`` (2,) = (length along
-    ``yaw``, width across it), ``yaw`` radians from base x."""
-
-    center: tuple[float, float]
-    size: tuple[float, float]
-    yaw: float = 0.0
-
-    def local(self, xy: np.ndarray) -> np.ndarray:
-        """(n, 2) base xy -> (n, 2) table coordinates (along, across the rectangle's sides)."""
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        d = np.asarray(xy, float).reshape(-1, 2) - np.asarray(self.center, float)
-        return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
-
-    def contains(self, xy: np.ndarray, grow: float = 0.0) -> np.ndarray:
-        """(n,) bool: (n, 2) base xy on the table top grown by ``grow`` metres."""
-        q = np.abs(self.local(xy))
-        return (q[:, 0] <= 0.5 * self.size[0] + grow) & (q[:, 1] <= 0.5 * self.size[1] + grow)
-
-    def corners(self) -> np.ndarray:
-        """(4, 2) base xy corners, counter-clockwise."""
-        hl, hw = 0.5 * self.size[0], 0.5 * self.size[1]
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        local = np.array([[-hl, -hw], [hl, -hw], [hl, hw], [-hl, hw]])
-        return np.asarray(self.center, float) + local @ np.array([[c, -s], [s, c]]).T
-
-    def to_json(self) -> dict:
-        return {
-            "center_base": [round(float(v), 6) for v in self.center],
-            "size": [round(float(v), 6) for v in self.size],
-            "yaw_base_deg": round(math.degrees(self.yaw), 4),
-        }
 
 
 def view_on_table(K: np.ndarray, T_base_camera: np.ndarray, width: int, height: int, max_range: float = VIEW_RANGE_M) -> np.ndarray:
@@ -117,13 +82,12 @@ def derive_table(camera: Mapping[str, Any] | None, footprints: Sequence[np.ndarr
         c, s = math.cos(yaw), math.sin(yaw)
         view = T[:2, 3] + np.array([[-h, -h], [h, -h], [h, h], [-h, h]]) @ np.array([[c, -s], [s, c]]).T
     pts = np.concatenate([view] + [np.asarray(f, float).reshape(-1, 2) for f in footprints if len(f)])
-    probe = TableExtent((0.0, 0.0), (0.0, 0.0), yaw)
-    q = probe.local(pts)
+    q = TableExtent((0.0, 0.0), yaw, (0.0, 0.0)).to_local(pts)
     lo, hi = q.min(0) - margin, q.max(0) + margin
     mid = 0.5 * (lo + hi)
     c, s = math.cos(yaw), math.sin(yaw)
     center = (float(c * mid[0] - s * mid[1]), float(s * mid[0] + c * mid[1]))
-    return TableExtent(center, (float(hi[0] - lo[0]), float(hi[1] - lo[1])), yaw)
+    return TableExtent(center, yaw, (0.5 * float(hi[0] - lo[0]), 0.5 * float(hi[1] - lo[1])))
 
 
 def read_table_extent(scene: Mapping[str, Any]) -> TableExtent | None:
@@ -137,9 +101,6 @@ def read_table_extent(scene: Mapping[str, Any]) -> TableExtent | None:
     from mgbt.sim.world_json import read_table_extent as read_world_extent
 
     te = read_world_extent(scene)
-    if te is None:
-        return None
-    size = (2.0 * float(te.half_size[0]), 2.0 * float(te.half_size[1]))
-    if min(size) <= 0.05 or max(size) > 20.0:
+    if te is not None and (min(te.half_size) <= 0.025 or max(te.half_size) > 10.0):
         raise SceneFormatError("table_extent: half_size: each side must be in (0.05, 20] m")
-    return TableExtent((float(te.center[0]), float(te.center[1])), size, float(te.yaw))
+    return te

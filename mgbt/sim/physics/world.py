@@ -234,7 +234,7 @@ def _mjcf(state: WorldState, gripper: GripperSpec, p: PhysicsParams, table: Tabl
         "<default><geom solref='0.004 1' solimp='0.95 0.99 0.001' contype='1' conaffinity='3'/></default>",
         "<worldbody>",
         # the table top is the slab's upper face, z = 0; the floor catches what falls off
-        f"<geom name='table' type='box' size='{0.5 * table.size[0]:.9g} {0.5 * table.size[1]:.9g} {0.5 * p.table_thickness_m:.9g}' "
+        f"<geom name='table' type='box' size='{table.half_size[0]:.9g} {table.half_size[1]:.9g} {0.5 * p.table_thickness_m:.9g}' "
         f"pos='{table.center[0]:.9g} {table.center[1]:.9g} {-0.5 * p.table_thickness_m:.9g}' euler='0 0 {math.degrees(table.yaw):.9g}' "
         f"friction='{p.friction_table} 0.005 0.0001'/>",
         f"<geom name='floor' type='plane' size='0 0 0.1' pos='0 0 {-p.floor_depth_m:.9g}' friction='{p.friction_table} 0.005 0.0001'/>",

@@ -119,7 +119,7 @@ def test_the_table_is_the_scene_s_extent_and_an_old_scene_gets_the_generator_s()
     s = _scene()
     s["table_extent"] = _extent([0.1, 0.0], [0.3, 0.2], 90.0)
     t = state_from_scene(s).table
-    assert t.center == (0.1, 0.0) and t.size == (0.6, 0.4)
+    assert t.center == (0.1, 0.0) and t.half_size == (0.3, 0.2)
     assert t.contains(np.array([[0.1, 0.29], [0.31, 0.0]])).tolist() == [True, False]  # turned 90 degrees: 0.4 m along x
     old = state_from_scene(_scene()).table  # no extent, no intrinsics: a 1 m square under the camera, grown
     assert old.contains(np.array([[0.0, 0.0], [0.54, 0.0], [0.56, 0.0]])).tolist() == [True, True, False]
@@ -137,13 +137,13 @@ def test_a_synthetic_table_is_the_one_drawn_or_covers_the_view():
     plain = make_frame(0, opts).scene_json
     assert "table_extent" not in plain
     old = state_from_scene(plain).table
-    assert 0.4 < min(old.size) and max(old.size) < 2.0  # a table top, not a floor
+    assert 0.2 < min(old.half_size) and max(old.half_size) < 1.0  # a table top, not a floor
     from dataclasses import replace
 
     js = make_frame(0, replace(opts, world=WorldOptions(beyond_table=True))).scene_json
     t = state_from_scene(js).table
     half = js["table_extent"]["half_size"]
-    assert np.allclose(t.size, [2 * half[0], 2 * half[1]]) and np.allclose(t.center, js["table_extent"]["center_base"])
+    assert np.allclose(t.half_size, half) and np.allclose(t.center, js["table_extent"]["center_base"])
     on = [o["center_base"][:2] for o in js["objects"]]
     assert not on or t.contains(np.array(on)).all()
 
