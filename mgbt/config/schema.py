@@ -269,6 +269,9 @@ class DetectorConfig(_Section):
     depth_multiple: float = Field(0.33, gt=0, le=2.0)  # x YOLOv3's residual blocks (1, 2, 8, 8, 4)
     strides: list[int] = Field(default_factory=lambda: [8, 16, 32])  # detection scales
     anchors_per_scale: int = Field(3, ge=1, le=9)  # k-means sizes per scale (paper: 9 in all)
+    # k-means sizes of the cloth classes' boxes alone, appended at the coarsest stride (a towel
+    # is 2-4x the largest object); 0 or no cloth class: none (anchors.py with_cloth_sizes)
+    cloth_anchors: int = Field(0, ge=0, le=3)
     angle_residual_deg: float = Field(15.0, gt=0, le=90)  # regress mode: |b_theta - p_theta| bound
     # Which grid cells predict a box (encode.py): centre = the paper's eq. 1 (the cell holding
     # the centre); neighbours = also the two nearest neighbouring cells (YOLOv5's assignment).
@@ -543,6 +546,11 @@ class Config(_Section):
 
     def is_cloth_class(self, index: int) -> bool:
         return 0 <= index < len(self.classes) and self.classes[index].cloth
+
+    @property
+    def cloth_anchor_sizes(self) -> int:
+        """The cloth sizes a new network gets: ``detector.cloth_anchors`` where a class is cloth."""
+        return self.detector.cloth_anchors if any(c.cloth for c in self.classes) else 0
 
     def class_shape(self, index: int) -> str:
         """``classes[index].shape``; ``box`` for an index the config does not list."""

@@ -14,6 +14,11 @@ Two ways to add angles (``detector.angle_mode``):
 - ``regress`` (default): every size at every angle prior (3 sizes x 9 angles = 27
   anchors per cell per scale), each with a regressed, bounded angle residual.
 
+Cloth sizes (``detector.cloth_anchors``): a towel's box is 2-4x the largest object's, far
+beyond what the objects' sizes regress to (a box trains only on the anchors its shape fits).
+So the cloth classes' boxes get k-means sizes of their own, appended at the coarsest stride,
+each at every angle prior; the objects' sizes come from the other boxes.
+
 An :class:`AnchorSet` is plain data (lists of floats), stored in weights files and
 model cards as JSON.
 """
@@ -24,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["AnchorSet", "CELL_MODES", "kmeans_sizes", "size_iou", "build_anchors"]
+__all__ = ["AnchorSet", "CELL_MODES", "kmeans_sizes", "size_iou", "build_anchors", "with_cloth_sizes"]
 
 #: Which cells predict a box (:attr:`AnchorSet.cells`).
 CELL_MODES = ("centre", "neighbours")
@@ -114,7 +119,9 @@ class AnchorSet:
     grid cells predict a box and how they place its centre (:mod:`mgbt.perception.encode`):
     ``centre`` (the paper's eq. 1: the cell holding the centre, ``sigma(t) + c``) or
     ``neighbours`` (also the two nearest neighbouring cells, ``2 sigma(t) - 0.5 + c``, as
-    YOLOv5 assigns: three times the positives per box).
+    YOLOv5 assigns: three times the positives per box). ``cloth_sizes``: how many sizes at the
+    end of the coarsest scale are the cloth classes' (:func:`with_cloth_sizes`), each at every
+    angle prior.
     """
 
     strides: tuple[int, ...]
@@ -122,6 +129,7 @@ class AnchorSet:
     mode: str = "regress"
     residual_deg: float = 15.0
     cells: str = "centre"
+    cloth_sizes: int = 0
 
     @property
     def per_scale(self) -> list[int]:
@@ -147,7 +155,17 @@ class AnchorSet:
         }
         if self.cells != "centre":  # weights without the key are the paper's centre cells
             d["cells"] = self.cells
+        if self.cloth_sizes:  # weights without the key have none
+            d["cloth_sizes"] = self.cloth_sizes
         return d
+
+    @property
+    def cloth_anchor_count(self) -> int:
+        """Anchors at the end of the coarsest scale that are cloth sizes (sizes x angles)."""
+        if not self.cloth_sizes:
+            return 0
+        angles = {round(a[2], 6) for scale in self.anchors for a in scale}
+        return self.cloth_sizes * len(angles)
 
     @classmethod
     def from_json(cls, d: dict) -> "AnchorSet":
@@ -161,7 +179,13 @@ class AnchorSet:
         cells = str(d.get("cells", "centre"))
         if cells not in CELL_MODES:
             raise ValueError(f"anchors: unknown cells {cells!r}")
-        return cls(strides, anchors, mode, float(d.get("residual_deg", 15.0)), cells)
+        cloth = d.get("cloth_sizes", 0)
+        if not isinstance(cloth, int) or isinstance(cloth, bool) or cloth < 0:
+            raise ValueError(f"anchors: cloth_sizes {cloth!r} is not a count")
+        out = cls(strides, anchors, mode, float(d.get("residual_deg", 15.0)), cells, cloth)
+        if out.cloth_anchor_count >= len(anchors[-1]):
+            raise ValueError(f"anchors: {cloth} cloth sizes leave the coarsest scale no object anchor")
+        return out
 
 
 def build_anchors(
@@ -217,3 +241,23 @@ def build_anchors(
     if cells not in CELL_MODES:
         raise ValueError(f"unknown cells {cells!r}")
     return AnchorSet(tuple(int(s) for s in strides), tuple(scales), mode, float(residual_deg), cells)
+
+
+def with_cloth_sizes(anchors: AnchorSet, sizes: np.ndarray, angles_deg: list[float]) -> AnchorSet:
+    """The anchors with cloth sizes appended at the coarsest scale, each at every angle prior.
+
+    Args:
+        anchors: the objects' anchors (no cloth sizes yet).
+        sizes: (K, 2) cloth sizes ``(length, width)`` in network pixels (:func:`kmeans_sizes`
+            of the cloth classes' boxes).
+        angles_deg: the angle priors.
+
+    Returns:
+        The anchor set with ``cloth_sizes = K``.
+    """
+    if anchors.cloth_sizes:
+        raise ValueError("anchors already hold cloth sizes")
+    sizes = np.asarray(sizes, np.float64).reshape(-1, 2)
+    extra = tuple((float(l), float(w), float(a)) for l, w in sizes for a in angles_deg)
+    scales = anchors.anchors[:-1] + (anchors.anchors[-1] + extra,)
+    return AnchorSet(anchors.strides, scales, anchors.mode, anchors.residual_deg, anchors.cells, len(sizes))

@@ -11,7 +11,9 @@ of :meth:`~mgbt.perception.model.RotatedYolo.init_biases`, as a network trained 
 starts. A class of the weights the config lacks is dropped.
 
 The anchors, input and angle mode are what the copied channels mean, so they must be the
-config's: :func:`check_anchors` refuses weights whose anchors the config would not build.
+config's: :func:`check_anchors` refuses weights whose anchors the config would not build. One
+difference is allowed: weights without cloth sizes (``detector.cloth_anchors``) start a config
+with them, the cloth anchors appended at the coarsest scale starting fresh as a new class does.
 """
 
 from __future__ import annotations
@@ -58,10 +60,17 @@ def _angles_text(angles: Sequence[float]) -> str:
     return "[" + ", ".join(f"{a:g}" for a in angles) + "]"
 
 
-def check_anchors(path: Path, meta: dict, dc) -> None:
+def check_anchors(path: Path, meta: dict, dc, cloth_anchors: int = 0) -> None:
     """The weights' anchors against those the config's ``detector.*`` would build (the sizes
     come from k-means of the boxes, so only their layout is compared: strides, anchors a
-    scale, angles, the angle residual's bound and the cells).
+    scale, angles, the angle residual's bound, the cells and the cloth sizes).
+
+    Weights without cloth sizes may start a config with them (``cloth_anchors`` > 0): the
+    cloth sizes are then added, fresh (:func:`transfer_state`).
+
+    Args:
+        cloth_anchors: the cloth sizes the config builds (``detector.cloth_anchors`` where it
+            has a cloth class, else 0).
 
     Raises:
         MgbtError: the first that differs, with the ``--set`` that matches the weights (one line).
@@ -71,13 +80,19 @@ def check_anchors(path: Path, meta: dict, dc) -> None:
     a = AnchorSet.from_json(meta["anchors"])
     angles = sorted({round(x[2], 6) for s in a.anchors for x in s})
     ours_angles = sorted({round(float(x), 6) for x in dc.anchor_angles_deg})
+    per_scale = a.per_scale[:-1] + [a.per_scale[-1] - a.cloth_anchor_count]  # the objects' anchors
     if a.mode == "regress":
-        sizes = [n // max(len(angles), 1) for n in a.per_scale]
+        sizes = [n // max(len(angles), 1) for n in per_scale]
         ours_sizes = [dc.anchors_per_scale] * len(dc.strides)
         size_key, size_val = "detector.anchors_per_scale", sizes[0] if len(set(sizes)) == 1 else sizes
     else:  # paper: one angle an anchor, len(angles) anchors in all
-        sizes, ours_sizes = [sum(a.per_scale)], [len(dc.anchor_angles_deg)]
+        sizes, ours_sizes = [sum(per_scale)], [len(dc.anchor_angles_deg)]
         size_key, size_val = "detector.anchor_angles_deg", _angles_text(angles)
+    if a.cloth_sizes and a.cloth_sizes != cloth_anchors:
+        raise MgbtError(
+            f"--init {path}: the weights have {a.cloth_sizes} cloth anchor sizes, the config {cloth_anchors};"
+            f" fine-tuning keeps the weights' anchors (--set detector.cloth_anchors={a.cloth_sizes}, with a cloth class)"
+        )
     checks = [
         ("strides", list(a.strides), list(dc.strides), "detector.strides", list(a.strides)),
         ("anchor angles", angles, ours_angles, "detector.anchor_angles_deg", _angles_text(angles)),
@@ -105,6 +120,8 @@ def transfer_state(model, state_dict: dict, old_spec, src: list[int | None]) -> 
         state_dict: the weights' tensors.
         old_spec: their :class:`~mgbt.perception.model.ModelSpec`.
         src: per new class, its index among the weights' classes, or None (fresh).
+            The model may hold more anchors at a scale than the weights (cloth sizes appended):
+            those start fresh.
 
     Returns:
         ``{"tensors_copied": n (whole), "tensors_partial": [the head convs, shared channels copied]}``.
@@ -115,6 +132,7 @@ def transfer_state(model, state_dict: dict, old_spec, src: list[int | None]) -> 
     import torch
 
     new_spec = model.spec
+    identity = src == list(range(len(src))) and old_spec.num_classes == len(src)  # same classes: heads copy whole
     k_old, k_new = old_spec.outputs_per_anchor, new_spec.outputs_per_anchor
     io = 5 + int(old_spec.angle_output)  # channels before the classes: box (4), [angle], objectness
     # heads[j][-1] of the coarsest scale first (model.py): their conv's names
@@ -128,18 +146,20 @@ def transfer_state(model, state_dict: dict, old_spec, src: list[int | None]) -> 
     with torch.no_grad():
         for name, t in state_dict.items():
             dst = own[name]
-            if tuple(t.shape) == tuple(dst.shape) and name.rsplit(".", 1)[0] not in head_convs:
+            if tuple(t.shape) == tuple(dst.shape) and (name.rsplit(".", 1)[0] not in head_convs or identity):
                 dst.copy_(t)
                 copied += 1
                 continue
             if name.rsplit(".", 1)[0] not in head_convs:
                 raise MgbtError(f"the weights' tensor {name} is {tuple(t.shape)}, the network's {tuple(dst.shape)}")
-            # (A * K, ...) -> (A, K, ...): per anchor, the shared channels
+            # (A * K, ...) -> (A, K, ...): per anchor, the shared channels; anchors the weights
+            # lack (cloth sizes appended at the end of the coarsest scale) keep the fresh network's
             a = t.shape[0] // k_old
-            if a * k_old != t.shape[0] or a * k_new != dst.shape[0]:
+            a_new = dst.shape[0] // k_new
+            if a * k_old != t.shape[0] or a_new * k_new != dst.shape[0] or a_new < a:
                 raise MgbtError(f"the weights' tensor {name} is {tuple(t.shape)}: not {a} anchors of {k_old} outputs")
             old = t.reshape(a, k_old, *t.shape[1:])
-            new = dst.view(a, k_new, *dst.shape[1:])
+            new = dst.view(a_new, k_new, *dst.shape[1:])[:a]
             new[:, :io] = old[:, :io]
             for c, s in enumerate(src):
                 if s is not None:

@@ -120,7 +120,7 @@ def _read_init(path: Path, cfg) -> tuple[object, _Init]:
             raise MgbtError(f"--init {path}: the weights' {what} is {theirs}, the config's {ours} (--set {key}={theirs})")
     if int(meta["image_size"]) != int(dc.image_size):
         raise MgbtError(f"--init {path}: the weights' image size is {meta['image_size']}, the config's {dc.image_size}")
-    check_anchors(path, meta, dc)
+    check_anchors(path, meta, dc, cfg.cloth_anchor_sizes)
     # classes matched by name: the shared ones keep their channels, new ones start fresh
     src = class_sources(path, meta, cfg)
     held = meta.get("scale_range_px_per_m")

@@ -5,6 +5,7 @@ its EMA and the AdamW optimiser, wrapped for DDP and compiled as the config says
 from __future__ import annotations
 
 import dataclasses
+import logging
 import random
 
 import numpy as np
@@ -15,6 +16,8 @@ from mgbt.perception.precision import resolve_precision
 
 from .ema import ModelEma
 from .train_records import _Data, _Init, _Net
+
+log = logging.getLogger("mgbt.perception.train")
 
 
 def _seed_all(seed: int) -> None:
@@ -32,14 +35,42 @@ def _param_groups(model, weight_decay: float):
     return [{"params": decay, "weight_decay": weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
 
 
-def _model_px_sizes(samples, long_sides) -> np.ndarray:
-    """(N, 2) box sizes in network pixels (each sample at its long side), for the anchors."""
+def _model_px_sizes(samples, long_sides, cloth: set[int] | None = None, of_cloth: bool = False) -> np.ndarray:
+    """(N, 2) box sizes in network pixels (each sample at its long side), for the anchors.
+
+    With ``cloth`` (the cloth class ids), only the boxes of those classes (``of_cloth``) or
+    only the others."""
     out = []
     for s, n in zip(samples, long_sides):
         r = n / max(s.hw)
-        if len(s.boxes):
-            out.append(s.boxes[:, 2:4] * r)
+        keep = np.ones(len(s.boxes), bool)
+        if cloth is not None:
+            keep = np.isin(np.asarray(s.classes, np.int64), sorted(cloth)) == of_cloth
+        if keep.any():
+            out.append(s.boxes[keep, 2:4] * r)
     return np.concatenate(out) if out else np.zeros((0, 2))
+
+
+def _cloth_anchors(cfg, data: _Data, anchors):
+    """``anchors`` with the config's cloth sizes (k-means of the cloth boxes) appended, or as
+    they are when the config wants none or the data holds no cloth box.
+
+    Returns:
+        ``(anchors, cloth class ids or None)``.
+    """
+    from .anchors import kmeans_sizes, with_cloth_sizes
+
+    k = cfg.cloth_anchor_sizes
+    cloth = {i for i, c in enumerate(cfg.classes) if c.cloth}
+    if not k or anchors.cloth_sizes:
+        return anchors, None
+    sizes = _model_px_sizes(data.train_samples, data.long_sides, cloth, of_cloth=True)
+    if len(sizes) == 0:
+        log.warning("detector.cloth_anchors=%d: the training data holds no cloth box; no cloth anchors", k)
+        return anchors, None
+    found = kmeans_sizes(sizes, k, seed=cfg.train.seed)
+    log.info("cloth anchors: %s network px (k-means of %d cloth boxes)", np.round(found, 1).tolist(), len(sizes))
+    return with_cloth_sizes(anchors, found, cfg.detector.anchor_angles_deg), cloth
 
 
 def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist, init: _Init | None = None) -> _Net:
@@ -64,6 +95,10 @@ def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist,
         spec = ModelSpec.from_json(init.meta["spec"])
         if init.class_src is not None:
             spec = dataclasses.replace(spec, num_classes=len(cfg.class_names))
+        grown, _ = _cloth_anchors(cfg, data, anchors)  # weights without cloth sizes: added, fresh
+        if grown is not anchors:
+            anchors, spec = grown, dataclasses.replace(spec, anchors_per_scale=grown.per_scale)
+            init.record["cloth_anchors_added"] = grown.cloth_sizes
     else:
         ns = len(dc.strides)
         k = dc.anchors_per_scale * ns
@@ -71,20 +106,27 @@ def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist,
             k = len(dc.anchor_angles_deg)
             if k % ns:
                 raise MgbtError(f"detector.angle_mode=paper: {k} angles (one per anchor) do not divide into {ns} scales")
-        sizes = kmeans_sizes(_model_px_sizes(data.train_samples, data.long_sides), k, seed=tc.seed)
+        cloth = {i for i, c in enumerate(cfg.classes) if c.cloth} if cfg.cloth_anchor_sizes else None
+        objects = _model_px_sizes(data.train_samples, data.long_sides, cloth, of_cloth=False)
+        if len(objects) == 0:  # only cloth boxes: the objects' sizes from them too
+            objects = _model_px_sizes(data.train_samples, data.long_sides)
+        sizes = kmeans_sizes(objects, k, seed=tc.seed)
         anchors = build_anchors(sizes, dc.anchor_angles_deg, dc.strides, dc.angle_mode, dc.angle_residual_deg, dc.cells)
+        anchors, _ = _cloth_anchors(cfg, data, anchors)
         spec = ModelSpec.from_config(dc, len(cfg.class_names), anchors.per_scale)
     model = RotatedYolo(spec)  # draws the initial weights: after the seed, before anything else draws
     for m in model.modules():
         if isinstance(m, torch.nn.BatchNorm2d):
             m.momentum = tc.bn_momentum
-    if init is not None and ckpt is None and init.class_src is not None:
+    grown_init = init is not None and ckpt is None and anchors.per_scale != ModelSpec.from_json(init.meta["spec"]).anchors_per_scale
+    if init is not None and ckpt is None and (init.class_src is not None or grown_init):
         from .init_transfer import transfer_state
 
         # a fresh network first (its class priors are the new classes' start), then the weights
         model.init_biases(objects_per_image=max(1.0, data.n_boxes / len(data.train_samples)), image_size=dc.image_size)
+        src = init.class_src if init.class_src is not None else list(range(len(cfg.class_names)))
         try:
-            done = transfer_state(model, init.state_dict, ModelSpec.from_json(init.meta["spec"]), init.class_src)
+            done = transfer_state(model, init.state_dict, ModelSpec.from_json(init.meta["spec"]), src)
         except MgbtError as exc:
             raise MgbtError(f"--init {init.path}: {exc}") from None
         init.record["tensors"] = done

@@ -19,7 +19,8 @@ from mgbt.config import load_config  # noqa: E402
 from mgbt.errors import MgbtError  # noqa: E402
 from mgbt.perception.train import TrainOptions, run_training  # noqa: E402
 
-TINY = TINY_NETWORK + ["train.val_max_frames=2", FIVE_CLASSES]  # the weights below know five classes
+# the weights below know five classes; no cloth anchors (tests/perception/test_cloth_anchors.py)
+TINY = TINY_NETWORK + ["train.val_max_frames=2", "detector.cloth_anchors=0", FIVE_CLASSES]
 SIX = [SIX_CLASSES]
 # the same six in another order: names, not places, decide which channel is which
 SHUFFLED = [

@@ -36,7 +36,9 @@ SIX_CLASSES = (
     " {name: towel, cloth: true, shape: box}]"
 )
 # (length, width) in pixels at a 96 px image, and height above the table (m), per class.
-SHAPES = {0: (40.0, 11.0, 0.03), 1: (26.0, 18.0, 0.06), 2: (30.0, 16.0, 0.09), 3: (34.0, 20.0, 0.02), 4: (22.0, 12.0, 0.12)}
+# 5: a towel (SIX_CLASSES), drawn only where ``classes`` asks for it.
+SHAPES = {0: (40.0, 11.0, 0.03), 1: (26.0, 18.0, 0.06), 2: (30.0, 16.0, 0.09), 3: (34.0, 20.0, 0.02), 4: (22.0, 12.0, 0.12),
+          5: (60.0, 44.0, 0.012)}
 
 
 def _corners(b):
@@ -125,7 +127,8 @@ def write_dataset(root: Path, n_train: int = 4, n_val: int = 2, size: int = 96, 
                     gt_rboxes=boxes.astype(np.float32),
                     gt_classes=cls,
                 )
-    names = "\n".join(f"  {i}: {n}" for i, n in enumerate(CLASSES))
+    listed = CLASSES + ["towel"] if classes is not None and 5 in classes else CLASSES  # a towel drawn: six names
+    names = "\n".join(f"  {i}: {n}" for i, n in enumerate(listed))
     # images/ hold GBD, as mgbt synth writes them: data.yaml says so (else they are read as colour)
     (root / "data.yaml").write_text(
         f"path: .\ntrain: images/train\nval: images/val\nseed: {seed}\nnames:\n{names}\nmgbt:\n  input: gbd\n"

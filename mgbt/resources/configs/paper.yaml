@@ -135,6 +135,7 @@ detector:                      # §III-B, §IV-A
   depth_multiple: 0.33         # x YOLOv3's residual blocks per stage (1, 2, 8, 8, 4)
   strides: [8, 16, 32]         # detection scales (YOLOv3: three, with upsampling and concatenation)
   anchors_per_scale: 3         # k-means "dimension clusters" per scale (9 sizes in all, as YOLOv3)
+  cloth_anchors: 0             # the paper's five classes hold no cloth class
   angle_residual_deg: 15       # regress mode: the angle may move this far from its prior (tanh-bounded)
   cells: centre                # which grid cells predict a box: centre (eq. 1: sigma(t) + c) | neighbours (+ the 2 nearest, YOLOv5)
   max_detections: 100          # per frame, after NMS
