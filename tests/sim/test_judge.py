@@ -281,6 +281,24 @@ def test_clear_neighbour_is_fine():
     assert judge(b, b.grasp("grasp_rigid", (0, 0, 0.02), (0, 1, 0), 0.06)).success
 
 
+def test_the_palm_is_the_hands_body_whatever_the_opening():
+    """The body is body_width x body_depth (the planner's V(P), the referee's body), not the
+    fingers' span: a tall neighbour clear of the fingers but under the body collides."""
+    for opening in (0.02, 0.08):
+        v = grasp_volumes(np.array([0, 0, 0.02]), np.array([0, 1.0, 0]), np.array([0, 0, -1.0]), opening, GRIPPER)
+        assert np.ptp(v["palm"].poly[:, 1]) == pytest.approx(GRIPPER.body_width_m)  # along the closing axis
+        assert np.ptp(v["palm"].poly[:, 0]) == pytest.approx(GRIPPER.body_depth_m)
+    b = Builder()
+    b.box((0, 0), BOX)
+    b.box((0, 0.075), (0.04, 0.03, 0.10))  # 20 mm beyond the finger, 10 cm tall: under the body's side
+    o = judge(b, b.grasp("grasp_rigid", (0, 0, 0.02), (0, 1, 0), 0.06))
+    assert o.failures == ("collision",) and o.detail["collides_with"] == [1]
+    b2 = Builder()
+    b2.box((0, 0), BOX)
+    b2.box((0, 0.075), (0.04, 0.03, 0.05))  # as low as the target: below the body
+    assert judge(b2, b2.grasp("grasp_rigid", (0, 0, 0.02), (0, 1, 0), 0.06)).success
+
+
 def test_lying_can_chord():
     """A finger beside a can: it hits the can's widest part, not the narrow top."""
     b = Builder()
@@ -326,6 +344,18 @@ def test_hit_visible():
     b.box((0.2, 0), BOX)  # beside the towel, visible
     o = judge(b, b.grasp("grasp_towel", (0.14, 0, 0.01), (1, 0, 0), 0.03))
     assert o.failure == "hit_visible"
+
+
+def test_a_towel_grasp_whose_body_meets_a_tall_object_hits_it():
+    b = Builder()
+    b.towel((0, 0))
+    b.box((0, 0.05), (0.04, 0.03, 0.12))  # 24 mm from the fingers (clear of the margin), under the body
+    o = judge(b, b.grasp("grasp_towel", (0, 0, 0.005), (1, 0, 0), 0.03))
+    assert o.failure == "hit_visible" and o.detail["near_visible"] == [0]
+    b2 = Builder()
+    b2.towel((0, 0))
+    b2.box((0, 0.05), (0.04, 0.03, 0.03))  # low: the body passes over it
+    assert judge(b2, b2.grasp("grasp_towel", (0, 0, 0.005), (1, 0, 0), 0.03)).success
 
 
 def test_not_on_towel():

@@ -48,8 +48,9 @@ plane, the corners' height range):
 * **left / right finger**: centre p ∓ (o/2 + t/2) x - (d/2) z, extents (t, w, d) along
   (x, y, z): the fingers, from the fingertips up to the palm;
 * **closing region**: centre p - (d/2) z, extents (o, w, d): what the closing fingers sweep;
-* **palm**: centre p - (d + H/2) z, extents (o + 2t, w, H), H = ``palm_height_m``: the
-  gripper body above the fingers.
+* **palm**: centre p - (d + H/2) z, extents (B_w, B_d, H): the hand's body above the
+  fingers, ``gripper.body_width_m`` by ``body_depth_m`` whatever the opening (the planner's
+  V(P) and the physics referee's body), H = ``palm_height_m`` (the body and the wrist).
 
 Rules (first failing rule in this order names the outcome; every failing rule is recorded)
 ----------------------------------------------------------------------------------------------
@@ -75,7 +76,8 @@ Rules (first failing rule in this order names the outcome; every failing rule is
 
 1. ``hit_covered``  a finger or the closing region comes within ``towel_margin_m`` (in the
    table plane, whatever the heights: the cloth is pressed down onto what lies beneath) of
-   an object hidden by a towel (``covered`` or ``under_towel`` or in a towel's ``covers``);
+   an object hidden by a towel (``covered`` or ``under_towel`` or in a towel's ``covers``),
+   or the palm meets it (in 3D: an object tall enough to reach the hand's body);
 2. ``hit_visible``  the same for an object no towel lies over;
 3. ``not_on_towel`` the grasp point is not on a towel (inside its rectangle by at least
    ``towel_edge_m``). The flat rectangle is the towel's shape here: a folded-back corner

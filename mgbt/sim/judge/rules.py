@@ -178,7 +178,8 @@ def judge_towel(
         fp = ob.footprint()
         d = min(polygon_distance(fp, vols[k].poly) for k in ("left", "right", "between"))
         clearance = min(clearance, d)
-        if d < m.towel_margin_m:
+        # the fingers near it (in the plane: the cloth is pressed onto it), or the body on it
+        if d < m.towel_margin_m or ob.meets(vols["palm"], m) is not None:
             (near_cov if ob.hidden else near_vis).append(ob.id)
     if math.isfinite(clearance):
         detail["clearance_m"] = round(clearance, 6)  # to the nearest rigid object; negative: overlapping

@@ -149,7 +149,8 @@ def grasp_volumes(
         closing_axis: (3,) the direction the fingers close along.
         approach_axis: (3,) from the gripper toward the table.
         opening: distance between the fingers' inner faces.
-        gripper: thickness, width, depth of the fingers.
+        gripper: thickness, width, depth of the fingers; the body's width and depth.
+        palm_height: the body's height above the fingers (the judge's column: body and wrist).
 
     Returns:
         ``{"left", "right", "between", "palm"}`` -> :class:`Prism`.
@@ -165,5 +166,6 @@ def grasp_volumes(
         "left": _box_prism(mid - off * x, axes, (t, w, d)),
         "right": _box_prism(mid + off * x, axes, (t, w, d)),
         "between": _box_prism(mid, axes, (max(o, 0.0), w, d)),
-        "palm": _box_prism(p + (d + 0.5 * palm_height) * up, axes, (max(o, 0.0) + 2 * t, w, palm_height)),
+        # the hand's body: its own size whatever the opening (the planner's V(P), the referee's)
+        "palm": _box_prism(p + (d + 0.5 * palm_height) * up, axes, (gripper.body_width_m, gripper.body_depth_m, palm_height)),
     }
