@@ -181,6 +181,9 @@ class TowelConfig(_Section):
     exclusion: bool = True  # ablation: off = grasp wrinkles anywhere
     # (grasping issue) no ridge found: "highest" = grasp the highest free patch, "none" = no grasp
     fallback: Literal["highest", "none"] = "highest"
+    # not in the paper: a pinch whose hand body V(P) holds more than C_T points (a tall object
+    # beside the fold, under the body) is rejected, as a rigid grasp's is
+    body_check: bool = True
     wrinkle: WrinkleConfig = WrinkleConfig()
     cloth: ClothConfig = ClothConfig()
     pinch: PinchConfig = PinchConfig()

@@ -33,8 +33,10 @@ crest); closing across the wrinkle's main direction. Where the pads land
 (:func:`pinch_place`): with ``towel.pinch.fit`` centred between the fold's feet, open
 beyond them, the fingertips at their height (:mod:`mgbt.grasping.pinch`: a pad on a fold's
 flank presses it flat); else the paper's opening ``g_w = towel.opening_m`` at the crest,
-``press_depth_m`` below it, never below the table. No collision test (the towel adapts to
-the gripper); the exclusion test uses each pinch's own footprint. The best wrinkle clear of
+``press_depth_m`` below it, never below the table. The fingers get no collision test (the
+towel adapts to them); the hand's body above them does (``towel.body_check``, not in the
+paper: a pinch whose body box V(P) holds more than C_T points, a tall object beside the fold,
+is rejected, as a rigid grasp's is); the exclusion test uses each pinch's own footprint. The best wrinkle clear of
 the regions wins; rejected ones are recorded with the reason, and at most
 ``wrinkle.max_wrinkles`` clear ones.
 
@@ -59,7 +61,8 @@ from mgbt.grasping import exclusion
 from mgbt.grasping.exclusion import _rect_corners, excluded_mask, exclusion_regions, rects_overlap
 from mgbt.grasping.records import ExcludedRegion, Grasp, LiftedObject, TowelResult, Wrinkle, make_grasp
 from mgbt.grasping.pinch import FoldFeet, PinchPlace, pinch_for_fold
-from mgbt.grasping.scene import PlanningScene
+from mgbt.grasping.gripper import palm_box
+from mgbt.grasping.scene import PlanningScene, count_points_in_boxes
 from mgbt.grasping.wrinkles import HeightMap, _highest_patches, find_wrinkles
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -107,6 +110,13 @@ def towel_grasp_for_wrinkle(scene: PlanningScene, w: Wrinkle, cfg: "Config", pla
     axis3 = scene.direction(np.array([-w.axis_uv[1], w.axis_uv[0]]))  # across the wrinkle
     pos = scene.to_camera(np.array([place.center_uv[0], place.center_uv[1], place.height]))
     return make_grasp(pos, axis3, scene.basis, place.opening, kind="towel")
+
+
+def _body_count(scene: PlanningScene, g: Grasp, cfg: "Config") -> int:
+    """N(P): the points inside the hand's body above the fingers at the pinch ``g`` (every
+    above-table point, excluded ones included: a covered object is under the body too)."""
+    body = palm_box(g.position, g.closing_axis, g.approach_axis, cfg.gripper)
+    return int(count_points_in_boxes(scene, (body,))[0])
 
 
 def _wrinkle_footprint_uv(w: Wrinkle, place: PinchPlace, cfg: "Config") -> np.ndarray:
@@ -225,6 +235,7 @@ def towel_grasp(
         )
     wrinkles, hm = find_wrinkles(scene, free_uvh, cfg)
     margin = float(tc.exclusion_margin_m)
+    body_threshold = scene.scaled_count(cfg.rigid.collision_threshold)  # C_T, as a rigid grasp's body
     tried: list[Wrinkle] = []
 
     def _try(cands: list[Wrinkle]) -> tuple[Grasp | None, Wrinkle | None]:
@@ -240,10 +251,15 @@ def towel_grasp(
                 continue
             if n_clear >= limit:
                 continue
+            grasp = towel_grasp_for_wrinkle(scene, w, cfg, place)
+            n_body = _body_count(scene, grasp, cfg) if tc.body_check else 0
+            if n_body > body_threshold:
+                tried.append(replace(w, status="rejected", reason=f"the hand's body meets {n_body} points above the fingers (N(P) > C_T={body_threshold})"))
+                continue
             n_clear += 1
             if found[0] is None:
                 tried.append(replace(w, status="chosen"))
-                found = (towel_grasp_for_wrinkle(scene, w, cfg, place), tried[-1])
+                found = (grasp, tried[-1])
             else:
                 tried.append(w)
         return found

@@ -115,6 +115,18 @@ def towel_one_ridge(tilt: float):
 
 
 @lru_cache(maxsize=None)
+def towel_ridge_beside_tall_box(tilt: float):
+    """The one ridge, and a tall detected box 80 mm across it: clear of the fingers and of the
+    exclusion margin, under the hand's body (13 cm wide along the closing axis, 9 cm up)."""
+    x, y, yaw = RIDGE[:3]
+    a = math.radians(yaw)
+    across = np.array([-math.sin(a), math.cos(a)])
+    cx, cy = np.array([x, y]) + 0.080 * across
+    tall = BoxSpec(float(cx), float(cy), 0.04, 0.03, 0.15, yaw, cls=1, score=0.95)
+    return _scene(tilt, [tall], ridge_field(0.012, [RIDGE]))
+
+
+@lru_cache(maxsize=None)
 def towel_two_ridges(tilt: float):
     small = (-0.06, 0.08, 100.0, 0.08, 0.010, 0.006)
     return _scene(tilt, [], ridge_field(0.012, [RIDGE, small]))

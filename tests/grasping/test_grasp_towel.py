@@ -57,6 +57,23 @@ def test_one_clear_ridge_grasped_on_it_and_across(cfg, tilt):
     assert res.excluded == () and res.n_excluded_points == 0
 
 
+def test_a_pinch_whose_hand_body_meets_a_tall_neighbour_is_rejected(cfg):
+    """towel.body_check: the fingers and the exclusion margin are clear of the tall box, the
+    hand's body above them (V(P)) is not; without the check the ridge is grasped."""
+    from mgbt.config import load_config
+
+    cam, sc, objs, _ = _setup(cfg, "towel_ridge_beside_tall_box", 0.0)
+    off = towel_grasp(sc, objs, load_config(None, ["towel.body_check=false"]), exclude=True)
+    assert off.found and off.wrinkle.kind == "ridge"
+    assert np.linalg.norm(_world_xy(cam, off.grasp.position) - gs.RIDGE[:2]) < 0.02
+    res = towel_grasp(sc, objs, cfg, exclude=True)
+    ridge = [w for w in res.wrinkles if w.kind == "ridge" and np.linalg.norm(
+        _world_xy(cam, sc.to_camera(np.array([*w.center_uv, w.crest_height]))) - gs.RIDGE[:2]) < 0.02]
+    assert ridge and ridge[0].status == "rejected" and "the hand's body meets" in ridge[0].reason
+    if res.found:  # anything chosen instead lies where the body clears the box
+        assert np.linalg.norm(_world_xy(cam, res.grasp.position) - gs.RIDGE[:2]) > 0.02
+
+
 def test_the_bigger_ridge_ranks_first(cfg):
     cam, sc, objs, _ = _setup(cfg, "towel_two_ridges", 0.0)
     res = towel_grasp(sc, objs, cfg, exclude=False)

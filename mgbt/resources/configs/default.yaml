@@ -120,6 +120,8 @@ towel:                         # §III-C "Grasping pose of towels", §IV-B
   press_depth_m: 0.010         # not in the paper: grasp point this far into the cloth
   exclusion: true              # ablation: false = no covered-object exclusion
   fallback: highest            # not in the paper: no ridge found -> highest free patch | none
+  body_check: true             # not in the paper: a pinch whose hand body V(P) holds more than C_T points is rejected (a tall
+                               # object beside the fold, under the body) | false: the paper (the towel adapts to the fingers)
   wrinkle:                     # ridges of the towel surface (ref. [wang2019picking])
     grid_m: 0.004              # height-map cell
     smooth_m: 0.025            # scale of the local surface that a ridge stands above

@@ -64,6 +64,7 @@ towel:                         # §III-C "Grasping pose of towels", §IV-B
   press_depth_m: 0.010         # not in the paper: grasp point this far into the cloth
   exclusion: true              # ablation: false = no covered-object exclusion
   fallback: highest            # not in the paper: no ridge found -> highest free patch | none
+  body_check: true             # not in the paper: a pinch whose hand body V(P) holds more than C_T points is rejected (the hand is real)
   pinch:                       # not in the paper: the pads beyond the fold's feet
     fit: false                 # the paper: g_w at the wrinkle's crest, press_depth_m into it
   wrinkle:                     # ridges of the towel surface (ref. [wang2019picking])
