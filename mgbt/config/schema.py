@@ -442,6 +442,17 @@ class SimConfig(_Section):
         }
     )  # how often each scene kind is drawn
     hard_case_fraction: float = Field(0.15, ge=0, le=1)  # white objects, white table, white towel
+    # a towel's long side is drawn in this range (m), its short side that times towel_aspect
+    # (kept in the range): napkins by default; real hand and bath towels reach 0.5-1.4 m
+    towel_size_m: tuple[float, float] = (0.25, 0.40)
+    towel_aspect: tuple[float, float] = (0.75, 1.0)
+
+    @field_validator("towel_size_m", "towel_aspect")
+    @classmethod
+    def _range_ok(cls, v):
+        if not 0 < v[0] <= v[1] or v[1] > 3.0:
+            raise ValueError(f"expected [lo, hi] with 0 < lo <= hi <= 3, got {list(v)}")
+        return v
     depth_noise: bool = True  # structured-light noise, dropouts, 1 mm quantisation
     val_fraction: float = Field(0.1, ge=0, le=1)  # share of frames in the val split
     towel_cell_m: float = Field(0.0025, ge=0.001, le=0.01)  # towel height-field grid

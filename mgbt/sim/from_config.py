@@ -36,6 +36,8 @@ def scene_params(cfg: "Config", tilt_max: float | None = None, camera: str | Non
         tilt_deg=tilt,
         kind_weights=tuple((k, float(w)) for k, w in s.kind_weights.items()),
         hard_case_fraction=float(s.hard_case_fraction),
+        towel_size_m=(float(s.towel_size_m[0]), float(s.towel_size_m[1])),
+        towel_aspect=(float(s.towel_aspect[0]), float(s.towel_aspect[1])),
     )
     name = camera if camera is not None else s.camera
     if name is None:

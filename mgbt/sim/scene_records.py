@@ -221,6 +221,8 @@ class SceneParams:
     kind_weights: tuple[tuple[str, float], ...] = tuple(DEFAULT_KIND_WEIGHTS.items())
     hard_case_fraction: float = 0.15
     max_objects: int = 7
+    towel_size_m: tuple[float, float] = (0.25, 0.40)  # a towel's long side (sim.towel_size_m)
+    towel_aspect: tuple[float, float] = (0.75, 1.0)  # short side / long side, kept in towel_size_m
     # A camera drawn anew per frame (mgbt.sim.cameras' ``random`` preset): (width, height)
     # choices and a uniform fx range. Empty / None: the fixed camera above, drawn exactly as
     # it always was (same generator calls, so the same seed gives the same frames).

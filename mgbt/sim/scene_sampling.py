@@ -243,6 +243,7 @@ class _Layout:
         self.hi = self.quad.max(0)
         self.objects: list[RigidObject] = []
         self.keepout: list[np.ndarray] = []  # polygons (towels) objects must stay clear of
+        self.towel_size: tuple[tuple[float, float], tuple[float, float]] = ((0.25, 0.40), (0.75, 1.0))  # size_m, aspect
 
     def sample_xy(self, shrink: float = 1.0) -> np.ndarray:
         """A random table point in view; ``shrink`` < 1 keeps it nearer the view's middle."""
@@ -417,9 +418,13 @@ def make_towel(
     )
 
 
-def _towel_size(rng: np.random.Generator) -> tuple[float, float]:
-    a = rng.uniform(0.25, 0.40)
-    b = float(np.clip(a * rng.uniform(0.75, 1.0), 0.25, 0.40))
+def _towel_size(rng: np.random.Generator, size_m: tuple[float, float] = (0.25, 0.40),
+                aspect: tuple[float, float] = (0.75, 1.0)) -> tuple[float, float]:
+    """(long, short) side: the long side uniform in ``size_m``, the short ``aspect`` times it,
+    kept in ``size_m`` (``sim.towel_size_m``, ``sim.towel_aspect``)."""
+    lo, hi = size_m
+    a = rng.uniform(lo, hi)
+    b = float(np.clip(a * rng.uniform(aspect[0], aspect[1]), lo, hi))
     return (float(max(a, b)), float(min(a, b)))
 
 
@@ -440,7 +445,7 @@ def _towel_in_view(layout: _Layout, towel: Towel, frac: float = 0.6) -> bool:
 def _towel_aside(layout: _Layout, rng: np.random.Generator, hard: bool, tries: int = 30) -> Towel | None:
     """A towel that does not touch any object (>= 1 cm clear)."""
     for _ in range(tries):
-        size = _towel_size(rng)
+        size = _towel_size(rng, *layout.towel_size)
         t = make_towel(rng, layout.sample_xy(), rng.uniform(0, math.pi), size, _towel_look(rng, hard))
         poly = t.rect_corners()
         if not _towel_in_view(layout, t, 0.5):
@@ -455,7 +460,7 @@ def _towel_over(layout: _Layout, rng: np.random.Generator, hard: bool, targets: 
     pts = np.concatenate([layout.objects[i].footprint() for i in targets])
     centroid = pts.mean(0)
     for _ in range(40):
-        size = _towel_size(rng)
+        size = _towel_size(rng, *layout.towel_size)
         yaw = rng.uniform(0, math.pi)
         shift = rng.uniform(-0.04, 0.04, size=2)
         if partial:
@@ -515,6 +520,7 @@ def sample_scene(
     az = rng.uniform(0, 2 * math.pi)
     light = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
     layout = _Layout(rng, camera)
+    layout.towel_size = (tuple(p.towel_size_m), tuple(p.towel_aspect))
     towels: list[Towel] = []
     whole = rng.random() < 0.85  # otherwise objects may be cut by the image border
 
@@ -575,7 +581,7 @@ def sample_scene(
     elif kind == "towel_only":
         for _ in range(int(rng.integers(1, 3))):
             for _ in range(20):
-                size = _towel_size(rng)
+                size = _towel_size(rng, *layout.towel_size)
                 t = make_towel(rng, layout.sample_xy() * 0.6, rng.uniform(0, math.pi), size, _towel_look(rng, hard))
                 if _towel_in_view(layout, t, 0.7):
                     towels.append(t)

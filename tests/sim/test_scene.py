@@ -75,3 +75,21 @@ def test_camera_pose_height_and_tilt_within_range() -> None:
         tilt = math.degrees(math.acos(-R[2, 2]))  # optical axis vs straight down
         assert 0.0 <= tilt <= 40.0 + 1e-9
         assert 570 <= cam.K[0, 0] <= 630
+
+
+def test_towel_sizes_follow_sim_towel_size_m_and_aspect() -> None:
+    """Napkins by default (0.25-0.40 m); real hand and bath towels when asked, the short side
+    the aspect times the long one, both kept in the range."""
+    from dataclasses import replace
+
+    big = replace(SceneParams(), towel_size_m=(0.5, 0.9), towel_aspect=(0.45, 0.6))
+    for params, (lo, hi) in ((SceneParams(), (0.25, 0.40)), (big, (0.5, 0.9))):
+        sizes = [t.size for i in range(12) for kind in ("towel_only", "covered") for t in _scene(i, kind, params).towels]
+        assert len(sizes) >= 12
+        for long, short in sizes:
+            assert lo - 1e-9 <= short <= long <= hi + 1e-9
+    for i in range(12):
+        for t in _scene(i, "towel_only", big).towels:
+            long, short = t.size
+            # the aspect, unless the short side was held at the range's bottom
+            assert short == pytest.approx(0.5) or 0.45 - 1e-9 <= short / long <= 0.6 + 1e-9

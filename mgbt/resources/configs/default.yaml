@@ -282,6 +282,8 @@ sim:                           # synthetic scenes (mgbt synth, issue 3)
   tilt_deg: [0.0, 25.0]        # camera tilt from straight down [min, max]; at most 40 (docs/conventions.md#table-plane)
   kind_weights: {clear_rigid: 0.30, crowded_rigid: 0.25, covered: 0.30, towel_only: 0.10, empty: 0.05}
   hard_case_fraction: 0.15     # frames with white objects on a white table under a white towel
+  towel_size_m: [0.25, 0.40]   # a towel's long side; napkins (real hand and bath towels: --set 'sim.towel_size_m=[0.3,0.8]')
+  towel_aspect: [0.75, 1.0]    # its short side / long side (kept in towel_size_m; a bath towel is about 0.5)
   depth_noise: true            # structured-light noise, dropouts, 1 mm quantisation (--no-noise: off)
   val_fraction: 0.1            # share of frames in the val split
   towel_cell_m: 0.0025         # towel height-field grid spacing
