@@ -228,6 +228,10 @@ class DetectionCheckConfig(_Section):
     """What the planner asks of a detection before acting on it (mgbt/grasping/perceive.py)."""
 
     max_bare_table_share: float | None = Field(0.7, ge=0, le=1)  # a box whose pixels read the bare table this often holds nothing: ignored | null: off
+    # a covered shape with no towel around it: "object" = the detector is wrong about the
+    # towel, not about the object standing there (a rigid object of the class's shape);
+    # "ignored" = left alone (its points still unexplained: an unknown object's, if any)
+    covered_without_towel: Literal["object", "ignored"] = "object"
 
 
 class PushConfig(_Section):

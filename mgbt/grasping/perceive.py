@@ -150,15 +150,22 @@ def perceive(scene: PlanningScene, detections: "Detections", cfg: "Config") -> P
             continue
         on_cloth = seg.cloth_share(r) if len(r) else 0.0
         if o.covered and on_cloth < share_needed:
-            objects[i] = replace(o, role="ignored", note=f"a covered shape with no towel around it ({on_cloth:.0%} of its points on cloth)")
+            why = f"a covered shape with no towel around it ({on_cloth:.0%} of its points on cloth)"
+            if cfg.detections.covered_without_towel == "object":
+                objects[i] = replace(o, covered=False, note=f"{why}: an object of its shape")
+            else:
+                objects[i] = replace(o, role="ignored", note=why)
         elif not o.covered and on_cloth >= share_needed:
             rise = _rise_over_cloth(seg, o, r)
             if rise is not None and object_rise is not None and rise >= object_rise:
                 objects[i] = replace(o, note=f"lies on a towel, its top {rise * 1e3:.0f} mm above the cloth")
             else:
                 objects[i] = replace(o, role="ignored", note=f"lies on a towel ({on_cloth:.0%} of its points on cloth): a fold, not an object")
-    if cfg.unknown.enabled:  # a detection's box explains its points (a towel's does not: it may lie around an object)
-        explaining = [o for o in objects if o.index not in outside and o.role != "towel"]
+    if cfg.unknown.enabled:
+        # a detection's box explains its points; a towel's does not (it may lie around an
+        # object), nor does an ignored one's (a covered shape with no towel around it is the
+        # detector wrong about the towel, not about the object standing there)
+        explaining = [o for o in objects if o.index not in outside and o.active]
         objects.extend(_unknown_objects(scene, seg, explaining, len(lifted), cfg))
     objects = [replace(o, far_side_unseen=True) if _far_side(scene, o) else o for o in objects]
     return Perception(tuple(objects), seg)

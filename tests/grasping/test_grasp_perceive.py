@@ -243,3 +243,26 @@ def test_a_towel_class_box_is_evidence_of_cloth_not_an_object():
     assert not perceive(sc, bare, six).towel_seen
     off = six.model_copy(update={"towel": six.towel.model_copy(update={"cloth": six.towel.cloth.model_copy(update={"detected_share": None})})})
     assert not perceive(sc, towel, off).towel_seen  # geometry only
+
+
+def test_a_covered_shape_with_no_towel_around_it_is_an_object_of_its_shape(cfg):
+    """The detector wrong about the towel is not wrong about the object: with every box of
+    the rigid fixture relabelled as its covered shape, and no towel in view, each is a rigid
+    object (grasped); with ``covered_without_towel: ignored`` each is left alone and its points,
+    explained by no detection it acts on, are unknown objects."""
+    fr = _frame("rigid_apart_three")
+    sc = build_planning_scene(fr, cfg)
+    names = cfg.class_names
+    covered_of = {"cylinder": names.index("covered_cylinder"), "box": names.index("covered_rectangle")}
+    classes = np.array([covered_of[cfg.class_shape(int(c))] for c in fr.gt_classes])
+    dets = Detections(fr.gt_rboxes, classes, np.ones(len(classes)))
+    seen = perceive(sc, dets, cfg)
+    detected = seen.objects[: len(classes)]
+    assert all(o.role == "object" and not o.covered and "an object of its shape" in o.note for o in detected)
+    assert not any(o.role == "unknown" for o in seen.objects)  # their boxes explain their points
+    out = plan_reference(sc, dets, cfg)
+    assert out.action == "grasp_rigid", out.reason
+    off = load_config(None, ["detections.covered_without_towel=ignored"])
+    seen = perceive(build_planning_scene(fr, off), dets, off)
+    assert all(o.role == "ignored" and "no towel around it" in o.note for o in seen.objects[: len(classes)])
+    assert sum(o.role == "unknown" for o in seen.objects) == len(classes)

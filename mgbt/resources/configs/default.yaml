@@ -176,6 +176,8 @@ unknown:                       # above-table regions no detection explains: obst
 
 detections:                    # what the planner asks of a detection before acting on it
   max_bare_table_share: 0.7    # a box whose pixels read the bare table this often holds nothing: ignored | null: off
+  covered_without_towel: object  # a covered shape with no towel around it is a rigid object of its shape (the detector is
+                               # wrong about the towel, not the object) | ignored (its points left to the unknown objects)
 
 detector:                      # §III-B, §IV-A
   kind: yolo                   # yolo (learned, shipped weights) | labels (ground truth boxes of a synthetic frame)

@@ -115,6 +115,7 @@ unknown:                       # above-table regions no detection explains: obst
 
 detections:                    # what the planner asks of a detection before acting on it
   max_bare_table_share: 0.7    # a box whose pixels read the bare table this often holds nothing: ignored | null: off
+  covered_without_towel: ignored  # a covered shape with no towel around it is left alone (as before; default.yaml: object)
 
 detector:                      # §III-B, §IV-A
   kind: yolo                   # the shipped yolo_gbd_paper.pt (angle_mode paper, trained like the default)
