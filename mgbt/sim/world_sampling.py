@@ -55,7 +55,8 @@ def sample_world(rng: np.random.Generator, scene: Scene) -> World:
     0.68-0.78 m below it. A block (p = 0.6) stands on the floor just beside the side nearest
     the camera's view: a robot's base (a column 14-24 cm across rising 5-40 cm above the top)
     or a box (25-50 cm, its top from 35 cm below to 25 cm above the table's). Walls (p = 0.5,
-    then 0.3 for a second) stand 0.3-1.5 m beyond a side.
+    then 0.3 for a second) stand 0.3-1.5 m beyond a side, none behind the camera or within
+    0.3 m in front of it.
     """
     yaw = float(rng.uniform(0.0, math.pi))
     probe = TableExtent((0.0, 0.0), yaw, (1.0, 1.0))
@@ -97,11 +98,17 @@ def sample_world(rng: np.random.Generator, scene: Scene) -> World:
                   (size[0], size[1], top - floor_z), top, _pick(rng, _BLOCKS))
         )
     walls: list[Wall] = []
+    cam_xy = np.asarray(scene.camera.T_base_camera, float)[:2, 3]
     for p_wall in (0.5, 0.3):
         if rng.random() < p_wall:
             n, k, dist = sides[int(rng.integers(4))]
             at = n * (dist + float(rng.uniform(0.3, 1.5)))
-            walls.append(Wall((float(at[0]), float(at[1])), (float(-n[0]), float(-n[1])), _pick(rng, _WALLS)))
+            color = _pick(rng, _WALLS)
+            # a wall the camera stands behind (or within 0.3 m of) is left out: a real camera
+            # looks past no wall, and its projector behind one lights nothing (no depth at all)
+            if float((cam_xy - at) @ -n) < 0.3:
+                continue
+            walls.append(Wall((float(at[0]), float(at[1])), (float(-n[0]), float(-n[1])), color))
     return World(extent, thickness, floor_z, floor_color, tuple(walls), tuple(blocks))
 
 

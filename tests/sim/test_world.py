@@ -168,3 +168,33 @@ def test_synth_command_line_writes_the_world_options_and_six_classes(tmp_path) -
     assert rows and set(rows) == {"5"}  # towel_only: the towels' rows, and none for a distractor
     bad = run("synth", "--n", "1", "--tilt-max", "55", "--out", str(tmp_path / "x"), cwd=tmp_path)
     assert bad.returncode == 2
+
+
+def test_no_wall_stands_behind_the_camera_and_every_frame_has_depth() -> None:
+    """A wall the camera stood behind left its projector no light: a frame without a single
+    depth reading (seed 141 frame 673 of a far, tilted draw). Walls now stand at least 0.3 m
+    in front of the camera, and such a frame reads depth again."""
+    from mgbt.sim.scene import sample_scene
+    from mgbt.sim.world_sampling import sample_world
+
+    far = replace(SceneParams(), camera_height_m=(0.7, 1.1), tilt_deg=(0.0, 45.0))
+    n_walls = 0
+    for i in range(300):
+        rng = np.random.default_rng([5, i])
+        scene = sample_scene(rng, far, seed=(5, i))
+        world = sample_world(np.random.default_rng([5, i, 35]), scene)
+        cam = np.asarray(scene.camera.T_base_camera)[:2, 3]
+        for w in world.walls:
+            n_walls += 1
+            assert float((cam - np.asarray(w.point)) @ np.asarray(w.normal)) >= 0.3
+    assert n_walls > 100
+    # the frame that had none: mgbt synth --seed 141 --appearance real --distractors 3 --beyond-table
+    # --tilt-max 45 --set sim.camera_height_m=[0.7,1.1] --set sim.towel_size_m=[0.3,0.9] --set sim.towel_aspect=[0.45,1.0]
+    from mgbt.sim.appearance import parse_appearance
+    from mgbt.sim.scene import KINDS
+
+    params = replace(far, towel_size_m=(0.3, 0.9), towel_aspect=(0.45, 1.0))
+    opts = replace(options(), seed=141, params=params, kinds=tuple(KINDS), class_names=SIX, covered_visible_fraction=1.0,
+                   towel_cell_m=0.0025, write_frames=False, appearance=parse_appearance("real"),
+                   world=WorldOptions(distractors=3, beyond_table=True), label_towels=True)
+    assert np.isfinite(make_frame(673, opts).render.depth).mean() > 0.5
