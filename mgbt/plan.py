@@ -70,7 +70,7 @@ def grasp_to_base(grasp: dict, T_base_camera: np.ndarray) -> dict:
 
     ``position`` -> R p + t; the axes -> R a; ``quaternion_xyzw`` of the gripper frame
     (x closing, z approach) in the base frame; ``yaw_deg`` = the closing axis' angle about
-    the base z axis, from +x toward +y, in [0, 180); ``opening`` unchanged.
+    the base z axis, from +x toward +y, in [0, 180); ``opening`` (and a towel pinch's ``press_m``, ``closing_speed_mps``) unchanged, its ``lift_axis`` -> R a.
     """
     from mgbt.geometry.gripper_frame import gripper_axes, quaternion_xyzw
 
@@ -82,7 +82,7 @@ def grasp_to_base(grasp: dict, T_base_camera: np.ndarray) -> dict:
     if yaw >= 180.0 - 1e-9:
         yaw = 0.0
     rot = gripper_axes(x, z)
-    return {
+    out = {
         "position": _round(p),
         "closing_axis": _round(x),
         "approach_axis": _round(z),
@@ -90,6 +90,12 @@ def grasp_to_base(grasp: dict, T_base_camera: np.ndarray) -> dict:
         "quaternion_xyzw": _round(quaternion_xyzw(rot)),
         "opening": grasp["opening"],
     }
+    for k in ("press_m", "closing_speed_mps"):
+        if k in grasp:
+            out[k] = grasp[k]
+    if grasp.get("lift_axis") is not None:
+        out["lift_axis"] = _round(R @ np.asarray(grasp["lift_axis"], dtype=np.float64))
+    return out
 
 
 def push_to_base(push: dict, T_base_camera: np.ndarray) -> dict:

@@ -64,6 +64,11 @@ class Grasp:
         yaw_deg: closing-axis angle in the table plane from the basis u axis, [0, 180).
         quaternion_xyzw: (4,) gripper orientation (x closing, z approach).
         kind: ``"rigid"`` or ``"towel"``.
+        press_m: towel pinches: how far below ``position`` the hand may press on, force-guarded,
+            where its pads do not press cloth yet (None: the executor's own limit).
+        lift_axis: (3,) unit, towel pinches: the direction the hand lifts in, away from the
+            table (None: straight up, ``-approach_axis``).
+        closing_speed_mps: towel pinches: each finger closes at this speed (None: the hand's).
     """
 
     position: np.ndarray
@@ -73,6 +78,9 @@ class Grasp:
     yaw_deg: float
     quaternion_xyzw: np.ndarray
     kind: str = "rigid"
+    press_m: float | None = None
+    lift_axis: np.ndarray | None = None
+    closing_speed_mps: float | None = None
 
     @property
     def rotation(self) -> np.ndarray:
@@ -80,7 +88,7 @@ class Grasp:
         return gripper_axes(self.closing_axis, self.approach_axis)
 
     def to_json(self) -> dict:
-        return {
+        out = {
             "position": rounded(self.position),
             "closing_axis": rounded(self.closing_axis),
             "approach_axis": rounded(self.approach_axis),
@@ -88,6 +96,14 @@ class Grasp:
             "quaternion_xyzw": rounded(self.quaternion_xyzw),
             "opening": rounded(self.opening),
         }
+        # a towel pinch's descent and lift; absent where not planned (a rigid grasp's plan is as before)
+        if self.press_m is not None:
+            out["press_m"] = rounded(self.press_m)
+        if self.lift_axis is not None:
+            out["lift_axis"] = rounded(self.lift_axis)
+        if self.closing_speed_mps is not None:
+            out["closing_speed_mps"] = rounded(self.closing_speed_mps)
+        return out
 
 
 def make_grasp(
