@@ -168,6 +168,11 @@ class PinchConfig(_Section):
     foot_share: float = Field(0.3, gt=0, lt=1)  # a foot: where the cloth has fallen to this share of the fold's rise
     clearance_m: float = Field(0.006, ge=0, le=0.05)  # each pad's inner face lands this far beyond a foot
     press_m: float = Field(0.002, ge=0, le=0.05)  # fingertips this far below the lower foot (where the guarded descent begins)
+    guard_m: float = Field(0.03, ge=0, le=0.1)  # the plan's press_m: the guarded descent presses on at most this far below the fingertips
+    peel_deg: float = Field(0.0, ge=-60, le=60)  # the plan's lift_axis: tilted this far from the table normal, away from the nearest
+    peel_reach_m: float = Field(0.15, gt=0, le=1)  # ... excluded region within this (negative: toward it); 0 deg: straight up
+    max_pad_rest_m: float | None = Field(None, gt=0, le=0.5)  # no pinch whose pad would come down on cloth this high (over a hidden object); None: off
+    closing_speed_mps: float | None = Field(None, gt=0, le=2)  # the plan's closing_speed_mps: each finger closes at this speed; None: the hand's
 
 
 class TowelConfig(_Section):

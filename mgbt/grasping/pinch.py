@@ -28,7 +28,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from mgbt.config import Config
     from mgbt.grasping.wrinkles import HeightMap
 
-__all__ = ["FoldFeet", "fold_feet", "PinchPlace", "pinch_for_fold", "height_profile"]
+__all__ = ["FoldFeet", "fold_feet", "PinchPlace", "pinch_for_fold", "height_profile", "peel_direction", "pad_rest_heights"]
 
 
 @dataclass(frozen=True)
@@ -135,3 +135,53 @@ def pinch_for_fold(hm: "HeightMap", crest_uv: np.ndarray, axis_uv: np.ndarray, c
     else:
         height = float(crest_height) - float(tc.press_depth_m)
     return PinchPlace(centre, opening, max(height, 0.0), feet)
+
+
+def peel_direction(center_uv: np.ndarray, footprints: list[np.ndarray], reach: float) -> np.ndarray | None:
+    """Which way a pinch at ``center_uv`` (2,) peels its towel off what it covers: the unit (2,)
+    table direction from the nearest point of the nearest footprint (each (k, 2), convex)
+    within ``reach`` (m) toward the pinch, or None when none lies that near (or the pinch
+    lies inside one: no way out is known).
+
+    Why: a towel lifted straight up slides toward the pinch over what it covers, and friction
+    takes the object along; pulled up and away from it, the cloth over it comes off toward the
+    pinch with less of its weight on it (measured in docs/simulator.md)."""
+    from mgbt.geometry.polygon import point_segment_distances, points_polygon_distance
+
+    c = np.asarray(center_uv, float).reshape(1, 2)
+    best, out = float(reach), None
+    for fp in footprints:
+        fp = np.asarray(fp, float)
+        if points_polygon_distance(c, fp)[0] <= 0.0:
+            continue  # over it
+        a, b = fp, np.roll(fp, -1, axis=0)
+        d = point_segment_distances(c, a, b)[0]  # (k,) to each edge
+        k = int(np.argmin(d))
+        if d[k] >= best:
+            continue
+        ab = b[k] - a[k]
+        t = float(np.clip((c[0] - a[k]) @ ab / max(float(ab @ ab), 1e-18), 0.0, 1.0))
+        v = c[0] - (a[k] + t * ab)
+        n = float(np.hypot(*v))
+        if n < 1e-6:
+            continue
+        best, out = float(d[k]), v / n
+    return out
+
+
+def pad_rest_heights(hm: "HeightMap", center_uv: np.ndarray, across: np.ndarray, opening: float, thickness: float) -> tuple[float, float]:
+    """The lowest cloth under each pad of a pinch: ``center_uv`` (2,), closing along the unit
+    ``across`` (2,), pads ``thickness`` (m) thick beside an ``opening`` (m). Returns
+    ``(toward -across, toward +across)`` heights (m above the table; NaN: no cloth seen there).
+
+    Beside a fold on the table the pads come down on its flanks and feet, near the table; where
+    the cloth under a pad lies high all across it, the pad comes down on what lies under the
+    cloth (a hidden object): its lift drags that along."""
+    out = []
+    for sign in (-1.0, 1.0):
+        d = sign * np.asarray(across, float)
+        s, h = height_profile(hm, center_uv, d, 0.5 * opening + thickness)
+        under = h[s >= 0.5 * opening]
+        under = under[np.isfinite(under)]
+        out.append(float(under.min()) if len(under) else float("nan"))
+    return out[0], out[1]

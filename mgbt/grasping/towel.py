@@ -58,7 +58,7 @@ import numpy as np
 from mgbt.grasping import exclusion
 from mgbt.grasping.exclusion import _rect_corners, excluded_mask, exclusion_regions, rects_overlap
 from mgbt.grasping.records import ExcludedRegion, Grasp, LiftedObject, TowelResult, Wrinkle, make_grasp
-from mgbt.grasping.pinch import FoldFeet, PinchPlace, pinch_for_fold
+from mgbt.grasping.pinch import FoldFeet, PinchPlace, pad_rest_heights, peel_direction, pinch_for_fold
 from mgbt.grasping.scene import PlanningScene
 from mgbt.grasping.wrinkles import HeightMap, _highest_patches, find_wrinkles
 
@@ -99,14 +99,32 @@ def pinch_place(w: Wrinkle, hm: HeightMap | None, cfg: "Config") -> PinchPlace:
     return PinchPlace(np.asarray(w.center_uv, float), float(cfg.towel.opening_m), max(w.crest_height - cfg.towel.press_depth_m, 0.0), feet)
 
 
-def towel_grasp_for_wrinkle(scene: PlanningScene, w: Wrinkle, cfg: "Config", place: PinchPlace | None = None) -> Grasp:
+def towel_grasp_for_wrinkle(
+    scene: PlanningScene,
+    w: Wrinkle,
+    cfg: "Config",
+    place: PinchPlace | None = None,
+    regions: Sequence[ExcludedRegion] = (),
+) -> Grasp:
     """The grasp on a wrinkle: at its pinch (:func:`pinch_place`; None: the paper's), closing
-    across its main direction."""
+    across its main direction; the guarded descent's reach ``press_m`` (``towel.pinch.guard_m``)
+    and the lift tilted ``towel.pinch.peel_deg`` away from the nearest of ``regions``
+    (:func:`mgbt.grasping.pinch.peel_direction`; none near: straight up), the fingers closing
+    at ``towel.pinch.closing_speed_mps``."""
+    pc = cfg.towel.pinch
     if place is None:
         place = pinch_place(w, None, cfg)
     axis3 = scene.direction(np.array([-w.axis_uv[1], w.axis_uv[0]]))  # across the wrinkle
     pos = scene.to_camera(np.array([place.center_uv[0], place.center_uv[1], place.height]))
-    return make_grasp(pos, axis3, scene.basis, place.opening, kind="towel")
+    g = make_grasp(pos, axis3, scene.basis, place.opening, kind="towel")
+    lift = None
+    away = peel_direction(place.center_uv, [r.footprint_uv for r in regions], float(pc.peel_reach_m)) if pc.peel_deg else None
+    if away is not None:
+        t = np.radians(float(pc.peel_deg))
+        lift = np.cos(t) * scene.normal + np.sin(t) * scene.direction(away)
+        lift = lift / np.linalg.norm(lift)
+    speed = None if pc.closing_speed_mps is None else float(pc.closing_speed_mps)
+    return replace(g, press_m=float(pc.guard_m), lift_axis=lift, closing_speed_mps=speed)
 
 
 def _wrinkle_footprint_uv(w: Wrinkle, place: PinchPlace, cfg: "Config") -> np.ndarray:
@@ -117,6 +135,20 @@ def _wrinkle_footprint_uv(w: Wrinkle, place: PinchPlace, cfg: "Config") -> np.nd
     across = np.array([-w.axis_uv[1], w.axis_uv[0]])
     half = np.array([0.5 * place.opening + gc.finger_thickness_m, 0.5 * gc.finger_width_m])
     return _rect_corners(place.center_uv, across, half)
+
+
+def _pad_on_something(w: Wrinkle, place: PinchPlace, hm: HeightMap | None, cfg: "Config") -> float | None:
+    """The height (m) of the cloth under a pad of ``place`` where all of it lies above
+    ``towel.pinch.max_pad_rest_m`` (:func:`mgbt.grasping.pinch.pad_rest_heights`), else None
+    (or the rule is off: ``towel.exclusion`` false, the key null, no height map). A hidden
+    object the detections missed, seen by the depth under the cloth: the exclusion's too."""
+    top = cfg.towel.pinch.max_pad_rest_m
+    if top is None or hm is None or not cfg.towel.exclusion:  # part of the exclusion: off with it
+        return None
+    across = np.array([-w.axis_uv[1], w.axis_uv[0]], float)
+    rests = [h for h in pad_rest_heights(hm, place.center_uv, across, place.opening, cfg.gripper.finger_thickness_m) if np.isfinite(h)]
+    high = max(rests, default=float("nan"))
+    return high if np.isfinite(high) and high > float(top) else None
 
 
 def _grasp_footprint_uv(scene: PlanningScene, g: Grasp, cfg: "Config") -> np.ndarray:
@@ -238,12 +270,16 @@ def towel_grasp(
             if hit is not None:
                 tried.append(replace(w, status="rejected", reason=f"within {margin:.3f} m of the excluded region of detection {hit.target}"))
                 continue
+            rest = _pad_on_something(w, place, hm, cfg)
+            if rest is not None:
+                tried.append(replace(w, status="rejected", reason=f"a pad would come down on cloth {1000 * rest:.0f} mm above the table (something under it)"))
+                continue
             if n_clear >= limit:
                 continue
             n_clear += 1
             if found[0] is None:
                 tried.append(replace(w, status="chosen"))
-                found = (towel_grasp_for_wrinkle(scene, w, cfg, place), tried[-1])
+                found = (towel_grasp_for_wrinkle(scene, w, cfg, place, regions), tried[-1])
             else:
                 tried.append(w)
         return found

@@ -146,6 +146,15 @@ towel:                         # §III-C "Grasping pose of towels", §IV-B
     foot_share: 0.3            # a fold's foot: where the cloth across it has fallen to this share of its rise
     clearance_m: 0.006         # each pad lands this far beyond a foot (opening between opening_m and gripper.max_opening_m)
     press_m: 0.002             # fingertips this far below the lower foot, beside the fold: where the guarded descent begins
+    guard_m: 0.0               # the plan's press_m: where the pads press no cloth yet, the guarded descent presses on at most
+                               # this far below the planned fingertips (0: they stop where planned; pressing on 1-3 cm to 1 N put
+                               # the pads on a fold's flanks and pressed it flat: docs/planning.md, "The towel pinch")
+    peel_deg: 0.0              # the plan's lift_axis: the lift tilted this far from the table normal, away from the nearest
+    peel_reach_m: 0.15         # ... excluded region within this (a peel: docs/planning.md); 0 = straight up
+    max_pad_rest_m: 0.02       # no pinch whose pad would come down on cloth standing this high all under it: that cloth lies
+                               # on something (a hidden object the exclusion missed), and lifting it drags that; null = off
+    closing_speed_mps: 0.15    # the plan's closing_speed_mps: each finger closes at this speed (the 2F-85's top speed, 20-150
+                               # mm/s); null: the referee's hand (1 m/s: on cloth, pads snapping shut whip the cloth: docs/simulator.md)
 
 push:                          # §IV-C "The second solution"
   start_offset: 0.5            # placement paper: P_start = P_c + n 0.5 h_r, P_end = P_c

@@ -1,0 +1,88 @@
+"""A towel pinch's descent, closing and lift in the plan (mgbt/grasping/pinch.py::peel_direction,
+mgbt/grasping/towel.py): the fields the physics referee executes (``press_m``, ``closing_speed_mps``,
+``lift_axis``)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mgbt.config import load_config
+from mgbt.grasping.pinch import peel_direction
+from mgbt.plan import grasp_to_base
+from tests.grasping import grasp_scenes as gs
+from tests.grasping.test_grasp_towel import _setup, _world_xy
+from mgbt.grasping.towel import towel_grasp
+
+SQUARE = np.array([[-0.05, -0.05], [0.05, -0.05], [0.05, 0.05], [-0.05, 0.05]])  # (4, 2) a 10 cm footprint
+
+
+def test_a_peel_leads_away_from_the_nearest_footprint():
+    d = peel_direction(np.array([0.10, 0.0]), [SQUARE], 0.15)
+    assert d == pytest.approx([1.0, 0.0])
+    # off a corner: from the corner toward the pinch
+    d = peel_direction(np.array([0.08, 0.08]), [SQUARE], 0.15)
+    assert d == pytest.approx([math.sqrt(0.5), math.sqrt(0.5)])
+    # the nearer of two footprints decides
+    far = SQUARE + [0.30, 0.0]
+    assert peel_direction(np.array([0.20, 0.0]), [SQUARE, far], 0.15) == pytest.approx([-1.0, 0.0])
+
+
+def test_no_peel_beyond_the_reach_or_over_the_footprint():
+    assert peel_direction(np.array([0.30, 0.0]), [SQUARE], 0.15) is None  # 25 cm from its edge
+    assert peel_direction(np.array([0.01, 0.0]), [SQUARE], 0.15) is None  # over it: no way out known
+    assert peel_direction(np.array([0.10, 0.0]), [], 0.15) is None
+
+
+def test_a_towel_pinch_carries_its_descent_and_closing_speed(cfg):
+    cam, sc, objs, _ = _setup(cfg, "towel_one_ridge", 0.0)
+    g = towel_grasp(sc, objs, cfg, exclude=False).grasp
+    j = g.to_json()
+    assert j["press_m"] == cfg.towel.pinch.guard_m
+    assert j["closing_speed_mps"] == cfg.towel.pinch.closing_speed_mps
+    assert "lift_axis" not in j  # nothing excluded near it: straight up
+    # the paper's config plans neither (the referee's own limits apply)
+    paper = load_config(None, ["towel.pinch.closing_speed_mps=null"])
+    assert "closing_speed_mps" not in towel_grasp(sc, objs, paper, exclude=False).grasp.to_json()
+
+
+@pytest.mark.parametrize("tilt", [0.0, 25.0])
+def test_a_pinch_beside_a_covered_box_lifts_away_from_it(tilt):
+    cfg = load_config(None, ["towel.pinch.peel_deg=30"])
+    cam, sc, objs, boxes = _setup(cfg, "towel_over_box", tilt)
+    res = towel_grasp(sc, objs, cfg, exclude=True)
+    g = res.grasp
+    assert g.lift_axis is not None and np.linalg.norm(g.lift_axis) == pytest.approx(1.0)
+    # 30 deg from the table normal (the normal points toward the camera, away from the table)
+    assert float(g.lift_axis @ sc.normal) == pytest.approx(math.cos(math.radians(30)), abs=1e-6)
+    # its level part points from the box toward the pinch
+    level = _world_xy(cam, g.position + g.lift_axis) - _world_xy(cam, g.position)
+    away = _world_xy(cam, g.position) - [boxes[0].x, boxes[0].y]
+    assert float(level @ away) > 0.5 * np.linalg.norm(level) * np.linalg.norm(away)
+    # the base frame turns it with the rest
+    T = np.eye(4)
+    T[:3, :3] = cam.R_wc
+    b = grasp_to_base(g.to_json(), T)
+    assert b["lift_axis"] == pytest.approx((cam.R_wc @ g.lift_axis).tolist(), abs=1e-6)
+    assert b["press_m"] == g.press_m
+    # without the exclusion nothing is known to peel from: straight up
+    assert towel_grasp(sc, objs, cfg, exclude=False).grasp.lift_axis is None
+
+
+@pytest.mark.parametrize("tilt", [0.0, 25.0])
+def test_no_pad_comes_down_on_cloth_over_a_hidden_box(tilt):
+    from tests.grasping.test_grasp_towel import _box_distance
+
+    cfg = load_config()
+    cam, sc, objs, boxes = _setup(cfg, "towel_over_box", tilt)
+    # the box undetected (no regions): the depth still shows cloth standing high under the pads
+    res = towel_grasp(sc, [], cfg, regions=())
+    over = [w for w in res.wrinkles if _box_distance(cam, w.center, boxes[0]) == 0.0]
+    assert over and all(w.status == "rejected" and "something under it" in w.reason for w in over)
+    assert _box_distance(cam, res.grasp.position, boxes[0]) > 0.05
+    # the rule is the exclusion's: off with it, and off with its key null
+    for off in (["towel.exclusion=false"], ["towel.pinch.max_pad_rest_m=null"]):
+        free = towel_grasp(sc, [], load_config(None, off), regions=())
+        assert not any("something under it" in (w.reason or "") for w in free.wrinkles)
