@@ -146,9 +146,9 @@ towel:                         # §III-C "Grasping pose of towels", §IV-B
     foot_share: 0.3            # a fold's foot: where the cloth across it has fallen to this share of its rise
     clearance_m: 0.006         # each pad lands this far beyond a foot (opening between opening_m and gripper.max_opening_m)
     press_m: 0.002             # fingertips this far below the lower foot, beside the fold: where the guarded descent begins
-    guard_m: 0.0               # the plan's press_m: where the pads press no cloth yet, the guarded descent presses on at most
-                               # this far below the planned fingertips (0: they stop where planned; pressing on 1-3 cm to 1 N put
-                               # the pads on a fold's flanks and pressed it flat: docs/planning.md, "The towel pinch")
+    guard_m: 0.03              # the plan's press_m: where the pads press no cloth yet, the guarded descent presses on at most
+                               # this far below the planned fingertips (0: they stop where planned; better only while the fingers
+                               # closed at 1 m/s: seed 9500, 40 towel scenes, 25 of 39 up at 0.03 and 0.15 m/s, 23 at 0: docs/results.md)
     peel_deg: 0.0              # the plan's lift_axis: the lift tilted this far from the table normal, away from the nearest
     peel_reach_m: 0.15         # ... excluded region within this (a peel: docs/planning.md); 0 = straight up
     max_pad_rest_m: 0.02       # no pinch whose pad would come down on cloth standing this high all under it: that cloth lies
