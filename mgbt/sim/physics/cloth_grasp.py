@@ -27,14 +27,16 @@ and touch nothing but the hand (no table, object or other towel under them).
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Any, Iterator, Mapping
 
 import numpy as np
 
 from mgbt.sim.physics.hand_run import HandRun as _Run
 
 
-__all__ = ["Pinch", "held_fractions", "cloth_between", "pads_press_cloth", "pad_cloth_force", "pinch_masks", "lift_height", "RELEASE_STEPS", "OFF_TABLE_M"]
+__all__ = ["PinchPlan", "pinch_plan", "closing_at", "Pinch", "held_fractions", "cloth_between", "pads_press_cloth", "pad_cloth_force", "pinch_masks", "lift_height", "RELEASE_STEPS", "OFF_TABLE_M"]
 
 RELEASE_STEPS = 10  # 20 ms at the 2 ms step: a contact that flickers for a step does not let go
 OFF_TABLE_M = 0.02  # a vertex this high above the table and touching nothing but the hand is up
@@ -289,3 +291,53 @@ def lift_height(reach: float, minimum: float, cap: float = 0.5) -> float:
     if not math.isfinite(reach):
         return minimum
     return float(min(max(minimum, reach + 0.05), cap))
+
+
+@dataclass(frozen=True)
+class PinchPlan:
+    """What a towel pinch's plan asks of the hand: ``press_m`` (m) the guarded descent's reach,
+    ``lift_axis`` (3,) the lift's unit direction (base frame), ``closing_speed_mps`` each
+    finger's closing speed (None: the hand's own)."""
+
+    press_m: float
+    lift_axis: np.ndarray
+    closing_speed_mps: float | None
+
+
+def pinch_plan(grasp: Mapping[str, Any], R: np.ndarray, up: np.ndarray, press_m: float, top_speed: float) -> PinchPlan:
+    """Read a ``grasp_towel`` plan's ``press_m`` (else ``press_m``), ``lift_axis`` (camera frame,
+    turned by ``R`` (3, 3); else ``up`` (3,), straight up) and ``closing_speed_mps`` (never above
+    ``top_speed``, the referee's hand). Raises ValueError (a bad plan) for a negative press, a
+    lift less than 30 deg above the table or a speed that is not positive."""
+    v = grasp.get("press_m")
+    press = press_m if v is None else float(v)
+    if not math.isfinite(press) or press < 0:
+        raise ValueError("bad press_m")
+    lift = np.asarray(up, float)
+    if grasp.get("lift_axis") is not None:
+        a = R @ np.asarray(grasp["lift_axis"], float).reshape(3)
+        n = float(np.linalg.norm(a))
+        if not math.isfinite(n) or n < 1e-9 or float(a @ up) / n < 0.5:
+            raise ValueError("lift_axis less than 30 deg above the table")
+        lift = a / n
+    s = grasp.get("closing_speed_mps")
+    speed = None if s is None else float(s)
+    if speed is not None and (not math.isfinite(speed) or speed <= 0):
+        raise ValueError("bad closing_speed_mps")
+    return PinchPlan(press, lift, None if speed is None else min(speed, float(top_speed)))
+
+
+@contextmanager
+def closing_at(run: "_Run", speed: float | None) -> Iterator[None]:
+    """Within it, the fingers close at ``speed`` (m/s; None: as they are): the joints' damping
+    becomes the servo's force over it (the servo's top speed), restored after."""
+    w, m = run.w, run.m
+    before = [float(m.dof_damping[v]) for v in w.finger_dof]
+    if speed is not None:
+        for v in w.finger_dof:
+            m.dof_damping[v] = float(w.servo.force) / speed
+    try:
+        yield
+    finally:
+        for v, c in zip(w.finger_dof, before):
+            m.dof_damping[v] = c

@@ -18,8 +18,8 @@ lifts 10 cm and holds. Outcomes, first that holds in this order:
 * success: exactly one object lifted 5 cm or more and still touching a finger: the *target*.
 
 ``grasp_towel``: open to ``opening``, come down to ``position`` (never below 1 mm above the
-table: a real controller stops on it; where no cloth lies between the fingers yet, a guarded
-move presses on at most 3 cm), close, lift until the towel can hang free below the pinch (its
+table: a real controller stops on it; where the pads press no cloth yet, a guarded move presses
+on at most 3 cm), close, lift until the towel can hang free below the pinch (its
 reach from the pinch plus 5 cm, 15-50 cm) and hold 0.3 s. A plan's ``press_m`` bounds the
 guarded move instead of 3 cm (0: none), and its ``lift_axis`` (camera frame, at least 30° above
 the table) is the lift's direction (a peel), lifting as far along it as the towel must rise;
@@ -76,7 +76,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from mgbt.geometry.gripper_frame import gripper_frame
-from mgbt.sim.physics.cloth_grasp import Pinch, held_fractions, lift_height, pads_press_cloth
+from mgbt.sim.physics.cloth_grasp import Pinch, closing_at, held_fractions, lift_height, pads_press_cloth, pinch_plan
 from mgbt.sim.physics.push import PushLimits, force_limited_move, in_camera_view, shoved
 from mgbt.sim.physics.world import World, points_in_polygon
 
@@ -394,51 +394,14 @@ def _grasp_rigid(run: _Run, R: np.ndarray, t: np.ndarray, grasp: Mapping[str, An
     return _outcome("grasp_rigid", fails, RIGID_OUTCOMES, target=target, lifted=tuple(lifted), detail=detail)
 
 
-def _press_limit(grasp: Mapping[str, Any]) -> float:
-    """How far the compliant descent may press on below the pinch (m): the plan's ``press_m``,
-    else ``GUARDED_M``."""
-    v = grasp.get("press_m")
-    if v is None:
-        return GUARDED_M
-    v = float(v)
-    if not math.isfinite(v) or v < 0:
-        raise ValueError("bad press_m")
-    return v
-
-
-def _lift_axis(R: np.ndarray, grasp: Mapping[str, Any], up: np.ndarray) -> np.ndarray:
-    """(3,) base-frame unit direction of a towel pinch's lift: the plan's ``lift_axis`` (camera
-    frame), else ``up``; one within 30 deg of the table (or below it) is a bad plan."""
-    a = grasp.get("lift_axis")
-    if a is None:
-        return up
-    v = _unit(R @ np.asarray(a, float))
-    if float(v @ up) < 0.5:
-        raise ValueError("lift_axis less than 30 deg above the table")
-    return v
-
-
-def _closing_speed(world: World, grasp: Mapping[str, Any]) -> float | None:
-    """Each finger's closing speed for a towel pinch (m/s): the plan's ``closing_speed_mps``,
-    never faster than the referee's hand (``PhysicsParams.finger_speed_mps``); None where the
-    plan has none (the hand's own servo)."""
-    top = float(world.params.finger_speed_mps)
-    v = grasp.get("closing_speed_mps")
-    if v is None:
-        return None
-    v = float(v)
-    if not math.isfinite(v) or v <= 0:
-        raise ValueError("bad closing_speed_mps")
-    return min(v, top)
-
-
 def _grasp_towel(run: _Run, R: np.ndarray, t: np.ndarray, grasp: Mapping[str, Any]) -> PhysicsOutcome:
     w = run.w
     p, Rh, o = _grasp_frame(R, t, grasp)
     o = min(o, w.gripper.max_opening_m)
     up = -Rh[:, 2]
-    reach, lift = _press_limit(grasp), _lift_axis(R, grasp, up)  # the plan's, checked before anything moves
-    speed = _closing_speed(w, grasp)
+    # the plan's descent, lift and closing, checked before anything moves
+    asked = pinch_plan(grasp, R, up, GUARDED_M, float(w.params.finger_speed_mps))
+    reach, lift, speed = asked.press_m, asked.lift_axis, asked.closing_speed_mps
     # a real controller stops on the table: fingertips no lower than 1 mm above it
     lowest = 0.001
     if p[2] < lowest:
@@ -462,20 +425,17 @@ def _grasp_towel(run: _Run, R: np.ndarray, t: np.ndarray, grasp: Mapping[str, An
     pressed = z0 - float(run.hand_pos()[2])
     # close: the pads hold what both touch (cloth_grasp.Pinch), from now until the end
     run.pinch = pinch = Pinch(run)
-    damping = [float(run.m.dof_damping[v]) for v in w.finger_dof]
-    if speed is not None:
-        for v in w.finger_dof:  # the servo's force over its damping is the fingers' top speed
-            run.m.dof_damping[v] = float(w.servo.force) / speed
-    run.set_opening(0.0, squeeze=False)
-    run.wait(CLOSE_S if speed is None else max(CLOSE_S, 0.5 * o / speed + 0.1))  # closed, then 0.1 s to settle
-    closed = pinch.pinned()
-    # lift until the pinched towel can hang free below the pinch (a towel lifted 15 cm by its
-    # middle still lies half on the table)
-    grip = max(closed, key=lambda k: closed[k]) if closed else None
-    height = lift_height(pinch.reach(grip), TOWEL_LIFT_M) if grip is not None else TOWEL_LIFT_M
-    # along the plan's lift axis (a peel), as far as it takes to rise ``height``
-    run.move(run.hand_pos() + height / float(lift @ up) * lift, TOWEL_LIFT_SPEED)
-    run.wait(HOLD_S)
+    with closing_at(run, speed):  # the plan's closing speed, held through the lift
+        run.set_opening(0.0, squeeze=False)
+        run.wait(CLOSE_S if speed is None else max(CLOSE_S, 0.5 * o / speed + 0.1))  # closed, then 0.1 s to settle
+        closed = pinch.pinned()
+        # lift until the pinched towel can hang free below the pinch (a towel lifted 15 cm by
+        # its middle still lies half on the table), along the plan's lift axis (a peel), as far
+        # as it takes to rise that high
+        grip = max(closed, key=lambda k: closed[k]) if closed else None
+        height = lift_height(pinch.reach(grip), TOWEL_LIFT_M) if grip is not None else TOWEL_LIFT_M
+        run.move(run.hand_pos() + height / float(lift @ up) * lift, TOWEL_LIFT_SPEED)
+        run.wait(HOLD_S)
     held = held_fractions(run)
     need = float(w.params.towel_held_fraction)
     up_towels = [tid for tid, f in held.items() if f >= need]
@@ -507,8 +467,6 @@ def _grasp_towel(run: _Run, R: np.ndarray, t: np.ndarray, grasp: Mapping[str, An
     }
     lifted = tuple(oid for oid, dz in _rise(w, before).items() if dz >= LIFTED_M)
     pinch.release_all()
-    for v, c in zip(w.finger_dof, damping):
-        run.m.dof_damping[v] = c
     run.pinch = None
     run.m.opt.timestep = w.params.timestep
     return _outcome(
