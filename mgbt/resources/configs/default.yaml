@@ -143,6 +143,7 @@ towel:                         # §III-C "Grasping pose of towels", §IV-B
   pinch:                       # not in the paper: the pads land beyond the fold's feet (a pad on a fold's flank presses it flat)
     fit: false                 # true: size each pinch to its fold; false = the paper: opening_m at the crest, press_depth_m into it
                                # (200 scenes seed 9000, physics, settled frames: 47 of 76 towels up, 16 drags, against 45, 5 drags)
+                               # (the same with closing_speed_mps 0.15 and max_pad_rest_m: 52 of 76, 14 drags, against 51, 5 drags)
     foot_share: 0.3            # a fold's foot: where the cloth across it has fallen to this share of its rise
     clearance_m: 0.006         # each pad lands this far beyond a foot (opening between opening_m and gripper.max_opening_m)
     press_m: 0.002             # fingertips this far below the lower foot, beside the fold: where the guarded descent begins

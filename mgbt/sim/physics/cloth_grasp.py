@@ -22,6 +22,9 @@ Fingertips pressed on flat cloth touch it from above (a vertical normal): no pin
 closing drags the cloth into a fold that rises between the pads. A towel is **held up** when
 at least ``PhysicsParams.towel_held_fraction`` of its vertices are 2 cm or more above the table
 and touch nothing but the hand (no table, object or other towel under them).
+
+What a towel plan asks of the hand (its ``press_m``, ``lift_axis``, ``closing_speed_mps``) is
+read and checked by :func:`pinch_plan`; :func:`closing_at` closes the fingers at the plan's speed.
 """
 
 from __future__ import annotations
