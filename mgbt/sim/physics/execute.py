@@ -18,9 +18,12 @@ lifts 10 cm and holds. Outcomes, first that holds in this order:
 * success: exactly one object lifted 5 cm or more and still touching a finger: the *target*.
 
 ``grasp_towel``: open to ``opening``, come down to ``position`` (never below 1 mm above the
-table: a real controller stops on it; where no cloth lies between the fingers yet, a guarded
-move presses on at most 3 cm), close, lift until the towel can hang free below the pinch (its
-reach from the pinch plus 5 cm, 15-50 cm) and hold 0.3 s. The fingers collide with the cloth
+table: a real controller stops on it; where the pads press no cloth yet, a guarded move presses
+on at most 3 cm), close, lift until the towel can hang free below the pinch (its
+reach from the pinch plus 5 cm, 15-50 cm) and hold 0.3 s. A plan's ``press_m`` bounds the
+guarded move instead of 3 cm (0: none), and its ``lift_axis`` (camera frame, at least 30° above
+the table) is the lift's direction (a peel), lifting as far along it as the towel must rise;
+its ``closing_speed_mps`` is the fingers' (no faster than the referee's hand). The fingers collide with the cloth
 all along; the pads hold the cloth that both of them touch across the closing axis, by a
 connect constraint per vertex switched on and off by contact and by friction's limit
 (:mod:`mgbt.sim.physics.cloth_grasp`: why, and the rules). Rigid objects stay physical.
@@ -73,7 +76,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from mgbt.geometry.gripper_frame import gripper_frame
-from mgbt.sim.physics.cloth_grasp import Pinch, held_fractions, lift_height, pads_press_cloth
+from mgbt.sim.physics.cloth_grasp import Pinch, closing_at, held_fractions, lift_height, pads_press_cloth, pinch_plan
 from mgbt.sim.physics.push import PushLimits, force_limited_move, in_camera_view, shoved
 from mgbt.sim.physics.world import World, points_in_polygon
 
@@ -396,6 +399,9 @@ def _grasp_towel(run: _Run, R: np.ndarray, t: np.ndarray, grasp: Mapping[str, An
     p, Rh, o = _grasp_frame(R, t, grasp)
     o = min(o, w.gripper.max_opening_m)
     up = -Rh[:, 2]
+    # the plan's descent, lift and closing, checked before anything moves
+    asked = pinch_plan(grasp, R, up, GUARDED_M, float(w.params.finger_speed_mps))
+    reach, lift, speed = asked.press_m, asked.lift_axis, asked.closing_speed_mps
     # a real controller stops on the table: fingertips no lower than 1 mm above it
     lowest = 0.001
     if p[2] < lowest:
@@ -408,25 +414,28 @@ def _grasp_towel(run: _Run, R: np.ndarray, t: np.ndarray, grasp: Mapping[str, An
     run.move(p, DESCENT_SPEED)
     # A compliant pinch: where the cloth lies lower than planned, press on down until the
     # fingers press on it (1 N: cloth on the table or an object pushes back, a grazed crest
-    # gives way), at most GUARDED_M further and never below 1 mm above the table, as a robot
-    # does with a force-guarded move. The fingers touch the cloth all along (they push it).
+    # gives way), at most the plan's press_m further (GUARDED_M where it has none) and never
+    # below 1 mm above the table, as a robot does with a force-guarded move. The fingers touch
+    # the cloth all along (they push it).
     z0 = float(run.hand_pos()[2])
-    if not pads_press_cloth(run):
+    if reach > 0.0 and not pads_press_cloth(run):
         down = -up
         room = (p[2] - lowest) / max(-float(down[2]), 1e-6)
-        run.guarded_move(p + min(GUARDED_M, max(room, 0.0)) * down, 0.5 * DESCENT_SPEED, lambda: pads_press_cloth(run))
+        run.guarded_move(p + min(reach, max(room, 0.0)) * down, 0.5 * DESCENT_SPEED, lambda: pads_press_cloth(run))
     pressed = z0 - float(run.hand_pos()[2])
     # close: the pads hold what both touch (cloth_grasp.Pinch), from now until the end
     run.pinch = pinch = Pinch(run)
-    run.set_opening(0.0, squeeze=False)
-    run.wait(CLOSE_S)
-    closed = pinch.pinned()
-    # lift until the pinched towel can hang free below the pinch (a towel lifted 15 cm by its
-    # middle still lies half on the table)
-    grip = max(closed, key=lambda k: closed[k]) if closed else None
-    height = lift_height(pinch.reach(grip), TOWEL_LIFT_M) if grip is not None else TOWEL_LIFT_M
-    run.move(run.hand_pos() + height * up, TOWEL_LIFT_SPEED)
-    run.wait(HOLD_S)
+    with closing_at(run, speed):  # the plan's closing speed, held through the lift
+        run.set_opening(0.0, squeeze=False)
+        run.wait(CLOSE_S if speed is None else max(CLOSE_S, 0.5 * o / speed + 0.1))  # closed, then 0.1 s to settle
+        closed = pinch.pinned()
+        # lift until the pinched towel can hang free below the pinch (a towel lifted 15 cm by
+        # its middle still lies half on the table), along the plan's lift axis (a peel), as far
+        # as it takes to rise that high
+        grip = max(closed, key=lambda k: closed[k]) if closed else None
+        height = lift_height(pinch.reach(grip), TOWEL_LIFT_M) if grip is not None else TOWEL_LIFT_M
+        run.move(run.hand_pos() + height / float(lift @ up) * lift, TOWEL_LIFT_SPEED)
+        run.wait(HOLD_S)
     held = held_fractions(run)
     need = float(w.params.towel_held_fraction)
     up_towels = [tid for tid, f in held.items() if f >= need]
@@ -448,6 +457,8 @@ def _grasp_towel(run: _Run, R: np.ndarray, t: np.ndarray, grasp: Mapping[str, An
         "pinned_at_end": {str(k): v for k, v in pinch.pinned().items()},
         "held_fraction": {str(k): round(v, 3) for k, v in held.items()},
         "lift_m": round(height, 3),
+        "lift_axis": [round(float(c), 3) for c in lift],
+        "closing_speed_mps": None if speed is None else round(speed, 3),
         "guarded_m": round(pressed, 4),
         "slips": pinch.slips[:5],  # the first (each slip releases every pin: few follow)
         "dragged": dragged,
