@@ -227,6 +227,10 @@ class UnknownConfig(_Section):
     box_margin_px: int = Field(3, ge=0, le=100)  # a detection explains the points this close to its 2D box
     min_rise_m: float = Field(0.008, ge=0, le=1)  # ... and stands this far above the height at which points count as above the table
     wide_detections_explain: bool = False  # a detection whose points span more than the hand opens across both axes explains none
+    # an unknown part wider than the hand on both axes is split where its cells stand this
+    # much higher step by step, into the tops that stand apart (things side by side, a can in
+    # a bowl); null: kept whole
+    split_step_m: float | None = Field(0.01, gt=0, le=0.5)
 
 
 class DetectionCheckConfig(_Section):

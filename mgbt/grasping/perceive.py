@@ -42,7 +42,7 @@ from mgbt.geometry.components import label8
 from mgbt.geometry.polygon import convex_hull
 from mgbt.grasping import reasons
 from mgbt.grasping.lift import box_above_ranks, lift_detection, lift_detections
-from mgbt.grasping.records import LiftedObject, hand_sized
+from mgbt.grasping.records import LiftedObject, hand_sized, wider_than_hand
 from mgbt.grasping.scene import PlanningScene
 from mgbt.grasping.segments import Segmentation, segment_scene
 
@@ -216,6 +216,7 @@ def _unknown_objects(
     min_points = scene.scaled_count(cfg.lift.min_points)
     out: list[LiftedObject] = []
     min_top = max(float(uc.min_height_m), float(scene.above_table_m + uc.min_rise_m))
+    reach = float(cfg.gripper.max_opening_m)
     low_rim = float(cfg.towel.cloth.min_low_edge_share)
     thin = float(cfg.towel.cloth.max_median_height_m)
     for s in seg.segments:
@@ -246,14 +247,61 @@ def _unknown_objects(
             pr = r[by_part[starts[j] : starts[j + 1]]]
             if float(np.quantile(scene.uvh_above[pr, 2], 0.95)) < min_top:
                 continue
-            box = _pixel_box(pix_above[pr], scene.shape[1])
-            box[2] += 1.0  # the rectangle through pixel centres, to their edges
-            box[3] += 1.0
-            o = lift_detection(scene, first_index + len(out), box, UNKNOWN_CLASS, 0.0, cfg)
-            if not o.liftable:
+            o = _lift_part(scene, pr, first_index + len(out), cfg)
+            if o is None:
                 continue
-            out.append(replace(o, role="unknown", note=f"no detection explains it (region {s.id}: {s.why})"))
+            note = f"no detection explains it (region {s.id}: {s.why})"
+            tops = _split_tops(scene, pr, min_top, min_points, cfg) if wider_than_hand(o, reach) and uc.split_step_m else []
+            if len(tops) < 2:
+                out.append(replace(o, role="unknown", note=note))
+                continue
+            for level, tr in tops:  # wider than the hand: the tops that stand apart, each its own object
+                t = _lift_part(scene, tr, first_index + len(out), cfg)
+                if t is not None:
+                    out.append(replace(t, role="unknown", note=f"{note}; a top standing apart above {1000 * level:.0f} mm"))
     return out
+
+
+def _lift_part(scene: PlanningScene, ranks: np.ndarray, index: int, cfg: "Config") -> LiftedObject | None:
+    """An unknown object lifted from the pixels of the above-table points ``ranks`` (K,), or
+    None when it cannot be lifted."""
+    box = _pixel_box(scene.pixels[scene.above_index][ranks], scene.shape[1])
+    box[2] += 1.0  # the rectangle through pixel centres, to their edges
+    box[3] += 1.0
+    o = lift_detection(scene, index, box, UNKNOWN_CLASS, 0.0, cfg)
+    return o if o.liftable else None
+
+
+def _split_tops(
+    scene: PlanningScene, ranks: np.ndarray, min_top: float, min_points: int, cfg: "Config"
+) -> list[tuple[float, np.ndarray]]:
+    """The tops of a part that stand apart: its points (K,) above a level raised from
+    ``min_top`` by ``unknown.split_step_m`` until they fall into two or more 8-connected groups
+    of ``min_points`` points over ``unknown.min_area_m2`` (things touching at their feet, a
+    can in a bowl). Returns ``[(level, ranks of the group's points)]``, empty when none splits."""
+    uc = cfg.unknown
+    uvh = scene.uvh_above[ranks]
+    top = float(np.quantile(uvh[:, 2], 0.95))
+    step = float(uc.split_step_m)
+    lo = uvh[:, :2].min(axis=0)
+    ij = ((uvh[:, :2] - lo) / UNKNOWN_CELL_M).astype(np.int64)
+    shape = (int(ij[:, 1].max()) + 1, int(ij[:, 0].max()) + 1)
+    level = min_top + step
+    while level < top:
+        keep = uvh[:, 2] >= level
+        occ = np.zeros(shape, bool)
+        occ[ij[keep, 1], ij[keep, 0]] = True
+        lab, n = label8(occ)
+        part = np.where(keep, lab[ij[:, 1], ij[:, 0]], 0)
+        groups = []
+        for j in range(1, n + 1):
+            m = part == j
+            if int(m.sum()) >= min_points and int((lab == j).sum()) * UNKNOWN_CELL_M**2 >= uc.min_area_m2:
+                groups.append((level, ranks[m]))
+        if len(groups) >= 2:
+            return groups
+        level += step
+    return []
 
 
 def no_towel_reason(scene: PlanningScene, objects, others_failed: bool) -> str | None:

@@ -183,6 +183,8 @@ unknown:                       # above-table regions no detection explains: obst
   wide_detections_explain: false  # false: a detection whose points span more than gripper.max_opening_m across both
                                # axes explains none of them (its box over a taller thing: an oblique view's bottle);
                                # they stay an unknown object, graspable where it fits the hand
+  split_step_m: 0.01           # an unknown part wider than the hand on both axes is split at rising heights (this step)
+                               # into the tops that stand apart (things side by side, a can in a bowl) | null: kept whole
 
 detections:                    # what the planner asks of a detection before acting on it
   max_bare_table_share: 0.7    # a box whose pixels read the bare table this often holds nothing: ignored | null: off
