@@ -293,13 +293,12 @@ def _split_tops(
         occ[ij[keep, 1], ij[keep, 0]] = True
         lab, n = label8(occ)
         part = np.where(keep, lab[ij[:, 1], ij[:, 0]], 0)
-        groups = []
-        for j in range(1, n + 1):
-            m = part == j
-            if int(m.sum()) >= min_points and int((lab == j).sum()) * UNKNOWN_CELL_M**2 >= uc.min_area_m2:
-                groups.append((level, ranks[m]))
-        if len(groups) >= 2:
-            return groups
+        # points and cells per group counted once (a noisy top falls into many specks)
+        n_points = np.bincount(part, minlength=n + 1)
+        n_cells = np.bincount(lab.ravel(), minlength=n + 1)
+        big = [j for j in range(1, n + 1) if n_points[j] >= min_points and n_cells[j] * UNKNOWN_CELL_M**2 >= uc.min_area_m2]
+        if len(big) >= 2:
+            return [(level, ranks[part == j]) for j in big]
         level += step
     return []
 
