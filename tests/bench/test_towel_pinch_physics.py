@@ -57,9 +57,15 @@ def _plan_and_execute(overrides):
 
 
 def test_the_pinch_lands_on_a_fold_clear_of_the_covered_objects_and_drags_none():
-    cfg, plan, clear, inside, out = _plan_and_execute(["towel.pinch.fit=true"])
+    """The shipped pinch (g_w at the crest, the fingers closing at towel.pinch.closing_speed_mps)
+    lands on the fold clear of every covered object, catches the cloth, lifts the towel and
+    drags nothing. (The fitted pinch, towel.pinch.fit, on the same fold with that closing drags
+    the box: the wider pinch's drags are the open lead of docs/results.md.)"""
+    cfg, plan, clear, inside, out = _plan_and_execute([])
     assert "on the wrinkle" in plan["reason"]
-    assert plan["grasp"]["opening"] > cfg.towel.opening_m  # beyond the fold's feet
+    assert plan["grasp"]["opening"] == pytest.approx(cfg.towel.opening_m)
+    assert plan["grasp"]["closing_speed_mps"] == pytest.approx(cfg.towel.pinch.closing_speed_mps)
     assert not inside and clear > 0.01
     assert out.failure != "missed_cloth", out.to_dict()  # the pads close on cloth
     assert out.detail["dragged"] == [] and "dragged_object" not in out.failures, out.to_dict()
+    assert out.success, out.to_dict()

@@ -117,7 +117,16 @@ def test_degenerate_rendered_scenes_plan_or_say_why(name, rendered, hplanner, hc
     if name == "object_at_border":
         assert plan["action"] == "grasp_rigid", plan["reason"]
     if name == "towel_covers_view_and_objects":
-        assert plan["action"] == "grasp_towel", plan["reason"]
+        # no table in view: every free patch's pads would come down on cloth standing 20 mm or
+        # more all under them (towel.pinch.max_pad_rest_m: something lies beneath), so no pinch;
+        # without that rule the highest free patch is pinched
+        assert plan["action"] == "none" and "no wrinkle or patch is clear" in plan["reason"], plan["reason"]
+        from mgbt.config import load_config, resolve_tree_path
+        from mgbt.executive.runner import Planner
+
+        off = load_config(None, ["detector.kind=labels", "towel.pinch.max_pad_rest_m=null"])
+        again = _plan(Planner(off, resolve_tree_path(off)), frame, off)
+        assert again["action"] == "grasp_towel", again["reason"]
     if name == "towel_covers_the_view":
         # Towels are seen, not assumed (mgbt.grasping.segments): with no table in view the plane
         # is the towel itself and only its two wrinkles (47 and 14 cm2 here) stand above it, each
