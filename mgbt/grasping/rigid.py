@@ -54,6 +54,7 @@ __all__ = [
     "SAMPLE_SIGNS",
     "RIGID_SAMPLES",
     "RigidStep",
+    "body_count",
     "body_rise",
     "grasp_tip_height",
     "rigid_candidates",
@@ -270,14 +271,14 @@ def rigid_attempt(
     n_palm = -1
     if rc.collision_test:
         # the hand's body above the fingers, the same box the referee's hand has: points only
-        n_palm = _body_count(scene, position, grasp, gc)
+        n_palm = body_count(scene, grasp, gc)
         if n_palm > ct:  # a taller neighbour under the body: grasp higher, if the object still fits between the pads
             rise = body_rise(scene, obj, position, grasp, ct, cfg)
             if rise <= max(obj.top - tip, 0.0) - rc.min_grip_depth_m:
                 tip += rise
                 position = scene.to_camera(np.array([uv[0], uv[1], tip]))
                 grasp = make_grasp(position, closing, scene.basis, opening, kind="rigid")
-                n_palm = _body_count(scene, position, grasp, gc)
+                n_palm = body_count(scene, grasp, gc)
     above = max(obj.top - tip, 0.0)
     boxes = finger_boxes(position, grasp.closing_axis, grasp.approach_axis, opening, above, gc)
     if rc.collision_test:
@@ -317,9 +318,10 @@ def rigid_attempt(
     )
 
 
-def _body_count(scene: PlanningScene, position: np.ndarray, grasp: Grasp, gc: "GripperConfig") -> int:
-    """N(P): the scene points in the hand's body box at a grasp."""
-    return int(count_points_in_boxes(scene, (palm_box(position, grasp.closing_axis, grasp.approach_axis, gc),))[0])
+def body_count(scene: PlanningScene, grasp: Grasp, gc: "GripperConfig") -> int:
+    """N(P): the above-table points in the hand's body box V(P) at a grasp (a rigid grasp's or
+    a towel pinch's)."""
+    return int(count_points_in_boxes(scene, (palm_box(grasp.position, grasp.closing_axis, grasp.approach_axis, gc),))[0])
 
 
 def body_rise(scene: PlanningScene, obj: LiftedObject, position: np.ndarray, grasp: Grasp, threshold: int, cfg: "Config") -> float:

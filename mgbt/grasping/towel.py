@@ -60,9 +60,9 @@ import numpy as np
 from mgbt.grasping import exclusion
 from mgbt.grasping.exclusion import _rect_corners, excluded_mask, exclusion_regions, rects_overlap
 from mgbt.grasping.records import ExcludedRegion, Grasp, LiftedObject, TowelResult, Wrinkle, make_grasp
-from mgbt.grasping.gripper import palm_box
 from mgbt.grasping.pinch import FoldFeet, PinchPlace, pad_rest_heights, peel_direction, pinch_for_fold
-from mgbt.grasping.scene import PlanningScene, count_points_in_boxes
+from mgbt.grasping.rigid import body_count
+from mgbt.grasping.scene import PlanningScene
 from mgbt.grasping.wrinkles import HeightMap, _highest_patches, find_wrinkles
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -128,13 +128,6 @@ def towel_grasp_for_wrinkle(
         lift = lift / np.linalg.norm(lift)
     speed = None if pc.closing_speed_mps is None else float(pc.closing_speed_mps)
     return replace(g, press_m=float(pc.guard_m), lift_axis=lift, closing_speed_mps=speed)
-
-
-def _body_count(scene: PlanningScene, g: Grasp, cfg: "Config") -> int:
-    """N(P): the points inside the hand's body above the fingers at the pinch ``g`` (every
-    above-table point, excluded ones included: a covered object is under the body too)."""
-    body = palm_box(g.position, g.closing_axis, g.approach_axis, cfg.gripper)
-    return int(count_points_in_boxes(scene, (body,))[0])
 
 
 def _wrinkle_footprint_uv(w: Wrinkle, place: PinchPlace, cfg: "Config") -> np.ndarray:
@@ -288,7 +281,8 @@ def towel_grasp(
             if n_clear >= limit:
                 continue
             grasp = towel_grasp_for_wrinkle(scene, w, cfg, place, regions)
-            n_body = _body_count(scene, grasp, cfg) if tc.body_check else 0
+            # every above-table point counts, excluded ones too: a covered object is under the body as well
+            n_body = body_count(scene, grasp, cfg.gripper) if tc.body_check else 0
             if n_body > body_threshold:
                 tried.append(replace(w, status="rejected", reason=f"the hand's body meets {n_body} points above the fingers (N(P) > C_T={body_threshold})"))
                 continue
