@@ -247,7 +247,7 @@ def _unknown_objects(
             pr = r[by_part[starts[j] : starts[j + 1]]]
             if float(np.quantile(scene.uvh_above[pr, 2], 0.95)) < min_top:
                 continue
-            o = _lift_part(scene, pr, first_index + len(out), cfg)
+            o = _lift_part(scene, pix_above, pr, first_index + len(out), cfg)
             if o is None:
                 continue
             note = f"no detection explains it (region {s.id}: {s.why})"
@@ -256,16 +256,16 @@ def _unknown_objects(
                 out.append(replace(o, role="unknown", note=note))
                 continue
             for level, tr in tops:  # wider than the hand: the tops that stand apart, each its own object
-                t = _lift_part(scene, tr, first_index + len(out), cfg)
+                t = _lift_part(scene, pix_above, tr, first_index + len(out), cfg)
                 if t is not None:
                     out.append(replace(t, role="unknown", note=f"{note}; a top standing apart above {1000 * level:.0f} mm"))
     return out
 
 
-def _lift_part(scene: PlanningScene, ranks: np.ndarray, index: int, cfg: "Config") -> LiftedObject | None:
-    """An unknown object lifted from the pixels of the above-table points ``ranks`` (K,), or
-    None when it cannot be lifted."""
-    box = _pixel_box(scene.pixels[scene.above_index][ranks], scene.shape[1])
+def _lift_part(scene: PlanningScene, pix_above: np.ndarray, ranks: np.ndarray, index: int, cfg: "Config") -> LiftedObject | None:
+    """An unknown object lifted from the pixels (``pix_above`` (A,): each above-table point's
+    flat pixel) of the above-table points ``ranks`` (K,), or None when it cannot be lifted."""
+    box = _pixel_box(pix_above[ranks], scene.shape[1])
     box[2] += 1.0  # the rectangle through pixel centres, to their edges
     box[3] += 1.0
     o = lift_detection(scene, index, box, UNKNOWN_CLASS, 0.0, cfg)
