@@ -51,26 +51,25 @@ def _model_px_sizes(samples, long_sides, cloth: set[int] | None = None, of_cloth
     return np.concatenate(out) if out else np.zeros((0, 2))
 
 
+def _cloth_ids(cfg) -> set[int]:
+    return {i for i, c in enumerate(cfg.classes) if c.cloth}
+
+
 def _cloth_anchors(cfg, data: _Data, anchors):
     """``anchors`` with the config's cloth sizes (k-means of the cloth boxes) appended, or as
-    they are when the config wants none or the data holds no cloth box.
-
-    Returns:
-        ``(anchors, cloth class ids or None)``.
-    """
+    they are when the config wants none, they hold some already, or the data holds no cloth box."""
     from .anchors import kmeans_sizes, with_cloth_sizes
 
     k = cfg.cloth_anchor_sizes
-    cloth = {i for i, c in enumerate(cfg.classes) if c.cloth}
     if not k or anchors.cloth_sizes:
-        return anchors, None
-    sizes = _model_px_sizes(data.train_samples, data.long_sides, cloth, of_cloth=True)
+        return anchors
+    sizes = _model_px_sizes(data.train_samples, data.long_sides, _cloth_ids(cfg), of_cloth=True)
     if len(sizes) == 0:
         log.warning("detector.cloth_anchors=%d: the training data holds no cloth box; no cloth anchors", k)
-        return anchors, None
+        return anchors
     found = kmeans_sizes(sizes, k, seed=cfg.train.seed)
     log.info("cloth anchors: %s network px (k-means of %d cloth boxes)", np.round(found, 1).tolist(), len(sizes))
-    return with_cloth_sizes(anchors, found, cfg.detector.anchor_angles_deg), cloth
+    return with_cloth_sizes(anchors, found, cfg.detector.anchor_angles_deg)
 
 
 def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist, init: _Init | None = None) -> _Net:
@@ -95,7 +94,7 @@ def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist,
         spec = ModelSpec.from_json(init.meta["spec"])
         if init.class_src is not None:
             spec = dataclasses.replace(spec, num_classes=len(cfg.class_names))
-        grown, _ = _cloth_anchors(cfg, data, anchors)  # weights without cloth sizes: added, fresh
+        grown = _cloth_anchors(cfg, data, anchors)  # weights without cloth sizes: added, fresh
         if grown is not anchors:
             anchors, spec = grown, dataclasses.replace(spec, anchors_per_scale=grown.per_scale)
             init.record["cloth_anchors_added"] = grown.cloth_sizes
@@ -106,27 +105,27 @@ def _build_network(cfg, data: _Data, ckpt: dict | None, meta: dict, dist_: Dist,
             k = len(dc.anchor_angles_deg)
             if k % ns:
                 raise MgbtError(f"detector.angle_mode=paper: {k} angles (one per anchor) do not divide into {ns} scales")
-        cloth = {i for i, c in enumerate(cfg.classes) if c.cloth} if cfg.cloth_anchor_sizes else None
+        cloth = _cloth_ids(cfg) if cfg.cloth_anchor_sizes else None
         objects = _model_px_sizes(data.train_samples, data.long_sides, cloth, of_cloth=False)
         if len(objects) == 0:  # only cloth boxes: the objects' sizes from them too
             objects = _model_px_sizes(data.train_samples, data.long_sides)
         sizes = kmeans_sizes(objects, k, seed=tc.seed)
         anchors = build_anchors(sizes, dc.anchor_angles_deg, dc.strides, dc.angle_mode, dc.angle_residual_deg, dc.cells)
-        anchors, _ = _cloth_anchors(cfg, data, anchors)
+        anchors = _cloth_anchors(cfg, data, anchors)
         spec = ModelSpec.from_config(dc, len(cfg.class_names), anchors.per_scale)
     model = RotatedYolo(spec)  # draws the initial weights: after the seed, before anything else draws
     for m in model.modules():
         if isinstance(m, torch.nn.BatchNorm2d):
             m.momentum = tc.bn_momentum
-    grown_init = init is not None and ckpt is None and anchors.per_scale != ModelSpec.from_json(init.meta["spec"]).anchors_per_scale
-    if init is not None and ckpt is None and (init.class_src is not None or grown_init):
+    init_spec = ModelSpec.from_json(init.meta["spec"]) if init is not None and ckpt is None else None
+    if init_spec is not None and (init.class_src is not None or anchors.per_scale != init_spec.anchors_per_scale):
         from .init_transfer import transfer_state
 
         # a fresh network first (its class priors are the new classes' start), then the weights
         model.init_biases(objects_per_image=max(1.0, data.n_boxes / len(data.train_samples)), image_size=dc.image_size)
         src = init.class_src if init.class_src is not None else list(range(len(cfg.class_names)))
         try:
-            done = transfer_state(model, init.state_dict, ModelSpec.from_json(init.meta["spec"]), src)
+            done = transfer_state(model, init.state_dict, init_spec, src)
         except MgbtError as exc:
             raise MgbtError(f"--init {init.path}: {exc}") from None
         init.record["tensors"] = done
