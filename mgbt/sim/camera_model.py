@@ -5,7 +5,7 @@ frame (:class:`Camera`), a pose built from height, tilt and azimuth over the tab
 
 Base frame: z up, the table top at z = 0, metres. The pose is ``T_base_camera`` (OpenCV camera
 axes: x right, y down, z forward). Camera presets and sensors are :mod:`mgbt.sim.cameras`'s;
-how a frame's camera is drawn is :func:`mgbt.sim.scene_sampling.sample_camera`'s.
+how a frame's camera is drawn is :func:`mgbt.sim.camera_sampling.sample_camera`'s.
 """
 
 from __future__ import annotations

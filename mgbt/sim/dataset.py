@@ -348,7 +348,8 @@ def data_yaml(out: Path, opts: SynthOptions, extra: dict | None = None) -> dict:
         doc["mgbt"]["world"] = opts.world.to_yaml()
     if opts.label_towels:
         doc["mgbt"]["label_towels"] = True
-    if tuple(p.towel_size_m) != (0.25, 0.40) or tuple(p.towel_aspect) != (0.75, 1.0):
+    default = SceneParams()
+    if tuple(p.towel_size_m) != default.towel_size_m or tuple(p.towel_aspect) != default.towel_aspect:
         doc["mgbt"]["towel_size_m"] = [float(v) for v in p.towel_size_m]
         doc["mgbt"]["towel_aspect"] = [float(v) for v in p.towel_aspect]
     if extra:

@@ -13,8 +13,9 @@ This module gathers the public names of three modules, one job each:
                                     :func:`make_object`, :func:`towel_from_mesh`, :func:`rot_z`,
                                     ``KINDS``, ``DEFAULT_KIND_WEIGHTS``, ``RIGID_SHAPES``,
                                     ``COVERED_CLASS``
+:mod:`mgbt.sim.camera_sampling`     where the frame's camera stands -- :func:`sample_camera`
 :mod:`mgbt.sim.scene_sampling`      drawing a scene (the kinds, the hard case) --
-                                    :func:`sample_scene`, :func:`sample_camera`, :func:`sample_size`,
+                                    :func:`sample_scene`, :func:`sample_size`,
                                     :func:`sample_wrinkles`, :func:`make_towel`,
                                     :func:`polygon_gap`, ``WHITE``
 ==================================  ==================================================================
@@ -38,4 +39,5 @@ from .scene_records import (  # noqa: F401
     rot_z,
     towel_from_mesh,
 )
-from .scene_sampling import WHITE, make_towel, polygon_gap, sample_camera, sample_scene, sample_size, sample_wrinkles  # noqa: F401
+from .camera_sampling import sample_camera  # noqa: F401
+from .scene_sampling import WHITE, make_towel, polygon_gap, sample_scene, sample_size, sample_wrinkles  # noqa: F401
