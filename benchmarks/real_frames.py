@@ -93,7 +93,7 @@ def detections(folder: Path, settings: list[str]) -> int:
     fp = [r.false_positives for r in rows]
     print(f"\nframes right {sum(r.right for r in rows)} of {n}; false positives per frame: mean {np.mean(fp):.2f}, "
           f"total {sum(fp)} (on a towel alone {sum(r.false_on_towel for r in rows)}, covered without a towel "
-          f"{sum(r.covered_without_towel for r in rows)}); towel frames with a towel box "
+          f"{sum(r.covered_without_towel for r in rows)}, a towel where none lies {sum(r.towel_without_towel for r in rows)}); towel frames with a towel box "
           f"{sum(r.towel_found is True for r in rows)} of {sum(r.towel_found is not None for r in rows)}")
     return 0 if all(r.right for r in rows) else 1
 

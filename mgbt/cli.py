@@ -44,7 +44,7 @@ app.add_typer(trace_app, name="trace")
 app.add_typer(data_app, name="data")
 frame_app = typer.Typer(help="Make frame files (mgbt.frame/v1) from loose images.", no_args_is_help=True)
 app.add_typer(frame_app, name="frame")
-weights_app = typer.Typer(help="Detector weights: export to ONNX.", no_args_is_help=True)
+weights_app = typer.Typer(help="Detector weights: export to ONNX, add a towel mask.", no_args_is_help=True)
 app.add_typer(weights_app, name="weights")
 
 log = logging.getLogger("mgbt")
@@ -332,6 +332,23 @@ def weights_export(
     from mgbt.app.weights import export
 
     export(weights, out=out)
+
+
+@weights_app.command("towel-head")
+def weights_towel_head(
+    weights: Path = typer.Argument(..., readable=False, help="Detector weights (.pt) without a towel class."),
+    data: List[Path] = typer.Option(..., "--data", readable=False, help="Synthetic data set with frames (mgbt synth, not --no-frames) to train on; repeatable."),
+    val: List[Path] = typer.Option(..., "--val", readable=False, help="Held-out synthetic data set with frames; repeatable."),
+    out: Path = typer.Option(..., "--out", "-o", readable=False, help="The weights to write (+ their .onnx beside them)."),
+    epochs: int = typer.Option(12, "--epochs", min=1, help="Epochs over the training frames."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the head's init and the batches' order."),
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+) -> None:
+    """Add a towel mask to weights, trained with the network frozen (its boxes stay as they are)."""
+    from mgbt.app.weights import towel_head
+
+    towel_head(weights, data=list(data), val=list(val), out=out, epochs=epochs, seed=seed, config=config, overrides=list(set_ or []))
 
 
 @data_app.command("check")

@@ -42,3 +42,22 @@ def test_real_frame_plan_is_right(planner, name):
     plan = planner.run(frame).plan.to_dict()
     verdict = score_plan(plan, exp, frame.rgb, frame.K)
     assert verdict.right, f"{name}: {verdict.why} ({plan['reason']})"
+
+
+@pytest.mark.parametrize("name", [n for n in _names() if n.startswith("tex_")] or ["-"])
+def test_the_default_detector_finds_the_towel_on_a_real_towel_frame(name):
+    """The shipped default's towel mask (mgbt weights towel-head) gives a towel detection on
+    every real frame of a towel alone, where the box classes never could."""
+    if name == "-":
+        pytest.skip("no towel frames")
+    from mgbt.bench.real import load_expectations, score_detections
+    from mgbt.config import load_config
+    from mgbt.frame import load_frame
+    from mgbt.perception.factory import make_detector
+
+    cfg = load_config(None)
+    exp = load_expectations(FOLDER)[name]
+    if exp.kind != "towel_only":
+        pytest.skip(f"{name}: not a towel frame")
+    det = make_detector(cfg).detect(load_frame(Path(FOLDER) / f"{name}.npz"))
+    assert score_detections(det.classes, det.scores, exp, cfg).towel_found, f"{name}: no towel detection"

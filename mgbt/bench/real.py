@@ -120,9 +120,9 @@ def score_plan(plan: dict, exp: Expectation, rgb: np.ndarray | None, K: np.ndarr
 class DetectionScore:
     """One frame's detections against issue 35's rules for real frames, which need no boxes
     drawn by a person: on a towel alone every box of an object class is false (``false_on_towel``),
-    in a scene without a towel every covered-class box is (``covered_without_towel``), and a
-    towel frame must hold a towel-class box (``towel_found``; None on a frame without a towel
-    or under a config without a cloth class)."""
+    in a scene without a towel every covered-class box is (``covered_without_towel``) and so is
+    every cloth-class box (``towel_without_towel``), and a towel frame must hold a towel-class
+    box (``towel_found``; None on a frame without a towel or under a config without a cloth class)."""
 
     name: str
     kind: str
@@ -130,10 +130,11 @@ class DetectionScore:
     false_on_towel: int
     covered_without_towel: int
     towel_found: bool | None
+    towel_without_towel: int = 0
 
     @property
     def false_positives(self) -> int:
-        return self.false_on_towel + self.covered_without_towel
+        return self.false_on_towel + self.covered_without_towel + self.towel_without_towel
 
     @property
     def right(self) -> bool:
@@ -154,6 +155,7 @@ def score_detections(classes: np.ndarray, scores: np.ndarray, exp: Expectation, 
         false_on_towel=sum(1 for sp in specs if not sp.cloth) if exp.kind == "towel_only" else 0,
         covered_without_towel=sum(1 for sp in specs if sp.covered) if exp.kind == "rigid" else 0,
         towel_found=any(sp.cloth for sp in specs) if towel_frame and has_cloth_class else None,
+        towel_without_towel=sum(1 for sp in specs if sp.cloth) if exp.kind == "rigid" else 0,
     )
 
 

@@ -324,6 +324,11 @@ class DetectorConfig(_Section):
     # far objects reach the network at the scale it learned); false: the frame's one scale.
     # Measured (300 scenes a preset): mAP50 +0.002 on average for ~5 ms, so off.
     crop_window_scale: bool = False
+    # Weights with a towel mask (mgbt weights towel-head): a pixel is towel at this probability,
+    # a towel each connected part of at least this share of the image (within the windows the
+    # network runs on: crop_to_objects).
+    towel_mask_threshold: float = Field(0.5, gt=0, lt=1)
+    towel_min_area_share: float = Field(0.002, ge=0, le=1)
 
     @field_validator("scale_range_px_per_m")
     @classmethod

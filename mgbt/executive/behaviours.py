@@ -347,7 +347,7 @@ class TowelGrasp(MgbtLeaf):
         towel = towel_grasp(scene, objects, cfg, exclude=exclude, regions=exclusion, allowed=allowed)
         self.write("towel", towel)
         n_covered = sum(1 for o in objects if o.covered and o.active)
-        reason = reasons.towel_reason(towel.reason, n_covered, exclude, len(objects), towel.grasp is not None)
+        reason = reasons.towel_reason(towel.reason, n_covered, exclude, sum(1 for o in objects if o.active), towel.grasp is not None)
         if towel.grasp is None:
             return self.give_up(reason)
         self.write("outcome", Outcome(action="grasp_towel", branch=self.branch, reason=reason, grasp=towel.grasp))

@@ -32,7 +32,8 @@ def towel_reason(search_reason: str, n_covered: int, excluded: bool, n_objects: 
         search_reason: the towel search's own reason.
         n_covered: covered shapes among the lifted objects.
         excluded: the covered regions were excluded (the covered-towel branch).
-        n_objects: lifted objects (0: the towel-only branch on the whole cloud).
+        n_objects: the grasp candidates among the lifted objects (0: the towel-only branch with
+            nothing else to grasp; towel detections and ignored ones are no candidates).
         found: the search found a grasp.
     """
     if excluded and n_covered:

@@ -51,7 +51,7 @@ def plan_reference(scene: PlanningScene, detections: "Detections", cfg: "Config"
     covered = [o for o in objects if o.covered and o.active]
     if covered:
         towel = towel_grasp(scene, objects, cfg, exclude=True, allowed=cloth)
-        reason = reasons.towel_reason(towel.reason, len(covered), True, len(objects), towel.grasp is not None)
+        reason = reasons.towel_reason(towel.reason, len(covered), True, sum(1 for o in objects if o.active), towel.grasp is not None)
         if towel.grasp is not None:
             return Outcome(
                 "grasp_towel",
@@ -92,7 +92,7 @@ def plan_reference(scene: PlanningScene, detections: "Detections", cfg: "Config"
     # towels are seen, not assumed: the towel-only branch needs cloth in the workspace
     if seen.towel_seen:
         towel = towel_grasp(scene, objects, cfg, exclude=False, allowed=cloth)
-        reason = reasons.towel_reason(towel.reason, 0, False, len(objects), towel.grasp is not None)
+        reason = reasons.towel_reason(towel.reason, 0, False, sum(1 for o in objects if o.active), towel.grasp is not None)
         if towel.grasp is not None:
             return Outcome("grasp_towel", "towel_only", reason, grasp=towel.grasp, objects=objects, rigid=rigid, rotated=rot, towel=towel)
         return Outcome("none", "none", reason, objects=objects, rigid=rigid, rotated=rot, towel=towel)

@@ -106,12 +106,23 @@ class YoloDetector:
         class_score_thresholds: Sequence[float] | None = None,
         source: str = "",
         class_map: Sequence[int] | None = None,
+        towel_threshold: float = 0.5,
+        towel_min_area_share: float = 0.002,
+        towel_class: int | None = None,
     ) -> None:
         """``network``: a :class:`~mgbt.perception.runtime.Network`, or a torch
         :class:`~mgbt.perception.model.RotatedYolo` (run by torch, its Conv+BN fused).
 
         ``class_map``: per class of the weights, its index among the config's classes
-        (:func:`weights_class_map`); detections then carry the config's ids. None: the same."""
+        (:func:`weights_class_map`); detections then carry the config's ids. None: the same.
+
+        Weights with a towel mask (``spec.towel_mask``): a towel detection of class
+        ``towel_class`` (default: the first id after the weights' classes; -1, as
+        :meth:`from_weights` gives a config without a ``towel`` class: no towel detections) is
+        each connected part of the pixels at ``towel_threshold`` probability covering
+        ``towel_min_area_share`` of the image (:func:`~mgbt.perception.towel_mask.towel_regions`)
+        within the windows the network ran on (the object crop's: a towel lying flat beyond
+        them is left to the planner's cloth test, as for weights without the mask)."""
         from mgbt.geometry.plane import TableFit
 
         from .anchors import AnchorSet
@@ -158,6 +169,11 @@ class YoloDetector:
         if self.class_map is not None and self.class_map.size != len(self.class_names):
             raise ValueError(f"class_map: {self.class_map.size} ids for {len(self.class_names)} classes")
         self.angle_output = bool(meta["spec"]["angle_output"])
+        self.towel_mask = bool(meta["spec"].get("towel_mask", False))
+        self.towel_threshold = float(towel_threshold)
+        self.towel_min_area_share = float(towel_min_area_share)
+        self.towel_class = towel_class if towel_class is not None else len(self.class_names)
+        self.last_towel_probability: list[np.ndarray] = []  # per image of the last call, (H, W) float32
         self.network_file = source
         self.last_timing_ms: dict[str, float] = {}
         self.last_network_share = 1.0
@@ -187,6 +203,9 @@ class YoloDetector:
             "class_score_thresholds": self.class_score_thresholds,
             "source": self.source,
             "class_map": self.class_map,
+            "towel_threshold": self.towel_threshold,
+            "towel_min_area_share": self.towel_min_area_share,
+            "towel_class": self.towel_class,
             **kw,
         }
         det = YoloDetector(self.network, self.meta, **args)
@@ -253,6 +272,9 @@ class YoloDetector:
                     resolve_class_thresholds(d.class_score_thresholds, cfg.class_names, d.score_threshold), class_map
                 ),
                 "class_map": class_map,
+                "towel_threshold": d.towel_mask_threshold,
+                "towel_min_area_share": d.towel_min_area_share,
+                "towel_class": cfg.class_names.index("towel") if "towel" in cfg.class_names else -1,
                 **kw,
             }
         det = cls(network, meta, source=str(path), **kw)
@@ -432,6 +454,9 @@ class YoloDetector:
         else:  # several: each window its own call (padding them to one size would cost more)
             groups = [[j] for j in range(len(jobs))]
         cands: list = [None] * len(jobs)
+        n_scales = len(self.anchors.strides)
+        mask_stride = min(self.anchors.strides)
+        towel_prob = [np.zeros(im.shape[:2], np.float32) for im in images] if self.towel_mask else []
         t_net = 0.0
         for group in groups:
             if len(groups) > 1:
@@ -448,6 +473,14 @@ class YoloDetector:
             np.divide(x, np.float32(255.0), out=x)
             tn = time.perf_counter()
             raw = self.network(x)
+            if self.towel_mask:  # the towel logits follow the scales' outputs
+                from .towel_mask import window_probability
+
+                masks, raw = raw[n_scales], raw[:n_scales]
+                for i, j in enumerate(group):
+                    k = jobs[j][0]
+                    p = window_probability(masks[i, 0], jobs[j][1], job_lbs[j], mask_stride, images[k].shape[:2])
+                    np.maximum(towel_prob[k], p, out=towel_prob[k])
             for j, (b, o, c) in zip(group, decode_candidates(raw, self.anchors, self.angle_output, self._floor())):
                 if len(b):
                     b = np.array(b, np.float32)
@@ -480,6 +513,19 @@ class YoloDetector:
             if self.class_map is not None and len(c):
                 c = self.class_map[np.asarray(c, np.int64)]
             out.append(Detections(bo, c, s))
+        if self.towel_mask and self.towel_class >= 0:
+            from .towel_mask import towel_regions
+
+            for k, p in enumerate(towel_prob):
+                tb, ts = towel_regions(p, self.towel_threshold, self.towel_min_area_share * p.size)
+                if len(tb):
+                    d = out[k]
+                    out[k] = Detections(
+                        np.concatenate([np.asarray(d.rboxes, np.float64).reshape(-1, 5), normalize(tb)]),
+                        np.concatenate([np.asarray(d.classes, np.int64), np.full(len(tb), self.towel_class, np.int64)]),
+                        np.concatenate([np.asarray(d.scores, np.float64), ts]),
+                    )
+        self.last_towel_probability = towel_prob
         t3 = time.perf_counter()
         prepare = (t2 - t0) - t_net
         self.last_timing_ms = {"prepare": prepare * 1e3, "network": t_net * 1e3, "post": (t3 - t2) * 1e3}

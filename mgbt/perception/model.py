@@ -11,6 +11,10 @@ YOLOv3's design, scaled by two multipliers so that a small model trains on a CPU
   feature of the next finer scale, and another conv set; again down to the finest scale.
 - **Heads**: a 3x3 conv and a 1x1 conv per scale giving, for each anchor,
   ``t_x, t_y, t_l, t_w, [t_theta], objectness, classes`` (t_theta only in ``regress`` mode).
+- **Towel mask** (optional, ``towel_mask``; not in the paper): a per-cell towel logit at the
+  finest stride from the three conv sets' outputs
+  (:class:`~mgbt.perception.towel_mask.TowelHead`), trained on a frozen network by
+  :mod:`mgbt.perception.train_towel`, so the boxes stay those of the weights it was added to.
 
 Every conv is conv-BatchNorm-LeakyReLU(0.1) except the final 1x1 of the heads.
 :func:`fuse_conv_bn` folds BatchNorm into the convs for inference.
@@ -24,7 +28,7 @@ from dataclasses import asdict, dataclass, field
 import torch
 from torch import nn
 
-__all__ = ["ModelSpec", "RotatedYolo", "build_model", "fuse_conv_bn", "count_parameters"]
+__all__ = ["ModelSpec", "RotatedYolo", "build_model", "fuse_conv_bn", "count_parameters", "neck_stack"]
 
 _YOLOV3_CHANNELS = (32, 64, 128, 256, 512, 1024)
 _YOLOV3_BLOCKS = (1, 2, 8, 8, 4)
@@ -47,6 +51,8 @@ class ModelSpec:
         angle_output: whether each anchor regresses an angle residual (``regress`` mode).
         strides: detection strides, increasing (8, 16, 32 or a subset ending at ... any).
         width_multiple, depth_multiple: scale YOLOv3's channels and residual blocks.
+        towel_mask: whether the network also outputs a towel mask (one logit per cell of the
+            finest stride), after the scales' outputs.
     """
 
     in_channels: int = 3
@@ -56,13 +62,17 @@ class ModelSpec:
     strides: list[int] = field(default_factory=lambda: [8, 16, 32])
     width_multiple: float = 0.25
     depth_multiple: float = 0.33
+    towel_mask: bool = False
 
     @property
     def outputs_per_anchor(self) -> int:
         return 4 + int(self.angle_output) + 1 + self.num_classes
 
     def to_json(self) -> dict:
-        return asdict(self)
+        d = asdict(self)
+        if not d["towel_mask"]:  # weights without the head read as they always did
+            del d["towel_mask"]
+        return d
 
     @classmethod
     def from_config(cls, detector, num_classes: int, anchors_per_scale: list[int]) -> "ModelSpec":
@@ -89,6 +99,7 @@ class ModelSpec:
             strides=[int(s) for s in d["strides"]],
             width_multiple=float(d["width_multiple"]),
             depth_multiple=float(d["depth_multiple"]),
+            towel_mask=bool(d.get("towel_mask", False)),
         )
 
 
@@ -158,7 +169,8 @@ class RotatedYolo(nn.Module):
     ``forward(x)`` takes ``(B, C, H, W)`` float images in ``[0, 1]`` (H, W multiples of the
     largest stride) and returns one tensor per stride, finest first, of shape
     ``(B, A, H/s, W/s, outputs_per_anchor)``: raw logits, decoded by
-    :mod:`mgbt.perception.encode`.
+    :mod:`mgbt.perception.encode`; with ``spec.towel_mask``, then the towel logits
+    ``(B, 1, H/s0, W/s0)`` at the finest stride ``s0``.
     """
 
     def __init__(self, spec: ModelSpec) -> None:
@@ -190,6 +202,15 @@ class RotatedYolo(nn.Module):
                 nn.Sequential(ConvBNLeaky(c, 2 * c, 3), nn.Conv2d(2 * c, a * spec.outputs_per_anchor, 1, bias=True))
             )
         self.upsample = nn.Upsample(scale_factor=2, mode="nearest")
+        self.towel_head = None
+        if spec.towel_mask:
+            from .towel_mask import TowelHead
+
+            self.towel_head = TowelHead(self.neck_channels())
+
+    def neck_channels(self) -> int:
+        """Channels of the conv sets' outputs together (the towel head's input)."""
+        return sum(int(s[-1].conv.out_channels) for s in self.sets)
 
     def init_biases(self, objects_per_image: float = 8.0, image_size: int = 320) -> None:
         """Objectness and class biases at their priors (few objects among many anchors)."""
@@ -207,24 +228,42 @@ class RotatedYolo(nn.Module):
                 b[:, io + 1 :] = math.log(0.6 / max(spec.num_classes - 0.99, 0.01))
 
     def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
+        outs, necks = self.forward_neck(x)
+        shaped = []
+        for o, a in zip(outs, self.spec.anchors_per_scale):
+            b, _, gh, gw = o.shape
+            shaped.append(o.view(b, a, self.spec.outputs_per_anchor, gh, gw).permute(0, 1, 3, 4, 2))
+        if self.towel_head is not None:
+            shaped.append(self.towel_head(neck_stack(necks)))
+        return shaped
+
+    def forward_neck(self, x: torch.Tensor) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+        """The heads' raw outputs ``(B, A*K, H/s, W/s)`` and the conv sets' outputs, both
+        finest first."""
         feats = self.backbone(x)
         strides = list(self.spec.strides)
         outs: list[torch.Tensor] = []
+        necks: list[torch.Tensor] = []
         y = None
         for k, s in enumerate(reversed(strides)):
             f = feats[_STAGE_OF_STRIDE[s]]
             if y is not None:
                 f = torch.cat([self.upsample(y), f], dim=1)
             h = self.sets[k](f)
+            necks.append(h)
             outs.append(self.heads[k](h))
             if k < len(strides) - 1:
                 y = self.laterals[k](h)
         outs.reverse()  # finest first
-        shaped = []
-        for o, a in zip(outs, self.spec.anchors_per_scale):
-            b, _, gh, gw = o.shape
-            shaped.append(o.view(b, a, self.spec.outputs_per_anchor, gh, gw).permute(0, 1, 3, 4, 2))
-        return shaped
+        necks.reverse()
+        return outs, necks
+
+
+def neck_stack(necks: list[torch.Tensor]) -> torch.Tensor:
+    """The conv sets' outputs (finest first) at the finest stride, coarser ones repeated
+    (nearest), stacked on channels: ``(B, sum C, H/s0, W/s0)``."""
+    gh, gw = necks[0].shape[2:]
+    return torch.cat([necks[0]] + [nn.functional.interpolate(n, size=(gh, gw), mode="nearest") for n in necks[1:]], 1)
 
 
 @torch.no_grad()

@@ -1,7 +1,8 @@
 """Where the detector's network runs: ONNX Runtime (planning's default), OpenVINO, or torch.
 
 The network maps a batch of input images ``(B, C, H, W)`` float32 in ``[0, 1]`` to one raw
-head output per detection scale, ``(B, A, gh, gw, 5 + angle + classes)`` float32. Both
+head output per detection scale, ``(B, A, gh, gw, 5 + angle + classes)`` float32 (then, for
+weights with a towel mask, its logits ``(B, 1, gh, gw)`` at the finest scale). Both
 runtimes give the same outputs to ~1e-5 (different convolution kernels); decoding,
 thresholds and NMS (:mod:`~mgbt.perception.encode`) are numpy and shared.
 
@@ -205,7 +206,8 @@ def _export_meta(p: Path, prop, n_out: int) -> dict:
     metadata (ONNX Runtime's map, OpenVINO's rt_info); ``n_out`` its output count.
 
     Raises:
-        WeightsError: not an mgbt export, metadata missing or bad, outputs not one per scale.
+        WeightsError: not an mgbt export, metadata missing or bad, outputs not one per scale
+            (and one for the towel mask of weights with one).
     """
     from .weights import check_meta
 
@@ -216,8 +218,10 @@ def _export_meta(p: Path, prop, n_out: int) -> dict:
     except ValueError:
         raise WeightsError(f"{p}: metadata mgbt.meta: missing or not JSON") from None
     check_meta(p, meta)
-    if n_out != len(meta["spec"]["strides"]):
-        raise WeightsError(f"{p}: {n_out} outputs for a network of {len(meta['spec']['strides'])} scales")
+    scales = len(meta["spec"]["strides"])
+    mask = bool(meta["spec"].get("towel_mask", False))
+    if n_out != scales + mask:
+        raise WeightsError(f"{p}: {n_out} outputs for a network of {scales} scales" + (" and a towel mask" if mask else ""))
     return meta
 
 
@@ -275,7 +279,7 @@ def export_onnx(weights: str | Path, out: str | Path | None = None) -> Path:
             opset_version=OPSET,
             do_constant_folding=False,
             input_names=["image"],
-            output_names=[f"stride{s}" for s in meta["spec"]["strides"]],
+            output_names=[f"stride{s}" for s in meta["spec"]["strides"]] + ["towel"] * bool(meta["spec"].get("towel_mask")),
             dynamic_axes={"image": {0: "batch", 2: "height", 3: "width"}},
         )
     mo = onnx.load_from_string(buf.getvalue())

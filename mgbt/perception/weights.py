@@ -185,6 +185,8 @@ def check_meta(path: str | Path, meta: Any) -> None:
         raise bad("spec: num_classes", "expected an integer from 1 to 10000")
     if not isinstance(spec["angle_output"], bool):
         raise bad("spec: angle_output", "expected true or false")
+    if not isinstance(spec.get("towel_mask", False), bool):
+        raise bad("spec: towel_mask", "expected true or false")
     for key in ("width_multiple", "depth_multiple"):
         if not (_is_num(spec[key]) and 0 < spec[key] <= 2.0):
             raise bad(f"spec: {key}", "expected a number in (0, 2]")

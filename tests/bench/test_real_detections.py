@@ -1,6 +1,7 @@
 """The detector's verdict on a real frame (mgbt.bench.real.score_detections): an object class
 on a towel alone and a covered class where no towel lies are false boxes; a towel frame is
-right only with a towel-class box, when the config has a cloth class."""
+right only with a towel-class box, when the config has a cloth class; a towel-class box where
+no towel lies is false too."""
 
 from __future__ import annotations
 
@@ -34,6 +35,12 @@ def test_a_covered_class_without_a_towel_is_false_and_rigid_classes_are_not():
     assert (s.false_on_towel, s.covered_without_towel, s.false_positives, s.towel_found) == (0, 2, 2, None)
     assert _score("rigid", [0, 1, 2]).right
     assert s.boxes[0] == ("can", 0.9)
+
+
+def test_a_towel_where_no_towel_lies_is_false():
+    s = _score("rigid", [5, 1])
+    assert (s.towel_without_towel, s.false_positives, s.right) == (1, 1, False)
+    assert _score("towel_only", [5]).towel_without_towel == 0
 
 
 def test_mixed_frames_need_the_towel_and_allow_covered_objects():

@@ -221,7 +221,7 @@ def test_a_towel_class_box_is_evidence_of_cloth_not_an_object():
 
     from tests.perception.yolo_tinydata import SIX_CLASSES
 
-    six = load_config(None, [SIX_CLASSES])
+    six = load_config(None, [SIX_CLASSES, "towel.cloth.detected_share=0.5"])  # the default: null (geometry only)
     empty = _frame("empty_table")
     sc0 = build_planning_scene(empty, six)
     flat = _with_ridges(empty, sc0, [(260, 220, 380, 230, 0.02), (280, 280, 360, 300, 0.015)])

@@ -104,6 +104,9 @@ def test_detections_with_the_crop_are_those_of_the_whole_frame(name) -> None:
     whole = YoloDetector.from_config(load_config(None, ["detector.crop_to_objects=false"]))
     assert crop.object_crop is not None and whole.object_crop is None
     a, b = crop.detect(frame), whole.detect(frame)
+    # the towel mask's detections are of what each run saw: a towel beyond the windows is not
+    box = crop.towel_class
+    a, b = a.subset(a.classes != box), b.subset(b.classes != box)
     assert crop.last_network_share < 0.85 and whole.last_network_share == 1.0
     assert len(a) == len(b) >= len(frame.gt_rboxes)
     assert (ariou(a.rboxes, b.rboxes).max(axis=1) > 0.9).all()
@@ -148,6 +151,8 @@ def test_objects_apart_run_the_network_one_window_each() -> None:
     for i in (1, 3, 4):  # scenes of seed 4242 whose objects lie apart
         frame = validate_arrays(make_frame(i, opts).frame_arrays(), source=f"wide{i}")
         a, b = split.detect(frame), one.detect(frame)
+        # the towel mask's parts are of what each saw (the table between windows is not seen apart)
+        a, b = a.subset(a.classes != split.towel_class), b.subset(b.classes != one.towel_class)
         assert split.last_windows >= 2 and one.last_windows == 1
         assert split.last_network_share < 0.6 * one.last_network_share
         assert len(a) == len(b) >= len(frame.gt_rboxes)

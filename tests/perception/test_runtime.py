@@ -38,14 +38,16 @@ def test_the_shipped_export_is_of_the_shipped_weights() -> None:
 
 
 def test_onnx_and_torch_give_the_same_outputs_at_any_size(exported: Path) -> None:
-    onnx_net, _, _ = load_network(exported, "onnx")
+    onnx_net, meta, _ = load_network(exported, "onnx")
     torch_net, _, _ = load_network(exported, "torch")
     assert onnx_net.num_parameters == torch_net.num_parameters > 100_000
+    # one output a scale, then the towel mask's (the shipped default has one)
+    n_out = len(meta["spec"]["strides"]) + int(bool(meta["spec"].get("towel_mask")))
     rng = np.random.default_rng(0)
     for shape in [(1, 3, 256, 320), (2, 3, 160, 224)]:  # batch and size are dynamic
         x = rng.random(shape, dtype=np.float32)
         a, b = onnx_net(x), torch_net(x)
-        assert len(a) == len(b) == 3
+        assert len(a) == len(b) == n_out
         for u, v in zip(a, b):
             assert u.shape == v.shape and u.shape[0] == shape[0]
             np.testing.assert_allclose(u, v, atol=2e-4, rtol=1e-4)

@@ -141,7 +141,9 @@ towel:                         # §III-C "Grasping pose of towels", §IV-B
     min_ridge_area_m2: 0.0005  # ... one ridge at least this wide (its body reads within the above-table height)
     on_towel_share: 0.5        # a covered shape needs this share of its points on cloth; a rigid class with it lies in the folds,
     object_rise_m: 0.03        # ... unless its top stands this far above the cloth's median height: an object lying on the towel
-    detected_share: 0.5        # a thin region (median height as above) with this share of its points in towel-class boxes is cloth, whatever its shape
+    detected_share: null       # a thin region (median height as above) with this share of its points in towel-class boxes is cloth,
+                               # whatever its shape | null: geometry only. The default weights' towel mask reads a white bowl as
+                               # a towel on 3 of 6 real frames without one; at 0.5 one of them became a towel grasp (docs/results.md)
   pinch:                       # not in the paper: the pads land beyond the fold's feet (a pad on a fold's flank presses it flat)
     fit: false                 # true: size each pinch to its fold; false = the paper: opening_m at the crest, press_depth_m into it
                                # (200 scenes seed 9000, physics, settled frames: 47 of 76 towels up, 16 drags, against 45, 5 drags)
@@ -239,6 +241,9 @@ detector:                      # §III-B, §IV-A
                                # than this share of their bounding window (then that one window) | 0: always one window
   crop_window_scale: false     # ... true: windows apart each letterboxed at the table's px/m at their own centre (a
                                # tilted wide view's far side at the scale the network learned; measured: +0.002 mAP50, ~5 ms)
+  towel_mask_threshold: 0.5    # weights with a towel mask (mgbt weights towel-head): a pixel is towel at this probability,
+  towel_min_area_share: 0.002  # ... a towel box each connected part of at least this share of the image (within the
+                               # network's windows: a towel lying flat beyond them is left to towel.cloth's test)
 
 train:                         # mgbt train (the detector); weights files record the config they were trained with
   epochs: 40
