@@ -173,6 +173,11 @@ class PinchConfig(_Section):
     peel_reach_m: float = Field(0.15, gt=0, le=1)  # ... excluded region within this (negative: toward it); 0 deg: straight up
     max_pad_rest_m: float | None = Field(None, gt=0, le=0.5)  # no pinch whose pad would come down on cloth this high (over a hidden object); None: off
     closing_speed_mps: float | None = Field(None, gt=0, le=2)  # the plan's closing_speed_mps: each finger closes at this speed; None: the hand's
+    near_reach_m: float | None = Field(None, gt=0, le=10)  # fit: a pinch this close to a region of near_kinds (centre to footprint) is ...
+    near_max_opening_m: float = Field(0.04, ge=0.001, le=0.5)  # ... opened at most this (near_mode cap) or made the paper's (near_mode paper)
+    near_mode: Literal["cap", "paper"] = "cap"  # cap: the fitted centre and height, the opening capped; paper: g_w at the crest
+    near_kinds: list[Literal["covered", "rigid"]] = Field(default_factory=lambda: ["covered"])  # which excluded regions count
+    free_closing_speed_mps: float | None = Field(None, gt=0, le=2)  # closing speed where no such region lies within near_reach_m (null reach: none at all); None: closing_speed_mps
 
 
 class TowelConfig(_Section):

@@ -46,12 +46,14 @@ class FoldFeet:
 @dataclass(frozen=True)
 class PinchPlace:
     """A pinch: ``center_uv`` (2,) table coordinates, ``opening`` (m), fingertip ``height``
-    (m above the table), and the feet it was sized on."""
+    (m above the table), the feet it was sized on, and ``near_m``: the table distance from its
+    centre to the nearest excluded region of ``towel.pinch.near_kinds`` (inf: none)."""
 
     center_uv: np.ndarray
     opening: float
     height: float
     feet: FoldFeet
+    near_m: float = float("inf")
 
 
 def height_profile(hm: "HeightMap", start: np.ndarray, direction: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:

@@ -91,15 +91,46 @@ __all__ = [
 # --------------------------------------------------------------------------- grasp
 
 
-def pinch_place(w: Wrinkle, hm: HeightMap | None, cfg: "Config") -> PinchPlace:
-    """Where the pinch of ``w`` lands: beyond its fold's feet (``towel.pinch.fit``,
-    :func:`mgbt.grasping.pinch.pinch_for_fold`), else the paper's: g_w at the crest,
-    ``press_depth_m`` below it."""
-    if cfg.towel.pinch.fit and hm is not None:
-        return pinch_for_fold(hm, w.center_uv, w.axis_uv, w.crest_height, cfg)
+def _paper_place(w: Wrinkle, cfg: "Config") -> PinchPlace:
     nan = float("nan")
     feet = FoldFeet(nan, nan, nan, nan, w.crest_height)
     return PinchPlace(np.asarray(w.center_uv, float), float(cfg.towel.opening_m), max(w.crest_height - cfg.towel.press_depth_m, 0.0), feet)
+
+
+def near_region_distance(center_uv: np.ndarray, regions: Sequence[ExcludedRegion], kinds: Sequence[str]) -> float:
+    """The table distance (m) from ``center_uv`` (2,) to the nearest footprint of ``regions``
+    whose kind is in ``kinds`` (0 inside one; inf: none)."""
+    from mgbt.geometry.polygon import points_polygon_distance
+
+    c = np.asarray(center_uv, float).reshape(1, 2)
+    d = [float(points_polygon_distance(c, r.footprint_uv)[0]) for r in regions if r.kind in kinds]
+    return max(min(d), 0.0) if d else float("inf")
+
+
+def pinch_place(w: Wrinkle, hm: HeightMap | None, cfg: "Config", regions: Sequence[ExcludedRegion] = ()) -> PinchPlace:
+    """Where the pinch of ``w`` lands: beyond its fold's feet (``towel.pinch.fit``,
+    :func:`mgbt.grasping.pinch.pinch_for_fold`), else the paper's: g_w at the crest,
+    ``press_depth_m`` below it.
+
+    Near what the towel covers (``towel.pinch.near_reach_m``: a fitted pinch whose centre lies
+    this close to a region of ``near_kinds``, of ``regions``), a fitted opening over
+    ``near_max_opening_m`` is capped to it (``near_mode: cap``, the fitted centre and height) or
+    the pinch is the paper's (``paper``): a wide pinch gathers more of the towel, and a towel
+    lifted by it slides off what it covered and drags it (docs/results.md)."""
+    pc = cfg.towel.pinch
+    if not (pc.fit and hm is not None):
+        place = _paper_place(w, cfg)
+        return replace(place, near_m=near_region_distance(place.center_uv, regions, pc.near_kinds)) if regions else place
+    place = pinch_for_fold(hm, w.center_uv, w.axis_uv, w.crest_height, cfg)
+    if not regions:
+        return place
+    place = replace(place, near_m=near_region_distance(place.center_uv, regions, pc.near_kinds))
+    cap = float(pc.near_max_opening_m)
+    if pc.near_reach_m is None or place.opening <= cap or place.near_m > float(pc.near_reach_m):
+        return place
+    if pc.near_mode == "paper":
+        return replace(_paper_place(w, cfg), near_m=place.near_m)
+    return replace(place, opening=max(cap, float(cfg.towel.opening_m)))
 
 
 def towel_grasp_for_wrinkle(
@@ -113,10 +144,11 @@ def towel_grasp_for_wrinkle(
     across its main direction; the guarded descent's reach ``press_m`` (``towel.pinch.guard_m``)
     and the lift tilted ``towel.pinch.peel_deg`` away from the nearest of ``regions``
     (:func:`mgbt.grasping.pinch.peel_direction`; none near: straight up), the fingers closing
-    at ``towel.pinch.closing_speed_mps``."""
+    at ``towel.pinch.closing_speed_mps`` (``free_closing_speed_mps`` where no excluded region of
+    ``near_kinds`` lies within ``near_reach_m`` of the pinch, or none at all with the reach null)."""
     pc = cfg.towel.pinch
     if place is None:
-        place = pinch_place(w, None, cfg)
+        place = pinch_place(w, None, cfg, regions)
     axis3 = scene.direction(np.array([-w.axis_uv[1], w.axis_uv[0]]))  # across the wrinkle
     pos = scene.to_camera(np.array([place.center_uv[0], place.center_uv[1], place.height]))
     g = make_grasp(pos, axis3, scene.basis, place.opening, kind="towel")
@@ -127,6 +159,9 @@ def towel_grasp_for_wrinkle(
         lift = np.cos(t) * scene.normal + np.sin(t) * scene.direction(away)
         lift = lift / np.linalg.norm(lift)
     speed = None if pc.closing_speed_mps is None else float(pc.closing_speed_mps)
+    reach = float("inf") if pc.near_reach_m is None else float(pc.near_reach_m)
+    if pc.free_closing_speed_mps is not None and place.near_m > reach:
+        speed = float(pc.free_closing_speed_mps)  # nothing it covers near: close slowly, the pads gather the fold
     return replace(g, press_m=float(pc.guard_m), lift_axis=lift, closing_speed_mps=speed)
 
 
@@ -269,7 +304,7 @@ def towel_grasp(
         found: tuple[Grasp | None, Wrinkle | None] = (None, None)
         n_clear = 0
         for w in cands:
-            place = pinch_place(w, hm, cfg)
+            place = pinch_place(w, hm, cfg, regions)
             hit = _near_region(_wrinkle_footprint_uv(w, place, cfg), regions, margin) if regions else None
             if hit is not None:
                 tried.append(replace(w, status="rejected", reason=f"within {margin:.3f} m of the excluded region of detection {hit.target}"))

@@ -86,3 +86,58 @@ def test_pinch_fit_false_is_the_papers_pinch_and_the_default(cfg):
     assert p.opening == paper.towel.opening_m and p.height == pytest.approx(0.024 - paper.towel.press_depth_m)
     assert pinch_place(w, hm, fitted).opening > paper.towel.opening_m
     assert cfg.towel.pinch.fit is False  # the default is the paper's (docs/results.md: fewer drags)
+
+
+def _region(kind, footprint):
+    from mgbt.grasping.records import ExcludedRegion
+
+    return ExcludedRegion(0, 0, kind, 1.0, None, np.asarray(footprint, float), "box3d", 0)
+
+
+def _square(cx, cy, half=0.02):
+    return [[cx - half, cy - half], [cx + half, cy - half], [cx + half, cy + half], [cx - half, cy + half]]
+
+
+def test_near_region_distance_counts_only_the_kinds_asked(cfg):
+    from mgbt.grasping.towel import near_region_distance
+
+    regions = [_region("covered", _square(0.1, 0.0)), _region("rigid", _square(0.0, 0.05))]
+    c = np.array([0.0, 0.0])
+    assert near_region_distance(c, regions, ["covered"]) == pytest.approx(0.08)
+    assert near_region_distance(c, regions, ["covered", "rigid"]) == pytest.approx(0.03)
+    assert near_region_distance(c, regions, []) == float("inf")
+    assert near_region_distance(np.array([0.1, 0.0]), regions, ["covered"]) == 0.0  # inside
+
+
+@pytest.mark.parametrize("mode", ["cap", "paper"])
+def test_a_wide_fitted_pinch_near_a_covered_object_is_capped_or_the_papers(mode):
+    from mgbt.config import load_config as lc
+    from mgbt.grasping.records import Wrinkle
+    from mgbt.grasping.towel import pinch_place
+
+    keys = ["towel.pinch.fit=true", "towel.pinch.near_reach_m=0.1", "towel.pinch.near_max_opening_m=0.04", f"towel.pinch.near_mode={mode}"]
+    near = lc(None, keys)
+    w = Wrinkle(0, "ridge", 100, 10, np.zeros(3), np.array([0.0, 0.0]), 0.024, np.array([0.0, 1.0]), 0.1, 0.01, 0.02, 0.01, 5.0, 1.0)
+    hm = _hm(_ridge_points(0.014), near)
+    free = pinch_place(w, hm, near)  # no regions: the fitted pinch
+    assert free.opening > 0.04
+    close = [_region("covered", _square(0.09, 0.0))]  # 7 cm from the pinch's centre
+    far = [_region("covered", _square(0.15, 0.0))]  # 13 cm
+    rigid = [_region("rigid", _square(0.09, 0.0))]  # not of near_kinds
+    for regions in (far, rigid):
+        assert pinch_place(w, hm, near, regions).opening == free.opening
+    p = pinch_place(w, hm, near, close)
+    if mode == "cap":
+        assert p.opening == pytest.approx(0.04)
+        assert p.height == free.height and np.allclose(p.center_uv, free.center_uv)
+    else:
+        assert p.opening == near.towel.opening_m
+        assert p.height == pytest.approx(0.024 - near.towel.press_depth_m)
+    # a fold narrow enough keeps its fitted pinch
+    narrow = pinch_place(w, _hm(_ridge_points(0.006), near), near, close)
+    alone = pinch_place(w, _hm(_ridge_points(0.006), near), near)
+    assert narrow.opening <= 0.04 and (narrow.opening, narrow.height) == (alone.opening, alone.height)
+
+
+def test_the_near_rule_is_off_by_default(cfg):
+    assert cfg.towel.pinch.near_reach_m is None

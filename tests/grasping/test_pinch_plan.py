@@ -86,3 +86,28 @@ def test_no_pad_comes_down_on_cloth_over_a_hidden_box(tilt):
     for off in (["towel.exclusion=false"], ["towel.pinch.max_pad_rest_m=null"]):
         free = towel_grasp(sc, [], load_config(None, off), regions=())
         assert not any("something under it" in (w.reason or "") for w in free.wrinkles)
+
+
+@pytest.mark.parametrize("tilt", [0.0, 25.0])
+def test_the_fingers_close_slower_where_nothing_covered_lies_near(tilt):
+    keys = ["towel.pinch.free_closing_speed_mps=0.05", "towel.pinch.closing_speed_mps=0.15"]
+    near = load_config(None, keys + ["towel.pinch.near_reach_m=0.15"])
+    cam, sc, objs, boxes = _setup(near, "towel_over_box", tilt)
+    res = towel_grasp(sc, objs, near, exclude=True)
+    assert res.excluded and res.grasp.closing_speed_mps == 0.15  # the covered box within 15 cm
+    # nothing excluded (the towel-only branch): the free speed
+    assert towel_grasp(sc, objs, near, exclude=False).grasp.closing_speed_mps == 0.05
+    # a reach the box lies beyond: the free speed with it excluded too
+    short = load_config(None, keys + ["towel.pinch.near_reach_m=0.001"])
+    g = towel_grasp(sc, objs, short, exclude=True).grasp
+    assert g.closing_speed_mps == (0.05 if _away(cam, g, boxes[0]) > 0.001 else 0.15)
+    # the reach null: any covered region at all keeps closing_speed_mps
+    anywhere = load_config(None, keys)
+    assert towel_grasp(sc, objs, anywhere, exclude=True).grasp.closing_speed_mps == 0.15
+    assert towel_grasp(sc, objs, load_config(), exclude=True).grasp.closing_speed_mps == load_config().towel.pinch.closing_speed_mps
+
+
+def _away(cam, g, box):
+    from tests.grasping.test_grasp_towel import _box_distance
+
+    return _box_distance(cam, g.position, box)

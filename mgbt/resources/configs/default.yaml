@@ -158,6 +158,12 @@ towel:                         # §III-C "Grasping pose of towels", §IV-B
                                # on something (a hidden object the exclusion missed), and lifting it drags that; null = off
     closing_speed_mps: 0.15    # the plan's closing_speed_mps: each finger closes at this speed (the 2F-85's top speed, 20-150
                                # mm/s); null: the referee's hand (1 m/s: on cloth, pads snapping shut whip the cloth: docs/simulator.md)
+    near_reach_m: null         # fit: a pinch whose centre lies this close to an excluded region of near_kinds (null: off) ...
+    near_max_opening_m: 0.04   # ... opens at most this (near_mode cap: the fitted centre and height) or is the paper's pinch
+    near_mode: cap             # ... (near_mode paper: g_w at the crest) when its fold is wider: a wide pinch's towel slides off
+    near_kinds: [covered]      # ... what it covered and drags it (covered | rigid regions; docs/planning.md#the-towel-pinch)
+    free_closing_speed_mps: null # where no region of near_kinds lies within near_reach_m (null reach: none at all), the fingers
+                               # close at this speed instead (slower: the pads gather the fold); null: closing_speed_mps
 
 push:                          # §IV-C "The second solution"
   start_offset: 0.5            # placement paper: P_start = P_c + n 0.5 h_r, P_end = P_c
