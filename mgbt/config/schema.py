@@ -177,7 +177,8 @@ class PinchConfig(_Section):
     near_max_opening_m: float = Field(0.04, ge=0.001, le=0.5)  # ... opened at most this (near_mode cap) or made the paper's (near_mode paper)
     near_mode: Literal["cap", "paper"] = "cap"  # cap: the fitted centre and height, the opening capped; paper: g_w at the crest
     near_kinds: list[Literal["covered", "rigid"]] = Field(default_factory=lambda: ["covered"])  # which excluded regions count
-    free_closing_speed_mps: float | None = Field(None, gt=0, le=2)  # closing speed where no such region lies within near_reach_m (null reach: none at all); None: closing_speed_mps
+    prefer_far_m: float | None = Field(None, gt=0, le=10)  # wrinkles whose pinch lies this far from every region of near_kinds are tried first; None: by score
+    free_closing_speed_mps: float | None = Field(None, gt=0, le=2)  # closing speed where no region of near_kinds is excluded at all (towel-only); None: closing_speed_mps
 
 
 class TowelConfig(_Section):

@@ -36,7 +36,9 @@ flank presses it flat); else the paper's opening ``g_w = towel.opening_m`` at th
 ``press_depth_m`` below it, never below the table. The fingers get no collision test (the
 towel adapts to them); the hand's body above them does (``towel.body_check``, not in the
 paper: a pinch whose body box V(P) holds more than C_T points, a tall object beside the fold,
-is rejected, as a rigid grasp's is); the exclusion test uses each pinch's own footprint. The best wrinkle clear of
+is rejected, as a rigid grasp's is); the exclusion test uses each pinch's own footprint. Near what the towel
+covers (``towel.pinch.near_reach_m``, off by default) a wide fitted pinch is capped or is the paper's;
+``towel.pinch.prefer_far_m`` tries the wrinkles far from covered regions first (:func:`pinch_place`). The best wrinkle clear of
 the regions wins; rejected ones are recorded with the reason, and at most
 ``wrinkle.max_wrinkles`` clear ones.
 
@@ -145,7 +147,7 @@ def towel_grasp_for_wrinkle(
     and the lift tilted ``towel.pinch.peel_deg`` away from the nearest of ``regions``
     (:func:`mgbt.grasping.pinch.peel_direction`; none near: straight up), the fingers closing
     at ``towel.pinch.closing_speed_mps`` (``free_closing_speed_mps`` where no excluded region of
-    ``near_kinds`` lies within ``near_reach_m`` of the pinch, or none at all with the reach null)."""
+    ``near_kinds`` is known: the towel-only branch, or no exclusion)."""
     pc = cfg.towel.pinch
     if place is None:
         place = pinch_place(w, None, cfg, regions)
@@ -159,9 +161,8 @@ def towel_grasp_for_wrinkle(
         lift = np.cos(t) * scene.normal + np.sin(t) * scene.direction(away)
         lift = lift / np.linalg.norm(lift)
     speed = None if pc.closing_speed_mps is None else float(pc.closing_speed_mps)
-    reach = float("inf") if pc.near_reach_m is None else float(pc.near_reach_m)
-    if pc.free_closing_speed_mps is not None and place.near_m > reach:
-        speed = float(pc.free_closing_speed_mps)  # nothing it covers near: close slowly, the pads gather the fold
+    if pc.free_closing_speed_mps is not None and not np.isfinite(place.near_m):
+        speed = float(pc.free_closing_speed_mps)  # nothing covered known: close slowly, the pads gather the fold
     return replace(g, press_m=float(pc.guard_m), lift_axis=lift, closing_speed_mps=speed)
 
 
@@ -303,8 +304,13 @@ def towel_grasp(
         ``max_wrinkles`` clear ones (the chosen first, the rest untried)."""
         found: tuple[Grasp | None, Wrinkle | None] = (None, None)
         n_clear = 0
-        for w in cands:
-            place = pinch_place(w, hm, cfg, regions)
+        places = [pinch_place(w, hm, cfg, regions) for w in cands]
+        far = tc.pinch.prefer_far_m
+        order = list(range(len(cands)))
+        if far is not None:  # the pinches this far from what the towel covers first, each group best first
+            order.sort(key=lambda i: places[i].near_m < float(far))
+        for i in order:
+            w, place = cands[i], places[i]
             hit = _near_region(_wrinkle_footprint_uv(w, place, cfg), regions, margin) if regions else None
             if hit is not None:
                 tried.append(replace(w, status="rejected", reason=f"within {margin:.3f} m of the excluded region of detection {hit.target}"))

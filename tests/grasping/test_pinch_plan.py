@@ -89,25 +89,53 @@ def test_no_pad_comes_down_on_cloth_over_a_hidden_box(tilt):
 
 
 @pytest.mark.parametrize("tilt", [0.0, 25.0])
-def test_the_fingers_close_slower_where_nothing_covered_lies_near(tilt):
+def test_the_fingers_close_slower_where_nothing_covered_is_known(tilt):
     keys = ["towel.pinch.free_closing_speed_mps=0.05", "towel.pinch.closing_speed_mps=0.15"]
-    near = load_config(None, keys + ["towel.pinch.near_reach_m=0.15"])
-    cam, sc, objs, boxes = _setup(near, "towel_over_box", tilt)
-    res = towel_grasp(sc, objs, near, exclude=True)
-    assert res.excluded and res.grasp.closing_speed_mps == 0.15  # the covered box within 15 cm
+    cfg = load_config(None, keys)
+    cam, sc, objs, boxes = _setup(cfg, "towel_over_box", tilt)
+    res = towel_grasp(sc, objs, cfg, exclude=True)
+    assert res.excluded and res.grasp.closing_speed_mps == 0.15  # a covered box excluded: the usual speed
     # nothing excluded (the towel-only branch): the free speed
-    assert towel_grasp(sc, objs, near, exclude=False).grasp.closing_speed_mps == 0.05
-    # a reach the box lies beyond: the free speed with it excluded too
-    short = load_config(None, keys + ["towel.pinch.near_reach_m=0.001"])
-    g = towel_grasp(sc, objs, short, exclude=True).grasp
-    assert g.closing_speed_mps == (0.05 if _away(cam, g, boxes[0]) > 0.001 else 0.15)
-    # the reach null: any covered region at all keeps closing_speed_mps
-    anywhere = load_config(None, keys)
-    assert towel_grasp(sc, objs, anywhere, exclude=True).grasp.closing_speed_mps == 0.15
+    assert towel_grasp(sc, objs, cfg, exclude=False).grasp.closing_speed_mps == 0.05
+    # however far the pinch lies from the box
+    far = load_config(None, keys + ["towel.pinch.near_reach_m=0.001"])
+    assert towel_grasp(sc, objs, far, exclude=True).grasp.closing_speed_mps == 0.15
+    # only regions of near_kinds count: a rigid region alone leaves the free speed
+    rigid_only = load_config(None, keys + ["towel.pinch.near_kinds=[rigid]"])
+    assert towel_grasp(sc, objs, rigid_only, exclude=True).grasp.closing_speed_mps == 0.05
     assert towel_grasp(sc, objs, load_config(), exclude=True).grasp.closing_speed_mps == load_config().towel.pinch.closing_speed_mps
 
 
-def _away(cam, g, box):
+def _box_and_two_clear_ridges(tilt):
+    """The hidden box of ``towel_over_box``, a tall ridge 7 cm from it (the best by score) and a
+    lower one 10 cm away, both clear of the exclusion."""
+    from mgbt.detections import Detections
+    from tests.grasping.grasp_tabletop import Camera, rbox_of_points, render
+
+    b = gs.HIDDEN
+    ridges = [(0.03, 0.09, 0.0, 0.08, 0.02, 0.006), (0.10, -0.06, 70.0, 0.08, 0.012, 0.006)]
+    cam = Camera(tilt_deg=tilt)
+    depth = render(cam, [], gs._over_box_field(ridges), hf_zmax=0.08)
+    r = rbox_of_points(cam, b.corners(0.0, b.height + 0.006))
+    return cam, depth, Detections(r[None], np.array([b.cls]), np.array([b.score])), [b]
+
+
+@pytest.mark.parametrize("tilt", [0.0, 25.0])
+def test_prefer_far_tries_the_wrinkles_far_from_the_covered_box_first(tilt):
+    from mgbt.grasping.lift import lift_detections
+    from mgbt.grasping.scene import build_planning_scene
     from tests.grasping.test_grasp_towel import _box_distance
 
-    return _box_distance(cam, g.position, box)
+    by_score = load_config()
+    cam, depth, det, boxes = _box_and_two_clear_ridges(tilt)
+    sc = build_planning_scene((depth, cam.K), by_score)
+    objs = lift_detections(sc, det, by_score)
+    base = towel_grasp(sc, objs, by_score, exclude=True)
+    d0 = _box_distance(cam, base.grasp.position, boxes[0])
+    assert 0.04 < d0 < 0.085  # the tall ridge beside the box
+    far = towel_grasp(sc, objs, load_config(None, ["towel.pinch.prefer_far_m=0.09"]), exclude=True)
+    assert _box_distance(cam, far.grasp.position, boxes[0]) > 0.09 and far.wrinkle.id != base.wrinkle.id
+    # none that far: the order by score
+    none = towel_grasp(sc, objs, load_config(None, ["towel.pinch.prefer_far_m=0.5"]), exclude=True)
+    assert none.wrinkle.id == base.wrinkle.id
+    assert by_score.towel.pinch.prefer_far_m is None

@@ -162,8 +162,11 @@ towel:                         # §III-C "Grasping pose of towels", §IV-B
     near_max_opening_m: 0.04   # ... opens at most this (near_mode cap: the fitted centre and height) or is the paper's pinch
     near_mode: cap             # ... (near_mode paper: g_w at the crest) when its fold is wider: a wide pinch's towel slides off
     near_kinds: [covered]      # ... what it covered and drags it (covered | rigid regions; docs/planning.md#the-towel-pinch)
-    free_closing_speed_mps: null # where no region of near_kinds lies within near_reach_m (null reach: none at all), the fingers
-                               # close at this speed instead (slower: the pads gather the fold); null: closing_speed_mps
+    prefer_far_m: null         # wrinkles whose pinch lies this far from every region of near_kinds are tried first (null: by score)
+    free_closing_speed_mps: null # where no region of near_kinds is excluded at all (the towel-only branch), the fingers close
+                               # at this speed instead (slower: the pads gather the fold); null: closing_speed_mps
+                               # (200 scenes seed 9000, with fit, near_reach_m 0.15, near_mode paper, near_max_opening_m 0.001,
+                               # prefer_far_m 0.15, free_closing_speed_mps 0.05: 52 of 76 towels up, 4 drags, against 51, 5: noise)
 
 push:                          # §IV-C "The second solution"
   start_offset: 0.5            # placement paper: P_start = P_c + n 0.5 h_r, P_end = P_c
