@@ -13,7 +13,7 @@ YOLOv3's design, scaled by two multipliers so that a small model trains on a CPU
   ``t_x, t_y, t_l, t_w, [t_theta], objectness, classes`` (t_theta only in ``regress`` mode).
 - **Towel mask** (optional, ``towel_mask``; not in the paper): a per-cell towel logit at the
   finest stride from the three conv sets' outputs
-  (:class:`~mgbt.perception.towel_mask.TowelHead`), trained on a frozen network by
+  (:class:`TowelHead`; :mod:`mgbt.perception.towel_mask`), trained on a frozen network by
   :mod:`mgbt.perception.train_towel`, so the boxes stay those of the weights it was added to.
 
 Every conv is conv-BatchNorm-LeakyReLU(0.1) except the final 1x1 of the heads.
@@ -28,7 +28,7 @@ from dataclasses import asdict, dataclass, field
 import torch
 from torch import nn
 
-__all__ = ["ModelSpec", "RotatedYolo", "build_model", "fuse_conv_bn", "count_parameters", "neck_stack"]
+__all__ = ["ModelSpec", "RotatedYolo", "TowelHead", "build_model", "fuse_conv_bn", "count_parameters", "neck_stack"]
 
 _YOLOV3_CHANNELS = (32, 64, 128, 256, 512, 1024)
 _YOLOV3_BLOCKS = (1, 2, 8, 8, 4)
@@ -163,6 +163,32 @@ def _conv_set(c_in: int, c: int, pairs: int) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+class TowelHead(nn.Module):
+    """``(B, C, h, w)`` neck features -> ``(B, 1, h, w)`` towel logits: the features
+    standardised (a BatchNorm: the frozen network's activations run to the hundreds, and a
+    head trained on them raw diverged at a 2e-3 learning rate), a 1x1 conv to ``hidden``
+    channels, two 3x3 convs dilated 2 (a cell sees 9 cells around it: a towel is known by its
+    extent), a 1x1. About 26 k multiply-adds a cell at 32 hidden channels: a first 3x3 conv of
+    64 (165 k a cell) doubled the network's time.
+    """
+
+    def __init__(self, c_in: int, hidden: int = 32) -> None:
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.BatchNorm2d(c_in),
+            nn.Conv2d(c_in, hidden, 1),
+            nn.LeakyReLU(0.1),
+            nn.Conv2d(hidden, hidden, 3, padding=2, dilation=2),
+            nn.LeakyReLU(0.1),
+            nn.Conv2d(hidden, hidden, 3, padding=2, dilation=2),
+            nn.LeakyReLU(0.1),
+            nn.Conv2d(hidden, 1, 1),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+
 class RotatedYolo(nn.Module):
     """YOLOv3 with rotated-box heads.
 
@@ -204,8 +230,6 @@ class RotatedYolo(nn.Module):
         self.upsample = nn.Upsample(scale_factor=2, mode="nearest")
         self.towel_head = None
         if spec.towel_mask:
-            from .towel_mask import TowelHead
-
             self.towel_head = TowelHead(self.neck_channels())
 
     def neck_channels(self) -> int:

@@ -7,48 +7,21 @@ reached AP50 0.29 on held-out synthetic frames and no box on the real towel fram
 (docs/results.md). A mask asks only "is this pixel towel", which a fold, a drape and a
 cut edge all answer plainly.
 
-:class:`TowelHead` reads the network's three conv-set outputs at the finest stride (the
-coarser ones repeated) and gives one logit a cell. :mod:`mgbt.perception.train_towel`
+:class:`~mgbt.perception.model.TowelHead` reads the network's three conv-set outputs at
+the finest stride (the coarser ones repeated) and gives one logit a cell. :mod:`mgbt.perception.train_towel`
 trains it on a frozen network, so the weights' boxes are those of the file it was added
 to, bit for bit. The detector turns the probability into towel detections
 (:func:`towel_regions`: a rotated box of each connected part, its mean probability the
-score), which the planner reads as the towel class: evidence of cloth
-(``towel.cloth.detected_share``), never a target.
+score): the towel class, never a target, evidence of cloth where
+``towel.cloth.detected_share`` is set (default: reported only). This module is numpy and cv2 only: planning
+on ONNX Runtime imports no torch.
 """
 
 from __future__ import annotations
 
 import numpy as np
-import torch
-from torch import nn
 
-__all__ = ["TowelHead", "cell_shares", "window_probability", "towel_regions"]
-
-
-class TowelHead(nn.Module):
-    """``(B, C, h, w)`` neck features -> ``(B, 1, h, w)`` towel logits: the features
-    standardised (a BatchNorm: the frozen network's activations run to the hundreds, and a
-    head trained on them raw diverged at a 2e-3 learning rate), a 1x1 conv to ``hidden``
-    channels, two 3x3 convs dilated 2 (a cell sees 9 cells around it: a towel is known by its
-    extent), a 1x1. About 26 k multiply-adds a cell at 32 hidden channels: a first 3x3 conv of
-    64 (165 k a cell) doubled the network's time.
-    """
-
-    def __init__(self, c_in: int, hidden: int = 32) -> None:
-        super().__init__()
-        self.net = nn.Sequential(
-            nn.BatchNorm2d(c_in),
-            nn.Conv2d(c_in, hidden, 1),
-            nn.LeakyReLU(0.1),
-            nn.Conv2d(hidden, hidden, 3, padding=2, dilation=2),
-            nn.LeakyReLU(0.1),
-            nn.Conv2d(hidden, hidden, 3, padding=2, dilation=2),
-            nn.LeakyReLU(0.1),
-            nn.Conv2d(hidden, 1, 1),
-        )
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.net(x)
+__all__ = ["cell_shares", "window_probability", "towel_regions"]
 
 
 def cell_shares(mask: np.ndarray, lb, stride: int) -> tuple[np.ndarray, np.ndarray]:

@@ -161,9 +161,8 @@ def add_towel_head(
     import torch
 
     from .detector import YoloDetector
-    from .model import build_model
+    from .model import TowelHead, build_model
     from .runtime import export_onnx
-    from .towel_mask import TowelHead
     from .weights import file_sha256, load_weights, save_weights
 
     sd, meta = load_weights(weights)
