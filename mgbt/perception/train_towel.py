@@ -185,13 +185,13 @@ def add_towel_head(
 
     head = TowelHead(int(xs[0].shape[0]))
     opt = torch.optim.AdamW(head.parameters(), lr=options.lr, weight_decay=options.weight_decay)
-    per_epoch = (len(xs) + options.batch_size - 1) // options.batch_size
+    # frames differ in size (the table's scale): each batch holds frames of one size
+    sizes: dict = {}
+    for x in xs:
+        sizes[x.shape] = sizes.get(x.shape, 0) + 1
+    per_epoch = sum((n + options.batch_size - 1) // options.batch_size for n in sizes.values())
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, options.lr, total_steps=options.epochs * per_epoch)
     gen = torch.Generator().manual_seed(options.seed)
-    # frames differ in size (table scale): batches of one size, grouped by shape
-    by_shape: dict = {}
-    for i, x in enumerate(xs):
-        by_shape.setdefault(x.shape, []).append(i)
     t1 = time.perf_counter()
     for epoch in range(options.epochs):
         head.train()
@@ -212,8 +212,7 @@ def add_towel_head(
             opt.zero_grad()
             loss.backward()
             opt.step()
-            if sched.last_epoch + 1 < sched.total_steps:
-                sched.step()
+            sched.step()
             total += float(loss.detach()) * len(b)
         head.eval()
         scores = mask_scores(_predict(head, xv), tv, vv)
