@@ -50,6 +50,7 @@ def towel_head(
         handler.setFormatter(logging.Formatter("%(message)s"))
         progress.addHandler(handler)
     progress.setLevel(logging.INFO)
+    progress.propagate = False  # the CLI's root handler would print each line again
     cfg = load_config(config, overrides)
     dst = check_out_file(out, "--out")
     rec = add_towel_head(weights, data, val, dst, cfg, TowelHeadOptions(epochs=epochs, seed=seed))
