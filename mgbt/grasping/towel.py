@@ -120,15 +120,13 @@ def pinch_place(w: Wrinkle, hm: HeightMap | None, cfg: "Config", regions: Sequen
     the pinch is the paper's (``paper``): a wide pinch gathers more of the towel, and a towel
     lifted by it slides off what it covered and drags it (docs/results.md)."""
     pc = cfg.towel.pinch
-    if not (pc.fit and hm is not None):
-        place = _paper_place(w, cfg)
-        return replace(place, near_m=near_region_distance(place.center_uv, regions, pc.near_kinds)) if regions else place
-    place = pinch_for_fold(hm, w.center_uv, w.axis_uv, w.crest_height, cfg)
+    fitted = pc.fit and hm is not None
+    place = pinch_for_fold(hm, w.center_uv, w.axis_uv, w.crest_height, cfg) if fitted else _paper_place(w, cfg)
     if not regions:
         return place
     place = replace(place, near_m=near_region_distance(place.center_uv, regions, pc.near_kinds))
     cap = float(pc.near_max_opening_m)
-    if pc.near_reach_m is None or place.opening <= cap or place.near_m > float(pc.near_reach_m):
+    if not fitted or pc.near_reach_m is None or place.opening <= cap or place.near_m > float(pc.near_reach_m):
         return place
     if pc.near_mode == "paper":
         return replace(_paper_place(w, cfg), near_m=place.near_m)

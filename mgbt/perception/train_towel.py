@@ -193,6 +193,7 @@ def add_towel_head(
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, options.lr, total_steps=options.epochs * per_epoch)
     gen = torch.Generator().manual_seed(options.seed)
     t1 = time.perf_counter()
+    scores = None
     for epoch in range(options.epochs):
         head.train()
         order = torch.randperm(len(xs), generator=gen).tolist()
@@ -233,7 +234,7 @@ def add_towel_head(
         "lr": options.lr,
         "seed": options.seed,
         "minutes": round((t_feat + t_train) / 60.0, 2),
-        "val": mask_scores(_predict(head, xv), tv, vv),
+        "val": scores if scores is not None else mask_scores(_predict(head, xv), tv, vv),  # the last epoch's
     }
     new_meta = dict(meta)
     new_meta["spec"] = {**meta["spec"], "towel_mask": True}
